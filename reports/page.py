@@ -1,0 +1,77 @@
+"""One report page: figures saved as PNG, embedded in a self-contained HTML file, mirrored as Markdown.
+
+    page = ReportPage("Contact model, finger 1")
+    page.text("Tuned with ...")
+    page.table(["quantity", "value"], [["eps", 0.08]])
+    page.figure(fig, "bends", caption="Load cell against lead-screw position")
+    page.write("reports/finger1/")      # index.html, report.md, bends.png (atomic writes)
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+from pathlib import Path
+
+from sim.fileio import atomic_write_bytes, atomic_write_text
+
+
+class ReportPage:
+    def __init__(self, title: str):
+        self.title = title
+        self._items: list[tuple] = []
+
+    def text(self, paragraph: str) -> None:
+        self._items.append(("text", paragraph))
+
+    def table(self, header: list, rows: list[list]) -> None:
+        self._items.append(("table", header, rows))
+
+    def figure(self, fig, name: str, caption: str = "") -> None:
+        """Add a matplotlib figure (rendered to PNG at once, then closed)."""
+        import matplotlib.pyplot as plt
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        self._items.append(("figure", name, buf.getvalue(), caption))
+
+    def write(self, folder) -> Path:
+        """Write index.html, report.md and one PNG per figure into ``folder``; returns the HTML path."""
+        folder = Path(folder)
+        md = [f"# {self.title}", ""]
+        body = [f"<h1>{html.escape(self.title)}</h1>"]
+        for item in self._items:
+            if item[0] == "text":
+                md += [item[1], ""]
+                body.append(f"<p>{html.escape(item[1])}</p>")
+            elif item[0] == "table":
+                header, rows = item[1], item[2]
+                md.append("| " + " | ".join(map(str, header)) + " |")
+                md.append("|" + "---|" * len(header))
+                md += ["| " + " | ".join(map(_fmt, r)) + " |" for r in rows]
+                md.append("")
+                th = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+                trs = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(c))}</td>" for c in r) + "</tr>"
+                              for r in rows)
+                body.append(f"<table><tr>{th}</tr>{trs}</table>")
+            else:
+                _, name, png, caption = item
+                atomic_write_bytes(folder / f"{name}.png", png)
+                md += [f"![{caption or name}]({name}.png)", "", f"*{caption}*" if caption else "", ""]
+                b64 = base64.b64encode(png).decode()
+                body.append(f'<figure><img src="data:image/png;base64,{b64}" alt="{html.escape(name)}">'
+                            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+        style = ("body{font-family:sans-serif;max-width:1000px;margin:2em auto;padding:0 1em}"
+                 "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}"
+                 "img{max-width:100%}figcaption{color:#555;font-size:90%}")
+        page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(self.title)}</title>"
+                f"<style>{style}</style></head><body>{''.join(body)}</body></html>")
+        atomic_write_text(folder / "report.md", "\n".join(md))
+        return atomic_write_text(folder / "index.html", page)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)

@@ -1,0 +1,62 @@
+"""Block types by name: the built-in library plus blocks from other packages.
+
+A diagram file names a block ``type``; this registry maps it to a class. The built-in types are the public classes
+of the modules listed in ``blocks.MODULES``; other packages add theirs through the entry-point group
+``graspsim.blocks`` (each entry point loads a Block subclass, or a dict of them). A diagram file never names an
+import path, so loading a file cannot run arbitrary code.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import importlib.util
+from importlib import metadata
+
+from .block import Block
+from .errors import UserError
+
+_TYPES: dict[str, type] | None = None
+
+
+def _add(types: dict, obj, origin: str) -> None:
+    if isinstance(obj, dict):
+        for v in obj.values():
+            _add(types, v, origin)
+    elif isinstance(obj, type) and issubclass(obj, Block):
+        types[obj.type_name()] = obj
+
+
+def block_types() -> dict[str, type]:
+    """All registered block classes by type name (loaded once)."""
+    global _TYPES
+    if _TYPES is None:
+        types: dict[str, type] = {}
+        library = importlib.import_module("blocks")
+        for mod_name in library.MODULES:
+            full = f"blocks.{mod_name}"
+            if importlib.util.find_spec(full) is None:
+                continue
+            mod = importlib.import_module(full)
+            for name in getattr(mod, "__all__", ()):
+                _add(types, getattr(mod, name), full)
+        for ep in metadata.entry_points(group="graspsim.blocks"):
+            _add(types, ep.load(), ep.value)
+        _TYPES = types
+    return _TYPES
+
+
+def register(cls: type) -> type:
+    """Register a Block subclass by its class name (usable as a decorator)."""
+    block_types()[cls.type_name()] = cls
+    return cls
+
+
+def lookup(type_name: str) -> type:
+    """The class for ``type_name``, or a UserError suggesting the nearest known name."""
+    types = block_types()
+    if type_name in types:
+        return types[type_name]
+    near = difflib.get_close_matches(type_name, list(types), n=1)
+    hint = f"; did you mean {near[0]}?" if near else f" (known: {', '.join(sorted(types))})"
+    raise UserError(f"unknown block type {type_name!r}{hint}")
