@@ -1,0 +1,65 @@
+"""The ``graspsim`` command.
+
+Exit codes: 0 ok, 1 a check failed, 2 bad input (one line on stderr, never a traceback).
+
+Core commands live here; the domain commands (``learn-contact``, ``detect``, ``export``, the report kinds) live
+beside the code they drive and are plugged in through ``EXTENSIONS``: each module there defines
+``register(commands, reports)``, where ``commands`` is the top-level argparse sub-parser collection and ``reports``
+the one under ``graspsim report``. Every parser sets ``func=handler``; ``handler(args)`` returns the exit code and
+raises :class:`sim.errors.UserError` for a user's mistake.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+
+from .errors import UserError
+
+#: modules that add commands (imported only if present)
+EXTENSIONS = ("reports.contact_cli", "reports.hand_cli", "reports.tuning_cli")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="graspsim",
+        description="Discrete-time block-diagram simulator of the Jinki hand's stable-grasp controller.")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
+    from . import commands as core
+    core.register(commands)
+    report = commands.add_parser("report", help="build an HTML + Markdown report",
+                                 description="Build a self-contained HTML report (plus Markdown and PNGs).")
+    reports = report.add_subparsers(dest="kind", metavar="KIND")
+    report.set_defaults(func=lambda args: _missing_kind(report))
+    for mod_name in EXTENSIONS:
+        if importlib.util.find_spec(mod_name) is not None:
+            importlib.import_module(mod_name).register(commands, reports)
+    return parser
+
+
+def _missing_kind(parser) -> int:
+    parser.print_help(sys.stderr)
+    return 2
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)   # argparse itself exits 2 with one usage line on a bad option
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        code = args.func(args)
+    except UserError as e:
+        print(f"graspsim: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("graspsim: interrupted", file=sys.stderr)
+        return 130
+    return int(code or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
