@@ -1,0 +1,249 @@
+"""Diagrams: blocks and the wires between them, built in Python or from YAML, checked at build time.
+
+    d = Diagram("pid-step", dt=1e-3, duration=10.0)
+    d.add("pid", PID(kp=2, ki=1, kd=0.05, N=100))
+    d.add("plant", LTI(sys={"tf": [[1], [1, 2, 1]]}))
+    d.connect("plant.y", "pid.y")
+    d.connect("pid.u", "plant.u")
+
+A diagram is itself a block: ``export_input``/``export_output`` give it ports, and ``parent.add("loop", d)`` uses
+it as a subsystem, any number of times. Before a run the diagram is *flattened* (every subsystem replaced by its
+blocks, named ``loop.pid``) and *checked*: every wire names a known block and port; every input is driven exactly
+once or has a default; shapes and dtypes agree (a bool may drive a float input, not the reverse); and there is no
+algebraic loop, i.e. no cycle through wires and same-tick feedthrough. A loop is reported as the whole cycle,
+port by port: ``algebraic loop: sum.y -> gain.u -> gain.y -> sum.u2 -> sum.y``.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass, field
+
+from .block import Block, Port
+from .errors import DiagramError
+
+
+@dataclass(frozen=True)
+class Wire:
+    src: str          # "block.port" (an output)
+    dst: str          # "block.port" (an input)
+    where: str = ""   # where it was declared (file:line), for messages
+
+
+def split_ref(ref: str, where: str = "") -> tuple[str, str]:
+    """``"a.b.y"`` -> ``("a.b", "y")``; the last dot separates the port."""
+    if not isinstance(ref, str) or "." not in ref or ref.startswith(".") or ref.endswith("."):
+        raise DiagramError(f"expected 'block.port', got {ref!r}", where or None)
+    block, _, port = ref.rpartition(".")
+    return block, port
+
+
+def _suggest(word: str, options) -> str:
+    near = difflib.get_close_matches(word, list(options), n=1)
+    return f"; did you mean {near[0]!r}?" if near else ""
+
+
+class Diagram(Block):
+    """Blocks plus wires. Also a block itself (a subsystem) through its exported ports."""
+
+    def __init__(self, name: str = "diagram", dt: float = 1e-3, duration: float = 1.0, seed: int = 0,
+                 ensemble: int = 1, log: list[str] | None = None):
+        self.title = name
+        self.dt = float(dt)
+        self.duration = float(duration)
+        self.seed = int(seed)
+        self.ensemble = int(ensemble)
+        self.log = log
+        self.blocks: dict[str, Block] = {}
+        self.wires: list[Wire] = []
+        self.inputs: dict[str, Port] = {}
+        self.outputs: dict[str, Port] = {}
+        self.exported_inputs: dict[str, list[str]] = {}
+        self.exported_outputs: dict[str, str] = {}
+        self.where: dict[str, str] = {}        # block name -> file:line, for messages
+        self.source: dict | None = None       # resolved configuration (set by the loader)
+
+    # ------------------------------------------------------------------ building
+    def add(self, name: str, block: Block, where: str = "") -> Block:
+        if not isinstance(name, str) or not name.isidentifier():
+            raise DiagramError(f"block name must be an identifier (letters, digits, _), got {name!r}", where or None)
+        if name in self.blocks:
+            raise DiagramError(f"block {name!r} defined twice", where or None)
+        if not isinstance(block, Block):
+            raise DiagramError(f"{name}: expected a Block, got {type(block).__name__}", where or None)
+        self.blocks[name] = block
+        self.where[name] = where
+        return block
+
+    def connect(self, src: str, dst: str, where: str = "") -> None:
+        self.wires.append(Wire(src, dst, where))
+
+    def export_input(self, name: str, targets, where: str = "") -> None:
+        """Expose input ``name`` of this diagram, driving one inner input or a list of them."""
+        targets = [targets] if isinstance(targets, str) else list(targets)
+        ports = [self._port(t, "input", where) for t in targets]
+        self.exported_inputs[name] = targets
+        self.inputs[name] = Port(shape=ports[0].shape, dtype=ports[0].dtype,
+                                 default=ports[0].default if all(p.default is not None for p in ports) else None)
+
+    def export_output(self, name: str, source: str, where: str = "") -> None:
+        port = self._port(source, "output", where)
+        self.exported_outputs[name] = source
+        self.outputs[name] = Port(shape=port.shape, dtype=port.dtype)
+
+    def _port(self, ref: str, kind: str, where: str) -> Port:
+        bname, pname = split_ref(ref, where)
+        if bname not in self.blocks:
+            raise DiagramError(f"unknown block {bname!r} in {ref!r}{_suggest(bname, self.blocks)}", where or None)
+        ports = self.blocks[bname].inputs if kind == "input" else self.blocks[bname].outputs
+        if pname not in ports:
+            other = self.blocks[bname].outputs if kind == "input" else self.blocks[bname].inputs
+            extra = f" ({pname!r} is an {'output' if kind == 'input' else 'input'})" if pname in other else ""
+            known = ", ".join(ports) or "none"
+            raise DiagramError(f"{type(self.blocks[bname]).__name__} block {bname!r} has no {kind} {pname!r}"
+                               f"{extra}{_suggest(pname, ports)} ({kind}s: {known})", where or None)
+        return ports[pname]
+
+    # ------------------------------------------------------------------ flattening and checks
+    def flatten(self) -> "FlatDiagram":
+        """Every subsystem replaced by its blocks; all checks of the module docstring applied."""
+        flat = FlatDiagram()
+        self._flatten_into(flat, prefix="")
+        flat.check()
+        return flat
+
+    def _flatten_into(self, flat: "FlatDiagram", prefix: str) -> None:
+        for name, block in self.blocks.items():
+            path = prefix + name
+            if isinstance(block, Diagram):
+                block._flatten_into(flat, path + ".")
+                for out, src in block.exported_outputs.items():
+                    flat.aliases[f"{path}.{out}"] = flat.resolve_output(path + "." + src)
+                for ein, targets in block.exported_inputs.items():
+                    flat.exports[f"{path}.{ein}"] = [f"{path}.{t}" for t in targets]
+            else:
+                flat.blocks[path] = block
+                flat.where[path] = self.where.get(name, "")
+        for w in self.wires:
+            sp = self._port(w.src, "output", w.where)
+            dp = self._port(w.dst, "input", w.where)
+            src = flat.resolve_output(prefix + w.src)
+            for dst in flat.resolve_inputs(prefix + w.dst):
+                flat.add_wire(src, dst, w, sp, dp)
+
+
+class FlatDiagram:
+    """A diagram with subsystems expanded: leaf blocks by dotted path, and leaf-to-leaf wires."""
+
+    def __init__(self):
+        self.blocks: dict[str, Block] = {}
+        self.where: dict[str, str] = {}
+        self.drivers: dict[str, str] = {}         # "blk.in" -> "blk.out" (leaf names)
+        self.driver_where: dict[str, str] = {}
+        self.aliases: dict[str, str] = {}         # exported subsystem output -> leaf output
+        self.exports: dict[str, list[str]] = {}   # exported subsystem input -> inner refs (maybe nested)
+
+    def resolve_output(self, ref: str) -> str:
+        while ref in self.aliases:
+            ref = self.aliases[ref]
+        return ref
+
+    def resolve_inputs(self, ref: str) -> list[str]:
+        if ref in self.exports:
+            return [leaf for t in self.exports[ref] for leaf in self.resolve_inputs(t)]
+        return [ref]
+
+    def add_wire(self, src: str, dst: str, wire: Wire, sp: Port, dp: Port) -> None:
+        if dst in self.drivers:
+            raise DiagramError(f"input {dst} is driven twice: by {self.drivers[dst]} and by {src}",
+                               wire.where or None)
+        if sp.shape != dp.shape:
+            raise DiagramError(f"shape mismatch on {wire.src} -> {wire.dst}: output has shape {sp.shape}, "
+                               f"input expects {dp.shape}", wire.where or None)
+        if dp.dtype is bool and sp.dtype is not bool:
+            raise DiagramError(f"dtype mismatch on {wire.src} -> {wire.dst}: a float output cannot drive a bool "
+                               f"input", wire.where or None)
+        self.drivers[dst] = src
+        self.driver_where[dst] = wire.where
+
+    def check(self) -> None:
+        if not self.blocks:
+            raise DiagramError("the diagram has no blocks")
+        for path, block in self.blocks.items():
+            for pname, port in block.inputs.items():
+                ref = f"{path}.{pname}"
+                if ref not in self.drivers and port.default is None:
+                    raise DiagramError(f"input {ref} is not connected and has no default "
+                                       f"(wire something to it)", self.where.get(path) or None)
+            if not isinstance(block.period, int) or block.period < 1 or not 0 <= block.offset < block.period:
+                raise DiagramError(f"{path}: period must be an integer >= 1 and 0 <= offset < period, "
+                                   f"got period={block.period!r}, offset={block.offset!r}")
+        cycle = self.find_algebraic_loop()
+        if cycle:
+            raise DiagramError("algebraic loop: " + " -> ".join(cycle))
+
+    def find_algebraic_loop(self) -> list[str] | None:
+        """A cycle of ports through wires and same-tick feedthrough, or None."""
+        succ: dict[str, list[str]] = {}
+        for dst, src in self.drivers.items():
+            succ.setdefault(src, []).append(dst)           # output -> input (wire)
+        for path, block in self.blocks.items():
+            for out in block.outputs:
+                for inp in block.output_feedthrough(out):
+                    succ.setdefault(f"{path}.{inp}", []).append(f"{path}.{out}")   # input -> output
+        colour: dict[str, int] = {}
+        stack: list[str] = []
+
+        def visit(node: str):
+            colour[node] = 1
+            stack.append(node)
+            for nxt in succ.get(node, ()):
+                if colour.get(nxt) == 1:
+                    return stack[stack.index(nxt):] + [nxt]
+                if nxt not in colour:
+                    found = visit(nxt)
+                    if found:
+                        return found
+            stack.pop()
+            colour[node] = 2
+            return None
+
+        for node in sorted(succ):
+            if node not in colour:
+                found = visit(node)
+                if found:
+                    return found
+        return None
+
+    def schedule(self) -> list[str]:
+        """Leaf blocks in an order where every block's feedthrough inputs are computed before it."""
+        deps: dict[str, set[str]] = {p: set() for p in self.blocks}
+        for path, block in self.blocks.items():
+            needed = {i for out in block.outputs for i in block.output_feedthrough(out)}
+            for inp in needed:
+                src = self.drivers.get(f"{path}.{inp}")
+                if src is not None:
+                    deps[path].add(src.rpartition(".")[0])
+        order, done, visiting = [], set(), set()
+
+        def visit(p):
+            if p in done:
+                return
+            if p in visiting:
+                raise DiagramError(f"block {p} has outputs with different feedthrough inside a loop; "
+                                   f"split it into two blocks")
+            visiting.add(p)
+            for q in sorted(deps[p]):
+                visit(q)
+            visiting.discard(p)
+            done.add(p)
+            order.append(p)
+
+        for p in self.blocks:       # keep declaration order where dependencies allow
+            visit(p)
+        return order
+
+    def signal_names(self) -> list[str]:
+        """Every leaf output plus the exported outputs of subsystems, as 'block.port'."""
+        names = [f"{p}.{o}" for p, b in self.blocks.items() for o in b.outputs]
+        return names + list(self.aliases)

@@ -1,0 +1,272 @@
+"""The engine: a diagram compiled once into a straight-line step loop, then run.
+
+Tick semantics (the one place they are written down)
+----------------------------------------------------
+Time is discrete: t_k = k * dt for k = 0 .. K-1, with K = round(duration / dt). A block with ``period`` p and
+``offset`` o is *due* at ticks k with k mod p = o. At each tick k:
+
+1. **Outputs.** In an order where every block comes after the blocks that feed its feedthrough inputs (found from
+   the ports' declared feedthrough; a cycle is an algebraic loop and is refused at build time), each due block
+   computes ``y = output(t_k, x-, u)`` from its state *before* the update, x-(t_k), and its inputs at t_k.
+   A block that is not due holds its last outputs (zero-order hold); every block also computes its outputs at
+   k = 0, so a slow block's initial outputs are defined.
+2. **Log.** The selected signals are recorded for t_k.
+3. **Guard.** If any float signal is NaN or +-Inf the run stops: the error names the first such ``block.port`` in
+   evaluation order and t_k, and the result holds ticks 0..k.
+4. **Update.** Every due block with state computes ``x+ = update(t_k, x-, u)`` from the *same* inputs as step 1.
+   Updates cannot see each other: all outputs of tick k were computed before the first update.
+
+So a wire carries, at tick k, the value its source computed at tick k: a block without feedthrough (a UnitDelay, a
+plant) breaks a loop because its output at t_k depends on x-(t_k) only. Example, kept true by
+``tests/test_engine.py::test_tick_semantics_example``: a Constant 1 into a Sum whose second input is a UnitDelay
+(initial 0) of the Sum's output gives y = 1, 2, 3, ... at ticks 0, 1, 2: the delay outputs 0 at tick 0 (its
+initial state), the Sum outputs 1 and the delay stores it for tick 1.
+
+Ensembles: the same loop runs on arrays with a leading member axis (see ``sim/block.py``); member k draws from its
+own random streams, so it is bit-identical to ``run(d, members=[k])``.
+
+Speed: the compiled loop is Python source generated once per run, with one local variable per signal and one call
+per block and tick, no dictionaries, graph walks or checks inside the loop (stateless blocks' updates are skipped).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import math
+import time
+
+import numpy as np
+
+from .block import Block, MemberStreams
+from .diagram import Diagram, FlatDiagram, _suggest
+from .errors import DiagramError, SimulationError, UserError
+
+__all__ = ["run", "compile_diagram", "CompiledDiagram"]
+
+
+def n_ticks(duration: float, dt: float) -> int:
+    return int(round(duration / dt))
+
+
+class CompiledDiagram:
+    """A flattened, scheduled diagram with its generated step loop, for one ensemble size."""
+
+    def __init__(self, flat: FlatDiagram, dt: float, n: int, log_patterns):
+        self.flat, self.dt, self.n = flat, float(dt), n
+        self.order = flat.schedule()
+        self.signals: list[tuple[str, Block, str]] = []          # (ref, block, port) in evaluation order
+        var: dict[str, str] = {}
+        for path in self.order:
+            block = flat.blocks[path]
+            block.configure(self.dt * block.period)
+            for out in block.outputs:
+                ref = f"{path}.{out}"
+                var[ref] = f"s{len(self.signals)}"
+                self.signals.append((ref, block, out))
+        self.var = var
+        self.log_names = select_signals(flat, log_patterns)
+        self.constants: dict[str, object] = {}
+        self.source = self._generate()
+        namespace = dict(self.constants)
+        namespace["_any"] = np.any
+        exec(compile(self.source, "<graspsim step loop>", "exec"), namespace)   # our own generated source
+        self._loop_factory = namespace["_make_loop"]
+
+    # ------------------------------------------------------------------ code generation
+    def _input_expr(self, path: str, pname: str, port) -> str:
+        src = self.flat.drivers.get(f"{path}.{pname}")
+        if src is not None:
+            return self.var[src]
+        name = f"c{len(self.constants)}"
+        self.constants[name] = np.asarray(port.default, dtype=port.dtype) if port.shape else port.dtype(port.default)
+        return name
+
+    def _generate(self) -> str:
+        outs, upds, guards = [], [], []
+        params = []
+        for bi, path in enumerate(self.order):
+            block = self.flat.blocks[path]
+            args = ", ".join(["t", f"x{bi}"] + [self._input_expr(path, p, port) for p, port in block.inputs.items()])
+            ys = [self.var[f"{path}.{o}"] for o in block.outputs]
+            due = None if block.period == 1 else f"k % {block.period} == {block.offset}"
+            params.append(bi)
+            if ys:
+                lhs = ys[0] if len(ys) == 1 else ", ".join(ys)
+                call = f"{lhs} = o{bi}({args})"
+                outs.append(call if due is None else f"if {due} or k == 0:\n                {call}")
+            if not block.is_stateless():
+                call = f"x{bi} = u{bi}({args})"
+                upds.append(call if due is None else f"if {due}:\n                {call}")
+            for o, port in block.outputs.items():
+                if port.dtype is not bool:
+                    v = self.var[f"{path}.{o}"]
+                    guards.append(v if port.shape == () else f"{v}.sum()")
+        logs = [f"L{i}[k] = {self.var[self.resolve(name)]}" for i, name in enumerate(self.log_names)]
+        nb = len(self.order)
+        state_unpack = ", ".join(f"x{i}" for i in range(nb)) + ("," if nb == 1 else "")
+        all_signals = ", ".join(v for v in self.var.values()) + ("," if len(self.var) == 1 else "")
+        held = [self.var[f"{p}.{o}"] for p in self.order if self.flat.blocks[p].period > 1
+                for o in self.flat.blocks[p].outputs]
+        held_unpack = ", ".join(held) + ("," if len(held) == 1 else "")
+        if self.n == 1:
+            guard = f"_g = {' + '.join(guards)}\n            if _g - _g != 0:" if guards else "if False:"
+        else:
+            guard = f"_g = {' + '.join(guards)}\n            if _any(_g - _g):" if guards else "if False:"
+        ind = "\n            "
+        lines = [
+            "def _make_loop(" + ", ".join([f"o{i}" for i in range(nb)] + [f"u{i}" for i in range(nb)]
+                                          + [f"L{i}" for i in range(len(self.log_names))]) + "):",
+            "    def _loop(k0, k1, dt, X, H):",
+            f"        {state_unpack} = X" if nb else "        pass",
+            f"        {held_unpack} = H" if held else "",
+            # An output that does not feed through is computed before its inputs are (that is the point of
+            # declaring it); its call still receives every input, as None or a stale value, and must not read it.
+            "        " + " = ".join([v for v in self.var.values() if v not in held] + ["None"]),
+            "        for k in range(k0, k1):",
+            "            t = k * dt",
+            ("            " + ind.join(outs)) if outs else "",
+            ("            " + ind.join(logs)) if logs else "",
+            "            " + guard,
+            f"                X[:] = [{', '.join(f'x{i}' for i in range(nb))}]",
+            f"                return k, ({all_signals})",
+            ("            " + ind.join(upds)) if upds else "",
+            f"        X[:] = [{', '.join(f'x{i}' for i in range(nb))}]",
+            f"        H[:] = [{', '.join(held)}]" if held else "",
+            "        return k1, None",
+            "    return _loop",
+        ]
+        return "\n".join(l for l in lines if l) + "\n"
+
+    def resolve(self, name: str) -> str:
+        return self.flat.resolve_output(name)
+
+    # ------------------------------------------------------------------ running
+    def make_loop(self, buffers):
+        kernels = [self.flat.blocks[p].kernels(self.n) for p in self.order]
+        return self._loop_factory(*[k[0] for k in kernels], *[k[1] for k in kernels], *buffers)
+
+
+def select_signals(flat: FlatDiagram, patterns) -> list[str]:
+    """Signal names matching the glob patterns (default: every top-level signal and subsystem output)."""
+    names = flat.signal_names()
+    if patterns is None:
+        return [n for n in names if "." not in n.rpartition(".")[0] or n in flat.aliases]
+    if isinstance(patterns, str):
+        patterns = [patterns]
+    chosen: list[str] = []
+    for pat in patterns:
+        hits = [n for n in names if fnmatch.fnmatchcase(n, pat)]
+        if not hits:
+            raise DiagramError(f"log pattern {pat!r} matches no signal{_suggest(pat, names)}")
+        chosen += [h for h in hits if h not in chosen]
+    return chosen
+
+
+def compile_diagram(diagram: Diagram, n: int = 1, log=None) -> CompiledDiagram:
+    return CompiledDiagram(diagram.flatten(), diagram.dt, n, diagram.log if log is None else log)
+
+
+def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, members=None,
+        duration: float | None = None, log=None, progress: bool = False):
+    """Simulate ``diagram`` and return a :class:`sim.results.RunResult`.
+
+    diagram:  a :class:`sim.diagram.Diagram` (built in Python or by ``sim.load``).
+    ensemble: number of members (default: the diagram's ``ensemble``); member k uses random streams keyed by k.
+    seed:     the run's seed (default: the diagram's).
+    members:  member indices to run (default ``range(ensemble)``); ``members=[k]`` runs member k alone.
+    duration: seconds (default: the diagram's); there are round(duration/dt) ticks, t_k = k*dt.
+    log:      glob patterns of signals to record ('hand.E*'); default: the diagram's ``log``, else every
+              top-level signal.
+    progress: show a progress bar on stderr (used by the CLI on a terminal).
+
+    Signals come back with time on the last axis; the ensemble axis comes first when more than one member runs.
+    A NaN or Inf raises :class:`sim.errors.SimulationError` whose ``result`` holds the ticks up to the stop.
+    """
+    from .results import RunResult
+
+    t_start = time.perf_counter()
+    ensemble = diagram.ensemble if ensemble is None else int(ensemble)
+    seed = diagram.seed if seed is None else int(seed)
+    duration = diagram.duration if duration is None else float(duration)
+    if ensemble < 1:
+        raise UserError(f"ensemble must be >= 1, got {ensemble}")
+    if not (duration > 0 and math.isfinite(duration)):
+        raise UserError(f"duration must be a positive number of seconds, got {duration}")
+    members = list(range(ensemble)) if members is None else [int(m) for m in members]
+    if not members:
+        raise UserError("members must name at least one ensemble member")
+    n = len(members)
+    compiled = compile_diagram(diagram, n, log)
+    K = n_ticks(duration, diagram.dt)
+    if K < 1:
+        raise UserError(f"duration {duration} s is shorter than one step dt = {diagram.dt} s")
+
+    buffers = []
+    for name in compiled.log_names:
+        ref = compiled.resolve(name)
+        block_path, _, port_name = ref.rpartition(".")
+        port = compiled.flat.blocks[block_path].outputs[port_name]
+        shape = (K,) + (() if n == 1 else (n,)) + tuple(port.shape)
+        buffers.append(np.zeros(shape, dtype=port.dtype))
+    states = [compiled.flat.blocks[p].init(n, MemberStreams(seed, p, members)) for p in compiled.order]
+    held: list = []
+    loop = compiled.make_loop(buffers)
+    t_built = time.perf_counter()
+
+    chunk = K if not progress else max(1, K // 100)
+    bar = _progress(K, diagram.title) if progress else None
+    k, bad = 0, None
+    while k < K and bad is None:
+        k, bad = loop(k, min(K, k + chunk), compiled.dt, states, held)
+        if bar:
+            bar(k)
+    if bar:
+        bar(None)
+    t_done = time.perf_counter()
+
+    ticks = K if bad is None else k + 1
+    signals = {}
+    for name, buf in zip(compiled.log_names, buffers):
+        arr = buf[:ticks]
+        signals[name] = np.ascontiguousarray(np.moveaxis(arr, 0, -1)) if arr.ndim > 1 else arr
+    info = {"diagram": diagram.title, "seed": seed, "ensemble": ensemble, "members": members if n < ensemble
+            else None, "dt": diagram.dt, "duration": duration, "ticks": ticks, "n_members": n, "stopped": None,
+            "timings": {"build_s": t_built - t_start, "run_s": t_done - t_built,
+                        "us_per_tick": 1e6 * (t_done - t_built) / max(ticks, 1)}}
+    result = RunResult(np.arange(ticks) * diagram.dt, signals, info, config=diagram.source)
+    if bad is not None:
+        ref, value = _first_nonfinite(compiled, bad, members)
+        msg = f"{ref} became {value} at t = {k * diagram.dt:.6g} s (tick {k}); the run stopped there"
+        info["stopped"] = msg
+        raise SimulationError(msg, result=result)
+    return result
+
+
+def _first_nonfinite(compiled: CompiledDiagram, values, members) -> tuple[str, str]:
+    """The first non-finite float signal in evaluation order, with the first member that has it."""
+    for (ref, block, port), v in zip(compiled.signals, values):
+        if block.outputs[port].dtype is bool:
+            continue
+        a = np.asarray(v, dtype=float)
+        if np.all(np.isfinite(a)):
+            continue
+        bad = a[~np.isfinite(a)].flat[0]
+        where = ""
+        if len(members) > 1 and a.ndim >= 1 and a.shape[0] == len(members):
+            bad_rows = ~np.isfinite(a.reshape(len(members), -1)).all(axis=1)
+            where = f" (member {members[int(np.argmax(bad_rows))]})"
+        return ref + where, "NaN" if math.isnan(bad) else str(bad)
+    return "a signal", "non-finite"
+
+
+def _progress(total: int, label: str):
+    """A tqdm progress bar on stderr: call with the tick count so far, then None to finish."""
+    from tqdm import tqdm
+    bar = tqdm(total=total, desc=label, unit="tick", unit_scale=True, leave=False)
+
+    def update(k):
+        if k is None:
+            bar.close()
+        else:
+            bar.update(k - bar.n)
+    return update
