@@ -1,0 +1,337 @@
+"""The discrete PID controller (SPEC 1.2, Eqs. 11-13), with Simulink's Discrete PID Controller conventions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim.block import Block, Port, check_choice, check_finite, check_nonnegative
+from sim.errors import ParameterError
+
+__all__ = ["PID"]
+
+_METHODS = ("forward_euler", "backward_euler", "trapezoidal")
+#: share of the integration step taken on the current sample: I_k = x_k + beta*Ts*w_k
+_BETA = {"forward_euler": 0.0, "backward_euler": 1.0, "trapezoidal": 0.5}
+_UNSET = object()   # marks an empty stash (never ``is`` an input)
+
+
+class PID(Block):
+    """Discrete PID controller: two-degree-of-freedom, filtered derivative, output limits, anti-windup, reset, tracking.
+
+    The block of Eqs. 11-13 (SPEC 1.2). It follows Simulink's Discrete PID Controller (2DOF) where the SPEC is silent.
+    In the linear regime (no limits reached, no reset, no tracking) it is exactly the discrete transfer function
+
+        U(z) = kp*(b R - Y) + Ki*F_I(z)*(R - Y) + Kd*G_D(z)*(c R - Y)
+
+    with Ki = ki, Kd = kd in the ``parallel`` form and Ki = kp*ki, Kd = kp*kd in the ``ideal`` form
+    (u = kp*(e_P + ki*integral(e) + kd*de_D/dt)), the integrator F_I(z) = Ts/(z-1) (forward_euler),
+    Ts*z/(z-1) (backward_euler) or Ts/2*(z+1)/(z-1) (trapezoidal), and the derivative G_D(z) = N/(1 + N*F_D(z))
+    with F_D the ``filter_method``'s integrator, or (z-1)/(Ts*z) (the plain difference (e_k - e_{k-1})/Ts of
+    SPEC 1.2) when ``N`` is None or inf.
+
+    Inputs: ``r`` (setpoint, default 0.0), ``y`` (measurement, must be wired), ``reset`` (bool, default False),
+    ``track`` (tracking signal, default 0.0; read only when ``tracking`` is True). Output: ``u``. The output has
+    feedthrough from every input. States: x_I (integrator, output units), x_D (derivative, output units: it rests
+    at Kd*e_D), u_prev (the previous output, for bumpless reset).
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain (output unit per error unit), e.g. V/mm. Default 1.0, as in Simulink.
+    ki : float
+        Integral gain (1/s in the ideal form; output unit per error unit per second in the parallel form).
+    kd : float
+        Derivative gain (s in the ideal form; output unit per error unit times s in the parallel form).
+    N : float or None
+        Derivative filter coefficient, 1/s (Tf = 1/N). None or inf: no filter, the plain difference
+        (e_D,k - e_D,k-1)/Ts of SPEC 1.2; then ``filter_method`` is not used. Default 100.0 (Simulink).
+    form : str
+        'parallel' (u = kp*e_P + ki*I + kd*D) or 'ideal' (u = kp*(e_P + ki*I + kd*D)).
+    integrator : str
+        Integrator method: 'forward_euler' (Simulink's default, no feedthrough), 'backward_euler' or 'trapezoidal'.
+    filter_method : str
+        Integrator method inside the derivative filter: 'forward_euler', 'backward_euler' or 'trapezoidal'.
+        Forward Euler needs N*Ts < 2 (checked at compile time).
+    b : float
+        Setpoint weight of the proportional term: e_P = b*r - y.
+    c : float
+        Setpoint weight of the derivative term: e_D = c*r - y. c = 0 is derivative on measurement (no kick on
+        setpoint steps).
+    derivative_on : str
+        'error' (use ``c``) or 'measurement' (shorthand for c = 0; then ``c`` must be left at 1 or be 0).
+    lower : float
+        Lower output limit, in output units; -inf for none.
+    upper : float
+        Upper output limit, in output units; +inf for none. Must be >= lower.
+    anti_windup : str
+        'none', 'clamping' (stop integrating while the output is at or beyond a limit and the integrator input
+        pushes further into it: SPEC 1.2's rule) or 'back_calculation' (feed kb*(u - v) back to the integrator).
+    kb : float
+        Back-calculation gain, 1/s (used with anti_windup='back_calculation'). Default 1.0.
+    tracking : bool
+        Tracking mode: feed kt*(track - u) back to the integrator, so that u follows the ``track`` input.
+    kt : float
+        Tracking gain, 1/s (used when tracking is True). Default 1.0.
+    initial_integrator : float
+        Initial integrator state x_I(0), in output units (the integrator's contribution to u).
+    initial_derivative : float
+        Initial derivative state x_D(0), in output units: the filter's integrator output, or without a filter
+        Kd*e_D,-1. The default 0 matches the transfer function from rest; a reset at the first tick avoids the
+        derivative kick of a nonzero first error.
+    reset_mode : str
+        What a True ``reset`` does to the integrator: 'zero' (x_I := 0, SPEC 1.7's "reset I on every phase
+        entry") or 'bumpless' (x_I chosen so that u_k = u_{k-1}). In both modes the derivative restarts without a
+        kick (D_k = 0 on the reset sample).
+
+    Difference equations
+    --------------------
+    At tick k, with inputs r, y, reset, track and state x_I, x_D, u_prev (Ts the sample time; beta_I, beta_D = 0,
+    1, 1/2 for forward_euler, backward_euler, trapezoidal)::
+
+        e   = r - y;   e_P = b*r - y;   e_D = c*r - y                  (e_P = e when b = 1, e_D = e when c = 1)
+        if reset:  x_D := Kd*e_D;   x_I := 0  ('zero' mode)
+        D   = g*(Kd*e_D - x_D),  g = N/(1 + N*beta_D*Ts)  (filter)  or  g = 1/Ts  (no filter)
+        P   = kp*e_P
+        I   = x_I + beta_I*Ki*Ts*e
+        v   = (P + I) + D                                               (pre-saturation output)
+        if reset and 'bumpless':  v := u_prev;  I := (u_prev - P) - D   (and no beta_I term below)
+        clamping:  if (v >= upper and Ki*Ts*e > 0) or (v <= lower and Ki*Ts*e < 0):
+                       stop integrating this tick: drop the beta_I term (I := x_I, v := (P + I) + D)
+                       and the (1 - beta_I) term below
+        u   = min(max(v, lower), upper)                                 (output)
+        x_I+ = I + (1 - beta_I)*Ki*Ts*e  [+ kb*Ts*(u - v)]  [+ kt*Ts*(track - u)]
+        x_D+ = x_D + Ts*D  (filter)   or   Kd*e_D  (no filter)
+        u_prev+ = u
+
+    (Ki, Kd: the effective gains above.) So x_I+ = x_I + Ki*Ts*e for every integrator method in the linear regime,
+    and D = 0 on the first sample after a reset. The back-calculation and tracking corrections enter the state
+    only (they act on the next sample, as with forward Euler), which keeps the block free of algebraic loops for
+    every method. In the reference configuration (parallel, forward Euler for both, N = 100) this is
+    e = r - y; d = N*(Kd*e - xf); u = Kp*e + xi + d; xi+ = xi + Ki*Ts*e; xf+ = xf + Ts*d. SPEC 1.2's loop is
+    N = None, anti_windup='clamping', lower = -u_max, upper = u_max, reset_mode='zero'. The first output after a
+    bumpless reset at tick 0 continues u_prev = min(max(initial_integrator, lower), upper).
+    """
+
+    inputs = {
+        "r": Port(default=0.0, doc="setpoint"),
+        "y": Port(doc="measurement"),
+        "reset": Port(dtype=bool, default=False, doc="re-initialise the integrator and derivative at this tick"),
+        "track": Port(default=0.0, doc="tracking signal (tracking mode)"),
+    }
+    outputs = {"u": Port(feedthrough=None, doc="controller output (saturated)")}
+
+    def __init__(self, *, kp: float = 1.0, ki: float = 1.0, kd: float = 0.0, N: float | None = 100.0,
+                 form: str = "parallel", integrator: str = "forward_euler", filter_method: str = "forward_euler",
+                 b: float = 1.0, c: float = 1.0, derivative_on: str = "error",
+                 lower: float = -math.inf, upper: float = math.inf, anti_windup: str = "none", kb: float = 1.0,
+                 tracking: bool = False, kt: float = 1.0, initial_integrator: float = 0.0,
+                 initial_derivative: float = 0.0, reset_mode: str = "zero"):
+        self.kp = check_finite(self, "kp", kp)
+        self.ki = check_finite(self, "ki", ki)
+        self.kd = check_finite(self, "kd", kd)
+        if N is None:
+            self.N = None
+        else:
+            n_ = check_finite(self, "N", N, allow_inf=True)
+            if not n_ > 0:
+                raise self.error(f"N must be > 0 (or None/inf for no derivative filter), got {n_}")
+            self.N = None if math.isinf(n_) else n_
+        self.form = check_choice(self, "form", form, ("parallel", "ideal"))
+        self.integrator = check_choice(self, "integrator", integrator, _METHODS)
+        self.filter_method = check_choice(self, "filter_method", filter_method, _METHODS)
+        self.b = check_finite(self, "b", b)
+        c = check_finite(self, "c", c)
+        self.derivative_on = check_choice(self, "derivative_on", derivative_on, ("error", "measurement"))
+        if self.derivative_on == "measurement":
+            if c not in (0.0, 1.0):
+                raise self.error(f"c = {c} contradicts derivative_on='measurement' (which means c = 0)")
+            c = 0.0
+        self.c = c
+        self.lower = check_finite(self, "lower", lower, allow_inf=True)
+        self.upper = check_finite(self, "upper", upper, allow_inf=True)
+        if self.lower == math.inf:
+            raise self.error("lower must be < inf, got inf")
+        if self.upper == -math.inf:
+            raise self.error("upper must be > -inf, got -inf")
+        if self.lower > self.upper:
+            raise self.error(f"lower must be <= upper, got lower={self.lower} > upper={self.upper}")
+        self.anti_windup = check_choice(self, "anti_windup", anti_windup, ("none", "clamping", "back_calculation"))
+        self.kb = check_nonnegative(self, "kb", kb)
+        if not isinstance(tracking, (bool, np.bool_)):
+            raise self.error(f"tracking must be true or false, got {tracking!r}")
+        self.tracking = bool(tracking)
+        self.kt = check_nonnegative(self, "kt", kt)
+        self.initial_integrator = check_finite(self, "initial_integrator", initial_integrator)
+        self.initial_derivative = check_finite(self, "initial_derivative", initial_derivative)
+        self.reset_mode = check_choice(self, "reset_mode", reset_mode, ("zero", "bumpless"))
+        self.Ts = None
+        self._k = None
+
+    # ------------------------------------------------------------------ compile time
+    def configure(self, dt: float) -> None:
+        Ts = check_finite(self, "sample time", dt)
+        if not Ts > 0:
+            raise self.error(f"sample time must be > 0, got {Ts}")
+        self.Ts = Ts
+        ideal = self.form == "ideal"
+        Ki = self.kp * self.ki if ideal else self.ki
+        Kd = self.kp * self.kd if ideal else self.kd
+        kiTs = Ki * Ts
+        beta_i = _BETA[self.integrator]
+        kff = beta_i * kiTs             # share of the step on the current sample (feedthrough)
+        kst = (1.0 - beta_i) * kiTs     # share added to the state after the sample
+        if self.N is None:
+            g = 1.0 / Ts
+        else:
+            N = self.N
+            if self.filter_method == "forward_euler" and N * Ts >= 2.0:
+                raise self.error(f"the forward_euler derivative filter is unstable for N*Ts >= 2 "
+                                 f"(N={N}, Ts={Ts}); lower N or use filter_method='backward_euler'")
+            g = N / (1.0 + N * _BETA[self.filter_method] * Ts)
+        has_lim = self.lower != -math.inf or self.upper != math.inf
+        self._k = (
+            self.kp, self.b, self.b != 1.0, self.c, self.c != 1.0, Kd, Kd != 0.0, g, self.N is not None, Ts,
+            kiTs, kff, kff != 0.0, kst, kst != 0.0,
+            self.anti_windup == "clamping" and has_lim, self.lower, self.upper, has_lim,
+            self.anti_windup == "back_calculation" and has_lim, self.kb * Ts,
+            self.tracking, self.kt * Ts, self.reset_mode == "bumpless",
+        )
+
+    def _consts(self):
+        if self._k is None:
+            raise self.error("configure(dt) must be called before the block runs")
+        return self._k
+
+    def init(self, n: int, rng=None):
+        """[x_I, x_D, u_prev] then a stash: the next state and the inputs it was computed from."""
+        u0 = min(max(self.initial_integrator, self.lower), self.upper)
+        if n == 1:
+            xi, xd = self.initial_integrator, self.initial_derivative
+        else:
+            xi = np.full(n, self.initial_integrator)
+            xd = np.full(n, self.initial_derivative)
+            u0 = np.full(n, u0)
+        return [xi, xd, u0, None, None, None, _UNSET, _UNSET, _UNSET, _UNSET]
+
+    # ------------------------------------------------------------------ single run: Python floats
+    def scalar_output(self, t, x, r, y, reset, track):
+        (kp, b, has_b, c, has_c, Kd, has_d, g, filt, Ts, kiTs, kff, has_ff, kst, has_st,
+         clamp, lo, hi, has_lim, backcalc, kbTs, tracking, ktTs, bumpless) = self._k or self._consts()
+        xi, xd, up = x[0], x[1], x[2]
+        e = r - y
+        if reset:
+            if not bumpless:
+                xi = 0.0
+        if has_d:
+            kde = Kd * (c * r - y if has_c else e)
+            if reset:
+                xd = kde
+            d = g * (kde - xd)
+        P = kp * (b * r - y if has_b else e)
+        if reset and bumpless:
+            v = up
+            I = (up - P) - d if has_d else up - P
+            ff = False
+        else:
+            I = xi + kff * e if has_ff else xi
+            v = (P + I) + d if has_d else P + I
+            ff = has_ff
+        integrate = True
+        if clamp:
+            ie = kiTs * e
+            if (v >= hi and ie > 0.0) or (v <= lo and ie < 0.0):
+                integrate = False
+                if ff:
+                    I = xi
+                    v = (P + I) + d if has_d else P + I
+        u = v
+        if has_lim:
+            if v > hi:
+                u = hi
+            elif v < lo:
+                u = lo
+        xin = I + kst * e if (integrate and has_st) else I
+        if backcalc:
+            xin = xin + kbTs * (u - v)
+        if tracking:
+            xin = xin + ktTs * (track - u)
+        x[3] = xin
+        x[4] = (xd + Ts * d if filt else kde) if has_d else xd
+        x[5] = u
+        x[6] = r
+        x[7] = y
+        x[8] = reset
+        x[9] = track
+        return u
+
+    def scalar_update(self, t, x, r, y, reset, track):
+        if not (x[6] is r and x[7] is y and x[8] is reset and x[9] is track):
+            self.scalar_output(t, x, r, y, reset, track)
+        x[0] = x[3]
+        x[1] = x[4]
+        x[2] = x[5]
+        x[6] = _UNSET
+        return x
+
+    # ------------------------------------------------------------------ ensembles: numpy arrays of shape (n,)
+    def output(self, t, x, r, y, reset, track):
+        (kp, b, has_b, c, has_c, Kd, has_d, g, filt, Ts, kiTs, kff, has_ff, kst, has_st,
+         clamp, lo, hi, has_lim, backcalc, kbTs, tracking, ktTs, bumpless) = self._consts()
+        where = np.where
+        xi, xd, up = x[0], x[1], x[2]
+        any_reset = bool(np.any(reset))
+        e = r - y
+        if any_reset and not bumpless:
+            xi = where(reset, 0.0, xi)
+        if has_d:
+            kde = Kd * (c * r - y if has_c else e)
+            if any_reset:
+                xd = where(reset, kde, xd)
+            d = g * (kde - xd)
+        P = kp * (b * r - y if has_b else e)
+        I = xi + kff * e if has_ff else xi
+        v = (P + I) + d if has_d else P + I
+        ff = has_ff
+        if any_reset and bumpless:
+            Ib = (up - P) - d if has_d else up - P
+            I = where(reset, Ib, I)
+            v = where(reset, up, v)
+            ff = np.logical_not(reset) if has_ff else False
+        integrate = True
+        if clamp:
+            ie = kiTs * e
+            stop = ((v >= hi) & (ie > 0.0)) | ((v <= lo) & (ie < 0.0))
+            integrate = np.logical_not(stop)
+            if has_ff:
+                drop = stop & ff
+                I = where(drop, xi, I)
+                v = where(drop, (P + xi) + d if has_d else P + xi, v)
+        u = where(v > hi, hi, where(v < lo, lo, v)) if has_lim else v
+        if has_st:
+            xin = where(integrate, I + kst * e, I) if clamp else I + kst * e
+        else:
+            xin = I
+        if backcalc:
+            xin = xin + kbTs * (u - v)
+        if tracking:
+            xin = xin + ktTs * (track - u)
+        x[3] = xin
+        x[4] = (xd + Ts * d if filt else kde) if has_d else xd
+        x[5] = u
+        x[6] = r
+        x[7] = y
+        x[8] = reset
+        x[9] = track
+        return u
+
+    def update(self, t, x, r, y, reset, track):
+        if not (x[6] is r and x[7] is y and x[8] is reset and x[9] is track):
+            self.output(t, x, r, y, reset, track)
+        shape = np.shape(x[0])
+        x[0] = np.broadcast_to(x[3], shape).astype(float, copy=True) if np.shape(x[3]) != shape else x[3]
+        x[1] = np.broadcast_to(x[4], shape).astype(float, copy=True) if np.shape(x[4]) != shape else x[4]
+        x[2] = np.broadcast_to(x[5], shape).astype(float, copy=True) if np.shape(x[5]) != shape else x[5]
+        x[6] = _UNSET
+        return x
