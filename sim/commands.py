@@ -1,8 +1,160 @@
-"""The core commands: run, validate, blocks, schema, check."""
+"""The core commands: run, validate, blocks, schema.
+
+Each handler is a short list of steps: load (errors are UserErrors, printed as one line by ``sim.cli``), act,
+print a summary, return the exit code.
+"""
 
 from __future__ import annotations
 
+import inspect
+import json
+import sys
+from pathlib import Path
+
+from .errors import SimulationError, UserError
+
+#: the diagram ``graspsim run`` runs when given none
+DEFAULT_DIAGRAM = Path(__file__).resolve().parent.parent / "diagrams" / "pid_step.yaml"
+
 
 def register(commands) -> None:
-    """Add the core commands to the top-level sub-parser collection."""
-    # filled in with the engine
+    p = commands.add_parser("run", help="simulate a diagram file and save its results",
+                            description="Simulate a diagram file; save signals.npz/.csv, config.yaml, summary.json.")
+    p.add_argument("diagram", nargs="?", default=None,
+                   help=f"diagram YAML file (default: the built-in {DEFAULT_DIAGRAM.name})")
+    p.add_argument("--out", help="results folder (default: runs/<diagram name>)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a value of the file, e.g. blocks.pid.kp=3 (repeatable)")
+    p.add_argument("--ensemble", type=int, help="number of ensemble members")
+    p.add_argument("--member", type=int, action="append", help="run only this member (repeatable)")
+    p.add_argument("--seed", type=int, help="seed of the run")
+    p.add_argument("--duration", type=float, help="simulated time, s")
+    p.add_argument("--plot", action="store_true", help="also write one PNG per block")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=cmd_run)
+
+    p = commands.add_parser("validate", help="check a diagram file without running it",
+                            description="Load and check a diagram: YAML, keys, block types and parameters, wires, "
+                                        "shapes, unconnected inputs, algebraic loops.")
+    p.add_argument("diagram", nargs="+")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.set_defaults(func=cmd_validate)
+
+    p = commands.add_parser("blocks", help="list block types, or document one",
+                            description="Without NAME: one line per block type. With NAME: its ports, parameters "
+                                        "(defaults, units) and documentation.")
+    p.add_argument("name", nargs="?")
+    p.set_defaults(func=cmd_blocks)
+
+    p = commands.add_parser("schema", help="print the JSON Schema of diagram files",
+                            description="Print the JSON Schema of the diagram format (for editors).")
+    p.add_argument("--out", help="write to this file instead of stdout")
+    p.set_defaults(func=cmd_schema)
+
+
+def cmd_run(args) -> int:
+    from .engine import run
+    from .loader import load
+    path = Path(args.diagram) if args.diagram else DEFAULT_DIAGRAM
+    diagram = load(path, overrides=args.set)
+    if args.ensemble is not None and args.ensemble < 1:
+        raise UserError(f"--ensemble must be >= 1, got {args.ensemble}")
+    if args.duration is not None and not args.duration > 0:
+        raise UserError(f"--duration must be > 0 s, got {args.duration}")
+    out = Path(args.out) if args.out else Path("runs") / _slug(diagram.title)
+    progress = sys.stderr.isatty() and not args.quiet
+    try:
+        result = run(diagram, ensemble=args.ensemble, seed=args.seed, members=args.member,
+                     duration=args.duration, progress=progress)
+    except SimulationError as e:
+        if e.result is not None:
+            e.result.save(out)       # never lose what was computed
+            e.message += f" (partial results in {out})"
+        raise
+    result.save(out, plot=args.plot)
+    if not args.quiet:
+        _print_run_summary(diagram, result, out)
+    return 0
+
+
+def _print_run_summary(diagram, result, out) -> None:
+    info = result.info
+    n = result.n_members
+    tm = info["timings"]
+    print(f"{diagram.title}: {info['ticks']} ticks of {info['dt']:g} s, {n} member{'s' if n > 1 else ''}, "
+          f"seed {info['seed']}; ran in {tm['run_s']:.3f} s ({tm['us_per_tick']:.2f} us/tick)")
+    for name in result.names[:12]:
+        v = result[name]
+        last = v[..., -1]
+        if last.ndim == 0:
+            print(f"  {name:<24} final {float(last):.6g}")
+        else:
+            print(f"  {name:<24} final mean {float(last.mean()):.6g}  [{float(last.min()):.6g}, "
+                  f"{float(last.max()):.6g}]")
+    if len(result.names) > 12:
+        print(f"  ... and {len(result.names) - 12} more signals")
+    print(f"results in {out}/")
+
+
+def cmd_validate(args) -> int:
+    from .loader import load
+    for path in args.diagram:
+        d = load(path, overrides=args.set)
+        flat = d.flatten()
+        print(f"{path}: ok ({len(flat.blocks)} blocks, {len(flat.drivers)} wires, "
+              f"{round(d.duration / d.dt)} ticks of {d.dt:g} s)")
+    return 0
+
+
+def cmd_blocks(args) -> int:
+    from . import registry
+    types = registry.block_types()
+    if not args.name:
+        width = max(len(n) for n in types)
+        for name, cls in sorted(types.items()):
+            first = (inspect.getdoc(cls) or "").split("\n")[0]
+            print(f"{name:<{width}}  {first}")
+        return 0
+    cls = registry.lookup(args.name)
+    print(describe_block(cls))
+    return 0
+
+
+def describe_block(cls) -> str:
+    """Ports, parameters and documentation of a block type, as text."""
+    lines = [cls.type_name(), "=" * len(cls.type_name()), inspect.getdoc(cls) or "", ""]
+    try:
+        instance = cls()
+    except Exception:   # a block without defaults for every parameter: show its class-level ports
+        instance = cls
+    lines.append("Inputs:" if instance.inputs else "Inputs: none")
+    for name, port in instance.inputs.items():
+        default = "" if port.default is None else f" (default {port.default!r})"
+        lines.append(f"  {name:<12} {port.describe()}{default}  {port.doc}".rstrip())
+    lines.append("Outputs:" if instance.outputs else "Outputs: none")
+    for name, port in instance.outputs.items():
+        ft = port.feedthrough
+        ft_text = "feedthrough: all inputs" if ft is None else ("no feedthrough" if not ft else
+                                                               f"feedthrough: {', '.join(ft)}")
+        lines.append(f"  {name:<12} {port.describe()}  ({ft_text})  {port.doc}".rstrip())
+    lines.append("Parameters (constructor keywords; YAML keys):")
+    for pname, p in cls.parameters().items():
+        default = "required" if p.default is inspect.Parameter.empty else f"default {p.default!r}"
+        lines.append(f"  {pname:<14} {default}")
+    return "\n".join(lines)
+
+
+def cmd_schema(args) -> int:
+    from .fileio import atomic_write_text
+    from .loader import schema
+    text = json.dumps(schema(), indent=2)
+    if args.out:
+        atomic_write_text(args.out, text + "\n")
+        print(f"wrote {args.out}")
+    else:
+        print(text)
+    return 0
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "-" for c in name).strip("-") or "run"

@@ -69,6 +69,7 @@ class CompiledDiagram:
         self.source = self._generate()
         namespace = dict(self.constants)
         namespace["_any"] = np.any
+        namespace["_bad"] = _any_nonfinite
         exec(compile(self.source, "<graspsim step loop>", "exec"), namespace)   # our own generated source
         self._loop_factory = namespace["_make_loop"]
 
@@ -108,10 +109,16 @@ class CompiledDiagram:
         held = [self.var[f"{p}.{o}"] for p in self.order if self.flat.blocks[p].period > 1
                 for o in self.flat.blocks[p].outputs]
         held_unpack = ", ".join(held) + ("," if len(held) == 1 else "")
-        if self.n == 1:
-            guard = f"_g = {' + '.join(guards)}\n            if _g - _g != 0:" if guards else "if False:"
+        self.n_held = len(held)
+        # The sum of the float signals is finite unless one of them is not (or the sum overflows, which the
+        # exact per-signal check _bad then clears); the common path costs one addition per signal.
+        exact = f"_bad(({', '.join(guards)},))"
+        if not guards:
+            guard = "if False:"
+        elif self.n == 1:
+            guard = f"_g = {' + '.join(guards)}\n            if _g - _g != 0 and {exact}:"
         else:
-            guard = f"_g = {' + '.join(guards)}\n            if _any(_g - _g):" if guards else "if False:"
+            guard = f"_g = {' + '.join(guards)}\n            if _any(_g - _g) and {exact}:"
         ind = "\n            "
         lines = [
             "def _make_loop(" + ", ".join([f"o{i}" for i in range(nb)] + [f"u{i}" for i in range(nb)]
@@ -209,7 +216,7 @@ def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, 
         shape = (K,) + (() if n == 1 else (n,)) + tuple(port.shape)
         buffers.append(np.zeros(shape, dtype=port.dtype))
     states = [compiled.flat.blocks[p].init(n, MemberStreams(seed, p, members)) for p in compiled.order]
-    held: list = []
+    held: list = [None] * compiled.n_held     # last outputs of slower blocks, carried across chunks
     loop = compiled.make_loop(buffers)
     t_built = time.perf_counter()
 
@@ -240,6 +247,10 @@ def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, 
         info["stopped"] = msg
         raise SimulationError(msg, result=result)
     return result
+
+
+def _any_nonfinite(values) -> bool:
+    return not all(np.all(np.isfinite(v)) for v in values)
 
 
 def _first_nonfinite(compiled: CompiledDiagram, values, members) -> tuple[str, str]:

@@ -1,0 +1,23 @@
+# The reference PID loop of REFERENCE.md section 1, with an actuator saturation of +/-5 V:
+#   r = 1 -> PID (parallel, Forward Euler integrator and derivative filter, N = 100) -> saturation -> plant
+#   plant P(s) = 1/(s^2 + 2s + 1), discretized at 1 ms by zero-order hold; unity negative feedback.
+name: pid-step
+dt: 1.0e-3            # base step, s
+duration: 10.0        # s: 10,000 ticks
+seed: 0
+params:
+  kp: 2.0
+  ki: 1.0
+  kd: 0.05
+  u_max: 5.0
+blocks:
+  ref:   {type: Constant, value: 1.0}
+  pid:   {type: PID, kp: $kp, ki: $ki, kd: $kd, N: 100.0, integrator: forward_euler, filter_method: forward_euler}
+  sat:   {type: Saturation, lower: -$u_max, upper: $u_max}
+  plant: {type: LTI, sys: {tf: [[1.0], [1.0, 2.0, 1.0]]}, method: zoh}
+wires:
+  - ref.y -> pid.r
+  - plant.y -> pid.y
+  - pid.u -> sat.u
+  - sat.y -> plant.u
+log: [plant.y, pid.u]

@@ -1,0 +1,265 @@
+"""The engine against independent references: REFERENCE.md's numbers, hand-written loops, the documented tick
+semantics, multi-rate holds, ensembles and the NaN guard."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sim
+from sim.block import Block, Port
+from sim.diagram import Diagram
+from sim.errors import DiagramError, SimulationError
+from sim.loader import loads
+
+ROOT = Path(__file__).resolve().parent.parent
+PID_STEP = ROOT / "diagrams" / "pid_step.yaml"
+
+
+def test_tick_semantics_example():
+    """The example of sim/engine.py's docstring: Constant 1 + UnitDelay(Sum) gives 1, 2, 3, ..."""
+    d = loads("""
+dt: 0.1
+duration: 0.5
+blocks:
+  one: {type: Constant, value: 1.0}
+  add: {type: Sum, signs: "++"}
+  z:   {type: UnitDelay, initial: 0.0}
+wires: [one.y -> add.u1, z.y -> add.u2, add.y -> z.u]
+""")
+    r = sim.run(d)
+    np.testing.assert_array_equal(r.t, [0.0, 0.1, 0.2, 0.30000000000000004, 0.4])
+    np.testing.assert_array_equal(r["add.y"], [1, 2, 3, 4, 5])
+    np.testing.assert_array_equal(r["z.y"], [0, 1, 2, 3, 4])
+
+
+def test_reference_loop_matches_python_control_numbers():
+    """REFERENCE.md section 1 (no saturation): y[k] to 1e-9."""
+    d = sim.load(PID_STEP, overrides=["params.u_max=.inf"])
+    y = sim.run(d)["plant.y"]
+    assert y.shape == (10000,)
+    for k, ref in [(1, 3.497667541e-06), (10, 2.887189197e-04), (100, 1.359758573e-02), (1000, 0.5501727561),
+                   (9999, 0.997412984841)]:
+        assert abs(y[k] - ref) < 1e-9, (k, y[k], ref)
+    peak = int(np.argmax(y))
+    assert abs(y[peak] - 1.05408) < 1e-5 and abs(peak * 1e-3 - 2.569) < 1.5e-3
+
+
+def _hand_loop(u_max, steps=10000, Ts=1e-3):
+    """REFERENCE.md's difference equations written out, with the actuator saturation between PID and plant."""
+    import control
+    P = control.c2d(control.ss(control.tf([1.0], [1.0, 2.0, 1.0])), Ts, "zoh")
+    A, B, C = np.asarray(P.A), np.asarray(P.B).ravel(), np.asarray(P.C).ravel()
+    kp, ki, kd, N = 2.0, 1.0, 0.05, 100.0
+    xi = xf = 0.0
+    xp = np.zeros(2)
+    ys, us = np.empty(steps), np.empty(steps)
+    for k in range(steps):
+        y = C @ xp
+        e = 1.0 - y
+        d = N * (kd * e - xf)
+        u = kp * e + xi + d
+        v = min(max(u, -u_max), u_max)
+        ys[k], us[k] = y, u
+        xi += ki * Ts * e
+        xf += Ts * d
+        xp = A @ xp + B * v
+    return ys, us
+
+
+def test_saturated_loop_matches_hand_written_loop():
+    r = sim.run(sim.load(PID_STEP))
+    ys, us = _hand_loop(5.0)
+    np.testing.assert_allclose(r["plant.y"], ys, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(r["pid.u"], us, atol=1e-9, rtol=0)
+    assert us.max() > 5.0          # the saturation is really active at the start (u(0) = kp + kd*N = 7)
+
+
+def test_multirate_block_holds_its_output():
+    d = loads("""
+dt: 0.01
+duration: 0.1
+blocks:
+  ramp: {type: Ramp, slope: 1.0}
+  zoh:  {type: ZeroOrderHold, period: 3}
+wires: [ramp.y -> zoh.u]
+""")
+    r = sim.run(d)
+    held = np.array([r.t[3 * (k // 3)] for k in range(len(r.t))])
+    np.testing.assert_allclose(r["zoh.y"], held, atol=1e-12)
+
+
+class _Counter(Block):
+    """Counts its own updates; used to check that a period-2 block updates every other tick."""
+    outputs = {"y": Port(feedthrough=())}
+
+    def init(self, n, rng):
+        return 0.0
+
+    def output(self, t, x):
+        return x
+
+    def update(self, t, x):
+        return x + 1.0
+
+
+def test_multirate_update_runs_every_period_only():
+    d = Diagram("count", dt=1.0, duration=7.0)
+    c = d.add("c", _Counter())
+    c.period = 2
+    r = sim.run(d)
+    np.testing.assert_array_equal(r["c.y"], [0, 0, 1, 1, 2, 2, 3])
+
+
+NOISY = """
+dt: 1.0e-3
+duration: 0.5
+seed: 11
+blocks:
+  w:     {type: Noise, std: 0.5}
+  plant: {type: LTI, sys: {tf: [[1.0], [0.05, 1.0]]}}
+  k:     {type: Gain, k: 3.0}
+wires: [w.y -> k.u, k.y -> plant.u]
+log: [plant.y, w.y]
+"""
+
+
+def test_ensemble_member_is_bit_identical_to_member_run_alone():
+    d = loads(NOISY)
+    ens = sim.run(d, ensemble=6)
+    assert ens["plant.y"].shape == (6, 500)
+    for k in (0, 4):
+        alone = sim.run(d, ensemble=6, members=[k])
+        assert alone["plant.y"].shape == (500,)
+        assert np.array_equal(alone["plant.y"], ens["plant.y"][k])
+        assert np.array_equal(alone["w.y"], ens["w.y"][k])
+    assert not np.array_equal(ens["w.y"][0], ens["w.y"][1])
+
+
+def test_same_seed_same_bits_other_seed_other_bits():
+    d = loads(NOISY)
+    a, b = sim.run(d, ensemble=3), sim.run(d, ensemble=3)
+    c = sim.run(d, ensemble=3, seed=12)
+    assert np.array_equal(a["plant.y"], b["plant.y"])
+    assert not np.array_equal(a["plant.y"], c["plant.y"])
+
+
+def test_nan_guard_names_block_port_and_time_and_keeps_results():
+    d = loads("""
+dt: 0.01
+duration: 1.0
+blocks:
+  ramp: {type: Ramp, slope: 1.0, start_time: 0.0}
+  q:    {type: Gain, k: 1.0e308}
+  big:  {type: Gain, k: 10.0}
+wires: [ramp.y -> q.u, q.y -> big.u]
+""")
+    with pytest.raises(SimulationError) as exc:
+        sim.run(d)
+    e = exc.value
+    # ramp(t) * 1e309 first exceeds the largest double (1.797e308) at t = 0.18 s; the sum-of-signals guard
+    # overflows earlier (t = 0.09 s), which must not stop the run.
+    assert str(e).startswith("big.y became inf at t = 0.18 s (tick 18)")
+    assert len(e.result.t) == 19 and np.isinf(e.result["big.y"][18]) and np.isfinite(e.result["big.y"][17])
+
+
+def test_nan_guard_in_ensemble_names_member():
+    d = Diagram("nan", dt=1.0, duration=5.0)
+
+    class Bad(Block):
+        outputs = {"y": Port()}
+
+        def output(self, t, x):
+            v = np.zeros(4)
+            if t >= 2:
+                v[2] = np.nan
+            return v
+    d.add("b", Bad())
+    with pytest.raises(SimulationError, match=r"b\.y \(member 2\) became NaN at t = 2 s"):
+        sim.run(d, ensemble=4)
+
+
+def test_log_patterns_select_signals():
+    d = loads(NOISY.replace("log: [plant.y, w.y]", "log: ['*.y']"))
+    assert sorted(sim.run(d).names) == ["k.y", "plant.y", "w.y"]
+    with pytest.raises(DiagramError, match="matches no signal"):
+        sim.run(d, log=["plnt.*"])
+
+
+# ---------------------------------------------------------------------- subsystems
+SUB = """
+dt: 0.1
+duration: 0.3
+subsystems:
+  scaled:
+    params: {gain: 1.0}
+    inputs: {u: g.u}
+    outputs: {y: g.y}
+    blocks:
+      g: {type: Gain, k: $gain}
+blocks:
+  src: {type: Constant, value: 2.0}
+  a:   {type: scaled, gain: 3.0}
+  b:   {type: scaled}
+  s:   {type: Sum, signs: "+-"}
+wires: [src.y -> a.u, src.y -> b.u, a.y -> s.u1, b.y -> s.u2]
+"""
+
+
+def test_subsystem_instantiated_twice_with_different_parameters():
+    r = sim.run(loads(SUB))
+    np.testing.assert_array_equal(r["a.y"], [6, 6, 6])
+    np.testing.assert_array_equal(r["b.y"], [2, 2, 2])
+    np.testing.assert_array_equal(r["s.y"], [4, 4, 4])
+    assert "a.g.y" in sim.engine.select_signals(loads(SUB).flatten(), ["a.*"])
+
+
+# ---------------------------------------------------------------------- build-time errors
+@pytest.mark.parametrize("wires, match", [
+    ("[src.y -> gg.u]", r"wires.0: unknown block 'gg' in 'gg.u'; did you mean 'g'"),
+    ("[src.y -> g.uu]", r"block 'g' has no input 'uu'; did you mean 'u'"),
+    ("[src.y -> g.y]", r"no input 'y' \('y' is an output\)"),
+    ("[]", r"input g\.u is not connected"),
+    ("[src.y -> g.u, g.y -> g.u]", r"input g\.u is driven twice"),
+    ("[src.y -> g.u, g.y -> s.u1, s.y -> s.u2]", r"algebraic loop: s\.y -> s\.u2 -> s\.y"),
+    ("[src.y -> s.u1, s.y -> g.u, g.y -> s.u2]", r"algebraic loop: (g\.u -> g\.y -> s\.u2 -> s\.y -> g\.u|"
+                                                  r"s\.u2 -> s\.y -> g\.u -> g\.y -> s\.u2|"
+                                                  r"g\.y -> s\.u2 -> s\.y -> g\.u -> g\.y|"
+                                                  r"s\.y -> g\.u -> g\.y -> s\.u2 -> s\.y)"),
+])
+def test_build_errors(wires, match):
+    text = f"""
+dt: 0.1
+duration: 1
+blocks:
+  src: {{type: Constant, value: 1.0}}
+  g:   {{type: Gain, k: 2.0}}
+  s:   {{type: Sum, signs: "++"}}
+  z:   {{type: Constant, value: 0.0}}
+wires: {wires}
+"""
+    if "s.u1" not in wires and "s." not in wires:
+        text = text.replace('  s:   {type: Sum, signs: "++"}\n', "")
+    with pytest.raises(DiagramError, match=match):
+        loads(text, name="t.yaml")
+
+
+def test_shape_mismatch():
+    d = Diagram("shape")
+    d.add("v", Block.__new__(type("V", (Block,), {"outputs": {"y": Port(shape=(2,))},
+                                                  "output": lambda s, t, x: np.zeros(2)})))
+    d.add("g", type("G", (Block,), {"inputs": {"u": Port()}, "outputs": {"y": Port()},
+                                    "output": lambda s, t, x, u: u})())
+    d.connect("v.y", "g.u")
+    with pytest.raises(DiagramError, match=r"shape mismatch on v\.y -> g\.u: output has shape \(2,\)"):
+        d.flatten()
+
+
+def test_dtype_mismatch_float_into_bool():
+    d = Diagram("dtype")
+    d.add("c", type("C", (Block,), {"outputs": {"y": Port()}, "output": lambda s, t, x: 1.0})())
+    d.add("b", type("B", (Block,), {"inputs": {"flag": Port(dtype=bool)}, "outputs": {"y": Port()},
+                                    "output": lambda s, t, x, f: 1.0})())
+    d.connect("c.y", "b.flag")
+    with pytest.raises(DiagramError, match="a float output cannot drive a bool input"):
+        d.flatten()
