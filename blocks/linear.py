@@ -438,13 +438,22 @@ class LTI(Block):
     def update(self, t, x, u):
         raise RuntimeError("LTI: configure(dt) must be called before running the block")
 
+    # pickling (process pools): generated functions and python-control objects travel as their numbers
     def __getstate__(self):
         state = dict(self.__dict__)
         for k in ("scalar_output", "scalar_update", "output", "update"):
             state.pop(k, None)
+        for k in ("sys", "sysd"):
+            s = state.get(k)
+            if s is not None:
+                state[k] = (np.array(s.A), np.array(s.B), np.array(s.C), np.array(s.D), s.dt)
         return state
 
     def __setstate__(self, state):
+        import control
+        for k in ("sys", "sysd"):
+            if state.get(k) is not None:
+                state[k] = control.ss(*state[k])
         self.__dict__.update(state)
         if self.generated_source:
             self._build()

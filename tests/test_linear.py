@@ -1,0 +1,352 @@
+"""Linear blocks against independent references: python-control's own simulation of the discretized system,
+closed-form responses, hand-written difference equations and REFERENCE.md's numbers."""
+
+from __future__ import annotations
+
+import copy
+import math
+import pickle
+
+import control
+import numpy as np
+import pytest
+
+from blocks.linear import LTI, Gain, Sum, UnitDelay, ZeroOrderHold
+from sim.block import MemberStreams
+from sim.errors import ParameterError
+
+
+def simulate(block, dt, inputs, n=1):
+    """Run a block alone: ``inputs`` is a list (one entry per input port) of per-tick sequences."""
+    block.configure(dt)
+    x = block.init(n, MemberStreams(0, "b", range(n)))
+    out, upd = block.kernels(n)
+    ys = []
+    for k in range(len(inputs[0]) if inputs else 0):
+        u = [seq[k] for seq in inputs]
+        ys.append(out(k * dt, x, *u))
+        if upd is not None:
+            x = upd(k * dt, x, *u)
+    return ys
+
+
+def reference(sysd, u, x0=None):
+    """python-control's simulation of a discrete system (an independent loop over its matrices)."""
+    T = np.arange(len(u)) * sysd.dt
+    return control.forced_response(sysd, T, np.asarray(u, dtype=float).T, X0=0 if x0 is None else x0).outputs
+
+
+RNG = np.random.default_rng(1)
+U = RNG.normal(size=400)
+
+
+# ---------------------------------------------------------------------- LTI: continuous systems, every method
+CONT = [([1.0], [1.0, 2.0, 1.0]),                    # REFERENCE.md's plant, strictly proper
+        ([2.0, 3.0], [1.0, 0.7, 4.0]),               # a zero, lightly damped
+        ([0.5, 1.0, 2.0, 1.0], [1.0, 3.0, 3.5, 2.0])]  # biproper, third order
+
+
+@pytest.mark.parametrize("method", ["zoh", "foh", "tustin", "bilinear", "euler", "backward_diff"])
+@pytest.mark.parametrize("num,den", CONT)
+def test_lti_continuous_matches_python_control(method, num, den):
+    dt = 0.01
+    b = LTI(sys={"tf": [num, den], "dt": None}, method=method)
+    y = np.array(simulate(b, dt, [U]))
+    sysd = control.c2d(control.ss(control.tf(num, den)), dt, "bilinear" if method == "tustin" else method)
+    np.testing.assert_allclose(y, reference(sysd, U), rtol=0, atol=1e-10)
+
+
+def test_lti_python_control_objects():
+    dt = 0.005
+    P = control.tf([1.0, 1.0], [1.0, 5.0, 6.0])
+    for sys in (P, control.ss(P)):
+        y = np.array(simulate(LTI(sys=sys), dt, [U]))
+        np.testing.assert_allclose(y, reference(control.c2d(control.ss(P), dt), U), atol=1e-10)
+
+
+def test_zoh_first_order_step_is_exact_exponential():
+    # ZOH is exact for a step input: y(k dt) = 1 - exp(-k dt) for 1/(s+1)
+    dt = 0.01
+    y = simulate(LTI(sys={"tf": [[1], [1, 1]]}), dt, [[1.0] * 300])
+    expected = [1 - math.exp(-k * dt) for k in range(300)]
+    np.testing.assert_allclose(y, expected, rtol=0, atol=1e-13)
+
+
+def test_euler_and_tustin_by_hand():
+    # 1/(s+a): euler x+ = x + dt(-a x + u), y = x; tustin y_k = c1 y_{k-1} + c2 (u_k + u_{k-1})
+    a, dt = 3.0, 0.02
+    y = simulate(LTI(sys={"tf": [[1], [1, a]]}, method="euler"), dt, [U])
+    x, ref = 0.0, []
+    for u in U:
+        ref.append(x)
+        x = x + dt * (-a * x + u)
+    np.testing.assert_allclose(y, ref, atol=1e-13)
+
+    y = simulate(LTI(sys={"tf": [[1], [1, a]]}, method="tustin"), dt, [U])
+    c1, c2 = (1 - a * dt / 2) / (1 + a * dt / 2), (dt / 2) / (1 + a * dt / 2)
+    yp, up, ref = 0.0, 0.0, []
+    for u in U:
+        yp = c1 * yp + c2 * (u + up)
+        up = u
+        ref.append(yp)
+    np.testing.assert_allclose(y, ref, atol=1e-12)
+
+
+def test_zpk_and_ss_forms():
+    dt = 0.01
+    ref = reference(control.c2d(control.ss(control.tf([2, 6], [1, 2, 5])), dt), U)
+    y = simulate(LTI(sys={"zpk": [[-3], ["-1+2j", "-1-2j"], 2]}), dt, [U])
+    np.testing.assert_allclose(y, ref, atol=1e-10)
+    A, B, C, D = [[0, 1], [-5, -2]], [[0], [1]], [[6, 2]], [[0]]
+    y = simulate(LTI(sys={"ss": [A, B, C, D]}), dt, [U])
+    np.testing.assert_allclose(y, ref, atol=1e-10)
+    y = simulate(LTI(sys={"ss": [A, [0, 1], [6, 2], 0]}), dt, [U])        # flat B, C and scalar D
+    np.testing.assert_allclose(y, ref, atol=1e-10)
+
+
+def test_initial_state():
+    dt = 0.01
+    A, B, C, D = [[0, 1], [-5, -2]], [[0], [1]], [[6, 2]], [[0.5]]
+    b = LTI(sys={"ss": [A, B, C, D]}, x0=[1.0, -2.0])
+    y = simulate(b, dt, [U])
+    sysd = control.c2d(control.ss(A, B, C, D), dt)
+    np.testing.assert_allclose(y, reference(sysd, U, x0=[1.0, -2.0]), atol=1e-10)
+
+
+# ---------------------------------------------------------------------- LTI: discrete systems given directly
+def test_lti_discrete_given_directly():
+    num, den, dt = [0.1, 0.05], [1.0, -1.3, 0.45], 0.002
+    sysd = control.ss(control.tf(num, den, dt))
+    for sys in ({"tf": [num, den], "dt": dt}, control.tf(num, den, dt), sysd):
+        y = simulate(LTI(sys=sys), dt, [U])
+        np.testing.assert_allclose(y, reference(sysd, U), atol=1e-10)
+    # dt: true means "at the block's own sample time"
+    y = simulate(LTI(sys={"tf": [num, den], "dt": True}), 0.5, [U])
+    np.testing.assert_allclose(y, reference(control.ss(control.tf(num, den, 0.5)), U), atol=1e-10)
+    # by hand: y_k = 1.3 y_{k-1} - 0.45 y_{k-2} + 0.1 u_{k-1} + 0.05 u_{k-2}
+    ref, y1, y2, u1, u2 = [], 0.0, 0.0, 0.0, 0.0
+    for u in U:
+        yk = 1.3 * y1 - 0.45 * y2 + 0.1 * u1 + 0.05 * u2
+        ref.append(yk)
+        y2, y1, u2, u1 = y1, yk, u1, u
+    np.testing.assert_allclose(simulate(LTI(sys={"tf": [num, den], "dt": dt}), dt, [U]), ref, atol=1e-12)
+
+
+def test_discrete_dt_mismatch_is_a_clear_error():
+    b = LTI(sys={"tf": [[1], [1, -0.5]], "dt": 0.002})
+    b.name = "plant"
+    with pytest.raises(ParameterError, match=r"LTI: block plant: the discrete system has dt = 0.002 s but the "
+                                             r"block runs every 0.001 s"):
+        b.configure(0.001)
+    b.configure(0.002)   # equal: fine
+
+
+# ---------------------------------------------------------------------- REFERENCE.md
+def test_reference_plant_coefficients():
+    b = LTI(sys={"tf": [[1], [1, 2, 1]]})
+    b.configure(1e-3)
+    tf = control.ss2tf(b.sysd)
+    num, den = tf.num[0][0], tf.den[0][0]
+    num, den = num / den[0], den / den[0]
+    np.testing.assert_allclose(num[-2:], [4.996667921641773e-07, 4.993337908709705e-07], rtol=1e-9)
+    np.testing.assert_allclose(den, [1.0, -1.9980009996667505, 0.9980019986673335], rtol=1e-12)
+    assert abs(num[0]) < 1e-20 if len(num) == 3 else True
+
+
+def test_reference_pid_loop_through_the_block():
+    """REFERENCE.md section 1: the linear PID loop, with the plant as an LTI block and the PID by hand."""
+    Ts, Kp, Ki, Kd, N = 1e-3, 2.0, 1.0, 0.05, 100.0
+    plant = LTI(sys={"tf": [[1], [1, 2, 1]]})
+    plant.configure(Ts)
+    xp = plant.init(1, MemberStreams(0, "plant", [0]))
+    out, upd = plant.kernels(1)
+    xi = xf = 0.0
+    ys = []
+    for k in range(10000):
+        y = out(k * Ts, xp, None)                 # no feedthrough: the input is not read
+        ys.append(y)
+        e = 1.0 - y
+        d = N * (Kd * e - xf)
+        u = Kp * e + xi + d
+        xi += Ki * Ts * e
+        xf += Ts * d
+        xp = upd(k * Ts, xp, u)
+    for k, v in [(1, 3.497667541e-06), (10, 2.887189197e-04), (100, 1.359758573e-02), (1000, 0.5501727561),
+                 (9999, 0.997412984841)]:
+        assert ys[k] == pytest.approx(v, rel=1e-8), k
+    assert max(ys) == pytest.approx(1.05408, rel=1e-5)
+    assert ys.index(max(ys)) * Ts == pytest.approx(2.569, abs=1e-3)
+
+
+# ---------------------------------------------------------------------- LTI: bit-identity, feedthrough, kernels
+@pytest.mark.parametrize("sys", [
+    {"tf": [[1], [1, 2, 1]]},
+    {"tf": [[0.5, 1.0, 2.0, 1.0], [1.0, 3.0, 3.5, 2.0]]},
+    {"ss": [[[-1, 2, 0], [0, -3, 1], [1, 0, -2]], [[1], [0], [0.5]], [[1, -1, 2]], [[0.25]]]},
+])
+@pytest.mark.parametrize("method", ["zoh", "tustin"])
+def test_ensemble_member_is_bit_identical_to_single_run(sys, method):
+    dt, n, K = 1e-3, 5, 300
+    inputs = RNG.normal(size=(K, n))
+    ens = np.array(simulate(LTI(sys=sys, method=method), dt, [list(inputs)], n=n))
+    assert ens.shape == (K, n)
+    for k in range(n):
+        single = simulate(LTI(sys=sys, method=method), dt, [[float(v) for v in inputs[:, k]]])
+        assert all(type(v) is float for v in single)
+        assert np.array_equal(ens[:, k], np.array(single)), k
+
+
+def test_mimo_matches_python_control_and_is_bit_identical():
+    A = [[0, 1], [-2, -0.5]]
+    B = [[0, 1], [1, 0.5]]
+    C = [[1, 0], [0.5, 1], [0, 0]]
+    D = [[0, 0], [0, 0], [0, 0]]
+    dt, K = 0.01, 200
+    u = RNG.normal(size=(K, 2))
+    b = LTI(sys={"ss": [A, B, C, D]})
+    assert b.inputs["u"].shape == (2,) and b.outputs["y"].shape == (3,) and b.outputs["y"].feedthrough == ()
+    y = np.array(simulate(b, dt, [list(u)]))
+    ref = reference(control.c2d(control.ss(A, B, C, D), dt), u)
+    np.testing.assert_allclose(y, ref.T, atol=1e-10)
+    ens = np.array(simulate(LTI(sys={"ss": [A, B, C, D]}), dt, [[np.stack([r, 2 * r]) for r in u]], n=2))
+    assert ens.shape == (K, 2, 3)
+    assert np.array_equal(ens[:, 0, :], y)
+
+
+def test_feedthrough_declared_from_d():
+    assert LTI(sys={"tf": [[1], [1, 2, 1]]}).outputs["y"].feedthrough == ()
+    assert LTI(sys={"tf": [[1], [1, 2, 1]]}, method="euler").outputs["y"].feedthrough == ()
+    assert LTI(sys={"tf": [[1, 0], [1, 1]]}).outputs["y"].feedthrough == ("u",)
+    # tustin, foh and backward_diff give a discrete D != 0 even for a strictly proper plant
+    for m in ("tustin", "foh", "backward_diff"):
+        b = LTI(sys={"tf": [[1], [1, 2, 1]]}, method=m)
+        assert b.outputs["y"].feedthrough == ("u",)
+        b.configure(1e-3)
+        assert b.Dd[0, 0] != 0.0
+    # a discrete system is used as given
+    assert LTI(sys={"tf": [[1], [1, -0.5]], "dt": 0.1}).outputs["y"].feedthrough == ()
+    assert LTI(sys={"tf": [[1, 0], [1, -0.5]], "dt": 0.1}).outputs["y"].feedthrough == ("u",)
+
+
+def test_lti_kernels_are_float_code_and_pickle():
+    b = LTI(sys={"tf": [[1], [1, 2, 1]]})
+    b.configure(1e-3)
+    assert "@" not in b.generated_source and "dot" not in b.generated_source
+    assert not b.is_stateless()
+    out, upd = b.kernels(1)
+    x = b.init(1, MemberStreams(0, "p", [0]))
+    assert isinstance(x, tuple) and type(out(0.0, x, 1.0)) is float
+    x = upd(0.0, x, 1.0)
+    assert all(type(v) is float for v in x)
+    for clone in (pickle.loads(pickle.dumps(b)), copy.deepcopy(b)):
+        assert clone.scalar_update(0.0, (0.1, 0.2), 1.0) == b.scalar_update(0.0, (0.1, 0.2), 1.0)
+
+
+def test_static_gain_system():
+    b = LTI(sys={"ss": [[], [], [], 2.5]})
+    assert b.order == 0 and b.outputs["y"].feedthrough == ("u",)
+    assert simulate(b, 0.1, [[1.0, -2.0]]) == [2.5, -5.0]
+    ens = simulate(LTI(sys={"ss": [[], [], [], 2.5]}), 0.1, [[np.ones(3)]], n=3)
+    assert np.array_equal(ens[0], np.full(3, 2.5))
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    ({}, "LTI: sys is required"),
+    ({"sys": {"tf": [[1], [1, 1]]}, "method": "tustn"}, "did you mean 'tustin'"),
+    ({"sys": {"tf": [[1, 2, 3], [1, 1]]}}, "must be proper"),
+    ({"sys": {"tf": [[1], [0, 0]]}}, "denominator must not be zero"),
+    ({"sys": {"tf": [[1], [1, float("nan")]]}}, "must be finite"),
+    ({"sys": {"tff": [[1], [1, 1]]}}, "unknown key 'tff'; did you mean 'tf'"),
+    ({"sys": {"tf": [[1], [1, 1]], "ss": [1, 1, 1, 0]}}, "exactly one of tf, ss, zpk"),
+    ({"sys": {"ss": [[[1, 2]], [1], [1], 0]}}, "A must be square"),
+    ({"sys": {"ss": [[[1, 0], [0, 1]], [[1], [1]], [[1, 0]], [[0, 0]]]}}, "shapes do not agree"),
+    ({"sys": {"zpk": [[], ["-1+2j"], 1]}}, "complex-conjugate pairs"),
+    ({"sys": {"tf": [[1], [1, 1]], "dt": -1}}, "sys.dt must be >= 0"),
+    ({"sys": {"tf": [[1], [1, 2, 1]]}, "x0": [1.0]}, "x0 must be 2 numbers"),
+    ({"sys": "1/(s+1)"}, "sys must be a mapping"),
+])
+def test_lti_parameter_errors(kwargs, match):
+    with pytest.raises(ParameterError, match=match):
+        LTI(**kwargs)
+
+
+# ---------------------------------------------------------------------- Gain, Sum, UnitDelay, ZeroOrderHold
+def test_gain():
+    g = Gain(k=-2.5)
+    assert simulate(g, 0.1, [[1.0, 0.2, -4.0]]) == [-2.5, -2.5 * 0.2, 10.0]
+    assert g.outputs["y"].feedthrough == ("u",)
+    with pytest.raises(ParameterError, match="Gain: k must be finite, got inf"):
+        Gain(k=float("inf"))
+
+
+def test_sum():
+    a, b, c = [1.0, 2.5, -3.0], [0.5, 0.25, 1.0], [10.0, 0.0, 0.1]
+    s = Sum(signs="+-+")
+    assert list(s.inputs) == ["u1", "u2", "u3"] and s.outputs["y"].feedthrough == ("u1", "u2", "u3")
+    assert simulate(s, 1.0, [a, b, c]) == [x - y + z for x, y, z in zip(a, b, c)]
+    assert simulate(Sum(signs="--"), 1.0, [a, b]) == [-x - y for x, y in zip(a, b)]
+    assert simulate(Sum(signs="-"), 1.0, [a]) == [-x for x in a]
+    assert simulate(Sum(signs=3), 1.0, [a, b, c]) == [x + y + z for x, y, z in zip(a, b, c)]
+    arr = Sum(signs="+-").kernels(4)[0](0.0, None, np.arange(4.0), np.ones(4))
+    assert np.array_equal(arr, np.arange(4.0) - 1)
+    assert pickle.loads(pickle.dumps(s)).output(0, None, 1.0, 2.0, 3.0) == 2.0
+    for bad in ("", "+*", "+ -", None):
+        with pytest.raises(ParameterError, match="Sum: signs must be a non-empty string"):
+            Sum(signs=bad)
+
+
+def test_unit_delay():
+    d = UnitDelay(initial=0.5)
+    assert d.outputs["y"].feedthrough == () and not d.is_stateless()
+    u = [1.0, 2.0, 3.0, 4.0]
+    assert simulate(d, 0.1, [u]) == [0.5, 1.0, 2.0, 3.0]
+    ens = np.array(simulate(UnitDelay(initial=0.5), 0.1, [[np.full(3, v) for v in u]], n=3))
+    assert np.array_equal(ens, np.repeat([[0.5], [1.0], [2.0], [3.0]], 3, axis=1))
+    # the output handed out is never changed by the next update
+    d = UnitDelay(initial=0.0)
+    x = d.init(2, MemberStreams(0, "d", range(2)))
+    y0 = d.output(0.0, x, np.ones(2))
+    x = d.update(0.0, x, np.ones(2))
+    assert np.array_equal(y0, [0.0, 0.0])
+    v = UnitDelay(initial=[1.0, 2.0])
+    assert v.inputs["u"].shape == (2,) and v.outputs["y"].shape == (2,)
+    ys = simulate(v, 0.1, [[np.array([3.0, 4.0]), np.array([5.0, 6.0])]])
+    assert np.array_equal(ys[0], [1.0, 2.0]) and np.array_equal(ys[1], [3.0, 4.0])
+    with pytest.raises(ParameterError, match="UnitDelay: initial must be finite"):
+        UnitDelay(initial=float("nan"))
+
+
+def test_zero_order_hold():
+    z = ZeroOrderHold(period=5, offset=2)
+    assert (z.period, z.offset) == (5, 2) and z.is_stateless()
+    assert simulate(z, 5e-3, [[1.0, 2.0]]) == [1.0, 2.0]
+    u = np.arange(3.0)
+    y = z.kernels(3)[0](0.0, None, u)
+    u[:] = 9.0
+    assert np.array_equal(y, [0.0, 1.0, 2.0])        # a copy: holding it is safe
+    with pytest.raises(ParameterError, match="ZeroOrderHold: offset must be < period, got 5 >= 5"):
+        ZeroOrderHold(period=5, offset=5)
+    with pytest.raises(ParameterError, match="ZeroOrderHold: period must be >= 1"):
+        ZeroOrderHold(period=0)
+
+
+def test_in_a_diagram_feedback_through_strictly_proper_plant():
+    """A loop through a zoh-discretized plant is not an algebraic loop; the engine's run equals the hand loop."""
+    engine = pytest.importorskip("sim.engine")
+    from blocks.sources import Step
+    from sim.diagram import Diagram
+    d = Diagram("loop", dt=1e-3, duration=0.5)
+    d.add("r", Step(step_time=0.0))
+    d.add("e", Sum(signs="+-"))
+    d.add("k", Gain(k=4.0))
+    d.add("p", LTI(sys={"tf": [[1], [1, 2, 1]]}))
+    d.connect("r.y", "e.u1")
+    d.connect("p.y", "e.u2")
+    d.connect("e.y", "k.u")
+    d.connect("k.y", "p.u")
+    res = engine.run(d, log=["p.y"])
+    y = np.asarray(res["p.y"]).ravel()
+    sysd = control.c2d(control.ss(control.tf([1], [1, 2, 1])), 1e-3)
+    closed = control.feedback(4.0 * sysd, 1)
+    assert len(y) == 500
+    np.testing.assert_allclose(y, reference(closed, np.ones(500)), rtol=0, atol=1e-10)
