@@ -67,10 +67,10 @@ def cmd_run(args) -> int:
         result = run(diagram, ensemble=args.ensemble, seed=args.seed, members=args.member,
                      duration=args.duration, progress=progress)
     except SimulationError as e:
-        if e.result is not None:
-            e.result.save(out)       # never lose what was computed
-            e.message += f" (partial results in {out})"
-        raise
+        if e.result is None:
+            raise
+        e.result.save(out)           # never lose what was computed
+        raise SimulationError(f"{e.message} (partial results in {out}/)", e.where, e.result) from None
     result.save(out, plot=args.plot)
     if not args.quiet:
         _print_run_summary(diagram, result, out)

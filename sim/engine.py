@@ -235,7 +235,7 @@ def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, 
     signals = {}
     for name, buf in zip(compiled.log_names, buffers):
         arr = buf[:ticks]
-        signals[name] = np.ascontiguousarray(np.moveaxis(arr, 0, -1)) if arr.ndim > 1 else arr
+        signals[name] = np.moveaxis(arr, 0, -1) if arr.ndim > 1 else arr   # a view: no copy
     info = {"diagram": diagram.title, "seed": seed, "ensemble": ensemble, "members": members if n < ensemble
             else None, "dt": diagram.dt, "duration": duration, "ticks": ticks, "n_members": n, "stopped": None,
             "timings": {"build_s": t_built - t_start, "run_s": t_done - t_built,

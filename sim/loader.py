@@ -17,6 +17,7 @@ import inspect
 import math
 import operator
 import re
+import typing
 from pathlib import Path
 from typing import Any, Optional, Union
 
@@ -170,7 +171,7 @@ def apply_overrides(data: dict, overrides) -> dict:
 
 
 def _near(word, options) -> str:
-    near = difflib.get_close_matches(str(word), [str(o) for o in options], n=1)
+    near = difflib.get_close_matches(str(word), [str(o) for o in options], n=1, cutoff=0.5)
     return f"; did you mean {near[0]}?" if near else ""
 
 
@@ -438,10 +439,14 @@ def schema() -> dict:
         docs = cls.parameter_docs()
         props = {"type": {"const": name}, "period": {"type": "integer", "minimum": 1},
                  "offset": {"type": "integer", "minimum": 0}}
+        try:
+            hints = typing.get_type_hints(cls.__init__)
+        except Exception:   # an annotation that does not resolve: fall back to the defaults' types
+            hints = {}
         for pname, p in cls.parameters().items():
             prop: dict = {}
-            ann = p.annotation
-            if ann is not inspect.Parameter.empty and not isinstance(ann, str):
+            ann = hints.get(pname, inspect.Parameter.empty)
+            if ann is not inspect.Parameter.empty:
                 try:
                     prop = TypeAdapter(ann).json_schema()
                 except Exception:
@@ -455,19 +460,26 @@ def schema() -> dict:
                     prop["default"] = p.default
                 except TypeError:
                     pass
-            if docs.get(pname):
-                prop["description"] = docs[pname]
+            desc = docs.get(pname)
+            # any value may also be a $name / ${expression} reference, resolved at load time
+            prop = {"anyOf": [prop, _REFERENCE]} if prop else {}
+            if desc:
+                prop["description"] = desc
             props[pname] = prop
         required = ["type"] + [k for k, p in cls.parameters().items() if p.default is inspect.Parameter.empty]
         doc = (inspect.getdoc(cls) or "").split("\n\n")[0]
         variants.append({"type": "object", "title": name, "description": doc, "properties": props,
                          "required": required, "additionalProperties": False})
-    block_schema = {"oneOf": variants + [{"type": "object", "title": "subsystem instance",
-                                          "properties": {"type": {"type": "string"}}, "required": ["type"]}]}
+    subsystem = {"type": "object", "title": "subsystem instance", "required": ["type"],
+                 "properties": {"type": {"type": "string", "not": {"enum": sorted(registry.block_types())}}}}
+    block_schema = {"oneOf": variants + [subsystem]}
     base["properties"]["blocks"]["additionalProperties"] = block_schema
     base["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     base["title"] = "graspsim diagram file"
     return base
+
+
+_REFERENCE = {"type": "string", "pattern": r"\$", "description": "a $name or ${expression} reference"}
 
 
 def _schema_from_default(default) -> dict:

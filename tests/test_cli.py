@@ -1,0 +1,162 @@
+"""The graspsim command: real runs, saved results, and bad input -> one line on stderr and exit code 2."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sim
+from sim.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+PID_STEP = str(ROOT / "diagrams" / "pid_step.yaml")
+
+
+def run_cli(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_run_saves_results_that_load_back(tmp_path, capsys):
+    out = tmp_path / "pid"
+    code, text, err = run_cli(capsys, "run", PID_STEP, "--out", str(out), "--set", "blocks.pid.kp=3")
+    assert code == 0, err
+    assert "pid-step: 10000 ticks" in text and "plant.y" in text
+    r = sim.results.load(out)
+    assert r["plant.y"].shape == (10000,) and r.t[-1] == pytest.approx(9.999)
+    assert {p.name for p in out.iterdir()} >= {"signals.npz", "signals.csv", "config.yaml", "summary.json"}
+    cfg = (out / "config.yaml").read_text()
+    assert "kp: 3" in cfg                      # the override is in the resolved configuration
+    rerun = sim.run(sim.loader.loads(cfg))     # ... which reproduces the run from its files alone
+    assert np.array_equal(rerun["plant.y"], r["plant.y"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["seed"] == 0 and "versions" in summary and summary["timings"]["run_s"] > 0
+    header = (out / "signals.csv").read_text().splitlines()[0]
+    assert header == "t,plant.y,pid.u"
+
+
+def test_run_ensemble_with_plot(tmp_path, capsys):
+    out = tmp_path / "ens"
+    code, text, err = run_cli(capsys, "run", PID_STEP, "--out", str(out), "--ensemble", "3", "--plot",
+                              "--duration", "1")
+    assert code == 0, err
+    r = sim.results.load(out)
+    assert r["plant.y"].shape == (3, 1000)
+    assert (out / "plant.png").exists() and not (out / "signals.csv").exists()
+
+
+def test_validate_blocks_schema(capsys, tmp_path):
+    code, text, _ = run_cli(capsys, "validate", PID_STEP)
+    assert code == 0 and "ok (4 blocks" in text
+    code, text, _ = run_cli(capsys, "blocks")
+    assert code == 0 and "PID" in text and "LTI" in text
+    code, text, _ = run_cli(capsys, "blocks", "PID")
+    assert code == 0 and "Inputs:" in text and "reset" in text and "kp" in text
+    code, text, _ = run_cli(capsys, "schema")
+    schema = json.loads(text)
+    assert "blocks" in schema["properties"] and "duration" in schema["required"]
+    titles = {v.get("title") for v in schema["properties"]["blocks"]["additionalProperties"]["oneOf"]}
+    assert {"PID", "LTI", "Saturation"} <= titles
+
+
+def test_schema_accepts_the_shipped_diagrams(capsys):
+    jsonschema = pytest.importorskip("jsonschema")
+    import yaml
+    run_cli(capsys, "schema")
+    code, text, _ = run_cli(capsys, "schema")
+    schema = json.loads(text)
+    for path in sorted((ROOT / "diagrams").glob("*.yaml")):
+        data = yaml.safe_load(path.read_text())
+        jsonschema.validate(data, schema)
+
+
+def _write(tmp_path, text, name="d.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+GOOD = """dt: 1.0e-3
+duration: 0.1
+blocks:
+  ref:  {type: Constant, value: 1.0}
+  g:    {type: Gain, k: 2.0}
+wires:
+  - ref.y -> g.u
+"""
+
+
+@pytest.mark.parametrize("text, expect", [
+    ("", r"d.yaml:1:1: the file is empty"),
+    ("blocks: [unclosed\n", r"d.yaml:2:1: not valid YAML"),
+    ("- just\n- a list\n", r"expected a mapping at the top"),
+    (GOOD.replace("duration: 0.1", "duration: fast"), r"d.yaml:2:1: duration: input should be a valid number"),
+    (GOOD.replace("duration: 0.1", "duraton: 0.1"), r"d.yaml:2:1: duraton: unknown key; did you mean duration\?"),
+    (GOOD.replace("type: Gain", "type: Gian"), r"d.yaml:5:10: blocks.g.type: unknown block type 'Gian'; "
+                                               r"did you mean Gain\?"),
+    (GOOD.replace("k: 2.0", "kk: 2.0"), r"d.yaml:5:22: blocks.g.kk: unknown parameter of Gain; did you mean k\?"),
+    (GOOD.replace("k: 2.0", "k: .nan"), r"d.yaml:5:22: blocks.g.k: Gain: k must be finite, got nan"),
+    (GOOD.replace("k: 2.0", "k: [1, 2]"), r"blocks.g.k: Gain: k must be a number"),
+    (GOOD.replace("ref.y -> g.u", "ref.y -> g.x"), r"d.yaml:7:5: wires.0: Gain block 'g' has no input 'x'"),
+    (GOOD.replace("ref.y -> g.u", "ref.y => g.u"), r"d.yaml:7:5: wires.0: a wire is 'src.port -> dst.port'"),
+    (GOOD.replace("  - ref.y -> g.u\n", "").replace("wires:", "wires: []"), r"d.yaml:5:3: blocks.g: input g.u is not connected"),
+    (GOOD.replace("value: 1.0", "value: $level"), r"d.yaml:4:26: blocks.ref.value: unknown parameter \$level"),
+    (GOOD + "log: [g.z]\n", r"d.yaml:8:1: log: log pattern 'g.z' matches no signal; did you mean 'g.y'\?"),
+    (GOOD.replace("dt: 1.0e-3", "dt: -1"), r"d.yaml:1:1: dt: input should be greater than 0"),
+    (GOOD.replace("k: 2.0", "k: 2.0, period: 0"), r"blocks.g.period: period must be an integer >= 1"),
+])
+def test_bad_diagram_exits_2_with_one_line(tmp_path, capsys, text, expect):
+    import re
+    path = _write(tmp_path, text)
+    for cmd in ("validate", "run"):
+        code, out, err = run_cli(capsys, cmd, path, "--out", str(tmp_path / "o")) if cmd == "run" else \
+            run_cli(capsys, cmd, path)
+        assert code == 2, (cmd, err)
+        assert len(err.strip().splitlines()) == 1, err
+        assert re.search(expect, err), err
+        assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["run", "missing.yaml"], "missing.yaml: no such file"),
+    (["run", PID_STEP, "--set", "blocks.pid.kpp=1"], "blocks.pid.kpp: unknown parameter of PID; did you mean kp"),
+    (["run", PID_STEP, "--set", "blocks.pd.kp=1"], "--set blocks.pd.kp: no key 'pd' under blocks; did you mean pid"),
+    (["run", PID_STEP, "--set", "novalue"], "expected KEY.PATH=VALUE"),
+    (["run", PID_STEP, "--ensemble", "0"], "--ensemble must be >= 1"),
+    (["blocks", "PDI"], "unknown block type 'PDI'; did you mean PID"),
+    (["validate", str(ROOT / "diagrams")], "is a folder"),
+])
+def test_bad_command_line_exits_2(capsys, tmp_path, argv, expect):
+    code, out, err = run_cli(capsys, *argv)
+    assert code == 2 and expect in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_nan_during_run_keeps_partial_results(tmp_path, capsys):
+    text = """dt: 0.01
+duration: 1.0
+blocks:
+  ramp: {type: Ramp, slope: 1.0}
+  g:    {type: Gain, k: 1.0e309}
+wires: [ramp.y -> g.u]
+"""
+    text = text.replace("1.0e309", "1.0e308")
+    path = _write(tmp_path, text.replace("ramp.y -> g.u]", "ramp.y -> g.u, g.y -> h.u]").replace(
+        "wires", "  h:    {type: Gain, k: 100.0}\nwires"))
+    out = tmp_path / "partial"
+    code, _, err = run_cli(capsys, "run", path, "--out", str(out))
+    assert code == 2 and "h.y became inf at t = 0.02 s" in err and "partial results" in err
+    assert len(sim.results.load(out).t) == 3
+
+
+def test_console_entry_point_prints_no_traceback(tmp_path):
+    """The real process: python -m sim.cli with a broken file."""
+    path = _write(tmp_path, "blocks: {a: {type: Nope}}\nduration: 1\n")
+    proc = subprocess.run([sys.executable, "-m", "sim.cli", "run", path], capture_output=True, text=True,
+                          cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "unknown block type 'Nope'" in proc.stderr
+    assert proc.stdout == ""
