@@ -7,7 +7,6 @@ import math
 import numpy as np
 
 from sim.block import Block, Port, check_choice, check_finite, check_nonnegative
-from sim.errors import ParameterError
 
 __all__ = ["PID"]
 
@@ -97,9 +96,10 @@ class PID(Block):
         I   = x_I + beta_I*Ki*Ts*e
         v   = (P + I) + D                                               (pre-saturation output)
         if reset and 'bumpless':  v := u_prev;  I := (u_prev - P) - D   (and no beta_I term below)
-        clamping:  if (v >= upper and Ki*Ts*e > 0) or (v <= lower and Ki*Ts*e < 0):
-                       stop integrating this tick: drop the beta_I term (I := x_I, v := (P + I) + D)
-                       and the (1 - beta_I) term below
+        clamping:  the test uses the output without this tick's step, v0 = (P + x_I) + D (v0 := u_prev on a
+                   bumpless reset): if (v0 >= upper and Ki*Ts*e > 0) or (v0 <= lower and Ki*Ts*e < 0), do not
+                   integrate this tick (I := x_I, v := v0, and no (1 - beta_I) term below); otherwise I and v
+                   as above. With forward_euler, v0 = v: SPEC 1.2's rule.
         u   = min(max(v, lower), upper)                                 (output)
         x_I+ = I + (1 - beta_I)*Ki*Ts*e  [+ kb*Ts*(u - v)]  [+ kt*Ts*(track - u)]
         x_D+ = x_D + Ts*D  (filter)   or   Kd*e_D  (no filter)
@@ -192,7 +192,7 @@ class PID(Block):
             g = N / (1.0 + N * _BETA[self.filter_method] * Ts)
         has_lim = self.lower != -math.inf or self.upper != math.inf
         self._k = (
-            self.kp, self.b, self.b != 1.0, self.c, self.c != 1.0, Kd, Kd != 0.0, g, self.N is not None, Ts,
+            self.kp, self.b, self.b != 1.0, self.c, self.c != 1.0, Kd, Kd != 0.0 or self.initial_derivative != 0.0, g, self.N is not None, Ts,
             kiTs, kff, kff != 0.0, kst, kst != 0.0,
             self.anti_windup == "clamping" and has_lim, self.lower, self.upper, has_lim,
             self.anti_windup == "back_calculation" and has_lim, self.kb * Ts,
@@ -234,18 +234,22 @@ class PID(Block):
             v = up
             I = (up - P) - d if has_d else up - P
             ff = False
+        elif clamp:
+            I = xi
+            v = (P + I) + d if has_d else P + I
+            ff = has_ff
         else:
             I = xi + kff * e if has_ff else xi
             v = (P + I) + d if has_d else P + I
-            ff = has_ff
+            ff = False
         integrate = True
         if clamp:
             ie = kiTs * e
             if (v >= hi and ie > 0.0) or (v <= lo and ie < 0.0):
                 integrate = False
-                if ff:
-                    I = xi
-                    v = (P + I) + d if has_d else P + I
+            elif ff:
+                I = xi + kff * e
+                v = (P + I) + d if has_d else P + I
         u = v
         if has_lim:
             if v > hi:
@@ -291,23 +295,25 @@ class PID(Block):
                 xd = where(reset, kde, xd)
             d = g * (kde - xd)
         P = kp * (b * r - y if has_b else e)
-        I = xi + kff * e if has_ff else xi
+        I = xi + kff * e if (has_ff and not clamp) else xi
         v = (P + I) + d if has_d else P + I
-        ff = has_ff
+        ff = has_ff and clamp
         if any_reset and bumpless:
             Ib = (up - P) - d if has_d else up - P
             I = where(reset, Ib, I)
             v = where(reset, up, v)
-            ff = np.logical_not(reset) if has_ff else False
+            if ff:
+                ff = np.logical_not(reset)
         integrate = True
         if clamp:
             ie = kiTs * e
             stop = ((v >= hi) & (ie > 0.0)) | ((v <= lo) & (ie < 0.0))
             integrate = np.logical_not(stop)
             if has_ff:
-                drop = stop & ff
-                I = where(drop, xi, I)
-                v = where(drop, (P + xi) + d if has_d else P + xi, v)
+                add = integrate & ff
+                Iff = xi + kff * e
+                I = where(add, Iff, I)
+                v = where(add, (P + Iff) + d if has_d else P + Iff, v)
         u = where(v > hi, hi, where(v < lo, lo, v)) if has_lim else v
         if has_st:
             xin = where(integrate, I + kst * e, I) if clamp else I + kst * e
