@@ -1,0 +1,143 @@
+"""Sources against hand-written expressions (integer tick arithmetic for the edges) and, for Noise, against the
+streams sim/block.py documents."""
+
+from __future__ import annotations
+
+import math
+import zlib
+
+import numpy as np
+import pytest
+
+from blocks.sources import Constant, Noise, Pulse, Ramp, Step
+from sim.block import MemberStreams
+from sim.errors import ParameterError
+
+
+def outputs(block, dt, K, n=1, seed=0, name="src", members=None):
+    block.configure(dt)
+    members = list(range(n)) if members is None else members
+    x = block.init(len(members), MemberStreams(seed, name, members))
+    out, upd = block.kernels(len(members))
+    ys = []
+    for k in range(K):
+        ys.append(out(k * dt, x))
+        if upd is not None:
+            x = upd(k * dt, x)
+    return ys
+
+
+def test_sources_have_no_inputs_and_no_feedthrough():
+    for b in (Constant(), Constant(value=[1, 2]), Step(), Ramp(), Pulse(), Noise()):
+        assert b.inputs == {} and b.outputs["y"].feedthrough == ()
+        assert list(b.outputs) == ["y"]
+
+
+def test_constant():
+    assert outputs(Constant(value=2.5), 1e-3, 3) == [2.5, 2.5, 2.5]
+    assert type(outputs(Constant(value=2), 1e-3, 1)[0]) is float
+    v = Constant(value=[1, 2, 3])
+    assert v.outputs["y"].shape == (3,)
+    y = outputs(v, 1e-3, 2)
+    assert np.array_equal(y[0], [1.0, 2.0, 3.0]) and not y[0].flags.writeable
+    with pytest.raises(ParameterError, match="Constant: value must be finite, got nan"):
+        Constant(value=float("nan"))
+    with pytest.raises(ParameterError, match="Constant: value must be a number"):
+        Constant(value="one")
+
+
+@pytest.mark.parametrize("dt", [1e-3, 0.1, 0.01])
+def test_step_fires_exactly_at_its_tick_despite_round_off(dt):
+    # k*dt is not exact; the step at k0*dt must still appear at tick k0 for every k0
+    K = 400
+    for k0 in range(0, K, 7):
+        y = outputs(Step(step_time=k0 * (dt * 1.0) if k0 % 2 else k0 / round(1 / dt), initial=-1.0, final=3.0),
+                    dt, K)
+        assert y == [-1.0] * k0 + [3.0] * (K - k0), k0
+    # between ticks: the first tick after the step time
+    assert outputs(Step(step_time=0.0105), 1e-3, 14) == [0.0] * 11 + [1.0] * 3
+
+
+def test_ramp():
+    dt = 0.01
+    y = outputs(Ramp(slope=2.0, start_time=0.5, initial=1.0), dt, 100)
+    assert y == [1.0 + 2.0 * max(0.0, k * dt - 0.5) for k in range(100)]
+    assert outputs(Ramp(), 0.1, 3) == pytest.approx([0.0, 0.1, 0.2])
+
+
+@pytest.mark.parametrize("dt,per,width,delay", [(1e-3, 0.1, 0.03, 0.05), (0.01, 0.2, 0.1, 0.0),
+                                                (0.1, 0.7, 0.3, 0.2)])
+def test_pulse_against_integer_tick_arithmetic(dt, per, width, delay):
+    kp, kw, kd = round(per / dt), round(width / dt), round(delay / dt)
+    K = 5 * kp + kd
+    y = outputs(Pulse(amplitude=2.0, pulse_period=per, width=width, delay=delay, baseline=-0.5), dt, K)
+    ref = [1.5 if k >= kd and (k - kd) % kp < kw else -0.5 for k in range(K)]
+    assert y == ref
+
+
+def test_pulse_duty_and_limits():
+    dt = 0.01
+    y = outputs(Pulse(pulse_period=0.1, duty=0.25), dt, 40)
+    assert y == [1.0 if k % 10 < 3 else 0.0 for k in range(40)]   # high for 0.025 s: ticks 0, 1, 2
+    assert outputs(Pulse(pulse_period=0.1, duty=1.0), dt, 30) == [1.0] * 30
+    assert outputs(Pulse(pulse_period=0.1, width=0.0), dt, 30) == [0.0] * 30
+    with pytest.raises(ParameterError, match="Pulse: width must be <= pulse_period, got 2.0 > 1.0"):
+        Pulse(width=2.0)
+    with pytest.raises(ParameterError, match="Pulse: duty must be between 0 and 1, got 1.5"):
+        Pulse(duty=1.5)
+    with pytest.raises(ParameterError, match="Pulse: pulse_period must be > 0, got 0.0"):
+        Pulse(pulse_period=0)
+
+
+# ---------------------------------------------------------------------- Noise
+def test_noise_member_is_the_same_in_any_ensemble():
+    K = 2500                                  # more than two chunks of 1024
+    ens = np.array(outputs(Noise(mean=1.0, std=0.3), 1e-3, K, n=5, seed=11, name="noise"))
+    assert ens.shape == (K, 5)
+    for k in range(5):
+        alone = outputs(Noise(mean=1.0, std=0.3), 1e-3, K, seed=11, name="noise", members=[k])
+        assert all(type(v) is float for v in alone)
+        assert np.array_equal(np.array(alone), ens[:, k]), k
+    # members differ from each other
+    assert not np.array_equal(ens[:, 0], ens[:, 1])
+
+
+def test_noise_follows_the_documented_stream():
+    # sim/block.py: member k of block `name` draws from SeedSequence(seed, spawn_key=(crc32(name), k))
+    seed, name, K = 3, "sensor.noise", 3000
+    y = np.array(outputs(Noise(mean=0.2, std=0.05), 1e-3, K, seed=seed, name=name, members=[4]))
+    g = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(zlib.crc32(name.encode()), 4))))
+    ref = 0.2 + g.standard_normal(K) * 0.05
+    np.testing.assert_allclose(y, ref, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("kind", ["gaussian", "uniform"])
+def test_noise_statistics(kind):
+    K, mean, std = 20000, -0.4, 0.7
+    y = np.array(outputs(Noise(mean=mean, std=std, kind=kind), 1e-3, K, seed=5))
+    assert abs(y.mean() - mean) < 4 * std / math.sqrt(K)
+    assert abs(y.std() / std - 1) < 0.03
+    assert abs(np.corrcoef(y[:-1], y[1:])[0, 1]) < 4 / math.sqrt(K)      # white
+    if kind == "uniform":
+        half = math.sqrt(3) * std
+        assert y.min() >= mean - half and y.max() <= mean + half
+    ens = np.array(outputs(Noise(mean=mean, std=std, kind=kind), 1e-3, 300, n=4, seed=5))
+    alone = np.array(outputs(Noise(mean=mean, std=std, kind=kind), 1e-3, 300, seed=5, members=[2]))
+    assert np.array_equal(ens[:, 2], alone)
+
+
+def test_noise_output_is_pure_and_ensemble_is_an_array():
+    b = Noise(std=1.0)
+    b.configure(1e-3)
+    x = b.init(3, MemberStreams(0, "n", range(3)))
+    y1, y2 = b.output(0.0, x), b.output(0.0, x)
+    assert y1.shape == (3,) and np.array_equal(y1, y2)      # output does not draw; update does
+    assert not np.array_equal(b.output(0.0, b.update(0.0, x)), y1)
+    assert outputs(Noise(mean=2.0, std=0.0), 1e-3, 5) == [2.0] * 5
+
+
+def test_noise_parameter_errors():
+    with pytest.raises(ParameterError, match="Noise: std must be >= 0, got -1.0"):
+        Noise(std=-1)
+    with pytest.raises(ParameterError, match="Noise: kind must be one of .*did you mean 'uniform'"):
+        Noise(kind="unifrom")
