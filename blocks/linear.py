@@ -113,6 +113,8 @@ class UnitDelay(Block):
             shape = ()
         self.inputs = {"u": Port(shape=shape)}
         self.outputs = {"y": Port(shape=shape, feedthrough=())}
+        if shape:
+            self.scalar_update = self._copy_update
 
     def init(self, n, rng: MemberStreams):
         if isinstance(self.initial, np.ndarray):
@@ -123,7 +125,10 @@ class UnitDelay(Block):
         return x
 
     def scalar_update(self, t, x, u):
-        return np.array(u, dtype=float) if isinstance(self.initial, np.ndarray) else u
+        return u
+
+    def _copy_update(self, t, x, u):      # vector port, single run: keep a copy, not the upstream array
+        return np.array(u, dtype=float)
 
     def output(self, t, x, u):
         return x
@@ -255,6 +260,10 @@ class LTI(Block):
     x0 : list of float or None
         Initial state (of the discretized realization; for zoh and euler that is the continuous one). None = 0.
     """
+
+    # the single-input single-output ports (the constructor sets the actual ones from the system)
+    inputs = {"u": Port()}
+    outputs = {"y": Port(feedthrough=("u",))}
 
     def __init__(self, sys=None, method: str = "zoh", x0: list | None = None):
         if sys is None:

@@ -141,3 +141,20 @@ def test_noise_parameter_errors():
         Noise(std=-1)
     with pytest.raises(ParameterError, match="Noise: kind must be one of .*did you mean 'uniform'"):
         Noise(kind="unifrom")
+
+
+def test_noise_in_the_engine_member_alone_equals_member_in_ensemble():
+    engine = pytest.importorskip("sim.engine")
+    from sim.diagram import Diagram
+    from blocks.linear import LTI
+    d = Diagram("noisy", dt=1e-3, duration=1.5, seed=9)
+    d.add("w", Noise(std=0.1))
+    d.add("p", LTI(sys={"tf": [[1], [0.05, 1]]}))
+    d.add("s", Step(step_time=0.5))
+    d.connect("w.y", "p.u")
+    ens = engine.run(d, ensemble=4, log=["w.y", "p.y", "s.y"])
+    assert ens["p.y"].shape == (4, 1500)
+    for k in range(4):
+        alone = engine.run(d, members=[k], log=["w.y", "p.y"])
+        assert np.array_equal(alone["w.y"], ens["w.y"][k]) and np.array_equal(alone["p.y"], ens["p.y"][k])
+    assert np.array_equal(ens["s.y"], np.tile((np.arange(1500) >= 500).astype(float), (4, 1)))  # float broadcast
