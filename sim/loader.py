@@ -262,6 +262,8 @@ def loads(text: str, overrides=None, name: str = "<string>", base_dir=".") -> Di
 
 def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     data = apply_overrides(src.data, overrides)
+    # An empty section ("wires:" with nothing under it) means an empty one, not an error.
+    data = {k: v for k, v in data.items() if not (v is None and k in ("params", "subsystems", "wires"))}
     raw_params = data.get("params", {})
     if not isinstance(raw_params, dict):
         raise UserError(f"params must be a mapping of names to values, got {raw_params!r}", src.where(("params",)))

@@ -1,0 +1,31 @@
+"""Keep the README's examples true: its diagram-file reference runs and equals diagrams/pid_step.yaml."""
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+import sim
+from sim.loader import loads
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def yaml_blocks():
+    return re.findall(r"```yaml\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
+
+
+def test_readme_reference_diagram_runs_like_the_shipped_one():
+    text = yaml_blocks()[0]
+    readme = sim.run(loads(text, name="README.md"))
+    shipped = sim.run(sim.load(ROOT / "diagrams" / "pid_step.yaml"))
+    assert readme.names == shipped.names
+    assert np.array_equal(readme["plant.y"], shipped["plant.y"])
+
+
+def test_readme_subsystem_example_builds():
+    snippet = next(b for b in yaml_blocks() if "subsystems:" in b and "scaled" in b)
+    snippet = re.sub(r"^  ", "", snippet, flags=re.M)       # it is indented inside a list item
+    text = "duration: 0.01\n" + snippet + "  src: {type: Constant, value: 2.0}\nwires: [src.y -> a.u]\n"
+    r = sim.run(loads(text))
+    assert r["a.y"][0] == 6.0 and "a.g.y" in sim.engine.select_signals(loads(text).flatten(), ["a.g.*"])
