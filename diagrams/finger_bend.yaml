@@ -1,0 +1,31 @@
+# Data collection for the contact model (SPEC 2.8): the Phase-1 position PID of Eq. 11 drives all three fingers
+# from straight (E and L zeroed, 0.2 s rest) to P_approach with no object. One ensemble member = one bend with its
+# own lock draw, so `graspsim run diagrams/finger_bend.yaml --ensemble 200` gives the paper's 200 runs per finger.
+name: finger-bend
+dt: 1.0e-3            # s (1 kHz control and sensor rate)
+duration: 5.0         # s: rest 0.2 s, approach at ~11.8 mm/s, deceleration and resting end near P_approach
+seed: 1
+ensemble: 1
+params:
+  P_approach: 52.0    # mm
+  rest: 0.2           # s
+  kp: 0.5             # V/mm      (SPEC 1.2 position loop)
+  ki: 0.05            # V/(mm s)
+  u_max: 3.0          # V
+blocks:
+  target: {type: Step, step_time: $rest, initial: 0.0, final: $P_approach}
+  pid1: {type: PID, kp: $kp, ki: $ki, kd: 0.0, N: null, lower: -$u_max, upper: $u_max, anti_windup: clamping}
+  pid2: {type: PID, kp: $kp, ki: $ki, kd: 0.0, N: null, lower: -$u_max, upper: $u_max, anti_windup: clamping}
+  pid3: {type: PID, kp: $kp, ki: $ki, kd: 0.0, N: null, lower: -$u_max, upper: $u_max, anti_windup: clamping}
+  hand: {type: HandPlant, object: null, u_max: $u_max}
+wires:
+  - target.y -> pid1.r
+  - target.y -> pid2.r
+  - target.y -> pid3.r
+  - hand.E1 -> pid1.y
+  - hand.E2 -> pid2.y
+  - hand.E3 -> pid3.y
+  - pid1.u -> hand.u1
+  - pid2.u -> hand.u2
+  - pid3.u -> hand.u3
+log: [hand.E*, hand.L*, hand.lock*, hand.lam*, hand.s1, hand.s2, hand.s3, hand.v1, hand.v2, hand.v3, hand.Ftip*]
