@@ -8,8 +8,6 @@ the same expressions evaluated on numpy columns, term by term in the same order 
 reorder sums or fuse multiply-adds), so member k of an ensemble is bit-identical to a single run.
 """
 
-from __future__ import annotations
-
 import math
 
 import numpy as np
@@ -61,7 +59,7 @@ class Sum(Block):
 
     outputs = {"y": Port()}
 
-    def __init__(self, signs: str = "++"):
+    def __init__(self, signs: str | int = "++"):
         if isinstance(signs, (int, np.integer)) and not isinstance(signs, bool):
             signs = "+" * check_int(self, "signs", signs, minimum=1)
         if not isinstance(signs, str) or not signs or set(signs) - {"+", "-"}:
@@ -135,7 +133,9 @@ class UnitDelay(Block):
 
     def update(self, t, x, u):
         # a fresh array: the output handed out this tick is the old state and must not change under a reader
-        return np.array(np.broadcast_to(u, np.shape(x)), dtype=float)
+        if isinstance(u, np.ndarray) and u.shape == x.shape:
+            return u.astype(float)          # a copy
+        return np.array(np.broadcast_to(u, x.shape), dtype=float)
 
 
 class ZeroOrderHold(Block):
@@ -265,7 +265,7 @@ class LTI(Block):
     inputs = {"u": Port()}
     outputs = {"y": Port(feedthrough=("u",))}
 
-    def __init__(self, sys=None, method: str = "zoh", x0: list | None = None):
+    def __init__(self, sys: dict | None = None, method: str = "zoh", x0: list | None = None):
         if sys is None:
             raise self.error("sys is required: {tf: [num, den]}, {ss: [A, B, C, D]} or {zpk: [zeros, poles, gain]}")
         self.method = check_choice(self, "method", method, _METHODS)

@@ -5,8 +5,6 @@ Each block has a ``scalar_*`` kernel in plain Python float arithmetic (used for 
 computed candidates (a bound, the input, ``x + step``), never different formulas.
 """
 
-from __future__ import annotations
-
 import math
 
 import numpy as np
@@ -43,7 +41,7 @@ class Saturation(Block):
         return lo if u < lo else (hi if u > hi else u)
 
     def output(self, t, x, u):
-        return np.clip(u, self.lower, self.upper)
+        return np.minimum(np.maximum(u, self.lower), self.upper)   # np.clip costs twice as much
 
 
 class Quantizer(Block):

@@ -9,8 +9,6 @@ Edges at a given time (Step, Pulse) happen at the first tick with ``t >= edge - 
 round-off, and without that tolerance a step at 0.3 s with dt = 0.1 s could fire a tick late (``3*0.1 < 0.3``).
 """
 
-from __future__ import annotations
-
 import math
 
 import numpy as np

@@ -350,3 +350,14 @@ def test_in_a_diagram_feedback_through_strictly_proper_plant():
     closed = control.feedback(4.0 * sysd, 1)
     assert len(y) == 500
     np.testing.assert_allclose(y, reference(closed, np.ones(500)), rtol=0, atol=1e-10)
+
+
+def test_docstrings_document_parameters_and_modules_export_blocks():
+    import blocks.linear as lin
+    from sim.block import Block
+    assert set(lin.__all__) == {"Gain", "Sum", "UnitDelay", "ZeroOrderHold", "LTI"}
+    for name in lin.__all__:
+        cls = getattr(lin, name)
+        assert issubclass(cls, Block)
+        docs = cls.parameter_docs()
+        assert set(docs) == set(cls.parameters()) and all(docs.values()), name

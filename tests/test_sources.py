@@ -158,3 +158,12 @@ def test_noise_in_the_engine_member_alone_equals_member_in_ensemble():
         alone = engine.run(d, members=[k], log=["w.y", "p.y"])
         assert np.array_equal(alone["w.y"], ens["w.y"][k]) and np.array_equal(alone["p.y"], ens["p.y"][k])
     assert np.array_equal(ens["s.y"], np.tile((np.arange(1500) >= 500).astype(float), (4, 1)))  # float broadcast
+
+
+def test_docstrings_document_parameters_and_module_exports_blocks():
+    import blocks.sources as src
+    assert set(src.__all__) == {"Constant", "Step", "Ramp", "Pulse", "Noise"}
+    for name in src.__all__:
+        cls = getattr(src, name)
+        docs = cls.parameter_docs()
+        assert set(docs) == set(cls.parameters()) and all(docs.values()), name
