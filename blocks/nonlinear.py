@@ -67,7 +67,10 @@ class Quantizer(Block):
 
     def scalar_output(self, t, x, u):
         v = (u - self.offset) / self.interval
-        r = math.floor(v)            # v - floor(v) is exact, so the tie test is exact
+        try:
+            r = math.floor(v)        # v - floor(v) is exact, so the tie test is exact
+        except (OverflowError, ValueError):
+            return u                 # inf or nan passes through (the engine's guard reports it), as in numpy
         d = v - r
         if d > 0.5 or (d == 0.5 and v > 0.0):
             r += 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from fractions import Fraction
 
 import numpy as np
@@ -90,6 +91,13 @@ def test_quantizer_property(us, interval):
         assert abs(y - u) <= interval / 2 * (1 + 1e-9) + 1e-9 * abs(u)
         j = y / interval
         assert abs(j - round(j)) < 1e-6                 # on the grid
+
+
+def test_quantizer_passes_non_finite_through():
+    q = Quantizer(interval=0.1)
+    assert q.scalar_output(0.0, None, float("inf")) == float("inf")
+    assert math.isnan(q.scalar_output(0.0, None, float("nan")))
+    assert np.isinf(q.output(0.0, None, np.array([float("inf"), 0.0]))[0])
 
 
 def test_quantizer_errors():
