@@ -6,22 +6,20 @@
     r = sim.run(d, ensemble=1000, seed=3)
 """
 
+import importlib
+
 from .errors import UserError, ParameterError, DiagramError, DataError, SimulationError  # noqa: F401
 from .block import Block, Port  # noqa: F401
 
+_LAZY = {"Diagram": ("sim.diagram", "Diagram"), "run": ("sim.engine", "run"), "load": ("sim.loader", "load")}
+_SUBMODULES = ("diagram", "engine", "loader", "results", "registry", "fileio", "cli", "commands")
+
 
 def __getattr__(name):
-    # Lazy so that ``import sim`` stays cheap and ``sim.block`` is importable without the rest.
-    if name in ("Diagram",):
-        from .diagram import Diagram
-        return Diagram
-    if name in ("run",):
-        from .engine import run
-        return run
-    if name in ("load",):
-        from .loader import load
-        return load
-    if name in ("results",):
-        from . import results
-        return results
-    raise AttributeError(name)
+    # Lazy, so that ``import sim`` stays cheap and ``sim.block`` is importable without the rest.
+    if name in _LAZY:
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(module), attr)
+    if name in _SUBMODULES:
+        return importlib.import_module(f"sim.{name}")
+    raise AttributeError(f"module 'sim' has no attribute {name!r}")
