@@ -3,7 +3,7 @@
 # own lock draw, so `graspsim run diagrams/finger_bend.yaml --ensemble 200` gives the paper's 200 runs per finger.
 name: finger-bend
 dt: 1.0e-3            # s (1 kHz control and sensor rate)
-duration: 5.0         # s: rest 0.2 s, approach at ~11.8 mm/s, deceleration and resting end near P_approach
+duration: 6.0         # s: rest 0.2 s, approach at ~11.8 mm/s (to ~4.3 s), deceleration, resting end at P_approach
 seed: 1
 ensemble: 1
 params:
