@@ -408,6 +408,8 @@ class LTI(Block):
 
     # ------------------------------------------------------------------ contract
     def configure(self, dt):
+        if getattr(self, "_configured_dt", None) == dt:
+            return                       # same sample time as the last compile: the kernels are still valid
         import control
         if self.sys_dt == 0:
             method = "bilinear" if self.method == "tustin" else self.method
@@ -428,6 +430,7 @@ class LTI(Block):
         self.Ad, self.Bd, self.Cd, self.Dd = A, B, C, D
         self.generated_source = _lti_kernels(A, B, C, D, self.n_inputs == 1, self.n_outputs == 1)
         self._build()
+        self._configured_dt = dt
 
     def _build(self):
         ns = _compile(self.generated_source, f"<LTI {self.name or ''} kernels>")

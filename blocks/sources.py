@@ -34,6 +34,7 @@ class Constant(Block):
     """
 
     inputs: dict = {}
+    constant_output = True
 
     def __init__(self, value: float | list = 0.0):
         if isinstance(value, (list, tuple, np.ndarray)):

@@ -84,6 +84,8 @@ class Block:
     outputs: dict = {}
     period: int = 1          # sample time in base steps of the diagram
     offset: int = 0          # first tick (in base steps) at which the block runs; 0 <= offset < period
+    #: True if the outputs never change (no inputs, no state, independent of t): the engine computes them once
+    constant_output: bool = False
 
     #: set by the diagram when the block is added; used in error messages and to key random streams
     name: str = ""

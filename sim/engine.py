@@ -83,7 +83,7 @@ class CompiledDiagram:
         return name
 
     def _generate(self) -> str:
-        outs, upds, guards = [], [], []
+        outs, upds, guards, constant_outs = [], [], [], []
         params = []
         for bi, path in enumerate(self.order):
             block = self.flat.blocks[path]
@@ -91,10 +91,14 @@ class CompiledDiagram:
             ys = [self.var[f"{path}.{o}"] for o in block.outputs]
             due = None if block.period == 1 else f"k % {block.period} == {block.offset}"
             params.append(bi)
+            hoist = block.constant_output and not block.inputs and block.is_stateless()
             if ys:
                 lhs = ys[0] if len(ys) == 1 else ", ".join(ys)
                 call = f"{lhs} = o{bi}({args})"
-                outs.append(call if due is None else f"if {due} or k == 0:\n                {call}")
+                if hoist:
+                    constant_outs.append(call.replace("(t,", "(0.0,"))
+                else:
+                    outs.append(call if due is None else f"if {due} or k == 0:\n                {call}")
             if not block.is_stateless():
                 call = f"x{bi} = u{bi}({args})"
                 upds.append(call if due is None else f"if {due}:\n                {call}")
@@ -129,6 +133,7 @@ class CompiledDiagram:
             # An output that does not feed through is computed before its inputs are (that is the point of
             # declaring it); its call still receives every input, as None or a stale value, and must not read it.
             "        " + " = ".join([v for v in self.var.values() if v not in held] + ["None"]),
+            ("        " + "\n        ".join(constant_outs)) if constant_outs else "",
             "        for k in range(k0, k1):",
             "            t = k * dt",
             ("            " + ind.join(outs)) if outs else "",
