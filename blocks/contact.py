@@ -147,16 +147,32 @@ class _Pairs:
         self.i = pr[keep, 0].astype(np.int64)
         self.j = pr[keep, 1].astype(np.int64)
         self.d2 = d2[keep]
+        self._counts = None
 
     def within(self, R: int) -> "_Pairs":
         sub = object.__new__(_Pairs)
         sub.n, sub.R = self.n, R
         keep = self.d2 <= R * R
         sub.i, sub.j, sub.d2 = self.i[keep], self.j[keep], self.d2[keep]
+        sub._counts = None
         return sub
 
     def counts(self) -> np.ndarray:
-        return np.bincount(self.i, minlength=self.n) + np.bincount(self.j, minlength=self.n)
+        if getattr(self, "_counts", None) is None:
+            self._counts = np.bincount(self.i, minlength=self.n) + np.bincount(self.j, minlength=self.n)
+        return self._counts
+
+    def noise_free(self, c: int) -> bool:
+        """Cheap necessary condition: at least one core and every non-core point has a core neighbour."""
+        core = self.counts() >= c
+        if not core.any():
+            return False
+        if core.all():
+            return True
+        has = core.copy()
+        has[self.i[core[self.j]]] = True
+        has[self.j[core[self.i]]] = True
+        return bool(has.all())
 
     def dbscan(self, c: int, counts=None):
         """(n_cluster, n_outlier, core mask, labels) of DBSCAN with core <=> other-count >= c."""
@@ -185,6 +201,8 @@ class _Pairs:
         return int(uniq.size), int((labels < 0).sum()), core, labels
 
     def passes(self, c: int, counts=None) -> bool:
+        if not self.noise_free(c):
+            return False
         nc, no, _, _ = self.dbscan(c, counts)
         return nc == 1 and no == 0
 
@@ -267,11 +285,14 @@ def tune_fast(U, lat: Lattice, max_pts: int, count_rule="ge_others", eps_max=Non
         evals += 1
         return pairs(k).passes(threshold(m, count_rule))
 
-    # smallest k at which m = 1 passes: bracket [lo fails, hi passes]
+    # smallest k at which m = 1 passes: bracket [lo fails, hi passes]. With c(1) <= 1 and the MST hint, k0 passes
+    # without a check: the spanning tree's edges are real pairs no longer than k0 * DeltaEps, so the graph is
+    # connected and every point has a neighbour.
     lo, hi = 0, None
-    if ok(k0, 1):
+    if (sq is not None and c1 <= 1) or ok(k0, 1):
         hi = k0
         if k0 > 1:
+            pairs(k0)                   # one k-d tree query serves k0 - 1 and the MinPts search at k0
             if ok(k0 - 1, 1):          # the MST hint was not tight: search below it
                 hi = k0 - 1
             else:
