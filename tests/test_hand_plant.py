@@ -1,0 +1,382 @@
+"""HandPlant (SPEC 2) called directly: integrator against solve_ivp, energy and force balances, self-lock,
+determinism, lock draws, parameter errors.
+
+References here are computed independently of blocks/hand.py: SPEC 2.1's kinematics re-derived below with
+finite differences, scipy's solve_ivp at tight tolerances, hand-computed thresholds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from blocks.hand import HandPlant
+from sim.block import MemberStreams
+from sim.errors import ParameterError
+
+G = 9.81
+DEG = math.pi / 180
+K1, K2, W = 35 / 45 * DEG, 50 / 15 * DEG, 0.1
+GF = 0.01 * (2 * math.pi * 4 / 1e-3) / 2            # N/V (SPEC 2.2)
+BEMF = 1e-4 * (2 * math.pi * 4 / 1e-3) ** 2 / 2 / 1000    # N/(mm/s)
+MEQ = 2e-6 * (2 * math.pi * 4 / 1e-3) ** 2 * 1e-3    # N s^2/mm
+MU, FC0 = 1.1, 5.0
+L12 = ((70.0, 50.0), (71.0, 49.0), (69.0, 51.0))
+
+
+# ---------------------------------------------------------------------- independent SPEC 2.1 model
+def smin(a, b, w=W):
+    return b - w * np.log1p(np.exp((b - a) / w))
+
+
+def angles(s, sl):
+    q1 = K1 * smin(s, sl)
+    return q1, q1 + K2 * (s - smin(s, sl))
+
+
+def tip_rz(s, sl, finger=0):
+    L1, L2 = L12[finger]
+    q1, q12 = angles(s, sl)
+    return L1 * np.sin(q1) + L2 * np.sin(q12), L1 * np.cos(q1) + L2 * np.cos(q12)
+
+
+def potential(s, sl, finger=0):
+    """Gravitational potential energy of the two links (N mm), palm down: PE = -g sum m_j z_cj."""
+    L1 = L12[finger][0]
+    q1, q12 = angles(s, sl)
+    zc1 = 35.0 * np.cos(q1)
+    zc2 = L1 * np.cos(q1) + 25.0 * np.cos(q12)
+    return -G * (0.08 * zc1 + 0.05 * zc2)
+
+
+def dds(f, s, *a, e=1e-5):
+    return (f(s + e, *a) - f(s - e, *a)) / (2 * e)
+
+
+def fgrav(s, sl, finger=0):
+    return dds(potential, s, sl, finger)
+
+
+def drds(s, sl, finger=0):
+    return dds(lambda q, *a: tip_rz(q, *a)[0], s, sl, finger)
+
+
+# ---------------------------------------------------------------------- driving the block directly
+IN = ("u1", "u2", "u3", "ur1", "ur3", "Fx", "Fy", "touch1", "touch2", "touch3", "lift")
+
+
+def make(n=1, seed=0, dt=1e-3, **kw):
+    p = HandPlant(**kw)
+    p.name = "hand"
+    p.configure(dt)
+    return p, p.init(n, MemberStreams(seed, "hand", range(n)))
+
+
+def simulate(p, x, ticks, dt=1e-3, inputs=lambda k, t: {}, outs=("s1", "v1")):
+    """Run ``ticks`` steps; returns {port: array (ticks,) or (ticks, n)} of the outputs *before* each update."""
+    names = list(p.outputs)
+    idx = [names.index(o) for o in outs]
+    rec = {o: [] for o in outs}
+    for k in range(ticks):
+        t = k * dt
+        y = p.output(t, x)
+        for o, i in zip(outs, idx):
+            rec[o].append(np.array(y[i], dtype=float))
+        u = {name: 0.0 for name in IN}
+        u.update(inputs(k, t))
+        x = p.update(t, x, *(u[name] for name in IN))
+    return {o: np.array(v) for o, v in rec.items()}, x
+
+
+QUIET = dict(deterministic=True, object=None)
+
+
+# ---------------------------------------------------------------------- integrator against solve_ivp
+def _screw_rhs(u, sl, finger=0):
+    def f(t, y):
+        s, v = y
+        Fg = fgrav(s, sl, finger)
+        return [v, (GF * u - BEMF * v - Fg - (MU * abs(Fg) + FC0)) / MEQ]   # sliding forward (v > 0)
+    return f
+
+
+@pytest.mark.parametrize("s0, u", [(10.0, 2.0), (43.0, 2.0)])   # pre-lock; a segment through the lock ramp
+def test_screw_matches_solve_ivp(s0, u):
+    T = 0.6
+    ticks = int(T / 1e-3)
+    res = {}
+    for sub in (10, 40):
+        p, x = make(s0=s0, substeps=sub, **QUIET)
+        sl = float(x["sL"][0, 0])
+        res[sub], _ = simulate(p, x, ticks + 1, inputs=lambda k, t: {"u1": u})
+    t = np.arange(ticks + 1) * 1e-3
+    ref = solve_ivp(_screw_rhs(u, sl), (0, T), [s0, 0.0], method="DOP853", rtol=1e-11, atol=1e-12, t_eval=t)
+    assert ref.success
+    s_ref, v_ref = ref.y
+    assert np.all(v_ref[1:] > 0)                       # stays on the smooth (sliding) branch
+    if s0 > 40:
+        assert s_ref[-1] > sl + 1.0                    # crossed the lock
+    err10 = np.max(np.abs(res[10]["s1"] - s_ref))
+    err40 = np.max(np.abs(res[40]["s1"] - s_ref))
+    verr = np.max(np.abs(res[10]["v1"] - v_ref))
+    assert err10 < 2e-3, err10                         # < E's resolution / 5
+    assert verr < 0.2, verr                            # mm/s (the start transient has tau = 40 ms)
+    assert err40 < err10 / 3                           # first-order convergence in the sub-step
+
+
+def test_contact_spring_matches_solve_ivp():
+    """Finger 2 pushing a free object (no support, no friction) through the contact spring: screw + object."""
+    R, rt, m_o = 30.0, 8.0, 0.3e-3
+    kc, cc = 5.0, 0.02
+    u = 0.5
+    p, x = make(s0=0.0, **{**QUIET, "object": {"radius": R, "position": [0.0, 0.0], "spread": 0.0, "mass": 0.3},
+                           "support": None, "contact": {"mu": 0.0}})
+    sl = float(x["sL"][0, 1])
+    # start just touching: object placed so the contact begins at s = 33 mm; run the screw there first
+    s_start = 33.0
+    r0 = tip_rz(s_start, sl, 1)[0]
+    x["xo"][:, 1] = -90.0 + r0 + R + rt
+    x["s"][:, 1] = s_start
+    x["v"][:, 1] = 0.0
+    p._kinematics(x)
+    p._contact_end(x)
+    T = 0.3
+    ticks = int(T / 1e-3)
+    y0 = float(x["xo"][0, 1])
+    out, _ = simulate(p, x, ticks + 1, inputs=lambda k, t: {"u2": u}, outs=("s2", "v2", "fn2", "obj"))
+
+    def f(t, y):
+        s, v, yo, vy = y
+        r = tip_rz(s, sl, 1)[0]
+        J = drds(s, sl, 1)
+        delta = R + rt - (yo - (-90.0 + r))
+        fn = max(0.0, kc * delta + cc * (J * v - vy)) if delta > 0 else 0.0
+        Fload = fgrav(s, sl, 1) + J * fn
+        a = (GF * u - BEMF * v - Fload - (MU * abs(Fload) + FC0)) / MEQ
+        return [v, a, vy, fn / m_o]
+    t = np.arange(ticks + 1) * 1e-3
+    ref = solve_ivp(f, (0, T), [s_start, 0.0, y0, 0.0], method="Radau", rtol=1e-10,
+                    atol=1e-12, t_eval=t, max_step=1e-4)
+    assert ref.success
+    assert ref.y[1][5:].min() > 0 and np.max([f(tt, yy)[3] for tt, yy in zip(t, ref.y.T)]) > 0   # in contact
+    fn_ref = np.array([max(0.0, kc * (R + rt - (yo + 90 - tip_rz(s, sl, 1)[0]))
+                           + cc * (drds(s, sl, 1) * v - vy)) for s, v, yo, vy in ref.y.T])
+    assert np.max(np.abs(out["s2"] - ref.y[0])) < 2e-3
+    assert np.max(np.abs(out["obj"][:, 1] - ref.y[2])) < 5e-3
+    assert np.max(np.abs(out["fn2"][20:] - fn_ref[20:])) < 0.05 * fn_ref.max() + 0.02
+
+
+def test_rotation_joint_matches_analytic():
+    """J w' = k u - b w (free joint, no contact): phi(t) = phi0 + (k u/b)(t - tau (1 - exp(-t/tau)))."""
+    J, b, k, u = 2e-3, 0.6, 0.2, 1.5
+    p, x = make(**QUIET)
+    out, _ = simulate(p, x, 800, inputs=lambda kk, t: {"ur1": u, "ur3": -u}, outs=("phi1", "phi3"))
+    t = np.arange(800) * 1e-3
+    tau = J / b
+    ref = 20.0 + (k * u / b) * (t - tau * (1 - np.exp(-t / tau))) / DEG
+    assert np.max(np.abs(out["phi1"] - ref)) < 0.02          # deg (0.1 ms sub-steps of a 3.3 ms time constant)
+    assert np.max(np.abs(out["phi3"] - np.maximum(0.0, 40.0 - ref))) < 0.02   # symmetric, then the 0-deg stop
+    assert out["phi3"].min() == 0.0
+
+
+# ---------------------------------------------------------------------- energy and force balances
+def test_energy_balance_of_the_screw():
+    """Motor work = kinetic + potential energy + back-EMF and friction losses (sub-step resolution)."""
+    h = 1e-4
+    p, x = make(dt=h, substeps=1, **QUIET)
+    sl = float(x["sL"][0, 0])
+    ticks = 40000                                   # 4 s: 0 -> ~46 mm, across the lock
+    u = lambda k, t: {"u1": 3.0 if t < 3.9 else 1.0}  # noqa: E731
+    out, _ = simulate(p, x, ticks + 1, dt=h, inputs=u)
+    s, v = out["s1"], out["v1"]
+    uu = np.where(np.arange(ticks) * h < 3.9, 3.0, 1.0)
+    vp = v[1:]                                       # v+ of each sub-step
+    assert vp.min() > 0 and s[-1] > sl + 0.5
+    Fg = fgrav(s[:-1], sl)
+    W_in = np.sum(GF * uu * vp * h)
+    losses = np.sum((BEMF * vp + MU * np.abs(Fg) + FC0) * vp * h)
+    dKE = 0.5 * MEQ * (v[-1] ** 2 - v[0] ** 2)
+    dPE = potential(s[-1], sl) - potential(s[0], sl)
+    assert abs(W_in - losses - dKE - dPE) < 1e-3 * W_in, (W_in, losses, dKE, dPE)
+    assert dPE > 0.5 * 0.6 * 30                      # the links were lifted (F_grav ~ 0.6 N over ~45 mm)
+
+
+def test_load_cell_terms_match_virtual_work():
+    """Gravity term = g_i dPE/ds; contact term = K_c F_tip with K_c = (dr/ds)(k_pre (1-lam) + k_post lam);
+    L = Q(sum of the terms); lock term = lam (dL + k_sp (s - s_L)+)."""
+    p, x = make(**{**QUIET, "s0": [20.0, 45.4, 50.0]})
+    out, x = simulate(p, x, 3, inputs=lambda k, t: {"touch1": 2.0, "touch2": 1.5, "touch3": 3.0},
+                      outs=tuple(f"{n}{i}" for n in ("L", "s", "Lgrav", "Llock", "Ldrag", "Lcontact", "Lnoise",
+                                                      "Ftip", "lock") for i in (1, 2, 3)))
+    gains, steps, ksp = (1.00, 1.06, 0.95), (1.5, 1.8, 1.3), (0.05, 0.06, 0.045)
+    kpre, kpost = (1.00, 1.03, 0.97), (0.70, 0.66, 0.73)
+    for i in range(3):
+        f = i + 1
+        s, sl = out[f"s{f}"][-1], out[f"lock{f}"][-1]
+        assert sl == (44.6, 45.4, 45.0)[i]
+        lam = 0.5 * (1 + math.tanh((s - sl) / 0.25))
+        assert out[f"Lgrav{f}"][-1] == pytest.approx(gains[i] * fgrav(s, sl, i), rel=1e-6)
+        assert out[f"Llock{f}"][-1] == pytest.approx(lam * (steps[i] + ksp[i] * (s - smin(s, sl))), rel=1e-9)
+        assert out[f"Ftip{f}"][-1] == (2.0, 1.5, 3.0)[i]
+        Kc = drds(s, sl, i) * (kpre[i] * (1 - lam) + kpost[i] * lam)
+        assert out[f"Lcontact{f}"][-1] == pytest.approx(Kc * out[f"Ftip{f}"][-1], rel=1e-6)
+        total = sum(out[f"{n}{f}"][-1] for n in ("Lgrav", "Llock", "Ldrag", "Lcontact", "Lnoise"))
+        assert abs(out[f"L{f}"][-1] - total) <= 0.005 + 1e-12
+    # K_c's shape (SPEC 1.5): ~1.6 before the lock, ~0.4 by 58 mm
+    assert 1.5 < drds(20.0, 44.6) * 1.0 < 1.65
+    assert 0.3 < drds(58.0, 44.6) * 0.7 < 0.5
+
+
+def test_support_friction_holds_a_light_push():
+    """One finger touching alone: below mu_tab m_o g (0.88 N) the object stays; above it, it slides."""
+    R, rt = 30.0, 8.0
+    base = {**QUIET, "object": {"radius": R, "spread": 0.0}, "contact": {"k": 5.0, "mu": 0.0}}
+    res = {}
+    for u in (0.0, 0.30):   # a light pre-load held by the self-lock; and a clear push
+        p, x = make(s0=[0.0, 32.0, 0.0], **base)
+        sl = float(x["sL"][0, 1])
+        x["xo"][:, 1] = -90.0 + tip_rz(32.0, sl, 1)[0] + R + rt - 0.1     # 0.1 mm pre-load: 0.5 N
+        p._kinematics(x)
+        p._contact_end(x)
+        out, _ = simulate(p, x, 1000, inputs=lambda k, t, u=u: {"u2": u}, outs=("fn2", "obj", "s2"))
+        res[u] = out
+    weight_friction = 0.3 * 0.3 * G
+    light, hard = res[0.0], res[0.30]
+    assert np.all(light["fn2"] == pytest.approx(0.5, abs=1e-6)) and 0.5 < weight_friction
+    assert np.ptp(light["obj"][:, 1]) == 0.0               # static friction holds it exactly
+    assert np.ptp(hard["obj"][:, 1]) > 1.0                 # pushed away
+    sliding = hard["fn2"][400:]                            # steady sliding (no fingertip friction here):
+    assert abs(sliding.mean() - weight_friction) < 0.01 and np.ptp(sliding) < 0.1   # push = support friction
+
+
+def test_hanging_object_vertical_balance():
+    """Squeezed by three fingers, support removed: the weight hangs on the bristles, sum k_t xi = m g."""
+    p, x = make(**{**QUIET, "object": {"radius": 30.0, "spread": 0.0}, "support": {"remove_at": 1.0}},
+                s0=[41.1, 32.8, 41.1])
+    squeeze = lambda k, t: {f"u{i}": (0.6 if t < 0.9 else 0.0) for i in (1, 2, 3)}  # noqa: E731
+    out, x = simulate(p, x, 1300, inputs=squeeze,
+                      outs=("obj", "fn1", "fn2", "fn3"))
+    fn = np.array([out[f"fn{i}"][-1] for i in (1, 2, 3)])
+    assert fn.min() > 3.0 and 0.6 * fn.sum() > 0.3 * G           # inside the friction cones
+    z = out["obj"][:, 2]
+    assert abs(z[-1] - z[-200]) < 0.02                       # settled
+    # vertical friction holds the weight: sum over fingers of f_z = m g, and stays inside the cones
+    fz = p.kt * x["xi"][0, :, 1]
+    # force on the object from finger i is -k_t xi_z,i (z down): sum_i k_t xi_z,i = m_o g
+    assert np.sum(fz) == pytest.approx(0.3 * G, rel=0.02)
+
+
+# ---------------------------------------------------------------------- self-lock
+def test_self_lock_holds_under_load_with_zero_command():
+    p, x = make(s0=30.0, **QUIET)
+    out, _ = simulate(p, x, 1000, inputs=lambda k, t: {"touch1": 40.0, "touch2": 80.0, "touch3": 150.0},
+                      outs=("s1", "s2", "s3", "v1", "v2", "v3"))
+    for i in (1, 2, 3):
+        assert np.all(out[f"s{i}"] == 30.0)
+        assert np.all(out[f"v{i}"] == 0.0)
+
+
+def test_retracting_under_load_needs_the_stiction_voltage():
+    """At rest under load F, -G_F u must exceed (mu_sl - 1) F_load + F_c0 to move the screw back."""
+    F = 30.0
+    sl = 44.6
+    Fload = fgrav(30.0, sl) + drds(30.0, sl) * F
+    u_star = ((MU - 1) * Fload + FC0) / GF
+    moved = {}
+    for frac in (0.97, 1.03):
+        p, x = make(s0=30.0, **QUIET)
+        out, _ = simulate(p, x, 200, inputs=lambda k, t, f=frac: {"touch1": F, "u1": -f * u_star})
+        moved[frac] = out["s1"][-1] - 30.0
+    assert moved[0.97] == 0.0
+    assert moved[1.03] < -1e-4
+    # forward the threshold is (mu_sl + 1) F_load + F_c0 (the driving efficiency < 1/2)
+    u_fwd = ((MU + 1) * Fload + FC0) / GF
+    for frac, moves in ((0.97, False), (1.03, True)):
+        p, x = make(s0=30.0, **QUIET)
+        out, _ = simulate(p, x, 200, inputs=lambda k, t, f=frac: {"touch1": F, "u1": f * u_fwd})
+        assert (out["s1"][-1] > 30.0) == moves
+
+
+# ---------------------------------------------------------------------- determinism and draws
+def test_same_seed_same_bits_and_member_alone():
+    kw = dict(object={"radius": 30.0, "spread": 5.0}, s0=[36.0, 28.0, 36.0], touches=[{"finger": 2, "at": 28.5}])
+    ports = ("E1", "E2", "E3", "L1", "L2", "L3", "fn1", "fn2", "fn3", "obj", "A1", "A3")
+    drive = lambda k, t: {"u1": 2.0, "u2": 2.0, "u3": 2.0, "ur1": 0.3 if t > 0.2 else 0.0}  # noqa: E731
+    p, x = make(n=4, seed=11, **kw)
+    a, _ = simulate(p, x, 700, inputs=drive, outs=ports)
+    p, x = make(n=4, seed=11, **kw)
+    b, _ = simulate(p, x, 700, inputs=drive, outs=ports)
+    for o in ports:
+        assert np.array_equal(a[o], b[o])
+    assert np.any(a["fn1"] > 0) and np.any(a["fn1"] == 0)     # contact starts at different ticks per member
+    p = HandPlant(**kw)
+    p.name = "hand"
+    p.configure(1e-3)
+    for k in (0, 3):
+        x = p.init(1, MemberStreams(11, "hand", [k]))
+        alone, _ = simulate(p, x, 700, inputs=drive, outs=ports)
+        for o in ports:
+            assert np.array_equal(alone[o], a[o][:, k]), (k, o)
+
+
+def test_lock_draws_truncated_and_redrawn_per_bend():
+    p, x = make(n=2000, seed=3, object=None)
+    sl = x["sL"]
+    for i, mu in enumerate((44.6, 45.4, 45.0)):
+        assert np.all(np.abs(sl[:, i] - mu) <= 0.8)
+        assert 0.3 < sl[:, i].std() < 0.42                     # truncated N(0, 0.4^2) at +-2 sd: sd ~ 0.35
+        assert abs(sl[:, i].mean() - mu) < 0.03
+    # one member: bend past 5 mm, retract below it, bend again: a new lock; no new lock without a retract
+    p, x = make(n=1, seed=3, object=None)
+    first = x["sL"].copy()
+    prof = lambda k, t: {"u1": 3.0 if t < 1.0 else (-3.0 if t < 2.0 else 3.0)}  # noqa: E731
+    out, x = simulate(p, x, 2600, inputs=prof, outs=("lock1", "lock2", "s1"))
+    assert out["s1"][1000] > 10 and out["s1"][1990] < 1 and out["s1"][-1] > 5
+    assert np.all(out["lock1"][:1990] == first[0, 0])
+    assert out["lock1"][-1] != first[0, 0] and abs(out["lock1"][-1] - 44.6) <= 0.8
+    assert np.all(out["lock2"] == first[0, 1])               # finger 2 never moved
+
+
+def test_deterministic_mode_and_quantization():
+    p, x = make(**QUIET, s0=12.346)
+    out, _ = simulate(p, x, 3, outs=("E1", "L1", "Lnoise1", "A1"))
+    assert out["E1"][0] == pytest.approx(12.35)
+    assert np.all(out["Lnoise1"] == 0.0)
+    assert out["A1"][0] == pytest.approx(20.0)
+    assert np.all(np.abs(out["L1"] / 0.01 - np.rint(out["L1"] / 0.01)) < 1e-9)
+
+
+def test_outputs_have_no_feedthrough_and_floats_for_single_runs():
+    p, x = make()
+    assert all(port.feedthrough == () for port in p.outputs.values())
+    y = p.output(0.0, x)
+    assert len(y) == len(p.outputs)
+    assert all(type(v) is float for v in y[:8])
+    assert y[list(p.outputs).index("X2")].shape == (3,)
+
+
+# ---------------------------------------------------------------------- parameter errors
+@pytest.mark.parametrize("kw, msg", [
+    ({"substeps": 0}, "substeps must be >= 1"),
+    ({"link_lengths": [[70, 50], [71, 49]]}, "link_lengths must be three"),
+    ({"lock_mean": [44.6, 45.4]}, "lock_mean must be 3 numbers"),
+    ({"lock_sd": -0.1}, "lock_sd must be >= 0"),
+    ({"mu_sl": float("nan")}, "mu_sl must be finite"),
+    ({"object": {"radus": 30}}, "object.radus: unknown key; did you mean 'radius'?"),
+    ({"object": {"radius": -3}}, "object.radius must be > 0"),
+    ({"disturbance": {"force": 12, "start": 3.0, "stop": 2.0}}, "disturbance.stop"),
+    ({"touches": [{"finger": 4}]}, "touches[0].finger must be 1, 2 or 3"),
+    ({"touches": [{"finger": 1, "peek": 2}]}, "did you mean 'peak'?"),
+    ({"deterministic": "yes"}, "deterministic must be true or false"),
+    ({"s0": 70.0}, "s0 must lie in [0, stroke=60.0]"),
+    ({"rotation": {"lower": 50, "upper": 10}}, "rotation.lower must be < rotation.upper"),
+    ({"support": "table"}, "support must be a mapping"),
+])
+def test_bad_parameters_get_clear_errors(kw, msg):
+    with pytest.raises(ParameterError) as e:
+        HandPlant(**kw)
+    assert str(e.value).startswith("HandPlant: ")
+    assert msg in str(e.value)
