@@ -744,6 +744,7 @@ class ContactDetector(Block):
 
     inputs = {"E": Port(unit="mm", doc="lead-screw position"), "L": Port(unit="N", doc="load cell")}
     outputs = {"contact": Port(dtype=bool, feedthrough=("E", "L"), doc="contact detected")}
+    path_params = ("model",)     # a relative path in a diagram file is relative to that file
 
     def __init__(self, model=None, latch=False, index="table"):
         if model is None:

@@ -84,6 +84,8 @@ class Block:
     outputs: dict = {}
     period: int = 1          # sample time in base steps of the diagram
     offset: int = 0          # first tick (in base steps) at which the block runs; 0 <= offset < period
+    #: constructor parameters that are file paths: the loader resolves relative ones against the diagram's folder
+    path_params: tuple = ()
     #: True if the outputs never change (no inputs, no state, independent of t): the engine computes them once
     constant_output: bool = False
 

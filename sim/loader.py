@@ -26,7 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import registry
 from .diagram import Diagram, split_ref
-from .errors import DataError, DiagramError, ParameterError, UserError
+from .errors import DataError, UserError
 
 RESERVED_BLOCK_KEYS = ("type", "period", "offset")
 
@@ -367,11 +367,11 @@ class _Context:
                 params[key] = str(p if p.is_absolute() else self.base_dir / p)
         try:
             return cls(**params)
-        except ParameterError as e:
-            bad = next((k for k in params if re.search(rf"\b{re.escape(str(k))}\b", e.message)), None)
-            raise e.at(self.src.where(kp + ((bad,) if bad else ()))) from None
         except UserError as e:
-            raise e.at(self.src.where(kp)) from None
+            # point at the parameter the message is about: named in it, or its value quoted in it
+            bad = next((k for k in params if re.search(rf"\b{re.escape(str(k))}\b", e.message)), None) or \
+                next((k for k, v in params.items() if isinstance(v, str) and len(v) > 2 and v in e.message), None)
+            raise e.at(self.src.where(kp + ((bad,) if bad else ()))) from None
 
     def make_subsystem(self, type_name: str, params: dict, kp: tuple, outer: dict) -> Diagram:
         if type_name in self.stack:

@@ -143,3 +143,23 @@ def test_detect_latch_and_stdout(tmp_path, capsys):
     assert [r.split(",")[-1] for r in out.strip().splitlines()[1:]] == ["0", "1", "0", "0"]
     code, out, _ = run_cli(["detect", model, run, "--latch"], capsys)
     assert [r.split(",")[-1] for r in out.strip().splitlines()[1:]] == ["0", "1", "1", "0"]
+
+
+def test_diagram_model_path_is_relative_to_the_diagram_file(files, capsys, tmp_path, monkeypatch):
+    """`model: f1.npz` in a diagram file means the file beside the diagram, whatever the current folder."""
+    d, bends, run, f_touch = files
+    assert run_cli(["learn-contact", bends, "--out", str(d / "rel.npz")], capsys)[0] == 0
+    (d / "detect.yaml").write_text("""dt: 1.0e-3
+duration: 0.01
+blocks:
+  E:   {type: Constant, value: 5.0}
+  L:   {type: Constant, value: 0.0}
+  det: {type: ContactDetector, model: rel.npz}
+wires: [E.y -> det.E, L.y -> det.L]
+""")
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run_cli(["run", str(d / "detect.yaml"), "--out", str(tmp_path / "o")], capsys)
+    assert code == 0, err
+    (d / "missing.yaml").write_text((d / "detect.yaml").read_text().replace("rel.npz", "nope.npz"))
+    code, out, err = run_cli(["validate", str(d / "missing.yaml")], capsys)
+    assert code == 2 and "blocks.det.model" in err and "nope.npz" in err and len(err.strip().splitlines()) == 1
