@@ -44,8 +44,8 @@ def _find(r, port: str) -> str:
         import difflib
         near = difflib.get_close_matches(f"hand.{port}", r.names, n=1)
         hint = f"; did you mean {near[0]!r}?" if near else f" (logged: {', '.join(r.names) or 'none'})"
-        raise DataError(f"no logged signal '*.{port}' in the results{hint}; log it with e.g. 'log: [hand.E*, "
-                        f"hand.L*]'")
+        raise DataError(f"no logged signal 'hand.{port}' in the results{hint}; log it with e.g. "
+                        f"'log: [hand.E*, hand.L*]'")
     if len(hits) > 1 and f"hand.{port}" in hits:
         return f"hand.{port}"
     return hits[0]
