@@ -829,6 +829,8 @@ def _make_scalar_kernel(m: ContactModel, block_signature=False):
     sh, mask, K = m._sh, m._mask, _KEY
     absent = m.T_ > 0
 
+    # Two copies of the same few lines on purpose: wrapping one in the other would add a call (~0.1 us) to
+    # every query of the 1 kHz loop.
     if block_signature:
         def raw(t, x, E, L):
             try:

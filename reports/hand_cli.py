@@ -52,18 +52,28 @@ def _find(r, port: str) -> str:
 
 
 def _decimals(res: float) -> int:
-    return max(0, int(math.ceil(-math.log10(res) - 1e-9)))
+    """Decimals that write every multiple of ``res`` exactly (0.01 -> 2, 0.025 -> 3), at most 12."""
+    for d in range(13):
+        if abs(round(res, d) - res) <= 1e-12 * max(1.0, abs(res)):
+            return d
+    return 12
 
 
-def clean_bends(E: np.ndarray, L: np.ndarray, res_E=0.01, res_L=0.01, unique="all"):
-    """(members, T) arrays -> integer lattice indices (iE, iL, run) after the paper's cleaning."""
+def clean_bends(E: np.ndarray, L: np.ndarray, res_E=0.01, res_L=0.01, unique="all", members=None):
+    """(members, T) arrays -> integer lattice indices (iE, iL, run) after the paper's cleaning.
+
+    ``members`` labels the rows (the ensemble member each came from); default 0, 1, 2, ...
+    """
     if E.shape != L.shape:
         raise DataError(f"E and L differ in shape ({E.shape} vs {L.shape})")
     if not (np.all(np.isfinite(E)) and np.all(np.isfinite(L))):
         raise DataError("the results hold non-finite E or L values (did the run stop early?)")
     iE = np.rint(E / res_E).astype(np.int64)
     iL = np.rint(L / res_L).astype(np.int64)
-    run = np.broadcast_to(np.arange(E.shape[0])[:, None], E.shape)
+    labels = np.arange(E.shape[0]) if members is None else np.asarray(members, dtype=np.int64)
+    if labels.shape != (E.shape[0],):
+        raise DataError(f"the results name {labels.size} members but hold {E.shape[0]} runs")
+    run = np.broadcast_to(labels[:, None], E.shape)
     iE, iL, run = iE.ravel(), iL.ravel(), run.ravel()
     if unique == "none":
         return iE, iL, run
@@ -90,20 +100,17 @@ def write_csv(path, iE, iL, run, res_E=0.01, res_L=0.01) -> Path:
 
 
 def cmd_export(args) -> int:
-    if not args.csv:
-        raise UserError("say where to write: --csv FOLDER")
     for res, nm in ((args.res_E, "--res-E"), (args.res_L, "--res-L")):
         if not (res > 0 and math.isfinite(res)):
             raise UserError(f"{nm} must be a positive resolution, got {res}")
     fingers = _parse_fingers(args.fingers)
     r = load_results(args.results)
     out = Path(args.csv)
-    total = 0
+    members = r.info.get("members")          # set when only some members ran (graspsim run --member K)
     for i in fingers:
         E, L = finger_signals(r, i)
-        iE, iL, run = clean_bends(E, L, args.res_E, args.res_L, args.unique)
+        iE, iL, run = clean_bends(E, L, args.res_E, args.res_L, args.unique, members=members)
         path = write_csv(out / f"{args.prefix}{i}.csv", iE, iL, run, args.res_E, args.res_L)
-        total += iE.size
         print(f"{path}: {iE.size} points from {E.shape[0]} run{'s' if E.shape[0] != 1 else ''} "
               f"({E.size} samples)")
     return 0

@@ -20,7 +20,10 @@ Contract (the engine, ``sim/engine.py``, states the tick semantics exactly)::
 - ``output(t, x, *inputs)`` computes the outputs from the state before the update, x-(t_k), and the inputs.
 - ``update(t, x, *inputs)`` returns x+(t_{k+1}). It may mutate ``x`` in place and return it: the engine computes
   every output of the tick before any update and never reads x- again. A block that does not override ``update``
-  is stateless and its update is never called.
+  is stateless and its update is never called. The engine calls ``update`` with the very objects it passed to
+  ``output`` in the same tick, so ``output`` may leave intermediate results in a scratch part of ``x`` for
+  ``update`` to reuse (the PID does), provided the state proper is unchanged and ``update`` still gives the right
+  answer when called alone. Inputs are read-only: a block never writes into an input array.
 
 Signals: a scalar port carries, for a single run (n = 1), a Python ``float``/``bool``; for an ensemble (n > 1) a
 numpy array of shape (n,). A vector port of shape (k,) carries a numpy array of shape (k,) or (n, k). Python floats

@@ -19,7 +19,7 @@ import sys
 from .errors import UserError
 
 #: modules that add commands (imported only if present)
-EXTENSIONS = ("reports.contact_cli", "reports.hand_cli", "reports.tuning_cli")
+EXTENSIONS = ("reports.contact_cli", "reports.hand_cli")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,6 +55,10 @@ def main(argv=None) -> int:
     except UserError as e:
         print(f"graspsim: error: {e}", file=sys.stderr)
         return e.exit_code
+    except OSError as e:   # an unwritable --out, a full disk: the user's environment, not a bug
+        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+        print(f"graspsim: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("graspsim: interrupted", file=sys.stderr)
         return 130

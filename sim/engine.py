@@ -204,14 +204,22 @@ def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, 
         raise UserError(f"ensemble must be >= 1, got {ensemble}")
     if not (duration > 0 and math.isfinite(duration)):
         raise UserError(f"duration must be a positive number of seconds, got {duration}")
-    members = list(range(ensemble)) if members is None else [int(m) for m in members]
+    if seed < 0:
+        raise UserError(f"seed must be >= 0, got {seed}")
+    all_members = members is None
+    members = list(range(ensemble)) if all_members else [int(m) for m in members]
     if not members:
         raise UserError("members must name at least one ensemble member")
+    bad = [m for m in members if not 0 <= m < ensemble]
+    if bad:
+        raise UserError(f"member {bad[0]} is outside the ensemble of {ensemble} (members are 0..{ensemble - 1}; "
+                        f"set the ensemble size too)")
     n = len(members)
     compiled = compile_diagram(diagram, n, log)
     K = n_ticks(duration, diagram.dt)
     if K < 1:
         raise UserError(f"duration {duration} s is shorter than one step dt = {diagram.dt} s")
+    _check_log_memory(compiled, K, n)
 
     buffers = []
     for name in compiled.log_names:
@@ -241,17 +249,36 @@ def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, 
     for name, buf in zip(compiled.log_names, buffers):
         arr = buf[:ticks]
         signals[name] = np.moveaxis(arr, 0, -1) if arr.ndim > 1 else arr   # a view: no copy
-    info = {"diagram": diagram.title, "seed": seed, "ensemble": ensemble, "members": members if n < ensemble
-            else None, "dt": diagram.dt, "duration": duration, "ticks": ticks, "n_members": n, "stopped": None,
+    info = {"diagram": diagram.title, "seed": seed, "ensemble": ensemble, "members": None if all_members
+            else members, "dt": diagram.dt, "duration": duration, "ticks": ticks, "n_members": n, "stopped": None,
             "timings": {"build_s": t_built - t_start, "run_s": t_done - t_built,
                         "us_per_tick": 1e6 * (t_done - t_built) / max(ticks, 1)}}
-    result = RunResult(np.arange(ticks) * diagram.dt, signals, info, config=diagram.source)
+    config = None
+    if diagram.source is not None:   # the configuration as run: rerunning it reproduces this run
+        config = {**diagram.source, "seed": seed, "duration": duration, "ensemble": ensemble}
+    result = RunResult(np.arange(ticks) * diagram.dt, signals, info, config=config)
     if bad is not None:
         ref, value = _first_nonfinite(compiled, bad, members)
         msg = f"{ref} became {value} at t = {k * diagram.dt:.6g} s (tick {k}); the run stopped there"
         info["stopped"] = msg
         raise SimulationError(msg, result=result)
     return result
+
+
+#: the most memory the logged signals of one run may take before the run is refused
+MAX_LOG_BYTES = 8 * 2**30
+
+
+def _check_log_memory(compiled: CompiledDiagram, K: int, n: int) -> None:
+    total = 0
+    for name in compiled.log_names:
+        block_path, _, port_name = compiled.resolve(name).rpartition(".")
+        port = compiled.flat.blocks[block_path].outputs[port_name]
+        total += K * n * int(np.prod(port.shape, dtype=int)) * np.dtype(port.dtype).itemsize
+    if total > MAX_LOG_BYTES:
+        raise UserError(f"logging {len(compiled.log_names)} signals over {K} ticks x {n} members needs "
+                        f"{total / 2**30:.1f} GiB (limit {MAX_LOG_BYTES / 2**30:.0f} GiB): shorten duration, "
+                        f"raise dt, log fewer signals or run fewer members")
 
 
 def _any_nonfinite(values) -> bool:

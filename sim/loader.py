@@ -80,13 +80,16 @@ class Source:
 
     def __init__(self, path: str, data, marks: dict):
         self.path, self.data, self.marks = path, data, marks
+        self.overridden: list[tuple] = []    # key paths set from the command line (--set)
 
     def where(self, keypath: tuple = ()) -> str:
         kp = tuple(keypath)
+        dotted = ".".join(str(k) for k in kp)
+        if any(kp[:len(o)] == o for o in self.overridden):
+            return f"--set {dotted}"
         while kp and kp not in self.marks:
             kp = kp[:-1]
         line, col = self.marks.get(kp, (1, 1))
-        dotted = ".".join(str(k) for k in keypath)
         return f"{self.path}:{line}:{col}" + (f": {dotted}" if dotted else "")
 
 
@@ -262,6 +265,7 @@ def loads(text: str, overrides=None, name: str = "<string>", base_dir=".") -> Di
 
 def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     data = apply_overrides(src.data, overrides)
+    src.overridden += [tuple(o.partition("=")[0].strip().split(".")) for o in overrides or ()]
     # An empty section ("wires:" with nothing under it) means an empty one, not an error.
     data = {k: v for k, v in data.items() if not (v is None and k in ("params", "subsystems", "wires"))}
     raw_params = data.get("params", {})

@@ -160,3 +160,36 @@ def test_console_entry_point_prints_no_traceback(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "unknown block type 'Nope'" in proc.stderr
     assert proc.stdout == ""
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["run", PID_STEP, "--seed", "-1"], "seed must be >= 0"),
+    (["run", PID_STEP, "--member", "3"], "member 3 is outside the ensemble of 1"),
+    (["run", PID_STEP, "--ensemble", "4", "--member", "-1"], "member -1 is outside the ensemble of 4"),
+    (["run", PID_STEP, "--duration", "1e9"], "GiB (limit"),
+    (["run", PID_STEP, "--set", "dt=0"], "--set dt: input should be greater than 0"),
+])
+def test_bad_run_options_exit_2(capsys, tmp_path, argv, expect):
+    code, out, err = run_cli(capsys, *argv, "--out", str(tmp_path / "o"))
+    assert code == 2 and expect in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_unwritable_output_exits_2(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code, out, err = run_cli(capsys, "run", PID_STEP, "--out", str(blocker / "sub"), "--duration", "0.01")
+    assert code == 2 and "graspsim: error:" in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_config_records_command_line_seed_duration_and_member(capsys, tmp_path):
+    out = tmp_path / "r"
+    code, _, err = run_cli(capsys, "run", str(ROOT / "diagrams" / "finger_touch.yaml"), "--seed", "5",
+                           "--duration", "0.3", "--ensemble", "4", "--member", "2", "--out", str(out))
+    assert code == 0, err
+    r = sim.results.load(out)
+    assert r.info["members"] == [2] and r.info["seed"] == 5
+    import yaml
+    cfg = yaml.safe_load((out / "config.yaml").read_text())
+    assert (cfg["seed"], cfg["duration"], cfg["ensemble"]) == (5, 0.3, 4)
+    again = sim.run(sim.loader.loads((out / "config.yaml").read_text()), members=[2])
+    assert np.array_equal(again["hand.L1"], r["hand.L1"])       # the saved configuration reproduces the run

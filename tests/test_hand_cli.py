@@ -94,3 +94,23 @@ def test_export_without_load_cell_signals(runs, tmp_path, capsys):
     assert main(["export", str(tmp_path), "--csv", str(tmp_path / "out"), "--fingers", "1"]) == 2
     err = capsys.readouterr().err
     assert "no logged signal 'hand.L1'" in err and len(err.strip().splitlines()) == 1
+
+
+def test_export_labels_runs_by_ensemble_member(tmp_path, capsys):
+    """A results folder of members 5 and 7 exports run labels 5 and 7, not 0 and 1."""
+    from sim.cli import main
+    out = tmp_path / "r"
+    assert main(["run", str(ROOT / "diagrams/finger_bend.yaml"), "--ensemble", "10", "--member", "5", "--member", "7",
+                 "--duration", "0.3", "--out", str(out), "--quiet"]) == 0
+    assert main(["export", str(out), "--csv", str(tmp_path / "csv"), "--fingers", "1"]) == 0
+    capsys.readouterr()
+    import csv
+    with open(tmp_path / "csv" / "finger1.csv") as f:
+        runs = {int(row["run"]) for row in csv.DictReader(f)}
+    assert runs == {5, 7}
+
+
+def test_export_writes_exact_lattice_values_for_any_resolution(tmp_path):
+    from reports.hand_cli import write_csv
+    path = write_csv(tmp_path / "f.csv", np.array([1, 3]), np.array([2, -1]), np.array([0, 0]), 0.025, 0.5)
+    assert path.read_text().splitlines()[1:] == ["0.025,1.0,0", "0.075,-0.5,0"]
