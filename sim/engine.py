@@ -185,7 +185,8 @@ def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, 
     diagram:  a :class:`sim.diagram.Diagram` (built in Python or by ``sim.load``).
     ensemble: number of members (default: the diagram's ``ensemble``); member k uses random streams keyed by k.
     seed:     the run's seed (default: the diagram's).
-    members:  member indices to run (default ``range(ensemble)``); ``members=[k]`` runs member k alone.
+    members:  member indices to run (default ``range(ensemble)``); ``members=[k]`` runs member k alone
+              (without ``ensemble``, the ensemble is taken large enough to hold them).
     duration: seconds (default: the diagram's); there are round(duration/dt) ticks, t_k = k*dt.
     log:      glob patterns of signals to record ('hand.E*'); default: the diagram's ``log``, else every
               top-level signal.
@@ -197,7 +198,9 @@ def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, 
     from .results import RunResult
 
     t_start = time.perf_counter()
-    ensemble = diagram.ensemble if ensemble is None else int(ensemble)
+    if ensemble is None:   # members alone imply an ensemble large enough to hold them
+        ensemble = max([diagram.ensemble] + [int(m) + 1 for m in members or ()])
+    ensemble = int(ensemble)
     seed = diagram.seed if seed is None else int(seed)
     duration = diagram.duration if duration is None else float(duration)
     if ensemble < 1:

@@ -164,7 +164,7 @@ def test_console_entry_point_prints_no_traceback(tmp_path):
 
 @pytest.mark.parametrize("argv, expect", [
     (["run", PID_STEP, "--seed", "-1"], "seed must be >= 0"),
-    (["run", PID_STEP, "--member", "3"], "member 3 is outside the ensemble of 1"),
+    (["run", PID_STEP, "--ensemble", "2", "--member", "3"], "member 3 is outside the ensemble of 2"),
     (["run", PID_STEP, "--ensemble", "4", "--member", "-1"], "member -1 is outside the ensemble of 4"),
     (["run", PID_STEP, "--duration", "1e9"], "GiB (limit"),
     (["run", PID_STEP, "--set", "dt=0"], "--set dt: input should be greater than 0"),
