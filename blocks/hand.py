@@ -693,7 +693,8 @@ class HandPlant(Block):
                     x["s"], x["v"] = s_new, v_new
                     done = True
         if not done:
-            self._full_steps(x, U, UR, touch, Fext, contact, rot, obj_active)
+            full = self._full_steps_scalar if n == 1 else self._full_steps
+            full(x, U, UR, touch, Fext, contact, rot, obj_active)
         self._draw_noise(x)
         self._bends(x)
         self._kinematics(x, rot)
@@ -803,6 +804,171 @@ class HandPlant(Block):
         x["s"], x["v"], x["phi"], x["w"] = s, v, phi, w
         if obj_active:
             x["xo"], x["vo"], x["th"], x["om"], x["zo"], x["vz"], x["xi"] = xo, vo, th, om, zo, vz, xi
+
+    def _full_steps_scalar(self, x, U, UR, touch, Fext, contact, rot, obj_active):
+        """:meth:`_full_steps` for one member in Python floats: the same IEEE operations in the same order (+ - * /,
+        sqrt, abs, min, max and copysign are exact in both), so the same bits as the member inside an ensemble, at a
+        fraction of the cost of numpy on one-element arrays."""
+        h, a, inv = self.h, self.a_s, self.inv_s
+        cs = math.copysign
+        s0 = x["s"][0].tolist()
+        phi0 = x["phi"][0].tolist()
+        s, v, phi, w = list(s0), x["v"][0].tolist(), list(phi0), x["w"][0].tolist()
+        Fgrav, drds, dzds, r = (x[k][0].tolist() for k in ("Fgrav", "drds", "dzds", "r"))
+        hv = x["h"][0].tolist()
+        dh = x["dh"][0].tolist()
+        X0 = x["X"][0].tolist()
+        z0 = x["z"][0].tolist()
+        if touch is None:
+            F0 = Fgrav
+        else:
+            tc = touch[0].tolist()
+            F0 = [Fgrav[i] + drds[i] * tc[i] for i in range(3)]
+        GU = [self.G_F * u for u in U[0].tolist()]
+        mu_sl, Fc0, stroke = self.mu_sl, self.F_c0, self.stroke
+        if obj_active:
+            xo, vo = x["xo"][0].tolist(), x["vo"][0].tolist()
+            th, om, zo, vz = float(x["th"][0]), float(x["om"][0]), float(x["zo"][0]), float(x["vz"][0])
+            xi = x["xi"][0].tolist()
+            sup = bool(x["supported"][0])
+            Fe = None if Fext is None else Fext[0].tolist()
+        if rot:
+            tau0 = [0.0, 0.0] if UR is None else [self.k_r * u for u in UR[0].tolist()]
+            hJ, damp = h / self.J_r, 1.0 / (1.0 + h * self.b_r / self.J_r)
+            plo, phh = self.phi_lo, self.phi_hi
+        touching = False
+        for _ in range(self.substeps):
+            if contact:
+                X, V, Z, VZ = [], [], [], []
+                for i in range(3):
+                    dsi = (s[i] - s0[i]) * drds[i]
+                    Xi = [X0[i][0] + dsi * hv[i][0], X0[i][1] + dsi * hv[i][1]]
+                    dvi = drds[i] * v[i]
+                    Vi = [dvi * hv[i][0], dvi * hv[i][1]]
+                    if i != 1:
+                        m = 0 if i == 0 else 1
+                        c = (phi[m] - phi0[m]) * r[i]
+                        Xi = [Xi[0] + c * dh[i][0], Xi[1] + c * dh[i][1]]
+                        cw = r[i] * w[m]
+                        Vi = [Vi[0] + cw * dh[i][0], Vi[1] + cw * dh[i][1]]
+                    X.append(Xi)
+                    V.append(Vi)
+                    Z.append(z0[i] + (s[i] - s0[i]) * dzds[i])
+                    VZ.append(dzds[i] * v[i])
+                Fp, Fz, fn, xi, ft, touching = self._contact_forces_scalar(X, Z, V, VZ, xo, vo, om, vz, xi)
+            Fload = F0
+            if touching:
+                Fload = [(F0[i] + drds[i] * (Fp[i][0] * hv[i][0] + Fp[i][1] * hv[i][1])) + dzds[i] * Fz[i]
+                         for i in range(3)]
+            for i in range(3):
+                p = a * v[i] + (GU[i] - Fload[i])
+                Fmax = mu_sl * abs(Fload[i]) + Fc0
+                vi = cs(max(abs(p) - Fmax, 0.0), p) * inv
+                si = s[i] + h * vi
+                if si < 0.0:
+                    si, vi = 0.0, max(vi, 0.0)
+                elif si > stroke:
+                    si, vi = stroke, min(vi, 0.0)
+                s[i], v[i] = si, vi
+            if rot:
+                tau = list(tau0)
+                if touching:
+                    tau = [tau[0] - r[0] * (Fp[0][0] * dh[0][0] + Fp[0][1] * dh[0][1]),
+                           tau[1] - r[2] * (Fp[2][0] * dh[2][0] + Fp[2][1] * dh[2][1])]
+                for m in range(2):
+                    wm = (w[m] + hJ * tau[m]) * damp
+                    pm = phi[m] + h * wm
+                    if pm < plo:
+                        pm, wm = plo, max(wm, 0.0)
+                    elif pm > phh:
+                        pm, wm = phh, min(wm, 0.0)
+                    w[m], phi[m] = wm, pm
+            if obj_active:
+                Fx = 0.0 if Fe is None else Fe[0]
+                Fy = 0.0 if Fe is None else Fe[1]
+                Fzs = self.W_o
+                Tq = 0.0
+                if touching:
+                    Fx = Fx + ((Fp[0][0] + Fp[1][0]) + Fp[2][0])
+                    Fy = Fy + ((Fp[0][1] + Fp[1][1]) + Fp[2][1])
+                    Fzs = Fzs + ((Fz[0] + Fz[1]) + Fz[2])
+                    Tq = Tq + self.R_o * ((ft[0] + ft[1]) + ft[2])
+                vo, om, vz, zo = self._object_step_scalar(sup, vo, om, vz, zo, Fx, Fy, Fzs, Tq)
+                xo = [xo[0] + h * vo[0], xo[1] + h * vo[1]]
+                th = th + h * om
+        x["s"], x["v"] = np.array([s]), np.array([v])
+        x["phi"], x["w"] = np.array([phi]), np.array([w])
+        if obj_active:
+            x["xo"], x["vo"] = np.array([xo]), np.array([vo])
+            x["th"], x["om"], x["zo"], x["vz"] = np.array([th]), np.array([om]), np.array([zo]), np.array([vz])
+            x["xi"] = np.array([xi], dtype=float).reshape(1, 3, 2)
+
+
+    def _contact_forces_scalar(self, X, Z, V, VZ, xo, vo, om, vz, xi):
+        """:meth:`_contact_forces` for one member (lists of floats); returns lists."""
+        sqrt = math.sqrt
+        Rt = self.R_o + self.r_t
+        geo = []
+        any_touch = False
+        for i in range(3):
+            dx, dy = xo[0] - X[i][0], xo[1] - X[i][1]
+            dist = sqrt(dx * dx + dy * dy)
+            delta = Rt - dist
+            t = delta > 0.0
+            any_touch = any_touch or t
+            geo.append((dx, dy, dist, delta, 1.0 if t else 0.0))
+        if not any_touch:
+            z2 = [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]
+            return [list(p) for p in z2], [0.0] * 3, [0.0] * 3, [list(p) for p in z2], [0.0] * 3, False
+        kc, cc, kt, ct, mu, h, R = self.kc, self.cc, self.kt, self.ct, self.mu, self.h, self.R_o
+        Fp, Fz, fns, xin, fts = [], [], [], [], []
+        for i in range(3):
+            dx, dy, dist, delta, t = geo[i]
+            inv = 1.0 / max(dist, 1e-9)
+            nx, ny = dx * inv, dy * inv
+            rvx = vo[0] - V[i][0]
+            rvy = vo[1] - V[i][1]
+            ddelta = -(nx * rvx + ny * rvy)
+            fn = max(kc * delta + cc * ddelta, 0.0) * t
+            vt = (-ny * rvx + nx * rvy) - R * om
+            vzr = vz - VZ[i]
+            xt = xi[i][0] * t
+            xz = xi[i][1] * t
+            ft = kt * xt + ct * vt
+            fz = kt * xz + ct * vzr
+            mag = sqrt(ft * ft + fz * fz)
+            cap = mu * fn
+            scale = cap / max(mag, 1e-300) if mag > cap else 1.0
+            ft, fz = ft * scale, fz * scale
+            xin.append([(xt * scale + h * vt) * t, (xz * scale + h * vzr) * t])
+            Fp.append([fn * nx + ft * ny, fn * ny - ft * nx])
+            Fz.append(-fz)
+            fns.append(fn)
+            fts.append(ft)
+        return Fp, Fz, fns, xin, fts, True
+
+
+    def _object_step_scalar(self, sup, vo, om, vz, zo, Fx, Fy, Fzs, Tq):
+        """:meth:`_object_step` for one member in floats."""
+        h, m, I = self.h, self.m_o, self.I_o
+        vz_free = vz + (h / m) * Fzs
+        on_table = sup and zo >= 0.0 and vz_free >= 0.0
+        vz = 0.0 if on_table else vz_free
+        zo = zo + h * vz
+        if sup:
+            zo = min(zo, 0.0)
+        vx = vo[0] + (h / m) * Fx
+        vy = vo[1] + (h / m) * Fy
+        omf = om + (h / I) * Tq
+        if self.support is not None and on_table:
+            N = max(Fzs, 0.0) * 1.0
+            dv = (h / m) * self.support["mu"] * N
+            sp = math.sqrt(vx * vx + vy * vy)
+            k = max(sp - dv, 0.0) / max(sp, 1e-300)
+            vx, vy = vx * k, vy * k
+            dw = (h / I) * self.support["mu"] * N * (2.0 / 3.0) * self.R_o
+            omf = math.copysign(max(abs(omf) - dw, 0.0), omf)
+        return [vx, vy], omf, vz, zo
 
     def _object_step(self, sup, vo, om, vz, zo, Fx, Fy, Fzs, Tq):
         """One semi-implicit sub-step of the object's velocities (support friction solved implicitly)."""

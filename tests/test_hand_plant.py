@@ -322,6 +322,26 @@ def test_same_seed_same_bits_and_member_alone():
             assert np.array_equal(alone[o], a[o][:, k]), (k, o)
 
 
+def test_member_alone_equals_member_in_ensemble_while_grasping_and_pushed():
+    """The single-run float path of the contact sub-steps gives the bits of the ensemble's numpy path: three
+    fingers squeezing, the object pushed off its support and rotating, rotation motors driven."""
+    kw = dict(object={"radius": 30.0, "spread": 2.0}, s0=[40.8, 32.5, 40.8],
+              disturbance={"force": 12.0, "start": 0.3, "stop": 0.5})
+    ports = ("E1", "E2", "E3", "L1", "L2", "L3", "fn1", "fn2", "fn3", "obj", "A1", "A3", "X1")
+    drive = lambda k, t: {"u1": 1.5, "u2": 1.5, "u3": 1.5, "ur1": -0.5, "ur3": 0.4}  # noqa: E731
+    p, x = make(n=3, seed=4, **kw)
+    ens, _ = simulate(p, x, 600, inputs=drive, outs=ports)
+    assert (ens["fn2"] > 1.0).any(axis=0).all()                 # every member is really in contact
+    assert np.ptp(ens["obj"][:, :, 0], axis=0).max() > 0.1      # and its object really moves
+    for k in range(3):
+        p, x = make(n=1, **kw)
+        x = p.init(1, MemberStreams(4, "hand", [k]))
+        alone, _ = simulate(p, x, 600, inputs=drive, outs=ports)
+        for o in ports:
+            a, b = alone[o], ens[o][:, k]
+            assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b)), (k, o)
+
+
 def test_lock_draws_truncated_and_redrawn_per_bend():
     p, x = make(n=2000, seed=3, object=None)
     sl = x["sL"]
