@@ -94,11 +94,18 @@ def main(argv=None) -> int:
     t_plantN, _ = best(lambda: plant_alone(args.members, U, S), max(1, args.repeat // 3))
     t_ref, _ = best(lambda: reference_loop(U, S), args.repeat)
     ticks = U.shape[0]
+    # the same bend closing on a 30 mm cylinder: about 2 s of the 5 s with all three fingers in contact
+    grasp = sim.load(ROOT / "diagrams" / "finger_bend.yaml",
+                     overrides=["blocks.hand.object={radius: 30, spread: 0}", "log=[hand.fn2]"])
+    t_grasp, rg = best(lambda: sim.run(grasp, duration=5.0), args.repeat)
+    contact_ticks = int((rg["hand.fn2"] > 0).sum())
     print(f"HandPlant benchmark ({ticks} ticks of 1 ms, {S} sub-steps per tick)")
     print(f"{'case':58s} {'time':>10s} {'budget':>8s}")
     print(f"{'finger_bend.yaml, single 5 s run (plant + 3 PIDs + engine)':58s} {t_single:9.3f}s {'1 s':>8s}")
     dur = re.t.size * 1e-3
     print(f"{f'finger_bend.yaml, {args.members} members x {dur:g} s':58s} {t_ens:9.3f}s {'60 s':>8s}")
+    print(f"{'finger_bend.yaml + 30 mm object, single 5 s run':58s} {t_grasp:9.3f}s "
+          f"({contact_ticks} ticks in contact)")
     print(f"{'plant alone, single run: per control step':58s} {1e6 * t_plant1 / ticks:8.1f}us")
     print(f"{'plant alone, single run: per sub-step (all 3 fingers)':58s} {1e6 * t_plant1 / ticks / S:8.2f}us")
     print(f"{f'plant alone, {args.members} members: per sub-step per member':58s} "
