@@ -1,6 +1,13 @@
 """Benchmark of the contact detector (Algorithm 2) and of Algorithm 1 fast vs literal.
 
-    python bench/contact.py [--points 150000] [--alg1-points 20000] [--queries 20000] [--skip-literal]
+    python bench/contact.py [--data plant|bands] [--points 150000] [--alg1-points 20000] [--queries 20000]
+                            [--skip-literal]
+
+``--data plant`` (default): D is made by the hand plant, ``diagrams/finger_bend.yaml`` run as an ensemble (finger 1;
+seed 1 for Algorithm 2's D, seed 3 for Algorithm 1's), whole bends added in member order until D holds about
+``--points`` distinct lattice points, cleaned as ``graspsim export`` does (``reports.hand_cli.clean_bends``); the
+queries come from held-out plant runs (seed 7: three no-contact bends and three contact-twice runs of
+``finger_touch.yaml``) plus uniform points. ``--data bands``: the same from the synthetic generator tests/bands.py.
 
 Every figure is measured in the same run as its references (brute-force numpy, scipy cKDTree, scikit-learn KDTree,
 scikit-learn DBSCAN in the literal loop); ratios are printed next to them. Single-query latency is one point per call,
@@ -22,6 +29,47 @@ sys.path.insert(0, os.path.join(os.path.dirname(HERE), "tests"))
 
 import bands  # noqa: E402
 from blocks.contact import ContactDetector, ContactModel  # noqa: E402
+
+ROOT = os.path.dirname(HERE)
+PLANT_POINTS_PER_BEND = 1500   # first batch = target / this (~100 bends for 150k); each sim.run call costs ~1.2 s
+                               # fixed (6000 ticks) plus ~10 ms per member, so few large batches; doubles per call
+
+
+def plant_runs(diagram, seed, members):
+    """Finger 1's (E, L) of ``members`` of a plant diagram: two (n, T) arrays."""
+    import sim
+    d = sim.load(os.path.join(ROOT, "diagrams", diagram))
+    r = sim.run(d, seed=seed, members=list(members), log=["hand.E1", "hand.L1"])
+    E, L = (np.asarray(r[k], dtype=float) for k in ("hand.E1", "hand.L1"))
+    return (E[None, :], L[None, :]) if E.ndim == 1 else (E, L)
+
+
+def make_D_plant(target, seed):
+    """finger_bend.yaml bends (finger 1) in member order until about ``target`` distinct lattice points, cleaned
+    as ``graspsim export`` does. Returns (points (n, 2) [E, L], bends, samples)."""
+    from reports.hand_cli import clean_bends
+    Es, Ls, seen = [], [], set()
+    n, b0, batch = 0, 0, max(8, -(-target // PLANT_POINTS_PER_BEND))
+    while n < target:
+        E, L = plant_runs("finger_bend.yaml", seed, range(b0, b0 + batch))
+        b0, batch = b0 + batch, 2 * batch
+        for e, l in zip(E, L):
+            Es.append(e)
+            Ls.append(l)
+            seen.update(((np.rint(e / 0.01).astype(np.int64) << 20) + np.rint(l / 0.01).astype(np.int64)).tolist())
+            n = len(seen)
+            if n >= target:
+                break
+    E, L = np.array(Es), np.array(Ls)
+    iE, iL, _ = clean_bends(E, L, 0.01, 0.01, "all")
+    return np.column_stack([iE * 0.01, iL * 0.01]), len(Es), E.size
+
+
+def plant_stream():
+    """Held-out plant runs of finger 1 as one 1 kHz stream: 3 no-contact bends, 3 contact-twice runs (seed 7)."""
+    E0, L0 = plant_runs("finger_bend.yaml", 7, range(3))
+    E1, L1 = plant_runs("finger_touch.yaml", 7, range(3, 6))      # other members: other locks and noise
+    return np.column_stack([np.concatenate([E0.ravel(), E1.ravel()]), np.concatenate([L0.ravel(), L1.ravel()])])
 
 
 def make_D(target, seed):
@@ -64,6 +112,8 @@ def timer_overhead(n=20000):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", choices=("plant", "bands"), default="plant",
+                    help="D from the hand plant (finger_bend.yaml, default) or from tests/bands.py")
     ap.add_argument("--points", type=int, default=150_000)
     ap.add_argument("--alg1-points", type=int, default=20_000)
     ap.add_argument("--queries", type=int, default=20_000)
@@ -74,12 +124,19 @@ def main(argv=None):
     from sklearn.neighbors import KDTree
 
     print("== Algorithm 2 (real-time detector) ==")
-    raw, runs = make_D(args.points, seed=1)
+    t0 = time.perf_counter()
+    if args.data == "plant":
+        raw, runs, rows = make_D_plant(args.points, seed=1)
+    else:
+        raw, runs = make_D(args.points, seed=1)
+        rows = raw.shape[0]
+    t_data = time.perf_counter() - t0
     t0 = time.perf_counter()
     model = ContactModel(max_pts=20, fos=1.5).fit(raw)
     t_fit = time.perf_counter() - t0
     s = model.summary()
-    print(f"D: {runs} bends, {s['n_raw_points']} rows, {s['n_points']} distinct lattice points; fast Algorithm 1 "
+    print(f"D: {runs} bends ({args.data}, made in {t_data:.2f} s), {rows} rows, {s['n_points']} distinct lattice "
+          f"points; fast Algorithm 1 "
           f"{t_fit:.2f} s (incl. the table): Eps={s['eps']:g} MinPts={s['min_pts']} tEps={s['t_eps']:g} "
           f"tMinPts={s['t_min_pts']}, {s['n_checks']} loop checks, {s['n_evals']} evaluated")
     print(f"index: lattice table, {s['index_tiles']} tiles of {1 << model.table_.sh}^2 bits, "
@@ -87,8 +144,11 @@ def main(argv=None):
 
     # queries: held-out runs (the 1 kHz stream), one with touches, plus uniform points around the band
     rng = np.random.default_rng(7)
-    held = [bands.bend_run(rng, touches=((25, 2.5), (49, 2.5)) if i % 2 else ())[:2] for i in range(6)]
-    stream = np.column_stack([np.concatenate([h[0] for h in held]), np.concatenate([h[1] for h in held])])
+    if args.data == "plant":
+        stream = plant_stream()
+    else:
+        held = [bands.bend_run(rng, touches=((25, 2.5), (49, 2.5)) if i % 2 else ())[:2] for i in range(6)]
+        stream = np.column_stack([np.concatenate([h[0] for h in held]), np.concatenate([h[1] for h in held])])
     uni = np.column_stack([np.round(rng.uniform(0, 52, 5000), 2), np.round(rng.uniform(-0.5, 5, 5000), 2)])
     Q = np.vstack([stream, uni])
     Q = Q[rng.permutation(len(Q))[:args.queries]]
@@ -182,11 +242,14 @@ def main(argv=None):
         print(f"  {name:40s} {t * 1e3:9.3f} ms  {res[2][1] / t:7.1f}x vs cKDTree  same={np.array_equal(r, res[0][2])}")
 
     print("\n== Algorithm 1: fast vs literal (scikit-learn DBSCAN in the paper's loop) ==")
-    raw1, runs1 = make_D(args.alg1_points, seed=3)
+    if args.data == "plant":
+        raw1, runs1, _ = make_D_plant(args.alg1_points, seed=3)
+    else:
+        raw1, runs1 = make_D(args.alg1_points, seed=3)
     t0 = time.perf_counter()
     fast = ContactModel(max_pts=20, fos=1.5, method="fast").fit(raw1)
     tf = time.perf_counter() - t0
-    print(f"D: {runs1} bends, {fast.n_points_} distinct points; MaxPts = 20, FoS = 1.5")
+    print(f"D: {runs1} bends ({args.data}), {fast.n_points_} distinct points; MaxPts = 20, FoS = 1.5")
     print(f"  fast    {tf:8.2f} s  Eps={fast.eps_:g} MinPts={fast.min_pts_} tEps={fast.t_eps_:g} "
           f"tMinPts={fast.t_min_pts_} checks={fast.n_checks_} (evaluated {fast.n_evals_})")
     if not args.skip_literal:
