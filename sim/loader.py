@@ -33,7 +33,7 @@ RESERVED_BLOCK_KEYS = ("type", "period", "offset")
 
 # ---------------------------------------------------------------------- the file format
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)   # no "true" as 1 s, no "5" as 5
 
 
 class SubsystemSpec(_Strict):
