@@ -691,8 +691,13 @@ class ContactModel:
         if not p.is_file():
             raise DataError(f"contact model {str(p)!r} not found")
         try:
-            with np.load(p, allow_pickle=False) as z:
-                if "format" not in z.files or str(z["format"]) != FORMAT:
+            z = np.load(p, allow_pickle=False)
+        except Exception:   # not an npz at all (a CSV, a pickle): say what was expected
+            raise DataError(f"{p}: not a contact model (expected a .npz written by 'graspsim learn-contact')") \
+                from None
+        try:
+            with z:
+                if not hasattr(z, "files") or "format" not in z.files or str(z["format"]) != FORMAT:
                     raise DataError(f"{p}: not a graspsim contact model (format {FORMAT!r} expected)")
                 D = np.asarray(z["D"], dtype=np.int64)
                 res = z["resolution"].astype(float)

@@ -193,7 +193,7 @@ def test_load_errors(tmp_path):
         ContactModel.load(tmp_path / "missing.npz")
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a zip")
-    with pytest.raises(DataError, match="malformed"):
+    with pytest.raises(DataError, match="not a contact model"):
         ContactModel.load(bad)
     other = tmp_path / "other.npz"
     np.savez(other, x=np.arange(3))
