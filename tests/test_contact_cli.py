@@ -126,7 +126,7 @@ def test_missing_files_exit_2(tmp_path, capsys):
     assert code == 2 and "not found" in err
     (tmp_path / "junk.npz").write_bytes(b"junk")
     code, _, err = run_cli(["detect", str(tmp_path / "junk.npz"), path], capsys)
-    assert code == 2 and "malformed" in err
+    assert code == 2 and "not a contact model" in err
     np.savez(tmp_path / "noL.npz", E=np.arange(3.0))
     code, _, err = run_cli(["learn-contact", str(tmp_path / "noL.npz")], capsys)
     assert code == 2 and "missing array 'L'" in err
