@@ -598,7 +598,6 @@ class HandPlant(Block):
 
     def _contact_end(self, x):
         """Forces at the current (end-of-step) state, cached for the sensors."""
-        n = x["n"]
         if self.obj is None:
             x["Fp"], x["Fz"], x["fn"], x["contact"] = None, x["zeros3"], x["zeros3"], False
             return

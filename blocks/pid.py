@@ -261,13 +261,8 @@ class PID(Block):
             xin = xin + kbTs * (u - v)
         if tracking:
             xin = xin + ktTs * (track - u)
-        x[3] = xin
-        x[4] = (xd + Ts * d if filt else kde) if has_d else xd
-        x[5] = u
-        x[6] = r
-        x[7] = y
-        x[8] = reset
-        x[9] = track
+        # stash: the next state and the inputs it was computed from (the update reuses it)
+        x[3:10] = (xin, (xd + Ts * d if filt else kde) if has_d else xd, u, r, y, reset, track)
         return u
 
     def scalar_update(self, t, x, r, y, reset, track):
@@ -323,13 +318,8 @@ class PID(Block):
             xin = xin + kbTs * (u - v)
         if tracking:
             xin = xin + ktTs * (track - u)
-        x[3] = xin
-        x[4] = (xd + Ts * d if filt else kde) if has_d else xd
-        x[5] = u
-        x[6] = r
-        x[7] = y
-        x[8] = reset
-        x[9] = track
+        # stash: the next state and the inputs it was computed from (the update reuses it)
+        x[3:10] = (xin, (xd + Ts * d if filt else kde) if has_d else xd, u, r, y, reset, track)
         return u
 
     def update(self, t, x, r, y, reset, track):

@@ -17,7 +17,7 @@ port by port: ``algebraic loop: sum.y -> gain.u -> gain.y -> sum.u2 -> sum.y``.
 from __future__ import annotations
 
 import difflib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from .block import Block, Port
 from .errors import DiagramError

@@ -84,13 +84,11 @@ class CompiledDiagram:
 
     def _generate(self) -> str:
         outs, upds, guards, constant_outs = [], [], [], []
-        params = []
         for bi, path in enumerate(self.order):
             block = self.flat.blocks[path]
             args = ", ".join(["t", f"x{bi}"] + [self._input_expr(path, p, port) for p, port in block.inputs.items()])
             ys = [self.var[f"{path}.{o}"] for o in block.outputs]
             due = None if block.period == 1 else f"k % {block.period} == {block.offset}"
-            params.append(bi)
             hoist = block.constant_output and not block.inputs and block.is_stateless()
             if ys:
                 lhs = ys[0] if len(ys) == 1 else ", ".join(ys)

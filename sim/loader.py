@@ -279,7 +279,7 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     try:
         spec = DiagramFile.model_validate(resolved)
     except ValidationError as e:
-        raise _pydantic_error(e, src, resolved) from None
+        raise _pydantic_error(e, src) from None
     d = Diagram(spec.name, dt=spec.dt, duration=spec.duration, seed=spec.seed, ensemble=spec.ensemble,
                 log=spec.log)
     ctx = _Context(src, spec.subsystems, resolved.get("subsystems", {}), base_dir)
@@ -408,16 +408,13 @@ class _Context:
         return sub
 
 
-def _pydantic_error(e: ValidationError, src: Source, data: dict) -> UserError:
+def _pydantic_error(e: ValidationError, src: Source) -> UserError:
     errors = e.errors()
     # An unknown key explains a "missing" one (a typo), so report it first.
     err = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
     loc = tuple(err["loc"])
     kind = err["type"]
     if kind == "extra_forbidden":
-        parent = data
-        for k in loc[:-1]:
-            parent = parent[k] if isinstance(parent, (dict, list)) else {}
         fields = _fields_at(loc[:-1])
         return UserError(f"unknown key{_near(loc[-1], fields)} (expected one of: {', '.join(fields)})",
                          src.where(loc))

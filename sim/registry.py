@@ -19,10 +19,10 @@ from .errors import UserError
 _TYPES: dict[str, type] | None = None
 
 
-def _add(types: dict, obj, origin: str) -> None:
+def _add(types: dict, obj) -> None:
     if isinstance(obj, dict):
         for v in obj.values():
-            _add(types, v, origin)
+            _add(types, v)
     elif isinstance(obj, type) and issubclass(obj, Block):
         types[obj.type_name()] = obj
 
@@ -39,9 +39,9 @@ def block_types() -> dict[str, type]:
                 continue
             mod = importlib.import_module(full)
             for name in getattr(mod, "__all__", ()):
-                _add(types, getattr(mod, name), full)
+                _add(types, getattr(mod, name))
         for ep in metadata.entry_points(group="graspsim.blocks"):
-            _add(types, ep.load(), ep.value)
+            _add(types, ep.load())
         _TYPES = types
     return _TYPES
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import DataError, UserError
+from .errors import DataError
 from .fileio import atomic_write_text, atomic_writer
 
 
@@ -172,4 +172,4 @@ def _jsonable(obj):
     return obj
 
 
-__all__ = ["RunResult", "load", "UserError"]
+__all__ = ["RunResult", "load"]
