@@ -45,3 +45,10 @@ class SimulationError(UserError):
     def __init__(self, message: str, where: str | None = None, result=None):
         super().__init__(message, where)
         self.result = result
+
+
+def did_you_mean(word, options, cutoff: float = 0.6) -> str:
+    """``"; did you mean X?"`` for the option nearest to ``word``, or ``""`` when none is near."""
+    import difflib
+    near = difflib.get_close_matches(str(word), [str(o) for o in options], n=1, cutoff=cutoff)
+    return f"; did you mean {near[0]}?" if near else ""

@@ -1,0 +1,156 @@
+"""Validated file data -> :class:`sim.diagram.Diagram`: blocks from the registry, subsystems, wires, checks."""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+import re
+from pathlib import Path
+
+from .. import registry
+from ..diagram import Diagram, split_ref
+from ..errors import UserError, did_you_mean
+from .expressions import resolve_params, substitute
+from .fileformat import EMPTY_MEANS_NONE, RESERVED_BLOCK_KEYS, UNSUBSTITUTED_SECTIONS, validate_file
+from .overrides import apply_overrides, overridden_paths
+from .yamlsource import Source
+
+
+def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
+    """Apply ``overrides`` to ``src``, substitute ``$names``, validate, and build and check the diagram."""
+    data = apply_overrides(src.data, overrides)
+    src.overridden += overridden_paths(overrides)
+    data = {k: v for k, v in data.items() if not (v is None and k in EMPTY_MEANS_NONE)}
+    raw_params = data.get("params", {})
+    if not isinstance(raw_params, dict):
+        raise UserError(f"params must be a mapping of names to values, got {raw_params!r}", src.where(("params",)))
+    names = resolve_params(raw_params, src, ("params",))
+    # Substitute first, so that $names work in top-level fields too; subsystems substitute per instance.
+    resolved = {k: (v if k in UNSUBSTITUTED_SECTIONS else substitute(v, names, src, (k,)))
+                for k, v in data.items()}
+    resolved["params"] = dict(names)
+    spec = validate_file(resolved, src)
+    d = Diagram(spec.name, dt=spec.dt, duration=spec.duration, seed=spec.seed, ensemble=spec.ensemble,
+                log=spec.log)
+    ctx = _Context(src, spec.subsystems, resolved.get("subsystems", {}), base_dir)
+    ctx.fill(d, resolved["blocks"], resolved.get("wires", []), ("blocks",), ("wires",), names)
+    d.source = resolved
+    _check(d, src)
+    return d
+
+
+def _check(d: Diagram, src: Source) -> None:
+    """Flatten (wires, shapes, loops) and resolve the log patterns now, so a bad file fails at load time."""
+    try:
+        flat = d.flatten()
+    except UserError as e:
+        raise (e if e.where else e.at(src.path)) from None
+    if d.log is not None:
+        from ..engine import select_signals
+        try:
+            select_signals(flat, d.log)
+        except UserError as e:
+            raise e.at(src.where(("log",))) from None
+
+
+class _Context:
+    """What building one file needs while it walks blocks and subsystem instances."""
+
+    def __init__(self, src: Source, subsystems: dict, raw_subsystems: dict, base_dir: Path):
+        self.src, self.subsystems, self.raw_subsystems, self.base_dir = src, subsystems, raw_subsystems, base_dir
+        self.stack: list[str] = []
+
+    def fill(self, d: Diagram, blocks: dict, wires: list, bpath: tuple, wpath: tuple, names: dict) -> None:
+        for bname, entry in blocks.items():
+            kp = bpath + (bname,)
+            d.add(str(bname), self.make_block(str(bname), entry, kp, names), where=self.src.where(kp))
+        for i, w in enumerate(wires):
+            where = self.src.where(wpath + (i,))
+            if not isinstance(w, str) or w.count("->") != 1:
+                raise UserError(f"a wire is 'src.port -> dst.port', got {w!r}", where)
+            a, b = (s.strip() for s in w.split("->"))
+            for ref in (a, b):
+                split_ref(ref, where)
+            d.connect(a, b, where=where)
+
+    def make_block(self, name: str, entry, kp: tuple, names: dict):
+        where = self.src.where(kp)
+        if not isinstance(entry, dict) or "type" not in entry:
+            raise UserError("a block is a mapping with a 'type' (e.g. {type: PID, kp: 1.0})", where)
+        type_name = entry["type"]
+        params = {k: v for k, v in entry.items() if k not in RESERVED_BLOCK_KEYS}
+        if type_name in self.subsystems:
+            block = self.make_subsystem(type_name, params, kp, names)
+        else:
+            if not isinstance(type_name, str):
+                raise UserError(f"type must be a block type name, got {type_name!r}", self.src.where(kp + ("type",)))
+            try:
+                cls = registry.lookup(type_name)
+            except UserError as e:
+                if self.subsystems:
+                    near = difflib.get_close_matches(type_name, list(self.subsystems), n=1)
+                    if near:
+                        e = UserError(f"unknown block type {type_name!r}; did you mean subsystem {near[0]}?")
+                raise e.at(self.src.where(kp + ("type",))) from None
+            block = self.construct(cls, params, kp)
+        for key in ("period", "offset"):
+            if key in entry:
+                v = entry[key]
+                if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "period" else 0):
+                    raise UserError(f"{key} must be an integer {'>= 1' if key == 'period' else '>= 0'} "
+                                    f"(base steps), got {v!r}", self.src.where(kp + (key,)))
+                setattr(block, key, v)
+        return block
+
+    def construct(self, cls, params: dict, kp: tuple):
+        sig = cls.parameters()
+        takes_any = any(p.kind == p.VAR_KEYWORD for p in inspect.signature(cls.__init__).parameters.values())
+        if not takes_any:
+            for key in params:
+                if key not in sig:
+                    raise UserError(f"unknown parameter of {cls.type_name()}{did_you_mean(key, sig, 0.5)} "
+                                    f"(parameters: {', '.join(sig) or 'none'})", self.src.where(kp + (key,)))
+        missing = [k for k, p in sig.items() if p.default is inspect.Parameter.empty and k not in params]
+        if missing:
+            raise UserError(f"{cls.type_name()} needs parameter {missing[0]!r}", self.src.where(kp))
+        for key in getattr(cls, "path_params", ()):
+            if isinstance(params.get(key), str):
+                p = Path(params[key])
+                params[key] = str(p if p.is_absolute() else self.base_dir / p)
+        try:
+            return cls(**params)
+        except UserError as e:
+            # point at the parameter the message is about: named in it, or its value quoted in it
+            bad = next((k for k in params if re.search(rf"\b{re.escape(str(k))}\b", e.message)), None) or \
+                next((k for k, v in params.items() if isinstance(v, str) and len(v) > 2 and v in e.message), None)
+            raise e.at(self.src.where(kp + ((bad,) if bad else ()))) from None
+
+    def make_subsystem(self, type_name: str, params: dict, kp: tuple, outer: dict) -> Diagram:
+        if type_name in self.stack:
+            raise UserError(f"subsystem {type_name} contains itself ({' -> '.join(self.stack + [type_name])})",
+                            self.src.where(kp))
+        spec = self.subsystems[type_name]
+        raw = self.raw_subsystems[type_name]
+        spath = ("subsystems", type_name)
+        for key in params:
+            if key not in spec.params:
+                raise UserError(f"unknown parameter of subsystem {type_name}{did_you_mean(key, spec.params, 0.5)} "
+                                f"(parameters: {', '.join(spec.params) or 'none'})", self.src.where(kp + (key,)))
+        names = resolve_params(spec.params, self.src, spath + ("params",), outer)
+        names.update(params)
+        blocks = substitute(raw.get("blocks", {}), names, self.src, spath + ("blocks",))
+        sub = Diagram(type_name)
+        self.stack.append(type_name)
+        self.fill(sub, blocks, raw.get("wires", []), spath + ("blocks",), spath + ("wires",), names)
+        self.stack.pop()
+        for ein, targets in spec.inputs.items():
+            try:
+                sub.export_input(ein, targets)
+            except UserError as e:
+                raise e.at(self.src.where(spath + ("inputs", ein))) from None
+        for eout, source in spec.outputs.items():
+            try:
+                sub.export_output(eout, source)
+            except UserError as e:
+                raise e.at(self.src.where(spath + ("outputs", eout))) from None
+        return sub
