@@ -291,6 +291,8 @@ class LTI(Block):
         self.outputs = {"y": Port(shape=oshape, feedthrough=("u",) if feed else ())}
         self.sysd = None
         self.generated_source = ""
+        # sample time -> discretized matrices and kernels; shared by the engine's per-compile copies of this block
+        self._by_dt: dict = {}
 
     # ------------------------------------------------------------------ parameters
     def _parse(self, sys):
@@ -407,9 +409,14 @@ class LTI(Block):
         return A, B, C, D
 
     # ------------------------------------------------------------------ contract
+    _COMPILED = ("sysd", "Ad", "Bd", "Cd", "Dd", "generated_source", "scalar_output", "scalar_update", "output",
+                 "update")
+
     def configure(self, dt):
-        if getattr(self, "_configured_dt", None) == dt:
-            return                       # same sample time as the last compile: the kernels are still valid
+        cached = self._by_dt.get(dt)
+        if cached is not None:           # compiled at this sample time before: the kernels are still valid
+            self.__dict__.update(cached)
+            return
         import control
         if self.sys_dt == 0:
             method = "bilinear" if self.method == "tustin" else self.method
@@ -430,7 +437,7 @@ class LTI(Block):
         self.Ad, self.Bd, self.Cd, self.Dd = A, B, C, D
         self.generated_source = _lti_kernels(A, B, C, D, self.n_inputs == 1, self.n_outputs == 1)
         self._build()
-        self._configured_dt = dt
+        self._by_dt[dt] = {k: self.__dict__[k] for k in self._COMPILED}
 
     def _build(self):
         ns = _compile(self.generated_source, f"<LTI {self.name or ''} kernels>")
@@ -455,6 +462,7 @@ class LTI(Block):
         state = dict(self.__dict__)
         for k in ("scalar_output", "scalar_update", "output", "update"):
             state.pop(k, None)
+        state["_by_dt"] = {}
         for k in ("sys", "sysd"):
             s = state.get(k)
             if s is not None:

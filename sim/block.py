@@ -195,9 +195,17 @@ class MemberStreams:
         self.seed = int(seed)
         self.name = name
         self.members = list(members)
-        key = zlib.crc32(name.encode())
-        self.generators = [np.random.Generator(np.random.PCG64(np.random.SeedSequence(self.seed, spawn_key=(key, m))))
-                           for m in self.members]
+        self._generators = None
+
+    @property
+    def generators(self) -> list:
+        """One ``numpy.random.Generator`` per member (made on first use: most blocks draw nothing)."""
+        if self._generators is None:
+            key = zlib.crc32(self.name.encode())
+            self._generators = [np.random.Generator(np.random.PCG64(np.random.SeedSequence(self.seed,
+                                                                                             spawn_key=(key, m))))
+                                for m in self.members]
+        return self._generators
 
     @property
     def n(self) -> int:

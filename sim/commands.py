@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -31,6 +32,8 @@ def register(commands) -> None:
     p.add_argument("--duration", type=float, help="simulated time, s")
     p.add_argument("--plot", action="store_true", help="also write one PNG per block")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--dump-loop", action="store_true",
+                   help="print the generated step loop (Python source, one comment per block) and exit")
     p.set_defaults(func=cmd_run)
 
     p = commands.add_parser("validate", help="check a diagram file without running it",
@@ -57,10 +60,16 @@ def cmd_run(args) -> int:
     from .loader import load
     path = Path(args.diagram) if args.diagram else DEFAULT_DIAGRAM
     diagram = load(path, overrides=args.set)
-    if args.ensemble is not None and args.ensemble < 1:
-        raise UserError(f"--ensemble must be >= 1, got {args.ensemble}")
-    if args.duration is not None and not args.duration > 0:
-        raise UserError(f"--duration must be > 0 s, got {args.duration}")
+    from .engine import MAX_ENSEMBLE
+    if args.ensemble is not None and not 1 <= args.ensemble <= MAX_ENSEMBLE:
+        raise UserError(f"--ensemble must be between 1 and {MAX_ENSEMBLE:,}, got {args.ensemble}")
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise UserError(f"--duration must be a positive number of seconds, got {args.duration}")
+    if args.dump_loop:
+        from .engine import compile_diagram
+        n = len(args.member) if args.member else args.ensemble or diagram.ensemble
+        print(compile_diagram(diagram, n).source, end="")
+        return 0
     out = Path(args.out) if args.out else Path("runs") / _slug(diagram.title)
     progress = sys.stderr.isatty() and not args.quiet
     try:
@@ -70,7 +79,7 @@ def cmd_run(args) -> int:
         if e.result is None:
             raise
         e.result.save(out)           # never lose what was computed
-        raise SimulationError(f"{e.message} (partial results in {out}/)", e.where, e.result) from None
+        raise type(e)(f"{e.message} (partial results in {out}/)", e.where, e.result) from e.__cause__
     result.save(out, plot=args.plot)
     if not args.quiet:
         _print_run_summary(diagram, result, out)

@@ -54,6 +54,7 @@ class Diagram(Block):
         self.seed = int(seed)
         self.ensemble = int(ensemble)
         self.log = log
+        self.members: list[int] | None = None   # run only these ensemble members (default: all)
         self.blocks: dict[str, Block] = {}
         self.wires: list[Wire] = []
         self.inputs: dict[str, Port] = {}
@@ -106,23 +107,34 @@ class Diagram(Block):
 
     # ------------------------------------------------------------------ flattening and checks
     def flatten(self) -> "FlatDiagram":
-        """Every subsystem replaced by its blocks; all checks of the module docstring applied."""
-        flat = FlatDiagram()
-        self._flatten_into(flat, prefix="")
+        """Every subsystem replaced by its blocks; all checks of the module docstring applied.
+
+        The leaves of the flat diagram are shallow copies of the blocks added, with ``name`` set to their dotted
+        path and ``period``/``offset`` to their effective sample time, so compiling (``configure``) never changes
+        a block that was added: one block object can serve at two rates, in two diagrams, or in two runs at once.
+        A subsystem with ``period`` P and ``offset`` O runs its blocks on a clock of P base steps starting at tick
+        O: an inner block with period p and offset o runs every P*p base steps from tick O + P*o.
+        """
+        flat = FlatDiagram(self.title)
+        self._flatten_into(flat, prefix="", period=1, offset=0)
         flat.check()
         return flat
 
-    def _flatten_into(self, flat: "FlatDiagram", prefix: str) -> None:
+    def _flatten_into(self, flat: "FlatDiagram", prefix: str, period: int, offset: int) -> None:
         for name, block in self.blocks.items():
             path = prefix + name
+            _check_rate(path, block, self.where.get(name, ""))
             if isinstance(block, Diagram):
-                block._flatten_into(flat, path + ".")
+                block._flatten_into(flat, path + ".", period * block.period, offset + period * block.offset)
                 for out, src in block.exported_outputs.items():
                     flat.aliases[f"{path}.{out}"] = flat.resolve_output(path + "." + src)
                 for ein, targets in block.exported_inputs.items():
                     flat.exports[f"{path}.{ein}"] = [f"{path}.{t}" for t in targets]
             else:
-                flat.blocks[path] = block
+                leaf = _shallow_copy(block)
+                leaf.name = path
+                leaf.period, leaf.offset = period * block.period, offset + period * block.offset
+                flat.blocks[path] = leaf
                 flat.where[path] = self.where.get(name, "")
         for w in self.wires:
             sp = self._port(w.src, "output", w.where)
@@ -132,10 +144,26 @@ class Diagram(Block):
                 flat.add_wire(src, dst, w, sp, dp)
 
 
+def _shallow_copy(block: Block) -> Block:
+    """A new instance sharing the block's attributes (not ``copy.copy``: that goes through pickling hooks)."""
+    leaf = object.__new__(type(block))
+    leaf.__dict__.update(block.__dict__)
+    return leaf
+
+
+def _check_rate(path: str, block: Block, where: str) -> None:
+    p, o = block.period, block.offset
+    if isinstance(p, bool) or not isinstance(p, int) or p < 1 or isinstance(o, bool) or not isinstance(o, int) \
+            or not 0 <= o < p:
+        raise DiagramError(f"{path}: period must be an integer >= 1 and offset an integer with 0 <= offset < "
+                           f"period, got period={p!r}, offset={o!r}", where or None)
+
+
 class FlatDiagram:
     """A diagram with subsystems expanded: leaf blocks by dotted path, and leaf-to-leaf wires."""
 
-    def __init__(self):
+    def __init__(self, title: str = ""):
+        self.title = title
         self.blocks: dict[str, Block] = {}
         self.where: dict[str, str] = {}
         self.drivers: dict[str, str] = {}         # "blk.in" -> "blk.out" (leaf names)
@@ -175,15 +203,18 @@ class FlatDiagram:
                 if ref not in self.drivers and port.default is None:
                     raise DiagramError(f"input {ref} is not connected and has no default "
                                        f"(wire something to it)", self.where.get(path) or None)
-            if not isinstance(block.period, int) or block.period < 1 or not 0 <= block.offset < block.period:
-                raise DiagramError(f"{path}: period must be an integer >= 1 and 0 <= offset < period, "
-                                   f"got period={block.period!r}, offset={block.offset!r}")
         cycle = self.find_algebraic_loop()
         if cycle:
+            if len(cycle) > 24:      # one line still: the start and the end of a long cycle
+                cycle = cycle[:16] + [f"... ({len(cycle) - 21} more ports) ..."] + cycle[-5:]
             raise DiagramError("algebraic loop: " + " -> ".join(cycle))
 
     def find_algebraic_loop(self) -> list[str] | None:
-        """A cycle of ports through wires and same-tick feedthrough, or None."""
+        """A cycle of ports through wires and same-tick feedthrough, or None.
+
+        Depth-first search with an explicit stack (a chain of 100,000 feedthrough blocks is a normal diagram, far
+        deeper than Python's recursion limit).
+        """
         succ: dict[str, list[str]] = {}
         for dst, src in self.drivers.items():
             succ.setdefault(src, []).append(dst)           # output -> input (wire)
@@ -191,56 +222,56 @@ class FlatDiagram:
             for out in block.outputs:
                 for inp in block.output_feedthrough(out):
                     succ.setdefault(f"{path}.{inp}", []).append(f"{path}.{out}")   # input -> output
-        colour: dict[str, int] = {}
-        stack: list[str] = []
-
-        def visit(node: str):
-            colour[node] = 1
-            stack.append(node)
-            for nxt in succ.get(node, ()):
-                if colour.get(nxt) == 1:
-                    return stack[stack.index(nxt):] + [nxt]
-                if nxt not in colour:
-                    found = visit(nxt)
-                    if found:
-                        return found
-            stack.pop()
-            colour[node] = 2
-            return None
-
-        for node in sorted(succ):
-            if node not in colour:
-                found = visit(node)
-                if found:
-                    return found
+        colour: dict[str, int] = {}        # 1: on the current path, 2: finished
+        for root in sorted(succ):
+            if root in colour:
+                continue
+            path, iters = [root], [iter(succ.get(root, ()))]
+            colour[root] = 1
+            while path:
+                nxt = next(iters[-1], None)
+                if nxt is None:
+                    colour[path.pop()] = 2
+                    iters.pop()
+                elif colour.get(nxt) == 1:
+                    return path[path.index(nxt):] + [nxt]
+                elif nxt not in colour:
+                    colour[nxt] = 1
+                    path.append(nxt)
+                    iters.append(iter(succ.get(nxt, ())))
         return None
 
     def schedule(self) -> list[str]:
-        """Leaf blocks in an order where every block's feedthrough inputs are computed before it."""
-        deps: dict[str, set[str]] = {p: set() for p in self.blocks}
+        """Leaf blocks in an order where every block's feedthrough inputs are computed before it.
+
+        Depth-first from each block in declaration order (so declaration order is kept where dependencies allow),
+        with an explicit stack.
+        """
+        deps: dict[str, list[str]] = {}
         for path, block in self.blocks.items():
             needed = {i for out in block.outputs for i in block.output_feedthrough(out)}
-            for inp in needed:
-                src = self.drivers.get(f"{path}.{inp}")
-                if src is not None:
-                    deps[path].add(src.rpartition(".")[0])
-        order, done, visiting = [], set(), set()
-
-        def visit(p):
-            if p in done:
-                return
-            if p in visiting:
-                raise DiagramError(f"block {p} has outputs with different feedthrough inside a loop; "
-                                   f"split it into two blocks")
-            visiting.add(p)
-            for q in sorted(deps[p]):
-                visit(q)
-            visiting.discard(p)
-            done.add(p)
-            order.append(p)
-
-        for p in self.blocks:       # keep declaration order where dependencies allow
-            visit(p)
+            srcs = {self.drivers[f"{path}.{i}"].rpartition(".")[0] for i in needed if f"{path}.{i}" in self.drivers}
+            deps[path] = sorted(srcs)
+        order, state = [], {}              # state: 1 visiting, 2 done
+        for root in self.blocks:
+            if root in state:
+                continue
+            stack, iters = [root], [iter(deps[root])]
+            state[root] = 1
+            while stack:
+                q = next(iters[-1], None)
+                if q is None:
+                    p = stack.pop()
+                    iters.pop()
+                    state[p] = 2
+                    order.append(p)
+                elif state.get(q) == 1:
+                    raise DiagramError(f"block {q} has outputs with different feedthrough inside a loop; "
+                                       f"split it into two blocks")
+                elif q not in state:
+                    state[q] = 1
+                    stack.append(q)
+                    iters.append(iter(deps[q]))
         return order
 
     def signal_names(self) -> list[str]:

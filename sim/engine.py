@@ -32,16 +32,35 @@ per block and tick, no dictionaries, graph walks or checks inside the loop (stat
 from __future__ import annotations
 
 import fnmatch
+import itertools
+import linecache
 import math
+import signal
+import threading
 import time
+from collections import deque
 
 import numpy as np
 
 from .block import Block, MemberStreams
 from .diagram import Diagram, FlatDiagram, _suggest
-from .errors import DiagramError, SimulationError, UserError
+from .errors import BlockFailure, DiagramError, RunInterrupted, SimulationError, UserError
 
-__all__ = ["run", "compile_diagram", "CompiledDiagram"]
+__all__ = ["run", "compile_diagram", "CompiledDiagram", "MAX_ENSEMBLE", "MAX_TICKS", "MAX_LOG_BYTES"]
+
+#: the largest ensemble a run accepts
+MAX_ENSEMBLE = 1_000_000
+#: the most ticks a run accepts (duration / dt)
+MAX_TICKS = 10 ** 9
+#: the most memory the logged signals of one run (and its time vector) may take before the run is refused
+MAX_LOG_BYTES = 8 * 2**30
+#: the generated loop returns to Python between chunks this often (s of wall time): Ctrl-C and the progress bar
+#: act there
+CHUNK_SECONDS = 0.25
+#: float signals summed per statement in the NaN guard (a single sum of 100,000 terms is too deep to compile)
+_GUARD_TERMS = 200
+_loop_ids = itertools.count(1)
+_registered_sources: deque = deque(maxlen=32)   # linecache names of recent loops (older ones are dropped)
 
 
 def n_ticks(duration: float, dt: float) -> int:
@@ -66,11 +85,17 @@ class CompiledDiagram:
         self.var = var
         self.log_names = select_signals(flat, log_patterns)
         self.constants: dict[str, object] = {}
+        self._comments: dict[str, str] = {}          # line comment -> what the line computes ("pid (PID)")
         self.source = self._generate()
+        self.filename = f"<graspsim loop {next(_loop_ids)}: {flat.title or 'diagram'}>"
+        self.line_of = {i + 1: self._comments[line.rpartition("  # ")[2]]
+                        for i, line in enumerate(self.source.splitlines()) if "  # " in line}
+        _register_source(self.filename, self.source)
         namespace = dict(self.constants)
         namespace["_any"] = np.any
         namespace["_bad"] = _any_nonfinite
-        exec(compile(self.source, "<graspsim step loop>", "exec"), namespace)   # our own generated source
+        # Our own generated source (names and calls only, no text from the file): compiled on purpose.
+        exec(compile(self.source, self.filename, "exec"), namespace)  # noqa: S102
         self._loop_factory = namespace["_make_loop"]
 
     # ------------------------------------------------------------------ code generation
@@ -86,25 +111,27 @@ class CompiledDiagram:
         outs, upds, guards, constant_outs = [], [], [], []
         for bi, path in enumerate(self.order):
             block = self.flat.blocks[path]
+            note = self._note(f"{path} ({type(block).__name__})", f"block {path} ({type(block).__name__})")
             args = ", ".join(["t", f"x{bi}"] + [self._input_expr(path, p, port) for p, port in block.inputs.items()])
             ys = [self.var[f"{path}.{o}"] for o in block.outputs]
             due = None if block.period == 1 else f"k % {block.period} == {block.offset}"
             hoist = block.constant_output and not block.inputs and block.is_stateless()
             if ys:
                 lhs = ys[0] if len(ys) == 1 else ", ".join(ys)
-                call = f"{lhs} = o{bi}({args})"
+                call = f"{lhs} = o{bi}({args}){note}"
                 if hoist:
                     constant_outs.append(call.replace("(t,", "(0.0,"))
                 else:
                     outs.append(call if due is None else f"if {due} or k == 0:\n                {call}")
             if not block.is_stateless():
-                call = f"x{bi} = u{bi}({args})"
+                call = f"x{bi} = u{bi}({args}){note}"
                 upds.append(call if due is None else f"if {due}:\n                {call}")
             for o, port in block.outputs.items():
                 if port.dtype is not bool:
                     v = self.var[f"{path}.{o}"]
                     guards.append(v if port.shape == () else f"{v}.sum()")
-        logs = [f"L{i}[k] = {self.var[self.resolve(name)]}" for i, name in enumerate(self.log_names)]
+        logs = [f"L{i}[k] = {self.var[self.resolve(name)]}{self._note(f'log {name}', f'logging {name}')}"
+                for i, name in enumerate(self.log_names)]
         nb = len(self.order)
         state_unpack = ", ".join(f"x{i}" for i in range(nb)) + ("," if nb == 1 else "")
         all_signals = ", ".join(v for v in self.var.values()) + ("," if len(self.var) == 1 else "")
@@ -115,17 +142,22 @@ class CompiledDiagram:
         # The sum of the float signals is finite unless one of them is not (or the sum overflows, which the
         # exact per-signal check _bad then clears); the common path costs one addition per signal.
         exact = f"_bad(({', '.join(guards)},))"
+        sums = [" + ".join(guards[i:i + _GUARD_TERMS]) for i in range(0, len(guards), _GUARD_TERMS)]
+        total = "\n            ".join([f"_g = {sums[0]}"] + [f"_g += {more}" for more in sums[1:]]) if guards else ""
         if not guards:
             guard = "if False:"
         elif self.n == 1:
-            guard = f"_g = {' + '.join(guards)}\n            if _g - _g != 0 and {exact}:"
+            guard = f"{total}\n            if _g - _g != 0 and {exact}:"
         else:
-            guard = f"_g = {' + '.join(guards)}\n            if _any(_g - _g) and {exact}:"
+            guard = f"{total}\n            if _any(_g - _g) and {exact}:"
         ind = "\n            "
         lines = [
-            "def _make_loop(" + ", ".join([f"o{i}" for i in range(nb)] + [f"u{i}" for i in range(nb)]
-                                          + [f"L{i}" for i in range(len(self.log_names))]) + "):",
+            # The kernels come in one tuple and are unpacked into locals: fast to load, and compiling stays
+            # linear in the number of blocks (tens of thousands of closure variables compile in quadratic time).
+            "def _make_loop(F):",
             "    def _loop(k0, k1, dt, X, H):",
+            "        " + ", ".join([f"o{i}" for i in range(nb)] + [f"u{i}" for i in range(nb)]
+                           + [f"L{i}" for i in range(len(self.log_names))]) + ", = F",
             f"        {state_unpack} = X" if nb else "        pass",
             f"        {held_unpack} = H" if held else "",
             # An output that does not feed through is computed before its inputs are (that is the point of
@@ -147,13 +179,26 @@ class CompiledDiagram:
         ]
         return "\n".join(l for l in lines if l) + "\n"
 
+    def _note(self, comment: str, meaning: str) -> str:
+        self._comments[comment] = meaning
+        return f"  # {comment}"
+
     def resolve(self, name: str) -> str:
         return self.flat.resolve_output(name)
+
+    def failure(self, exc: BaseException):
+        """(what failed, tick) for an exception raised inside the loop, from its traceback; or (None, None)."""
+        tb, found = exc.__traceback__, (None, None)
+        while tb is not None:
+            if tb.tb_frame.f_code.co_filename == self.filename:
+                found = (self.line_of.get(tb.tb_lineno), tb.tb_frame.f_locals.get("k"))
+            tb = tb.tb_next
+        return found
 
     # ------------------------------------------------------------------ running
     def make_loop(self, buffers):
         kernels = [self.flat.blocks[p].kernels(self.n) for p in self.order]
-        return self._loop_factory(*[k[0] for k in kernels], *[k[1] for k in kernels], *buffers)
+        return self._loop_factory((*[k[0] for k in kernels], *[k[1] for k in kernels], *buffers))
 
 
 def select_signals(flat: FlatDiagram, patterns) -> list[str]:
@@ -172,6 +217,14 @@ def select_signals(flat: FlatDiagram, patterns) -> list[str]:
     return chosen
 
 
+def _register_source(filename: str, source: str) -> None:
+    """Make the generated loop's lines show in tracebacks and debuggers (``linecache``), for recent loops."""
+    if len(_registered_sources) == _registered_sources.maxlen:
+        linecache.cache.pop(_registered_sources[0], None)
+    _registered_sources.append(filename)
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+
+
 def compile_diagram(diagram: Diagram, n: int = 1, log=None) -> CompiledDiagram:
     return CompiledDiagram(diagram.flatten(), diagram.dt, n, diagram.log if log is None else log)
 
@@ -183,69 +236,47 @@ def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, 
     diagram:  a :class:`sim.diagram.Diagram` (built in Python or by ``sim.load``).
     ensemble: number of members (default: the diagram's ``ensemble``); member k uses random streams keyed by k.
     seed:     the run's seed (default: the diagram's).
-    members:  member indices to run (default ``range(ensemble)``); ``members=[k]`` runs member k alone
-              (without ``ensemble``, the ensemble is taken large enough to hold them).
+    members:  member indices to run (default: the diagram's ``members``, else ``range(ensemble)``);
+              ``members=[k]`` runs member k alone (without ``ensemble``, the ensemble is taken large enough to
+              hold them).
     duration: seconds (default: the diagram's); there are round(duration/dt) ticks, t_k = k*dt.
     log:      glob patterns of signals to record ('hand.E*'); default: the diagram's ``log``, else every
               top-level signal.
     progress: show a progress bar on stderr (used by the CLI on a terminal).
 
     Signals come back with time on the last axis; the ensemble axis comes first when more than one member runs.
-    A NaN or Inf raises :class:`sim.errors.SimulationError` whose ``result`` holds the ticks up to the stop.
+    The run stops early, raising a :class:`sim.errors.SimulationError` whose ``result`` holds the ticks computed,
+    when a float signal becomes NaN or Inf, when a block raises (:class:`~sim.errors.BlockFailure`, naming the
+    block, tick and time), or on Ctrl-C in the main thread (:class:`~sim.errors.RunInterrupted`, at the end of
+    the current chunk of about ``CHUNK_SECONDS``; a second Ctrl-C interrupts at once).
     """
     from .results import RunResult
 
     t_start = time.perf_counter()
-    if ensemble is None:   # members alone imply an ensemble large enough to hold them
-        ensemble = max([diagram.ensemble] + [int(m) + 1 for m in members or ()])
-    ensemble = int(ensemble)
-    seed = diagram.seed if seed is None else int(seed)
-    duration = diagram.duration if duration is None else float(duration)
-    if ensemble < 1:
-        raise UserError(f"ensemble must be >= 1, got {ensemble}")
-    if not (duration > 0 and math.isfinite(duration)):
-        raise UserError(f"duration must be a positive number of seconds, got {duration}")
-    if seed < 0:
-        raise UserError(f"seed must be >= 0, got {seed}")
-    all_members = members is None
-    members = list(range(ensemble)) if all_members else [int(m) for m in members]
-    if not members:
-        raise UserError("members must name at least one ensemble member")
-    bad = [m for m in members if not 0 <= m < ensemble]
-    if bad:
-        raise UserError(f"member {bad[0]} is outside the ensemble of {ensemble} (members are 0..{ensemble - 1}; "
-                        f"set the ensemble size too)")
+    if members is None:
+        members = diagram.members
+    ensemble, seed, duration, members, all_members = _run_settings(diagram, ensemble, seed, members, duration)
     n = len(members)
     compiled = compile_diagram(diagram, n, log)
     K = n_ticks(duration, diagram.dt)
-    if K < 1:
-        raise UserError(f"duration {duration} s is shorter than one step dt = {diagram.dt} s")
     _check_log_memory(compiled, K, n)
-
-    buffers = []
-    for name in compiled.log_names:
-        ref = compiled.resolve(name)
-        block_path, _, port_name = ref.rpartition(".")
-        port = compiled.flat.blocks[block_path].outputs[port_name]
-        shape = (K,) + (() if n == 1 else (n,)) + tuple(port.shape)
-        buffers.append(np.zeros(shape, dtype=port.dtype))
-    states = [compiled.flat.blocks[p].init(n, MemberStreams(seed, p, members)) for p in compiled.order]
+    try:
+        buffers = _log_buffers(compiled, K, n)
+        states = [compiled.flat.blocks[p].init(n, MemberStreams(seed, p, members)) for p in compiled.order]
+    except MemoryError:
+        raise UserError(f"not enough memory for {n} members over {K} ticks: run fewer members or a shorter "
+                        f"duration") from None
     held: list = [None] * compiled.n_held     # last outputs of slower blocks, carried across chunks
     loop = compiled.make_loop(buffers)
     t_built = time.perf_counter()
 
-    chunk = K if not progress else max(1, K // 100)
-    bar = _progress(K, diagram.title) if progress else None
-    k, bad = 0, None
-    while k < K and bad is None:
-        k, bad = loop(k, min(K, k + chunk), compiled.dt, states, held)
-        if bar:
-            bar(k)
-    if bar:
-        bar(None)
+    k, bad, stop = _run_chunks(compiled, loop, K, states, held, _progress(K, diagram.title) if progress else None)
     t_done = time.perf_counter()
 
-    ticks = K if bad is None else k + 1
+    what, at = compiled.failure(stop) if stop is not None else (None, None)
+    if at is not None:      # stopped inside a chunk: ticks before ``at`` are complete
+        k = at
+    ticks = k + 1 if bad is not None else k
     signals = {}
     for name, buf in zip(compiled.log_names, buffers):
         arr = buf[:ticks]
@@ -256,18 +287,116 @@ def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, 
                         "us_per_tick": 1e6 * (t_done - t_built) / max(ticks, 1)}}
     config = None
     if diagram.source is not None:   # the configuration as run: rerunning it reproduces this run
-        config = {**diagram.source, "seed": seed, "duration": duration, "ensemble": ensemble}
+        config = {**diagram.source, "seed": seed, "duration": duration, "ensemble": ensemble,
+                  "members": None if all_members else members}
+        if config["members"] is None:
+            config.pop("members")
     result = RunResult(np.arange(ticks) * diagram.dt, signals, info, config=config)
     if bad is not None:
         ref, value = _first_nonfinite(compiled, bad, members)
         msg = f"{ref} became {value} at t = {k * diagram.dt:.6g} s (tick {k}); the run stopped there"
-        info["stopped"] = msg
+        result.info["stopped"] = msg
         raise SimulationError(msg, result=result)
+    if isinstance(stop, KeyboardInterrupt):
+        result.info["stopped"] = msg = f"interrupted at t = {k * diagram.dt:.6g} s (tick {k} of {K})"
+        raise RunInterrupted(msg, result=result)
+    if stop is not None:
+        result.info["stopped"] = msg = (f"{what or 'the step loop'} raised {type(stop).__name__}: "
+                                 f"{_one_line(stop)} at t = {k * diagram.dt:.6g} s (tick {k})")
+        raise BlockFailure(msg, result=result) from stop
     return result
 
 
-#: the most memory the logged signals of one run may take before the run is refused
-MAX_LOG_BYTES = 8 * 2**30
+def _run_settings(diagram, ensemble, seed, members, duration):
+    """Checked (ensemble, seed, duration, members, all_members) of a run."""
+    if ensemble is None:   # members alone imply an ensemble large enough to hold them
+        ensemble = max([diagram.ensemble] + [int(m) + 1 for m in members or ()])
+    ensemble = int(ensemble)
+    seed = diagram.seed if seed is None else int(seed)
+    duration = diagram.duration if duration is None else float(duration)
+    if not 1 <= ensemble <= MAX_ENSEMBLE:
+        raise UserError(f"ensemble must be between 1 and {MAX_ENSEMBLE:,}, got {ensemble}")
+    if not (duration > 0 and math.isfinite(duration)):
+        raise UserError(f"duration must be a positive number of seconds, got {duration}")
+    K = n_ticks(duration, diagram.dt)
+    if K < 1:
+        raise UserError(f"duration {duration} s is shorter than one step dt = {diagram.dt} s")
+    if K > MAX_TICKS:
+        raise UserError(f"duration {duration} s is {K:,} steps of dt = {diagram.dt} s (at most {MAX_TICKS:,})")
+    if seed < 0:
+        raise UserError(f"seed must be >= 0, got {seed}")
+    all_members = members is None
+    members = list(range(ensemble)) if all_members else [int(m) for m in members]
+    if not members:
+        raise UserError("members must name at least one ensemble member")
+    bad = [m for m in members if not 0 <= m < ensemble]
+    if bad:
+        raise UserError(f"member {bad[0]} is outside the ensemble of {ensemble} (members are 0..{ensemble - 1}; "
+                        f"set the ensemble size too)")
+    return ensemble, seed, duration, members, all_members
+
+
+def _log_buffers(compiled: "CompiledDiagram", K: int, n: int) -> list:
+    buffers = []
+    for name in compiled.log_names:
+        block_path, _, port_name = compiled.resolve(name).rpartition(".")
+        port = compiled.flat.blocks[block_path].outputs[port_name]
+        shape = (K,) + (() if n == 1 else (n,)) + tuple(port.shape)
+        buffers.append(np.zeros(shape, dtype=port.dtype))
+    return buffers
+
+
+def _run_chunks(compiled, loop, K: int, states, held, bar):
+    """Run ticks 0..K-1 in chunks of about CHUNK_SECONDS: (ticks done, non-finite signals or None, stop or None).
+
+    ``stop`` is the KeyboardInterrupt of a Ctrl-C (seen between chunks) or the exception a block raised.
+    """
+    k, bad, stop, chunk = 0, None, None, 64
+    with _InterruptFlag() as interrupted:
+        try:
+            while k < K and bad is None:
+                t0 = time.perf_counter()
+                k, bad = loop(k, min(K, k + chunk), compiled.dt, states, held)
+                if bar:
+                    bar(k)
+                if interrupted.is_set() and k < K and bad is None:
+                    stop = KeyboardInterrupt()
+                    break
+                if time.perf_counter() - t0 < CHUNK_SECONDS / 2:
+                    chunk *= 2
+        except KeyboardInterrupt as e:      # the second Ctrl-C, inside a chunk: stop where the last one ended
+            stop = e
+        except Exception as e:              # a block failed: reported with its path, tick and time
+            stop = e
+        finally:
+            if bar:
+                bar(None)
+    return k, bad, stop
+
+
+class _InterruptFlag:
+    """While active (main thread only), the first Ctrl-C sets a flag instead of raising; a second one raises."""
+
+    def __enter__(self):
+        self.flag, self.previous = threading.Event(), None
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self.previous = signal.signal(signal.SIGINT, self._handle)
+        return self.flag
+
+    def _handle(self, signum, frame):
+        self.flag.set()
+        signal.signal(signal.SIGINT, self.previous)
+
+    def __exit__(self, *exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+        return False
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else "(no message)"
 
 
 def _check_log_memory(compiled: CompiledDiagram, K: int, n: int) -> None:

@@ -47,6 +47,17 @@ class SimulationError(UserError):
         self.result = result
 
 
+class BlockFailure(SimulationError):
+    """A block raised an exception during a run; the message names the block path, the tick and the time, and
+    the original exception is chained (``__cause__``; ``graspsim --debug`` prints its traceback)."""
+
+
+class RunInterrupted(SimulationError):
+    """The run was interrupted (Ctrl-C) and stopped at the end of a chunk; ``result`` holds the ticks computed."""
+
+    exit_code = 130
+
+
 def did_you_mean(word, options, cutoff: float = 0.6) -> str:
     """``"; did you mean X?"`` for the option nearest to ``word``, or ``""`` when none is near."""
     import difflib

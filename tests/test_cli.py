@@ -126,7 +126,7 @@ def test_bad_diagram_exits_2_with_one_line(tmp_path, capsys, text, expect):
     (["run", PID_STEP, "--set", "blocks.pid.kpp=1"], "blocks.pid.kpp: unknown parameter of PID; did you mean kp"),
     (["run", PID_STEP, "--set", "blocks.pd.kp=1"], "--set blocks.pd.kp: no key 'pd' under blocks; did you mean pid"),
     (["run", PID_STEP, "--set", "novalue"], "expected KEY.PATH=VALUE"),
-    (["run", PID_STEP, "--ensemble", "0"], "--ensemble must be >= 1"),
+    (["run", PID_STEP, "--ensemble", "0"], "--ensemble must be between 1 and 1,000,000"),
     (["blocks", "PDI"], "unknown block type 'PDI'; did you mean PID"),
     (["validate", str(ROOT / "diagrams")], "is a folder"),
 ])
@@ -166,7 +166,8 @@ def test_console_entry_point_prints_no_traceback(tmp_path):
     (["run", PID_STEP, "--seed", "-1"], "seed must be >= 0"),
     (["run", PID_STEP, "--ensemble", "2", "--member", "3"], "member 3 is outside the ensemble of 2"),
     (["run", PID_STEP, "--ensemble", "4", "--member", "-1"], "member -1 is outside the ensemble of 4"),
-    (["run", PID_STEP, "--duration", "1e9"], "GiB (limit"),
+    (["run", PID_STEP, "--duration", "1e9"], "steps of dt = 0.001 s (at most 1,000,000,000)"),
+    (["run", PID_STEP, "--duration", "2000", "--ensemble", "1000"], "GiB (limit"),
     (["run", PID_STEP, "--set", "dt=0"], "--set dt: input should be greater than 0"),
 ])
 def test_bad_run_options_exit_2(capsys, tmp_path, argv, expect):
@@ -193,3 +194,111 @@ def test_config_records_command_line_seed_duration_and_member(capsys, tmp_path):
     assert (cfg["seed"], cfg["duration"], cfg["ensemble"]) == (5, 0.3, 4)
     again = sim.run(sim.loader.loads((out / "config.yaml").read_text()), members=[2])
     assert np.array_equal(again["hand.L1"], r["hand.L1"])       # the saved configuration reproduces the run
+
+
+# ---------------------------------------------------------------------- interrupted and failing runs
+class Interrupter(sim.Block):
+    """Passes its input through; at t = at_time it delivers a SIGINT to this process (as Ctrl-C does)."""
+    inputs = {"u": sim.Port()}
+    outputs = {"y": sim.Port(feedthrough=("u",))}
+
+    def __init__(self, at_time: float = 0.0):
+        self.at_time = at_time
+
+    def output(self, t, x, u):
+        if abs(t - self.at_time) < 1e-12:
+            import os
+            import signal
+            os.kill(os.getpid(), signal.SIGINT)
+        return u
+
+
+class Exploder(sim.Block):
+    """Raises ValueError from t = at_time on."""
+    inputs = {"u": sim.Port()}
+    outputs = {"y": sim.Port(feedthrough=("u",))}
+
+    def __init__(self, at_time: float = 0.0):
+        self.at_time = at_time
+
+    def output(self, t, x, u):
+        if t >= self.at_time - 1e-12:
+            raise ValueError("the model table has no row for this input\nsecond line of detail")
+        return u
+
+
+@pytest.fixture
+def test_blocks():
+    from sim import registry
+    for cls in (Interrupter, Exploder):
+        registry.register(cls)
+    yield
+    for cls in (Interrupter, Exploder):
+        registry.block_types().pop(cls.__name__)
+
+
+def _loop_diagram(tmp_path, block: str, duration: float = 20.0):
+    return _write(tmp_path, f"""
+name: sub-loop
+duration: {duration}
+subsystems:
+  wrap:
+    blocks: {{b: {block}}}
+    inputs: {{u: b.u}}
+    outputs: {{y: b.y}}
+blocks:
+  src: {{type: Ramp}}
+  w: {{type: wrap}}
+wires: [src.y -> w.u]
+""")
+
+
+def test_ctrl_c_stops_at_the_next_chunk_saves_and_exits_130(capsys, tmp_path, test_blocks):
+    path = _loop_diagram(tmp_path, "{type: Interrupter, at_time: 0.5}")
+    code, out, err = run_cli(capsys, "run", str(path), "--out", str(tmp_path / "r"))
+    assert code == 130 and out == "", err
+    assert len(err.strip().splitlines()) == 1
+    assert err.startswith("graspsim: error: interrupted at t = ") and f"(partial results in {tmp_path / 'r'}/)" in err
+    r = sim.results.load(tmp_path / "r")
+    ticks = len(r.t)
+    assert 500 < ticks < 20_000                          # past the interrupt, well before the end
+    assert r["w.y"].tolist() == pytest.approx((np.arange(ticks) * 1e-3).tolist())   # complete ticks only
+    assert r.info["stopped"].startswith("interrupted at")
+    import signal
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler     # the handler is restored
+
+
+def test_block_exception_is_one_line_with_block_path_tick_and_time(capsys, tmp_path, test_blocks):
+    path = _loop_diagram(tmp_path, "{type: Exploder, at_time: 0.004}", duration=0.01)
+    code, out, err = run_cli(capsys, "run", str(path), "--out", str(tmp_path / "r"))
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert ("block w.b (Exploder) raised ValueError: the model table has no row for this input at "
+            "t = 0.004 s (tick 4)") in err
+    r = sim.results.load(tmp_path / "r")
+    assert len(r.t) == 4                                  # ticks 0..3 were complete
+    code, out, err = run_cli(capsys, "--debug", "run", str(path), "--out", str(tmp_path / "r2"))
+    assert code == 2 and "Traceback" in err and "# w.b (Exploder)" in err     # the loop's own line, annotated
+    assert err.strip().splitlines()[-1].startswith("graspsim: error: block w.b (Exploder) raised ValueError")
+    code, _, err2 = run_cli(capsys, "run", str(path), "--out", str(tmp_path / "r3"), "--debug")
+    assert code == 2 and "Traceback" in err2
+
+
+def test_dump_loop_prints_the_generated_source_with_block_comments(capsys):
+    code, out, err = run_cli(capsys, "run", PID_STEP, "--dump-loop")
+    assert code == 0 and err == ""
+    assert out.startswith("def _make_loop(F):")
+    for comment in ("# pid (PID)", "# plant (LTI)", "# sat (Saturation)", "# log plant.y"):
+        assert comment in out
+    compile(out, "dumped", "exec")                        # it is the real, complete source
+
+
+def test_version_help_and_broken_pipe():
+    exe = [sys.executable, "-m", "sim.cli"]
+    v = subprocess.run(exe + ["--version"], capture_output=True, text=True, cwd=ROOT)
+    from importlib import metadata
+    assert v.returncode == 0 and v.stdout.strip() == f"graspsim {metadata.version('graspsim')}"
+    h = subprocess.run(exe, capture_output=True, text=True, cwd=ROOT)
+    assert h.returncode == 0 and h.stdout.startswith("usage: graspsim") and "COMMAND" in h.stdout
+    p = subprocess.run(" ".join(exe) + " schema | head -1", shell=True, capture_output=True, text=True, cwd=ROOT,
+                       executable="/bin/bash")
+    assert p.stdout.strip() == "{" and p.stderr == ""     # quietly, no BrokenPipeError traceback

@@ -1,4 +1,8 @@
-"""Validated file data -> :class:`sim.diagram.Diagram`: blocks from the registry, subsystems, wires, checks."""
+"""Validated file data -> :class:`sim.diagram.Diagram`: blocks from the registry, subsystems, wires, checks.
+
+Bounds: a file instantiates at most ``MAX_BLOCKS`` leaf blocks (counted through subsystems before any is built,
+so a file whose subsystems multiply is refused at once) and nests subsystems at most ``MAX_SUBSYSTEM_DEPTH`` deep.
+"""
 
 from __future__ import annotations
 
@@ -11,16 +15,21 @@ from .. import registry
 from ..diagram import Diagram, split_ref
 from ..errors import UserError, did_you_mean
 from .expressions import resolve_params, substitute
-from .fileformat import EMPTY_MEANS_NONE, RESERVED_BLOCK_KEYS, UNSUBSTITUTED_SECTIONS, validate_file
+from .fileformat import (EMPTY_MEANS_NONE, EXTENSION_PREFIX, RESERVED_BLOCK_KEYS, UNSUBSTITUTED_SECTIONS,
+                         validate_file)
 from .overrides import apply_overrides, overridden_paths
 from .yamlsource import Source
+
+MAX_BLOCKS = 200_000
+MAX_SUBSYSTEM_DEPTH = 32
 
 
 def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     """Apply ``overrides`` to ``src``, substitute ``$names``, validate, and build and check the diagram."""
     data = apply_overrides(src.data, overrides)
     src.overridden += overridden_paths(overrides)
-    data = {k: v for k, v in data.items() if not (v is None and k in EMPTY_MEANS_NONE)}
+    data = {k: v for k, v in data.items() if not (v is None and k in EMPTY_MEANS_NONE)
+            and not (isinstance(k, str) and k.startswith(EXTENSION_PREFIX))}
     raw_params = data.get("params", {})
     if not isinstance(raw_params, dict):
         raise UserError(f"params must be a mapping of names to values, got {raw_params!r}", src.where(("params",)))
@@ -30,13 +39,38 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
                 for k, v in data.items()}
     resolved["params"] = dict(names)
     spec = validate_file(resolved, src)
+    _check_run_settings(spec, src)
     d = Diagram(spec.name, dt=spec.dt, duration=spec.duration, seed=spec.seed, ensemble=spec.ensemble,
                 log=spec.log)
+    d.members = spec.members
+    if spec.base_dir is not None:
+        base_dir = base_dir / spec.base_dir
+        if not base_dir.is_dir():
+            raise UserError(f"no such folder {str(base_dir)!r}", src.where(("base_dir",)))
+    # the saved configuration reads its files from the same folder, wherever it is saved
+    resolved["base_dir"] = str(base_dir.resolve())
     ctx = _Context(src, spec.subsystems, resolved.get("subsystems", {}), base_dir)
+    ctx.check_size(resolved["blocks"], ("blocks",))
     ctx.fill(d, resolved["blocks"], resolved.get("wires", []), ("blocks",), ("wires",), names)
     d.source = resolved
     _check(d, src)
     return d
+
+
+def _check_run_settings(spec, src: Source) -> None:
+    """The tick count and the members, located in the file (the engine checks them again for Python callers)."""
+    from ..engine import MAX_TICKS, n_ticks
+    K = n_ticks(spec.duration, spec.dt)
+    if K < 1:
+        raise UserError(f"duration {spec.duration} s is shorter than one step dt = {spec.dt} s",
+                        src.where(("duration",)))
+    if K > MAX_TICKS:
+        raise UserError(f"duration {spec.duration} s is {K:,} steps of dt = {spec.dt} s (at most {MAX_TICKS:,})",
+                        src.where(("duration",)))
+    for i, m in enumerate(spec.members or ()):
+        if m >= spec.ensemble:
+            raise UserError(f"member {m} is outside the ensemble of {spec.ensemble} (members are "
+                            f"0..{spec.ensemble - 1})", src.where(("members", i)))
 
 
 def _check(d: Diagram, src: Source) -> None:
@@ -59,6 +93,30 @@ class _Context:
     def __init__(self, src: Source, subsystems: dict, raw_subsystems: dict, base_dir: Path):
         self.src, self.subsystems, self.raw_subsystems, self.base_dir = src, subsystems, raw_subsystems, base_dir
         self.stack: list[str] = []
+        self.n_leaves = 0
+        self._signatures: dict = {}
+        self._leaves_of: dict[str, int] = {}
+
+    def check_size(self, blocks: dict, kp: tuple) -> None:
+        """Refuse, before building anything, a file whose subsystems expand to more than MAX_BLOCKS blocks."""
+        total = sum(self.leaves(e.get("type") if isinstance(e, dict) else None, ()) for e in blocks.values())
+        if total > MAX_BLOCKS:
+            raise UserError(f"the diagram expands to {total:,} blocks through its subsystems (at most "
+                            f"{MAX_BLOCKS:,})", self.src.where(kp))
+
+    def leaves(self, type_name, visiting: tuple) -> int:
+        """Leaf blocks one block of ``type_name`` expands to (types written as $references count as one)."""
+        if not isinstance(type_name, str) or type_name not in self.raw_subsystems:
+            return 1
+        if type_name in visiting or len(visiting) > MAX_SUBSYSTEM_DEPTH:
+            return 1          # reported with its location when it is built
+        if type_name not in self._leaves_of:
+            inner = self.raw_subsystems[type_name].get("blocks") or {}
+            inner = inner if isinstance(inner, dict) else {}
+            self._leaves_of[type_name] = sum(
+                self.leaves(e.get("type") if isinstance(e, dict) else None, visiting + (type_name,))
+                for e in inner.values())
+        return self._leaves_of[type_name]
 
     def fill(self, d: Diagram, blocks: dict, wires: list, bpath: tuple, wpath: tuple, names: dict) -> None:
         for bname, entry in blocks.items():
@@ -92,6 +150,9 @@ class _Context:
                     if near:
                         e = UserError(f"unknown block type {type_name!r}; did you mean subsystem {near[0]}?")
                 raise e.at(self.src.where(kp + ("type",))) from None
+            self.n_leaves += 1
+            if self.n_leaves > MAX_BLOCKS:
+                raise UserError(f"the diagram has more than {MAX_BLOCKS:,} blocks", where)
             block = self.construct(cls, params, kp)
         for key in ("period", "offset"):
             if key in entry:
@@ -100,11 +161,20 @@ class _Context:
                     raise UserError(f"{key} must be an integer {'>= 1' if key == 'period' else '>= 0'} "
                                     f"(base steps), got {v!r}", self.src.where(kp + (key,)))
                 setattr(block, key, v)
+        if block.offset >= block.period:
+            raise UserError(f"offset must be < period, got offset {block.offset} >= period {block.period}",
+                            self.src.where(kp + ("offset" if "offset" in entry else "period",)))
         return block
 
+    def signature(self, cls) -> tuple:
+        """(keyword parameters, takes **kwargs) of a block class, looked up once per class and file."""
+        if cls not in self._signatures:
+            takes_any = any(p.kind == p.VAR_KEYWORD for p in inspect.signature(cls.__init__).parameters.values())
+            self._signatures[cls] = (cls.parameters(), takes_any)
+        return self._signatures[cls]
+
     def construct(self, cls, params: dict, kp: tuple):
-        sig = cls.parameters()
-        takes_any = any(p.kind == p.VAR_KEYWORD for p in inspect.signature(cls.__init__).parameters.values())
+        sig, takes_any = self.signature(cls)
         if not takes_any:
             for key in params:
                 if key not in sig:
@@ -129,6 +199,9 @@ class _Context:
         if type_name in self.stack:
             raise UserError(f"subsystem {type_name} contains itself ({' -> '.join(self.stack + [type_name])})",
                             self.src.where(kp))
+        if len(self.stack) >= MAX_SUBSYSTEM_DEPTH:
+            raise UserError(f"subsystems nest more than {MAX_SUBSYSTEM_DEPTH} deep "
+                            f"({' -> '.join(self.stack[:3])} -> ... -> {type_name})", self.src.where(kp))
         spec = self.subsystems[type_name]
         raw = self.raw_subsystems[type_name]
         spath = ("subsystems", type_name)

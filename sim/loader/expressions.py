@@ -25,13 +25,35 @@ def _near(word, options) -> str:
     return did_you_mean(word, options, cutoff=0.5)
 
 
+#: longest expression text, in characters (an expression is a formula, not a program)
+MAX_EXPRESSION_CHARS = 500
+#: integers an expression may produce: |n| < 2**63 (larger values are written as floats, 1e30)
+MAX_INT = 2 ** 63
+
+
 def evaluate(expr: str, names: dict):
-    """Arithmetic over numbers and ``names`` (no attribute access, no calls but a few math functions)."""
+    """Arithmetic over numbers and ``names`` (no attribute access, no calls but a few math functions).
+
+    An expression that is one name returns that parameter's value whatever its type (a list, a string); every
+    operator and function takes real numbers only. Integer results are bounded by ``MAX_INT`` (checked before a
+    power is computed, so ``10**10**10`` is refused at once); a float result may be ``inf``.
+    """
+    text = expr.strip()
+    if len(text) > MAX_EXPRESSION_CHARS:
+        raise UserError(f"expression of {len(text)} characters (at most {MAX_EXPRESSION_CHARS}): {text[:30]!r}...")
+
+    def number(n):
+        v = ev(n)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            what = ast.unparse(n)
+            raise UserError(f"{what!r} is {type(v).__name__} {_short(v)}, not a number, in {expr!r}")
+        return v
+
     def ev(n):
         if isinstance(n, ast.Expression):
             return ev(n.body)
         if isinstance(n, ast.Constant) and isinstance(n.value, (int, float)) and not isinstance(n.value, bool):
-            return n.value
+            return _bounded(n.value, expr)
         if isinstance(n, ast.Name):
             if n.id in names:
                 return names[n.id]
@@ -39,28 +61,56 @@ def evaluate(expr: str, names: dict):
                 return CONSTANTS[n.id]
             raise UserError(f"unknown parameter {n.id!r} in {expr!r}{_near(n.id, names)}")
         if isinstance(n, ast.BinOp) and type(n.op) in _BINOPS:
-            return _BINOPS[type(n.op)](ev(n.left), ev(n.right))
+            a, b = number(n.left), number(n.right)
+            if isinstance(n.op, ast.Pow):
+                _check_power(a, b, expr)
+            return _bounded(_BINOPS[type(n.op)](a, b), expr)
         if isinstance(n, ast.UnaryOp) and isinstance(n.op, (ast.USub, ast.UAdd)):
-            v = ev(n.operand)
+            v = number(n.operand)
             return -v if isinstance(n.op, ast.USub) else v
         if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id in FUNCTIONS and not n.keywords:
-            return FUNCTIONS[n.func.id](*[ev(a) for a in n.args])
-        raise UserError(f"unsupported expression {expr!r} (numbers, parameter names, + - * / ** and "
+            return _bounded(FUNCTIONS[n.func.id](*[number(a) for a in n.args]), expr)
+        raise UserError(f"unsupported expression {expr!r} (numbers, parameter names, + - * / // % ** and "
                         f"{', '.join(FUNCTIONS)} only)")
     try:
-        tree = ast.parse(expr.strip(), mode="eval")
-    except SyntaxError:
+        tree = ast.parse(text, mode="eval")
+    except (SyntaxError, ValueError, MemoryError, RecursionError):
         raise UserError(f"cannot parse expression {expr!r}") from None
     try:
         return ev(tree)
-    except (ZeroDivisionError, OverflowError, ValueError, TypeError) as e:
+    except OverflowError:
+        raise UserError(f"cannot evaluate {expr!r}: the result is beyond the range of floats") from None
+    except (ZeroDivisionError, ValueError, TypeError) as e:
         raise UserError(f"cannot evaluate {expr!r}: {e}") from None
+    except RecursionError:
+        raise UserError(f"expression {expr[:30]!r}... nests too deeply") from None
+
+
+def _check_power(base, exponent, expr: str) -> None:
+    """Refuse an integer power whose result would exceed MAX_INT before computing it (10**10**10 would hang)."""
+    if isinstance(base, int) and isinstance(exponent, int) and exponent > 0 and abs(base) > 1:
+        if exponent * math.log2(abs(base)) >= 63:
+            raise UserError(f"cannot evaluate {expr!r}: the integer result exceeds 2**63 (use floats: 10.0**30)")
+
+
+def _bounded(value, expr: str):
+    if isinstance(value, complex):
+        raise UserError(f"cannot evaluate {expr!r}: the result is not a real number")
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= MAX_INT:
+        raise UserError(f"cannot evaluate {expr!r}: the integer result exceeds 2**63 (use floats: 1e30)")
+    return value
+
+
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 30 else text[:27] + "..."
 
 
 def substitute(value, names: dict, src, keypath: tuple):
     """Replace ``$name`` and ``${expr}`` in strings, recursively; a string that is one reference keeps its type.
 
-    ``src`` is the :class:`~sim.loader.yamlsource.Source` the value came from (errors are located in it).
+    ``src`` is the :class:`~sim.loader.yamlsource.Source` the value came from: errors are located in it, and a
+    reference that copies a list or mapping is charged to its value budget (``MAX_VALUES``).
     """
     if isinstance(value, dict):
         return {k: substitute(v, names, src, keypath + (k,)) for k, v in value.items()}
@@ -71,16 +121,31 @@ def substitute(value, names: dict, src, keypath: tuple):
     try:
         m = _SUBST.fullmatch(value.strip())
         if m:
-            return _lookup(m, names)
+            result = _lookup(m, names)
+            src.budget.charge_value(result)
+            return result
         # "-$u_max" or "2*$F2": an arithmetic expression over references; "models/$finger.npz": text.
         as_expr = _SUBST.sub(lambda mm: f"({mm.group(1)})" if mm.group(1) is not None else mm.group(2), value)
-        try:
-            ast.parse(as_expr.strip(), mode="eval")
-        except SyntaxError:
-            return _SUBST.sub(lambda mm: str(_lookup(mm, names)), value)
-        return evaluate(as_expr, names)
+        if _is_expression(as_expr):
+            return evaluate(as_expr, names)
+        return _SUBST.sub(lambda mm: _text(_lookup(mm, names), src), value)
     except UserError as e:
         raise e.at(src.where(keypath)) from None
+
+
+def _is_expression(text: str) -> bool:
+    if len(text.strip()) > MAX_EXPRESSION_CHARS:
+        return False
+    try:
+        ast.parse(text.strip(), mode="eval")
+    except (SyntaxError, ValueError, MemoryError, RecursionError):
+        return False
+    return True
+
+
+def _text(value, src) -> str:
+    src.budget.charge_value(value)
+    return str(value)
 
 
 def _lookup(m, names):

@@ -2,6 +2,9 @@
 
 The field descriptions below are the reference of the format; ``graspsim schema`` prints them as JSON Schema.
 
+Top-level keys starting with ``x-`` are ignored (``EXTENSION_PREFIX``): a place for YAML anchors shared by merge
+keys (``x-pid: &pid {type: PID, kp: 1}``, then ``pid2: {<<: *pid, kp: 2}``).
+
 To add a top-level section: add a field to :class:`DiagramFile` (a nested model deriving from :class:`Strict`
 gets unknown-key suggestions for free), and, if ``$name`` references inside it must not be substituted at the top
 level, list it in ``UNSUBSTITUTED_SECTIONS``; if ``key:`` with nothing under it means "none", list it in
@@ -13,7 +16,7 @@ from __future__ import annotations
 import inspect
 import json
 import typing
-from typing import Any, Optional, Union
+from typing import Annotated, Any, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
@@ -26,6 +29,10 @@ RESERVED_BLOCK_KEYS = ("type", "period", "offset")
 UNSUBSTITUTED_SECTIONS = ("params", "subsystems")
 #: sections where ``key:`` with nothing under it means an empty section, not an error
 EMPTY_MEANS_NONE = ("params", "subsystems", "wires")
+#: top-level keys with this prefix are ignored (anchors for merge keys live there)
+EXTENSION_PREFIX = "x-"
+#: the largest ensemble (the engine's limit, repeated here so that the file's error is located)
+MAX_ENSEMBLE = 1_000_000
 
 
 class Strict(BaseModel):
@@ -48,10 +55,17 @@ class SubsystemSpec(Strict):
 class DiagramFile(Strict):
     """One runnable experiment."""
     name: str = Field("diagram", description="a title for the run")
-    dt: float = Field(1e-3, gt=0, description="base step, s; every block runs every `period` base steps")
-    duration: float = Field(gt=0, description="simulated time, s; the run has round(duration/dt) ticks")
+    dt: float = Field(1e-3, gt=0, allow_inf_nan=False,
+                      description="base step, s; every block runs every `period` base steps")
+    duration: float = Field(gt=0, allow_inf_nan=False,
+                            description="simulated time, s; the run has round(duration/dt) ticks")
     seed: int = Field(0, ge=0, description="seed of every random stream in the run")
-    ensemble: int = Field(1, ge=1, description="number of members; each draws its own randomness")
+    ensemble: int = Field(1, ge=1, le=MAX_ENSEMBLE, description="number of members; each draws its own randomness")
+    members: Optional[list[Annotated[int, Field(ge=0)]]] = Field(
+        None, min_length=1, description="run only these members of the ensemble (what `graspsim run --member` "
+                                        "records in config.yaml); default: all")
+    base_dir: Optional[str] = Field(None, description="folder that relative file paths in blocks are read from "
+                                                      "(default: the file's folder; config.yaml records it)")
     params: dict[str, Any] = Field(default_factory=dict, description="named values, used as $name anywhere below")
     subsystems: dict[str, SubsystemSpec] = Field(default_factory=dict,
                                                  description="reusable diagrams, usable as block types")

@@ -2,21 +2,17 @@
 
 from __future__ import annotations
 
-import yaml
-
 from ..errors import UserError, did_you_mean
+from .yamlsource import parse_value
 
 
 def apply_overrides(data: dict, overrides) -> dict:
-    """``["blocks.pid.kp=3", "params.F2=8"]`` applied in order; values parse as YAML scalars/lists."""
+    """``["blocks.pid.kp=3", "params.F2=8"]`` applied in order; values are read as YAML by the files' reader."""
     for item in overrides or ():
         if "=" not in item:
             raise UserError(f"--set {item!r}: expected KEY.PATH=VALUE, e.g. blocks.pid.kp=3")
         key, _, raw = item.partition("=")
-        try:
-            value = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            raise UserError(f"--set {item!r}: the value is not valid YAML") from None
+        value = parse_value(raw, f"--set {key.strip()}")
         parts = key.strip().split(".")
         node = data
         for i, part in enumerate(parts[:-1]):
