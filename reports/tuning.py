@@ -1,0 +1,291 @@
+"""The gain-tuning report: plant model and fit, methods side by side, Bode, Nyquist, poles and zeros, steps.
+
+    from reports.tuning import tuning_report
+    tuning_report(results, loop, recommended, reason, out="reports/tuning/position", title=..., notes=[...])
+
+One page (``reports.page.ReportPage``): self-contained HTML with the figures embedded, plus Markdown and PNGs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from reports.page import ReportPage
+from sim.linearize import freqresp
+
+_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _fmt(v, spec=".4g"):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return format(v, spec)
+
+
+def methods_table(results) -> tuple[list, list]:
+    header = ["method", "type", "kp", "ki", "kd", "GM dB", "PM deg", "wc rad/s", "Ms", "delay margin s",
+              "bandwidth rad/s", "overshoot % (lin)", "settling s (lin)", "overshoot % (nonlin)",
+              "settling s (nonlin)"]
+    rows = []
+    for r in results:
+        a, nl = r.analysis, r.nonlinear.get("step", {})
+        rows.append([r.method, r.type, _fmt(r.kp), _fmt(r.ki), _fmt(r.kd), _fmt(a.gm_db, ".3g"),
+                     _fmt(a.pm_deg, ".3g"), _fmt(a.wc), _fmt(a.ms, ".3g"), _fmt(a.delay_margin),
+                     _fmt(a.bandwidth), _fmt(a.step.get("overshoot"), ".3g"), _fmt(a.step.get("settling_time")),
+                     _fmt(nl.get("overshoot"), ".3g"), _fmt(nl.get("settling_time"))])
+    return header, rows
+
+
+def _model_text(loop) -> str:
+    if loop.source == "linearize":
+        head = (f"Plant seen by the PID (its output u to its measurement y), linearized at t = {loop.op_time:g} s: "
+                f"{loop.P.nstates} states at dt = {loop.P.dt:g} s.")
+    else:
+        m = loop.model
+        head = (f"Plant identified from a {m.source}: {m.kind} model {m.describe()} (relative RMS of the fit "
+                f"{m.fit.get('rel_rms', float('nan')):.3g}).")
+    f = loop.fopdt
+    rules = f" Step-rule description ({f.kind}, fitted to the model's step response): {f.describe()}." \
+        if loop.source == "linearize" and f is not None else ""
+    ult = ""
+    if loop.ultimate:
+        ult = f" Ultimate point ({loop.ultimate[2]}): Ku = {loop.ultimate[0]:.4g}, wu = {loop.ultimate[1]:.4g} rad/s."
+    if loop.relay is not None:
+        r = loop.relay
+        ult += (f" Relay test: d = {r.relay:g}, {r.periods} periods, Tu = {r.Tu:.4g} s, Ku = {r.Ku:.4g} (first "
+                f"harmonics, phase {r.phase_deg:.1f} deg), describing function {r.Ku_df:.4g}.")
+    return head + rules + ult
+
+
+def _fit_figure(loop):
+    plt = _plt()
+    m = loop.model if loop.model is not None else loop.fopdt
+    fit = m.fit
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    ax.plot(fit["t"], fit["y"], color="k", lw=1.2, label=f"experiment ({fit['signal']})")
+    t_fit = fit["t0"] + fit["tau"]
+    ax.plot(t_fit, fit["y_fit"], color=_COLOURS[1], lw=1.2, ls="--", label=f"{m.kind} fit")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("y")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"step test: u {fit['amplitude']:+g} at t = {fit['t0']:g} s")
+    return fig
+
+
+def _relay_figure(relay):
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 4), sharex=True)
+    n = relay.t.size
+    show = slice(max(0, n - int(8 * relay.Tu / max(relay.t[1] - relay.t[0], 1e-12))), n)
+    a1.plot(relay.t[show], relay.y[show], color="k", lw=1)
+    a1.set_ylabel(relay.signal)
+    a2.step(relay.t[show], relay.u[show], where="post", color=_COLOURS[0], lw=1)
+    a2.set_ylabel("relay u")
+    a2.set_xlabel("t [s]")
+    for a in (a1, a2):
+        a.grid(alpha=0.3)
+    a1.set_title(f"relay test: Tu = {relay.Tu:.4g} s, Ku = {relay.Ku:.4g}")
+    return fig
+
+
+def _bode_figure(results, loop, forms):
+    plt = _plt()
+    dt = loop.P.dt
+    w = np.logspace(-3, math.log10(math.pi / dt), 800)[:-1]
+    Pw = freqresp(loop.P, w)
+    fig, (am, ap) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i, r in enumerate(results):
+        c = _COLOURS[i % len(_COLOURS)]
+        Lw = freqresp(forms[r.method], w) * Pw
+        am.semilogx(w, 20 * np.log10(np.abs(Lw)), color=c, lw=1, label=r.method)
+        ap.semilogx(w, np.degrees(np.unwrap(np.angle(Lw))), color=c, lw=1)
+        a = r.analysis
+        if a.wc and math.isfinite(a.wc) and math.isfinite(a.pm_deg):
+            ap.plot([a.wc], [a.pm_deg - 180.0], "o", color=c, ms=4)
+            ap.annotate(f"PM {a.pm_deg:.0f}", (a.wc, a.pm_deg - 180.0), fontsize=7, color=c,
+                        xytext=(3, 3), textcoords="offset points")
+        if a.w_gm and math.isfinite(a.w_gm) and math.isfinite(a.gm_db):
+            am.plot([a.w_gm], [-a.gm_db], "s", color=c, ms=4)
+            am.annotate(f"GM {a.gm_db:.0f} dB", (a.w_gm, -a.gm_db), fontsize=7, color=c,
+                        xytext=(3, -9), textcoords="offset points")
+    am.axhline(0, color="k", lw=0.6)
+    ap.axhline(-180, color="k", lw=0.6)
+    am.set_ylabel("|L| [dB]")
+    ap.set_ylabel("arg L [deg]")
+    ap.set_xlabel("w [rad/s]")
+    am.set_ylim(-80, 80)
+    lo = min(-360.0, float(np.nanmin(ap.get_ylim())))
+    ap.set_ylim(max(lo, -540), 0)
+    for a in (am, ap):
+        a.grid(alpha=0.3, which="both")
+    am.legend(fontsize=7, ncol=4)
+    am.set_title("open loop L = C P (circles: phase margin at wc; squares: gain margin at the phase crossover)")
+    return fig
+
+
+def _nyquist_figure(results, loop, forms, ms_max, recommended):
+    plt = _plt()
+    dt = loop.P.dt
+    w = np.logspace(-3, math.log10(math.pi / dt), 1500)[:-1]
+    Pw = freqresp(loop.P, w)
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    for i, r in enumerate(results):
+        c = _COLOURS[i % len(_COLOURS)]
+        Lw = freqresp(forms[r.method], w) * Pw
+        keep = np.abs(Lw) < 20
+        ax.plot(Lw.real[keep], Lw.imag[keep], color=c, lw=1, label=r.method)
+        ax.plot(Lw.real[keep], -Lw.imag[keep], color=c, lw=0.5, ls=":")
+    th = np.linspace(0, 2 * math.pi, 400)
+    rad = 1.0 / ms_max
+    ax.plot(-1 + rad * np.cos(th), rad * np.sin(th), color="k", ls="--", lw=1, label=f"Ms = {ms_max:g} circle")
+    if recommended is not None:
+        rr = 1.0 / recommended.analysis.ms
+        ax.plot(-1 + rr * np.cos(th), rr * np.sin(th), color="k", lw=0.8,
+                label=f"Ms of {recommended.method} ({recommended.analysis.ms:.3g})")
+    ax.plot([-1], [0], "k+", ms=10)
+    ax.set_xlim(-3, 1.5)
+    ax.set_ylim(-3, 1.5)
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.set_xlabel("Re L")
+    ax.set_ylabel("Im L")
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_title("Nyquist (close to -1): a curve must stay outside the circle of radius 1/Ms")
+    return fig
+
+
+def _pzmap_figure(results, loop, forms_ry):
+    plt = _plt()
+    import control
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    th = np.linspace(0, 2 * math.pi, 400)
+    ax.plot(np.cos(th), np.sin(th), color="k", lw=0.6)
+    for i, r in enumerate(results):
+        c = _COLOURS[i % len(_COLOURS)]
+        cl = forms_ry[r.method]
+        p = r.analysis.poles
+        ax.plot(p.real, p.imag, "x", color=c, ms=6, label=r.method)
+        try:
+            zr = control.zeros(cl[0, 0])
+        except Exception:
+            zr = np.zeros(0)
+        zr = zr[np.isfinite(zr)]
+        ax.plot(zr.real, zr.imag, "o", mfc="none", color=c, ms=6)
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.set_xlabel("Re z")
+    ax.set_ylabel("Im z")
+    ax.legend(fontsize=7)
+    ax.set_title("closed-loop poles (x) and zeros (o), r -> y; the unit circle")
+    return fig
+
+
+def _pzmap_zoom(results):
+    """A second view near z = 1, where the poles of a loop that is slow against the sample rate sit."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.5, 3.2))
+    for i, r in enumerate(results):
+        p = r.analysis.poles
+        if p.size:
+            ax.plot(p.real, p.imag, "x", color=_COLOURS[i % len(_COLOURS)], ms=6, label=r.method)
+    ax.axvline(1.0, color="k", lw=0.6)
+    ax.grid(alpha=0.3)
+    ax.set_xlim(0.9, 1.005)
+    ax.set_xlabel("Re z")
+    ax.set_ylabel("Im z")
+    ax.set_title("closed-loop poles near z = 1")
+    ax.legend(fontsize=7)
+    return fig
+
+
+def linear_prediction(cl, nl) -> np.ndarray:
+    """The linear loop's answer to the nonlinear run's reference, from rest at the measurement's value at the step.
+
+    Before the step tick k0 nothing moves; from it on the input is r(t) - y(k0), so a reference already on at
+    t = 0 (a Constant) counts as a step from the initial measurement.
+    """
+    import control
+    t, y, ref, k0 = nl["t"], nl["y"], nl["r"], nl["k0"]
+    u = np.where(np.arange(t.size) >= k0, ref - y[k0], 0.0)
+    with np.errstate(all="ignore"):
+        lin = np.ravel(control.forced_response(cl, T=t, U=u).outputs)
+    return y[k0] + lin
+
+
+def _steps_figure(results, loop, closed):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for i, r in enumerate(results):
+        c = _COLOURS[i % len(_COLOURS)]
+        nl = r.nonlinear
+        if not nl:
+            continue
+        t, y, ref = nl["t"], nl["y"], nl["r"]
+        ax.plot(t, y, color=c, lw=1.2, label=f"{r.method} nonlinear")
+        if r.analysis.stable:
+            ax.plot(t, linear_prediction(closed[r.method], nl), color=c, lw=0.9, ls="--")
+    if results and results[0].nonlinear:
+        ax.plot(results[0].nonlinear["t"], results[0].nonlinear["r"], color="k", lw=0.8, label="reference")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(results[0].nonlinear.get("signal", "y") if results and results[0].nonlinear else "y")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    ax.set_title("the diagram's own step: nonlinear run (solid) against the linear loop's prediction (dashed)")
+    refs = [r.nonlinear["r"] for r in results if r.nonlinear]
+    ys = [r.nonlinear["y"][r.nonlinear["k0"]] for r in results if r.nonlinear]
+    if refs:                 # frame the reference and the start; unstable designs leave the frame
+        lo = min(min(float(np.min(x)) for x in refs), min(ys))
+        hi = max(max(float(np.max(x)) for x in refs), max(ys))
+        span = max(hi - lo, 1e-9)
+        ax.set_ylim(lo - 0.3 * span, hi + 0.8 * span)
+    return fig
+
+
+def tuning_report(results, loop, recommended, reason: str, out, title: str, notes=(), form=None,
+                  ms_max: float = 2.0, command: str = "", timing: str = ""):
+    """Write the report into ``out``; returns the HTML path."""
+    from sim.tune import closed_loop
+    page = ReportPage(title)
+    if command:
+        page.text(f"Command: {command}")
+    page.text(_model_text(loop))
+    if loop.model is not None or (loop.fopdt is not None and loop.fopdt.fit):
+        page.figure(_fit_figure(loop), "plant_fit",
+                    caption="the plant's step response and the model fitted to it (least squares)")
+    if loop.relay is not None:
+        page.figure(_relay_figure(loop.relay), "relay", caption="the relay test's limit cycle (last periods)")
+    header, rows = methods_table(results)
+    page.table(header, rows)
+    for n in notes:
+        page.text(f"Not computed: {n}")
+    if recommended is not None:
+        page.text(f"Recommendation: kp = {recommended.kp:.4g}, ki = {recommended.ki:.4g}, kd = {recommended.kd:.4g} "
+                  f"({recommended.method}, {recommended.type}). Why: {reason}.")
+    else:
+        page.text(f"No recommendation: {reason}.")
+    forms = {r.method: form.controller(r.Kp, r.Ki, r.Kd) for r in results}
+    closed = {}
+    for r in results:
+        cl = closed_loop(loop.P, form, r.Kp, r.Ki, r.Kd)
+        closed[r.method] = cl[0, 0]
+    page.figure(_bode_figure(results, loop, forms), "bode", caption="Bode diagram of each design's loop, margins marked")
+    page.figure(_nyquist_figure(results, loop, forms, ms_max, recommended), "nyquist",
+                caption="Nyquist diagram near -1 with the Ms circles")
+    page.figure(_pzmap_figure(results, loop, closed), "pzmap", caption="closed-loop pole-zero map")
+    page.figure(_pzmap_zoom(results), "pzmap_zoom", caption="closed-loop poles near z = 1")
+    if any(r.nonlinear for r in results):
+        page.figure(_steps_figure(results, loop, closed), "steps",
+                    caption="linear prediction against the nonlinear diagram, same reference")
+    if timing:
+        page.text(timing)
+    return page.write(out)
