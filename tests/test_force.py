@@ -261,3 +261,167 @@ wires: [c.y -> est.L, c.y -> est.E]
         sim.loader.loads(text, name="f.yaml")
     s = str(e.value)
     assert s.startswith("f.yaml:5:") and "blocks.est" in s and "linear" in s and "\n" not in s
+
+
+# ------------------------------------------------------------------------------------------------ Kalman
+def _filter_steps(block, E, L):
+    """Feed (E, L) with no contact through the scalar kernel; returns the state after each tick (l, b, P)."""
+    x = block.init(1, None)
+    states = []
+    for e, l in zip(E, L):
+        block.scalar_update(0.0, x, False, float(l), float(e), False)
+        states.append(tuple(x[1:6]))
+    return x, np.array(states)
+
+
+def test_kalman_random_walk_level_gain_is_the_scalar_riccati_solution():
+    """Finger at rest (E constant): the trend's process noise is the drift alone, so the level is a scalar random
+    walk observed in white noise; its gain converges to K = P/(P + r), P = (q + sqrt(q^2 + 4 q r))/2, and the
+    slope decouples (no cross-covariance)."""
+    block = KalmanForceEstimator(guard=0, statics=1.0, drift_sd=2e-3, meas_sd=0.03)
+    q, r = 2e-3 ** 2, 0.03 ** 2
+    rng = np.random.default_rng(11)
+    T = 4000
+    level = np.cumsum(rng.normal(0.0, 2e-3, T))
+    L = level + rng.normal(0.0, 0.03, T)
+    E = np.zeros(T)                                      # at rest where the filter starts (E = 0)
+    x, st = _filter_steps(block, E, L)
+    P_prior = (q + math.sqrt(q * q + 4.0 * q * r)) / 2.0
+    K_ss = P_prior / (P_prior + r)
+    gain = st[:, 2] / r                                  # posterior P11 = k1 r
+    assert abs(gain[-1] - K_ss) < 1e-12 and abs(gain[200] - K_ss) < 1e-6, (gain[-1], K_ss)
+    assert np.all(st[:, 3] == 0.0)
+    # the level equals a scalar Kalman filter written out here (same prior)
+    m, P = 0.0, block.level_sd0 ** 2
+    ref = []
+    for z in L:
+        P = P + q
+        k = P / (P + r)
+        m = m + k * (z - m)
+        P = (1.0 - k) * P
+        ref.append(m)
+    np.testing.assert_allclose(st[:, 0], ref, rtol=0, atol=1e-12)
+
+
+def test_kalman_noise_free_linear_trend_is_predicted_exactly():
+    """L = a + b E, noise-free, while the finger bends; then contact with the finger still moving (both directions):
+    L_ch follows a + b E and F is exact."""
+    a, slope, K = 0.12, 0.031, 1.5
+    block = KalmanForceEstimator(guard=3, statics=K)
+    T = 6000
+    E = np.concatenate([np.linspace(0.0, 30.0, T), 30.0 + 4.0 * np.sin(np.linspace(0.0, 6.0, 2000))])
+    Ftrue = np.concatenate([np.zeros(T), 1.0 + 0.5 * np.sin(np.linspace(0.0, 9.0, 2000))])
+    L = a + slope * E + K * Ftrue
+    contact = Ftrue > 0
+    F, Lch, act, Fstd = run_scalar(block, contact, L, E, np.zeros_like(contact))
+    assert np.array_equal(act, contact)
+    np.testing.assert_allclose(Lch[contact], a + slope * E[contact], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(F[contact], Ftrue[contact], rtol=0, atol=1e-9)
+    # the uncertainty grows with the distance from the last learned posture
+    d = np.abs(E[contact] - E[T - 4])
+    assert np.all(Fstd[contact] > 0) and np.corrcoef(d, Fstd[contact])[0, 1] > 0.9
+
+
+def test_kalman_inline_kernel_equals_filterpy_step_by_step():
+    """The inlined update against filterpy's KalmanFilter.predict/update with F and Q built here from the
+    documented equations, at every tick of a bend with noise, pauses and encoder reversals."""
+    from filterpy.kalman import KalmanFilter
+    block = KalmanForceEstimator(guard=0, statics=1.0)
+    rng = np.random.default_rng(4)
+    T = 3000
+    E = np.round(np.cumsum(np.where(rng.random(T) < 0.3, 0.0, rng.normal(0.01, 0.01, T))), 2)
+    L = np.round(0.02 * E + 0.001 * E ** 2 + rng.normal(0.0, 0.03, T), 2)
+    _, st = _filter_steps(block, E, L)
+    kf = KalmanFilter(dim_x=2, dim_z=1)
+    kf.x = np.zeros((2, 1))
+    kf.P = np.diag([block.level_sd0 ** 2, block.slope_sd0 ** 2])
+    kf.H = np.array([[1.0, 0.0]])
+    kf.R = np.array([[block.meas_sd ** 2]])
+    q, qd, Ep = block.slope_q, block.drift_sd ** 2, 0.0
+    for k in range(T):
+        d = E[k] - Ep
+        a = abs(d)
+        F = np.array([[1.0, d], [0.0, 1.0]])
+        Q = np.array([[q * a ** 3 / 3 + qd, q * d * a / 2], [q * d * a / 2, q * a]])
+        kf.predict(F=F, Q=Q)
+        kf.update(L[k])
+        Ep = E[k]
+        got = st[k]
+        want = (kf.x[0, 0], kf.x[1, 0], kf.P[0, 0], kf.P[0, 1], kf.P[1, 1])
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-15, err_msg=f"tick {k}")
+        assert abs(kf.P[0, 1] - kf.P[1, 0]) < 1e-18
+
+
+@pytest.mark.parametrize("guard, latch", [(0, True), (4, True), (4, False)])
+def test_kalman_filterpy_kernel_equals_inline_kernel(guard, latch):
+    contact, L, E, reset = random_inputs(T=700, n=2, seed=8)
+    fast = KalmanForceEstimator(guard=guard, latch=latch, statics="nominal")
+    ref = KalmanForceEstimator(guard=guard, latch=latch, statics="nominal", kernel="filterpy")
+    for m in range(2):
+        a = run_scalar(fast, contact[m], L[m], E[m], reset[m])
+        b = run_scalar(ref, contact[m], L[m], E[m], reset[m])
+        assert np.array_equal(a[2], b[2])
+        for u, v in zip(a, b):
+            np.testing.assert_allclose(u, v, rtol=1e-9, atol=1e-12)
+    ens = run_ensemble(ref, contact, L, E, reset)
+    for u, v in zip(run_scalar(ref, contact[1], L[1], E[1], reset[1]), ens):
+        np.testing.assert_allclose(u, v[1], rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("guard, latch", [(0, True), (5, True), (3, False)])
+def test_kalman_scalar_and_ensemble_bit_identical(guard, latch):
+    block = KalmanForceEstimator(guard=guard, latch=latch)
+    contact, L, E, reset = random_inputs(T=900, n=5, seed=13)
+    ens = run_ensemble(block, contact, L, E, reset)
+    for m in range(contact.shape[0]):
+        for a, b in zip(run_scalar(block, contact[m], L[m], E[m], reset[m]), ens):
+            assert np.array_equal(a, b[m])
+
+
+def test_estimators_in_a_diagram_ensemble_equals_members_alone(tmp_path):
+    """Through the engine with a real detector: an ensemble of 4 equals each member run alone, bit for bit."""
+    from blocks.contact import ContactModel
+    e = np.arange(0.0, 8.0, 0.01)
+    band = np.column_stack([np.repeat(e, 5), np.repeat(0.02 * e, 5) + np.tile([-0.02, -0.01, 0, 0.01, 0.02], e.size)])
+    model = tmp_path / "band.npz"
+    ContactModel(max_pts=5, fos=1.5, resolution=(0.01, 0.01)).fit(band).save(model)
+    text = f"""
+dt: 1.0e-3
+duration: 0.6
+blocks:
+  ramp: {{type: Ramp, slope: 10.0}}
+  jitter: {{type: Noise, std: 0.002}}
+  E: {{type: Sum, signs: '++'}}
+  grav: {{type: Gain, k: 0.02}}
+  noise: {{type: Noise, std: 0.005}}
+  touch: {{type: Pulse, amplitude: 0.6, pulse_period: 0.25, width: 0.05, delay: 0.1}}
+  L: {{type: Sum, signs: '+++'}}
+  q: {{type: Quantizer, interval: 0.01}}
+  det: {{type: ContactDetector, model: {model}}}
+  a3: {{type: ForceEstimator, weights: linear, guard: 3, latch: false}}
+  kf: {{type: KalmanForceEstimator, guard: 3, latch: true}}
+wires:
+  - ramp.y -> E.u1
+  - jitter.y -> E.u2
+  - E.y -> grav.u
+  - grav.y -> L.u1
+  - noise.y -> L.u2
+  - touch.y -> L.u3
+  - L.y -> q.u
+  - E.y -> det.E
+  - q.y -> det.L
+  - det.contact -> a3.contact
+  - det.contact -> kf.contact
+  - q.y -> a3.L
+  - E.y -> a3.E
+  - q.y -> kf.L
+  - E.y -> kf.E
+"""
+    d = sim.loader.loads(text)
+    ens = sim.run(d, ensemble=4, seed=3)
+    for m in (0, 3):
+        one = sim.run(d, members=[m], seed=3)
+        for name in ("a3.F", "a3.L_ch", "a3.active", "kf.F", "kf.L_ch", "kf.F_std"):
+            assert np.array_equal(np.asarray(ens[name])[m], np.asarray(one[name]).reshape(-1)), name
+    act = np.asarray(ens["a3.active"])
+    assert act.any() and not act.all() and np.abs(np.asarray(ens["kf.F"])).max() > 0.2
