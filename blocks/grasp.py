@@ -1,0 +1,589 @@
+"""Grasp geometry and phase logic: forward kinematics, the virtual frame (Eqs. 7-10) and the phase logic (Figs. 18-20).
+
+Conventions (docs/grasp.md states them in full)
+-----------------------------------------------
+- Palm plane (x, y) in mm, origin at the palm centre. Finger 2 is fixed and pushes along d2 = (0, 1); fingers 1
+  and 3 push toward -y at rotation angle phi = 0 and open symmetrically as phi grows (phi in [0, 100] deg).
+- *Force angle* A_m (m = 1, 3): the angle between fingertip m's force direction and finger 2's, in [0, 180] deg.
+  It is obtuse in a grasp (typically 120-160 deg), not the deviation from anti-parallel. With the hand's geometry a
+  rotation encoder reading phi_m maps to the force angle A_m = 180 deg - phi_m.
+- Every block here has a Python-float path for a single run and a numpy path for ensembles that perform the same
+  IEEE operations in the same order (+ - * /, sqrt, abs, sin, cos, log1p(exp(.)), and atan2 from the C library in
+  both), which the tests check bit for bit, so member k of an ensemble equals member k run alone.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+
+import numpy as np
+
+from sim.block import Block, Port, check_choice, check_finite, check_nonnegative, check_positive, check_vector
+
+__all__ = ["ForwardKinematics", "VirtualFrame", "PhaseLogic", "PhaseSelect"]
+
+DEG = math.pi / 180.0          # rad per deg
+RAD2DEG = 180.0 / math.pi      # deg per rad
+_LOGE2 = math.log(2.0)
+
+
+def _hand_defaults() -> dict:
+    """The hand plant's own geometry defaults (one source for the nominal model)."""
+    from blocks.hand import FINGER_BASES, HandPlant
+    p = HandPlant.parameters()
+    return {"bases": tuple(tuple(map(float, b)) for b in FINGER_BASES),
+            "link_lengths": tuple(tuple(map(float, ll)) for ll in p["link_lengths"].default),
+            "kappa1": float(p["kappa1"].default), "kappa2": float(p["kappa2"].default),
+            "smin_width": float(p["smin_width"].default)}
+
+
+def _check_bool(block, pname, value) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise block.error(f"{pname} must be true or false, got {value!r}")
+    return bool(value)
+
+
+_KEEP = object()     # a stash meaning "the state does not change this tick"
+
+
+def _same(a, b) -> bool:
+    """True if the two input tuples hold the very same objects (an update called right after its output)."""
+    return b is not None and len(a) == len(b) and all(map(operator.is_, a, b))
+
+
+def _logaddexp0(t: float) -> float:
+    """log(1 + exp(t)) with numpy's ``logaddexp(0, t)`` operations, in floats (same bits)."""
+    if t == 0.0:
+        return _LOGE2
+    if t > 0.0:
+        return t + math.log1p(math.exp(-t))
+    return math.log1p(math.exp(t))
+
+
+def _atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``math.atan2`` member by member: numpy's vectorized arctan2 rounds differently from the C library in the
+    last bit on some CPUs, and the single-run path must give the same bits."""
+    return np.array(list(map(math.atan2, y.tolist(), x.tolist())), dtype=float).reshape(np.shape(y))
+
+
+# ====================================================================== forward kinematics
+_HAND = None
+
+
+def _hand():
+    global _HAND
+    if _HAND is None:
+        _HAND = _hand_defaults()
+    return _HAND
+
+
+class ForwardKinematics(Block):
+    """Nominal forward kinematics: lead-screw encoders and rotation encoders -> planar fingertip centres.
+
+    The controller's model of the hand: the hand plant's own kinematics (``blocks.hand.finger_kinematics``, the
+    same formulas and the plant's default link lengths, joint gains and smooth-minimum width) evaluated at the
+    *nominal* lock position (45.0 mm by default for every finger) with the encoder reading E taken as the screw
+    position. The controller never sees the plant's per-bend random lock or its encoder zeroing error, so near
+    45 mm the model is off by what the real lock differs from the nominal one (a realistic error).
+
+    Inputs: ``E1, E2, E3`` (mm, lead-screw encoders), ``A1, A3`` (deg, rotation encoders phi_1, phi_3).
+    Outputs: ``X1, X2, X3`` (mm, planar fingertip centres (x, y)); no state, feedthrough from the inputs.
+
+    Equations
+    ---------
+    Per finger i, with s = E_i, s_L = ``lock``, w = ``smin_width``, L1, L2 = ``link_lengths[i]``,
+    k1, k2 = ``kappa1``, ``kappa2`` in rad/mm::
+
+        smin = s_L - w*log(1 + exp((s_L - s)/w))        (smooth min(s, s_L))
+        q1   = k1*smin;   q12 = q1 + k2*(s - smin)
+        r    = L1*sin(q1) + L2*sin(q12)                  (reach of the fingertip along its heading)
+        X_i  = B_i + r*h_i
+
+    with the rotation axes B_1 = (-45, 90), B_2 = (0, -90), B_3 = (45, 90) mm and the headings
+    h_1 = (sin phi_1, -cos phi_1), h_2 = (0, 1), h_3 = (-sin phi_3, -cos phi_3), phi_m = A_m in rad.
+
+    Parameters
+    ----------
+    lock : float or list
+        Nominal lock position s_L, mm: one number for every finger or a list of three (default 45.0).
+    link_lengths : list
+        [[L1, L2], [L1, L2], [L1, L2]] proximal and distal link lengths per finger, mm (the plant's defaults).
+    kappa1 : float
+        Proximal joint gain before the lock, deg per mm of screw travel (the plant's default, 35/45).
+    kappa2 : float
+        Distal joint gain after the lock, deg/mm (the plant's default, 50/15).
+    smin_width : float
+        Width w of the smooth minimum, mm (the plant's default, 0.1).
+    """
+
+    inputs = {**{f"E{i}": Port(unit="mm", doc=f"finger {i} lead-screw encoder") for i in (1, 2, 3)},
+              **{f"A{m}": Port(unit="deg", doc=f"finger {m} rotation encoder phi_{m}") for m in (1, 3)}}
+    outputs = {"X1": Port(shape=(2,), feedthrough=("E1", "A1"), unit="mm", doc="fingertip 1 centre (x, y)"),
+               "X2": Port(shape=(2,), feedthrough=("E2",), unit="mm", doc="fingertip 2 centre (x, y)"),
+               "X3": Port(shape=(2,), feedthrough=("E3", "A3"), unit="mm", doc="fingertip 3 centre (x, y)")}
+
+    def __init__(self, *, lock=45.0, link_lengths=None, kappa1: float | None = None, kappa2: float | None = None,
+                 smin_width: float | None = None):
+        hand = _hand()
+        if isinstance(lock, (int, float, np.integer, np.floating)) and not isinstance(lock, bool):
+            self.lock = np.full(3, check_positive(self, "lock", lock))
+        else:
+            self.lock = check_vector(self, "lock", lock, length=3)
+            if np.any(self.lock <= 0):
+                raise self.error(f"lock must be > 0 mm, got {list(self.lock)}")
+        ll = hand["link_lengths"] if link_lengths is None else link_lengths
+        try:
+            arr = np.asarray(ll, dtype=float)
+        except (TypeError, ValueError):
+            arr = None
+        if arr is None or arr.shape != (3, 2) or not np.all(np.isfinite(arr)) or not np.all(arr > 0):
+            raise self.error(f"link_lengths must be three [L1, L2] pairs of positive mm, got {ll!r}")
+        self.link_lengths = arr
+        self.kappa1 = check_positive(self, "kappa1", hand["kappa1"] if kappa1 is None else kappa1)
+        self.kappa2 = check_positive(self, "kappa2", hand["kappa2"] if kappa2 is None else kappa2)
+        self.smin_width = check_positive(self, "smin_width", hand["smin_width"] if smin_width is None
+                                         else smin_width)
+        self.bases = np.array(hand["bases"])
+        # float constants of the scalar path, per finger: (s_L, 1/w, w, k1, k2, L1, L2, Bx, By)
+        k1, k2, w = self.kappa1 * DEG, self.kappa2 * DEG, self.smin_width
+        self._k1, self._k2 = k1, k2
+        self._c = [(float(self.lock[i]), 1.0 / w, w, k1, k2, float(arr[i, 0]), float(arr[i, 1]),
+                    float(self.bases[i, 0]), float(self.bases[i, 1])) for i in range(3)]
+        self._memo = [(math.nan, math.nan, None)] * 3
+
+    def _tip(self, i, E, A):
+        """Fingertip i's planar centre for one member (floats, the operations of finger_kinematics)."""
+        sL, iw, w, k1, k2, L1, L2, bx, by = self._c[i]
+        smin = sL - w * _logaddexp0((sL - E) * iw)
+        q1 = k1 * smin
+        r = L1 * math.sin(q1) + L2 * math.sin(q1 + k2 * (E - smin))
+        if i == 1:
+            X = np.array((bx + r * 0.0, by + r * 1.0))
+        else:
+            p = A * DEG
+            X = np.array((bx + r * (math.sin(p) if i == 0 else -math.sin(p)), by + r * -math.cos(p)))
+        # a pure function of (E, A): remember the last one (encoders are quantized, so a resting finger reads
+        # the same values tick after tick); one tuple assignment, so a reader never sees a torn entry
+        self._memo[i] = (E, A, X)
+        return X
+
+    def scalar_output(self, t, x, E1, E2, E3, A1, A3):
+        m1, m2, m3 = self._memo
+        return (m1[2] if m1[0] == E1 and m1[1] == A1 else self._tip(0, E1, A1),
+                m2[2] if m2[0] == E2 else self._tip(1, E2, 0.0),
+                m3[2] if m3[0] == E3 and m3[1] == A3 else self._tip(2, E3, A3))
+
+    def output(self, t, x, E1, E2, E3, A1, A3):
+        from blocks.hand import finger_kinematics
+        n = np.shape(E1)[0] if np.ndim(E1) else 1
+        E = np.empty((n, 3))
+        E[:, 0], E[:, 1], E[:, 2] = E1, E2, E3
+        L = self.link_lengths
+        r = finger_kinematics(E, self.lock, L[:, 0], L[:, 1], self._k1, self._k2, self.smin_width)[0]
+        p1 = np.asarray(A1, dtype=float) * DEG
+        p3 = np.asarray(A3, dtype=float) * DEG
+        B = self.bases
+        X1 = np.stack([B[0, 0] + r[:, 0] * np.sin(p1), B[0, 1] + r[:, 0] * -np.cos(p1)], axis=-1)
+        X2 = np.stack([B[1, 0] + r[:, 1] * 0.0, B[1, 1] + r[:, 1] * 1.0], axis=-1)
+        X3 = np.stack([B[2, 0] + r[:, 2] * -np.sin(p3), B[2, 1] + r[:, 2] * -np.cos(p3)], axis=-1)
+        return X1, X2, X3
+
+
+def _edge_sides(x1, y1, x2, y2, x3, y3, px, py):
+    """Cross products of the triangle's edges with P (floats or arrays): P is strictly inside the triangle
+    X1 X2 X3 exactly when all three are > 0 or all three are < 0."""
+    return ((x2 - x1) * (py - y1) - (y2 - y1) * (px - x1),
+            (x3 - x2) * (py - y2) - (y3 - y2) * (px - x2),
+            (x1 - x3) * (py - y3) - (y1 - y3) * (px - x3))
+
+
+# ====================================================================== virtual frame
+class VirtualFrame(Block):
+    """The virtual frame (Eqs. 7-10): one user force F2 -> three desired fingertip forces that balance on the object.
+
+    Inputs: ``X1, X2, X3`` (mm, planar fingertip centres), ``A1, A3`` (deg, rotation encoders phi_1, phi_3; only
+    with ``angles: measured``), ``F2`` (N, the user-set force of finger 2, a scalar > 0).
+    Outputs: ``Fd1, Fd2, Fd3`` (N, desired force magnitudes), ``Ad1, Ad3`` (deg, desired force angles, always in
+    the obtuse convention below), ``P`` (mm, the point the three forces aim at), ``valid`` (bool). When the
+    geometry is not valid every output but ``valid`` holds its last valid value (before the first valid sample:
+    Fd = 0, Ad = 180 deg, P = (0, 0)).
+
+    Equations (d2 = (0, 1), finger 2's push direction; angles in deg, sin of deg means sin(angle*pi/180))
+    --------------------------------------------------------------------------------------------------------
+    ::
+
+        X_G  = (X1 + X2 + X3)/3                                  Eq. 8, the centroid
+        s    = (X_G - X2) . d2                                   signed distance along finger 2's line
+        P    = X2 + s*d2            (projection: checked)        Eq. 7, the projection of X_G on that line
+        P    = X2 + |s|*d2          (projection: abs)            Eq. 7 as printed (reflects X_G when s < 0)
+        u_m  = (P - X_m)/|P - X_m|                               direction of fingertip m's force (m = 1, 3)
+        Ad_m = atan2(|u_m x d2|, u_m . d2)  in [0, 180] deg      = arccos(u_m . d2): the obtuse force angle
+        A_m  = Ad_m                        (angles: desired)     the angles that enter Eqs. 9-10
+        A_m  = 180 - phi_m                 (angles: measured)    the encoders mapped to force angles
+        A_m := 180 - A_m                   (convention: acute)   deviation from anti-parallel (ablation only)
+        Fd1  = -F2*sin(A3)/sin(A1 + A3)                          Eq. 9  (= -F2/(sin A1/tan A3 + cos A1))
+        Fd3  = -F2*sin(A1)/sin(A1 + A3)                          Eq. 10
+        Fd2  = F2
+
+    This is Lami's theorem: with the obtuse angles Fd1 u_1 + Fd2 d2 + Fd3 u_3 = 0, and the three lines of action
+    meet at P, so the moments about P vanish too. ``valid`` with ``projection: checked``: s > 0, P strictly inside
+    the triangle X1 X2 X3 (then A1 + A3 > 180 deg and both magnitudes are > 0), |P - X_m| > 0, sin(A1 + A3) != 0,
+    Fd1 > 0 and Fd3 > 0 (measured angles can still give negative forces), every value finite. With
+    ``projection: abs`` (the paper as printed, for the ablation) only the degenerate cases (|P - X_m| = 0,
+    sin(A1 + A3) = 0, a non-finite value) are invalid, so negative forces pass through. The acute convention makes
+    the minus sign of Eqs. 9-10 wrong: the symmetric 135 deg case gives -F instead of +F.
+
+    Optional low-pass on the desired angles (``angle_tau`` > 0, with T the sample time): on a valid sample
+    Ad_f = Ad_f,prev + a*(Ad - Ad_f,prev), a = T/(angle_tau + T), starting at Ad on the first valid sample; the
+    outputs Ad1, Ad3 are the filtered angles (Eqs. 9-10 use the unfiltered ones, so the forces balance on the
+    current geometry). The filter damps the fixed-point iteration between the angle loop and the geometry.
+
+    Parameters
+    ----------
+    angles : str
+        'measured' (the paper: Eqs. 9-10 use the rotation encoders, A_m = 180 - phi_m) or 'desired' (they use
+        Ad_m; the two coincide once the angle loop has settled).
+    projection : str
+        'checked' (P from the signed projection, validity guards, hold the last valid targets) or 'abs' (Eq. 7 as
+        printed, with |s|, and no guard but against degenerate geometry).
+    convention : str
+        'obtuse' (angles between the force vectors: correct) or 'acute' (deviation from anti-parallel; the sign
+        trap, for the ablation).
+    angle_tau : float
+        Time constant of the low-pass on Ad1, Ad3, s (0: no filter).
+    """
+
+    outputs = {**{f"Fd{i}": Port(unit="N", doc=f"desired force magnitude of finger {i}") for i in (1, 2, 3)},
+               **{f"Ad{m}": Port(unit="deg", doc=f"desired force angle of finger {m} (obtuse)") for m in (1, 3)},
+               "P": Port(shape=(2,), unit="mm", doc="virtual frame point (projection of the centroid)"),
+               "valid": Port(dtype=bool, doc="geometry valid (else every output holds)")}
+
+    def __init__(self, *, angles: str = "measured", projection: str = "checked", convention: str = "obtuse",
+                 angle_tau: float = 0.0):
+        self.angles = check_choice(self, "angles", angles, ("measured", "desired"))
+        self.projection = check_choice(self, "projection", projection, ("checked", "abs"))
+        self.convention = check_choice(self, "convention", convention, ("obtuse", "acute"))
+        self.angle_tau = check_nonnegative(self, "angle_tau", angle_tau)
+        ins = {f"X{i}": Port(shape=(2,), unit="mm", doc=f"fingertip {i} centre (x, y)") for i in (1, 2, 3)}
+        if self.angles == "measured":
+            ins.update({f"A{m}": Port(unit="deg", doc=f"finger {m} rotation encoder phi_{m}") for m in (1, 3)})
+        ins["F2"] = Port(unit="N", doc="user-set force of finger 2")
+        self.inputs = ins
+        self._measured = self.angles == "measured"
+        self._abs = self.projection == "abs"
+        self._acute = self.convention == "acute"
+        self._alpha = 1.0
+
+    def configure(self, dt: float) -> None:
+        T = check_positive(self, "sample time", dt)
+        self._alpha = 1.0 if self.angle_tau == 0.0 else T / (self.angle_tau + T)
+
+    def _eq910_angles(self, ad1, ad3, A1, A3):
+        """The force angles that enter Eqs. 9-10 (floats or arrays)."""
+        a1, a3 = (180.0 - A1, 180.0 - A3) if self._measured else (ad1, ad3)
+        if self._acute:
+            a1, a3 = 180.0 - a1, 180.0 - a3
+        return a1, a3
+
+    # state: [Fd1, Fd2, Fd3, Ad1, Ad3, Px, Py, have_valid] then a stash (next state, the inputs it came from) and,
+    # for a single run, the last (inputs, outputs)
+    def init(self, n, rng):
+        if n == 1:
+            return [0.0, 0.0, 0.0, 180.0, 180.0, 0.0, 0.0, False, None, None, None]
+        z = np.zeros(n)
+        return [z, z.copy(), z.copy(), np.full(n, 180.0), np.full(n, 180.0), z.copy(), z.copy(),
+                np.zeros(n, dtype=bool), None, None]
+
+    # ------------------------------------------------------------------ single run
+    def _scalar_eval(self, x, u):
+        if self._measured:
+            X1, X2, X3, A1, A3, F2 = u
+        else:
+            (X1, X2, X3, F2), A1, A3 = u, None, None
+        x1, y1 = X1.tolist()
+        x2, y2 = X2.tolist()
+        x3, y3 = X3.tolist()
+        gy = ((y1 + y2) + y3) / 3.0
+        s = gy - y2                                   # (X_G - X2) . d2 with d2 = (0, 1)
+        if self._abs:
+            s = abs(s)
+        px, py = x2, y2 + s
+        ax, ay = px - x1, py - y1
+        bx, by = px - x3, py - y3
+        n1 = math.sqrt(ax * ax + ay * ay)
+        n3 = math.sqrt(bx * bx + by * by)
+        ok = n1 > 0.0 and n3 > 0.0
+        if ok:
+            u1x, u1y = ax / n1, ay / n1
+            u3x, u3y = bx / n3, by / n3
+            ad1 = math.atan2(abs(u1x), u1y) * RAD2DEG          # |u x d2| = |u_x|, u . d2 = u_y
+            ad3 = math.atan2(abs(u3x), u3y) * RAD2DEG
+            a1, a3 = self._eq910_angles(ad1, ad3, A1, A3)
+            den = math.sin((a1 + a3) * DEG)
+            ok = den != 0.0
+        if ok:
+            f1 = -F2 * math.sin(a3 * DEG) / den
+            f3 = -F2 * math.sin(a1 * DEG) / den
+            ok = math.isfinite(f1) and math.isfinite(f3) and math.isfinite(F2) and math.isfinite(ad1) \
+                and math.isfinite(ad3)
+            if ok and not self._abs:
+                # strictly inside: the three edge cross products have one strict sign
+                c1, c2, c3 = _edge_sides(x1, y1, x2, y2, x3, y3, px, py)
+                inside = (c1 > 0.0 and c2 > 0.0 and c3 > 0.0) or (c1 < 0.0 and c2 < 0.0 and c3 < 0.0)
+                ok = s > 0.0 and inside and f1 > 0.0 and f3 > 0.0
+        if not ok:
+            return (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]), False
+        if x[7] and self._alpha != 1.0:
+            al = self._alpha
+            ad1 = x[3] + al * (ad1 - x[3])
+            ad3 = x[4] + al * (ad3 - x[4])
+        return (f1, F2, f3, ad1, ad3, px, py, True), True
+
+    def scalar_output(self, t, x, *u):
+        m = x[10]
+        if m is not None:
+            mu = m[0]
+            if mu[0] is u[0] and mu[1] is u[1] and mu[2] is u[2] and mu[3:] == u[3:]:
+                # the same fingertip arrays (the kinematics reuse them while a finger rests) and the same
+                # numbers: without the angle filter the outputs are a function of these, and the state stays
+                x[8], x[9] = _KEEP, u
+                return m[1]
+        nxt, valid = self._scalar_eval(x, u)
+        x[8], x[9] = nxt, u
+        out = (nxt[0], nxt[1], nxt[2], nxt[3], nxt[4], np.array((nxt[5], nxt[6])), valid)
+        if self._alpha == 1.0:
+            x[10] = (u, out)
+        return out
+
+    def scalar_update(self, t, x, *u):
+        nxt = x[8]
+        if not _same(u, x[9]):
+            nxt = self._scalar_eval(x, u)[0]
+        elif nxt is _KEEP:
+            x[8] = x[9] = None
+            return x
+        x[0:8] = nxt
+        x[8] = x[9] = None
+        return x
+
+    # ------------------------------------------------------------------ ensembles
+    def _array_eval(self, x, u):
+        if self._measured:
+            X1, X2, X3, A1, A3, F2 = u
+        else:
+            (X1, X2, X3, F2), A1, A3 = u, None, None
+        x1, y1 = X1[:, 0], X1[:, 1]
+        x2, y2 = X2[:, 0], X2[:, 1]
+        x3, y3 = X3[:, 0], X3[:, 1]
+        F2 = np.asarray(F2, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gy = ((y1 + y2) + y3) / 3.0
+            s = gy - y2
+            if self._abs:
+                s = np.abs(s)
+            px, py = x2, y2 + s
+            ax, ay = px - x1, py - y1
+            bx, by = px - x3, py - y3
+            n1 = np.sqrt(ax * ax + ay * ay)
+            n3 = np.sqrt(bx * bx + by * by)
+            u1x, u1y = ax / n1, ay / n1
+            u3x, u3y = bx / n3, by / n3
+            ad1 = _atan2(np.abs(u1x), u1y) * RAD2DEG
+            ad3 = _atan2(np.abs(u3x), u3y) * RAD2DEG
+            a1, a3 = self._eq910_angles(ad1, ad3, A1, A3)
+            den = np.sin((a1 + a3) * DEG)
+            f1 = -F2 * np.sin(a3 * DEG) / den
+            f3 = -F2 * np.sin(a1 * DEG) / den
+            ok = (n1 > 0.0) & (n3 > 0.0) & (den != 0.0) & np.isfinite(f1) & np.isfinite(f3) & np.isfinite(F2) \
+                & np.isfinite(ad1) & np.isfinite(ad3)
+            if not self._abs:
+                c1, c2, c3 = _edge_sides(x1, y1, x2, y2, x3, y3, px, py)
+                inside = ((c1 > 0.0) & (c2 > 0.0) & (c3 > 0.0)) | ((c1 < 0.0) & (c2 < 0.0) & (c3 < 0.0))
+                ok = ok & (s > 0.0) & inside & (f1 > 0.0) & (f3 > 0.0)
+            if self._alpha != 1.0:
+                al = self._alpha
+                filt = ok & x[7]
+                ad1 = np.where(filt, x[3] + al * (ad1 - x[3]), ad1)
+                ad3 = np.where(filt, x[4] + al * (ad3 - x[4]), ad3)
+        w = np.where
+        F2b = np.broadcast_to(F2, ok.shape)
+        nxt = [w(ok, f1, x[0]), w(ok, F2b, x[1]), w(ok, f3, x[2]), w(ok, ad1, x[3]), w(ok, ad3, x[4]),
+               w(ok, px, x[5]), w(ok, py, x[6]), ok | x[7]]
+        return nxt, ok
+
+    def output(self, t, x, *u):
+        nxt, ok = self._array_eval(x, u)
+        x[8], x[9] = nxt, u
+        return nxt[0], nxt[1], nxt[2], nxt[3], nxt[4], np.stack([nxt[5], nxt[6]], axis=-1), ok
+
+    def update(self, t, x, *u):
+        nxt = x[8]
+        if not _same(u, x[9]):
+            nxt = self._array_eval(x, u)[0]
+        x[0:8] = nxt
+        x[8] = x[9] = None
+        return x
+
+
+# ====================================================================== phase logic
+class PhaseLogic(Block):
+    """The grasp's phase logic (Figs. 18-20): per-finger phase 1 (approach), 2 (stop), 3 (squeeze), never backwards.
+
+    Inputs: ``contact1..3`` (bool, the contact detectors), ``E1..3`` (mm, lead-screw encoders), ``reset`` (bool,
+    default false). Outputs: ``phase1..3`` (1.0, 2.0 or 3.0), ``latched1..3`` (bool, contact seen since the last
+    reset), ``E_stop1..3`` (mm, E at the detection sample; E itself before it), one-tick pulses ``enter2_1..3``
+    (the tick finger i enters Phase 2) and ``enter3`` (the tick all fingers enter Phase 3), for resetting the PIDs
+    on phase entry. All outputs have feedthrough from the inputs (they act on the detection sample itself).
+
+    Transitions at tick k, with the state (phase_i, latched_i, E_stop,i) before the tick
+    ------------------------------------------------------------------------------------
+    ::
+
+        reset:                      phase_i = 1, latched_i = false, E_stop,i = E_i, no pulses (contact ignored)
+        phase_i = 1 and contact_i:  phase_i = 2, latched_i = true, E_stop,i = E_i, enter2_i = true
+        phase_i = 1, no contact:    E_stop,i = E_i (follows E until detection)
+        all latched_i, not yet 3:   phase_i = 3 for every i, enter3 = true
+
+    The last finger to touch goes 1 -> 2 -> 3 in one sample (enter2_i and enter3 both true, phase 3 out).
+    Contacts are latched: a detector that drops its contact later changes nothing.
+    """
+
+    inputs = {**{f"contact{i}": Port(dtype=bool, doc=f"finger {i} contact detected") for i in (1, 2, 3)},
+              **{f"E{i}": Port(unit="mm", doc=f"finger {i} lead-screw encoder") for i in (1, 2, 3)},
+              "reset": Port(dtype=bool, default=False, doc="return every finger to Phase 1")}
+    outputs = {**{f"phase{i}": Port(doc=f"finger {i} phase (1, 2, 3)") for i in (1, 2, 3)},
+               **{f"latched{i}": Port(dtype=bool, doc=f"finger {i} contact latched") for i in (1, 2, 3)},
+               **{f"E_stop{i}": Port(unit="mm", doc=f"finger {i} E at detection") for i in (1, 2, 3)},
+               **{f"enter2_{i}": Port(dtype=bool, doc=f"finger {i} enters Phase 2 (one tick)") for i in (1, 2, 3)},
+               "enter3": Port(dtype=bool, doc="all fingers enter Phase 3 (one tick)")}
+
+    def __init__(self):
+        pass
+
+    # state: [phase (3), latched (3), E_stop (3), in3] then a stash (next state, inputs) and, once in Phase 3,
+    # the constant output tuple
+    def init(self, n, rng):
+        if n == 1:
+            return [(1.0, 1.0, 1.0), (False, False, False), (0.0, 0.0, 0.0), False, None, None, None]
+        return [np.ones((n, 3)), np.zeros((n, 3), dtype=bool), np.zeros((n, 3)), np.zeros(n, dtype=bool),
+                None, None, None]
+
+    def _scalar_eval(self, x, c1, c2, c3, E1, E2, E3, reset):
+        """(next state, output tuple) for one member."""
+        if reset:
+            nxt = ((1.0, 1.0, 1.0), (False, False, False), (E1, E2, E3), False)
+            return nxt, (1.0, 1.0, 1.0, False, False, False, E1, E2, E3, False, False, False, False)
+        (p1, p2, p3), (l1, l2, l3), (s1, s2, s3) = x[0], x[1], x[2]
+        n1 = c1 and not l1
+        n2 = c2 and not l2
+        n3 = c3 and not l3
+        if not l1:
+            s1 = E1
+            if c1:
+                l1, p1 = True, 2.0
+        if not l2:
+            s2 = E2
+            if c2:
+                l2, p2 = True, 2.0
+        if not l3:
+            s3 = E3
+            if c3:
+                l3, p3 = True, 2.0
+        e3 = not x[3] and l1 and l2 and l3
+        if e3:
+            p1 = p2 = p3 = 3.0
+        nxt = ((p1, p2, p3), (l1, l2, l3), (s1, s2, s3), x[3] or e3)
+        return nxt, (p1, p2, p3, l1, l2, l3, s1, s2, s3, bool(n1), bool(n2), bool(n3), e3)
+
+    def scalar_output(self, t, x, *u):
+        if x[3] and not u[6]:           # Phase 3 until a reset: nothing changes any more
+            return x[6]
+        nxt, out = self._scalar_eval(x, *u)
+        x[4], x[5] = nxt, u
+        return out
+
+    def scalar_update(self, t, x, *u):
+        if x[3] and not u[6]:
+            return x
+        nxt = x[4] if _same(u, x[5]) else self._scalar_eval(x, *u)[0]
+        x[0], x[1], x[2], x[3] = nxt
+        x[4] = x[5] = None
+        if nxt[3]:
+            p, lat, Es = nxt[0], nxt[1], nxt[2]
+            x[6] = (*p, *lat, *Es, False, False, False, False)
+        return x
+
+    def _array_eval(self, x, c1, c2, c3, E1, E2, E3, reset):
+        n = x[0].shape[0]
+        C = np.empty((n, 3), dtype=bool)
+        C[:, 0], C[:, 1], C[:, 2] = c1, c2, c3
+        E = np.empty((n, 3))
+        E[:, 0], E[:, 1], E[:, 2] = E1, E2, E3
+        R = np.broadcast_to(np.asarray(reset, dtype=bool), (n,))[:, None]
+        lat0 = x[1] & ~R
+        new = C & ~lat0 & ~R
+        lat = lat0 | new
+        phase = np.where(R, 1.0, np.where(new, 2.0, x[0]))
+        Es = np.where(lat0, x[2], E)
+        all3 = lat[:, 0] & lat[:, 1] & lat[:, 2]
+        in3_0 = x[3] & ~R[:, 0]
+        enter3 = all3 & ~in3_0
+        in3 = in3_0 | enter3
+        phase = np.where(enter3[:, None], 3.0, phase)
+        return (phase, lat, Es, in3), new, enter3
+
+    def output(self, t, x, *u):
+        nxt, new, enter3 = self._array_eval(x, *u)
+        x[4], x[5] = nxt, u
+        p, lat, Es = nxt[0], nxt[1], nxt[2]
+        return (p[:, 0], p[:, 1], p[:, 2], lat[:, 0], lat[:, 1], lat[:, 2], Es[:, 0], Es[:, 1], Es[:, 2],
+                new[:, 0], new[:, 1], new[:, 2], enter3)
+
+    def update(self, t, x, *u):
+        nxt = x[4]
+        if not _same(u, x[5]):
+            nxt = self._array_eval(x, *u)[0]
+        x[0], x[1], x[2], x[3] = nxt
+        x[4] = x[5] = None
+        return x
+
+
+# ====================================================================== phase selection
+class PhaseSelect(Block):
+    """Selects one of its inputs by a phase number (a multi-way switch, as Simulink's Multiport Switch).
+
+    ``y_k = u{j}_k`` with j = round(phase_k) clamped to 1..n_inputs. Inputs: ``phase`` then ``u1 .. un``.
+
+    Parameters
+    ----------
+    n_inputs : int
+        Number of data inputs u1 .. un (>= 1; 3 for the grasp's phases).
+    """
+
+    outputs = {"y": Port()}
+
+    def __init__(self, n_inputs: int = 3):
+        from sim.block import check_int
+        self.n_inputs = check_int(self, "n_inputs", n_inputs, minimum=1)
+        names = tuple(f"u{i + 1}" for i in range(self.n_inputs))
+        self.inputs = {"phase": Port(doc="phase number (1 .. n_inputs)"), **{nm: Port() for nm in names}}
+        self.outputs = {"y": Port(feedthrough=("phase",) + names)}
+
+    def _index(self, phase):
+        j = int(phase + 0.5) if phase >= 0.5 else 1
+        return min(j, self.n_inputs) - 1
+
+    def scalar_output(self, t, x, phase, *u):
+        if phase != phase:      # NaN: the first input (the engine's guard reports non-finite signals anyway)
+            return u[0]
+        return u[self._index(phase)]
+
+    def output(self, t, x, phase, *u):
+        if not isinstance(phase, np.ndarray):
+            return self.scalar_output(t, x, phase, *u)
+        j = np.clip(np.floor(np.nan_to_num(phase, nan=1.0) + 0.5), 1, self.n_inputs).astype(np.intp) - 1
+        y = np.broadcast_to(np.asarray(u[0], dtype=float), j.shape).copy()
+        for i in range(1, self.n_inputs):
+            y = np.where(j == i, u[i], y)
+        return y

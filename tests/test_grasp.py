@@ -1,0 +1,438 @@
+"""Grasp blocks (ForwardKinematics, VirtualFrame, PhaseLogic, PhaseSelect) against independent references.
+
+References written here, not taken from blocks/grasp.py: the virtual frame re-derived with plain vector algebra
+(centroid, projection, barycentric inside test, Lami's theorem through cross products), the hand plant's own
+fingertip ground truth for the forward kinematics, and a plain state machine of the phase rules.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import sim
+from blocks.grasp import ForwardKinematics, PhaseLogic, PhaseSelect, VirtualFrame
+from sim.errors import ParameterError, UserError
+
+D2 = np.array([0.0, 1.0])
+
+
+def cross(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def run_block(block, inputs_per_tick, n):
+    """Drive a block tick by tick through its kernels; returns the list of output tuples per tick."""
+    block.configure(1e-3)
+    out, upd = block.kernels(n)
+    x = block.init(n, None)
+    res = []
+    for k, u in enumerate(inputs_per_tick):
+        y = out(k * 1e-3, x, *u)
+        res.append(y)
+        if upd is not None:
+            x = upd(k * 1e-3, x, *u)
+    return res
+
+
+# ====================================================================== virtual frame
+def random_geometries(n, seed):
+    """Random fingertip triangles with the centroid's projection P strictly inside (test's own algebra)."""
+    rng = np.random.default_rng(seed)
+    X1 = rng.uniform([-80, -20], [0, 80], (4 * n, 2))
+    X2 = rng.uniform([-30, -90], [30, -10], (4 * n, 2))
+    X3 = rng.uniform([0, -20], [80, 80], (4 * n, 2))
+    G = (X1 + X2 + X3) / 3
+    s = (G - X2) @ D2
+    P = X2 + s[:, None] * D2
+    # barycentric coordinates of P in X1 X2 X3: all > margin means strictly inside
+    T = np.stack([X1 - X3, X2 - X3], axis=-1)                  # (m, 2, 2)
+    lam12 = np.linalg.solve(T, (P - X3)[..., None])[..., 0]
+    lam = np.column_stack([lam12, 1 - lam12.sum(axis=1)])
+    keep = (lam > 1e-3).all(axis=1) & (s > 0)
+    return X1[keep][:n], X2[keep][:n], X3[keep][:n], P[keep][:n]
+
+
+def test_virtual_frame_balances_forces_on_random_geometries():
+    n = 2500
+    X1, X2, X3, P = random_geometries(n, seed=1)
+    assert len(X1) == n
+    F2 = np.random.default_rng(2).uniform(1.0, 20.0, n)
+    vf = VirtualFrame(angles="desired")
+    (Fd1, Fd2, Fd3, Ad1, Ad3, Pout, valid), = run_block(vf, [(X1, X2, X3, F2)], n)
+    assert valid.all()
+    np.testing.assert_allclose(Pout, P, atol=1e-9)
+    u1 = (P - X1) / np.linalg.norm(P - X1, axis=1)[:, None]
+    u3 = (P - X3) / np.linalg.norm(P - X3, axis=1)[:, None]
+    u2 = np.broadcast_to(D2, u1.shape)
+    # the desired angles are the obtuse angles between the force vectors
+    np.testing.assert_allclose(Ad1, np.degrees(np.arccos(np.clip(u1 @ D2, -1, 1))), atol=1e-6)
+    np.testing.assert_allclose(Ad3, np.degrees(np.arccos(np.clip(u3 @ D2, -1, 1))), atol=1e-6)
+    # positive magnitudes, force balance, Lami's ratios
+    assert (Fd1 > 0).all() and (Fd3 > 0).all()
+    np.testing.assert_array_equal(Fd2, F2)
+    resid = Fd1[:, None] * u1 + Fd2[:, None] * u2 + Fd3[:, None] * u3
+    assert np.abs(np.linalg.norm(resid, axis=1)).max() <= 1e-9
+    k1 = Fd1 / np.abs(cross(u2, u3))
+    k2 = Fd2 / np.abs(cross(u1, u3))
+    k3 = Fd3 / np.abs(cross(u1, u2))
+    np.testing.assert_allclose(k1, k2, rtol=1e-9)
+    np.testing.assert_allclose(k3, k2, rtol=1e-9)
+    # moment balance about the centroid of the triangle (any point works when the lines meet at P)
+    G = (X1 + X2 + X3) / 3
+    moment = sum(cross(X - G, F) for X, F in ((X1, Fd1[:, None] * u1), (X2, Fd2[:, None] * u2),
+                                               (X3, Fd3[:, None] * u3)))
+    assert np.abs(moment).max() <= 1e-6
+
+
+def test_virtual_frame_measured_angles_equal_desired_at_the_fixed_point():
+    X1, X2, X3, P = random_geometries(300, seed=3)
+    F2 = np.full(len(X1), 10.0)
+    d = run_block(VirtualFrame(angles="desired"), [(X1, X2, X3, F2)], len(X1))[0]
+    # encoders reading phi = 180 - Ad: the measured mode must give the same forces
+    m = run_block(VirtualFrame(angles="measured"), [(X1, X2, X3, 180.0 - d[3], 180.0 - d[4], F2)], len(X1))[0]
+    np.testing.assert_allclose(m[0], d[0], rtol=1e-9)
+    np.testing.assert_allclose(m[2], d[2], rtol=1e-9)
+    # measured mode uses the encoders, not the geometry: 180 - phi = A (Eqs. 9-10 with the given angles)
+    phi1, phi3 = np.full(len(X1), 30.0), np.full(len(X1), 40.0)
+    m = run_block(VirtualFrame(angles="measured", projection="abs"), [(X1, X2, X3, phi1, phi3, F2)], len(X1))[0]
+    A1, A3 = np.radians(150.0), np.radians(140.0)
+    np.testing.assert_allclose(m[0], -10 * math.sin(A3) / math.sin(A1 + A3), rtol=1e-12)
+    np.testing.assert_allclose(m[2], -10 * math.sin(A1) / math.sin(A1 + A3), rtol=1e-12)
+    assert m[6].all()
+
+
+def outside_geometries(n, seed):
+    """P outside the triangle (fingers 1 and 3 on one side, or the centroid behind finger 2)."""
+    rng = np.random.default_rng(seed)
+    X1 = rng.uniform([-80, -20], [80, 80], (6 * n, 2))
+    X2 = rng.uniform([-30, -90], [30, 90], (6 * n, 2))
+    X3 = rng.uniform([-80, -20], [80, 80], (6 * n, 2))
+    G = (X1 + X2 + X3) / 3
+    s = (G - X2) @ D2
+    P = X2 + s[:, None] * D2
+    T = np.stack([X1 - X3, X2 - X3], axis=-1)
+    with np.errstate(all="ignore"):
+        lam12 = np.linalg.solve(T, (P - X3)[..., None])[..., 0]
+    lam = np.column_stack([lam12, 1 - lam12.sum(axis=1)])
+    out = (lam < -1e-3).any(axis=1) | (s < -1e-3)
+    return X1[out][:n], X2[out][:n], X3[out][:n], s[out][:n]
+
+
+def test_virtual_frame_outside_the_triangle_is_invalid_and_holds_the_last_targets():
+    n = 1000
+    X1, X2, X3, _ = random_geometries(n, seed=4)
+    Y1, Y2, Y3, s = outside_geometries(n, seed=5)
+    assert len(Y1) == n and (s < 0).any() and (s > 0).any()
+    F2 = np.full(n, 10.0)
+    for tau in (0.0, 0.05):
+        vf = VirtualFrame(angles="desired", angle_tau=tau)
+        ticks = [(X1, X2, X3, F2), (Y1, Y2, Y3, F2 * 2), (Y1, Y2, Y3, F2 * 3)]
+        good, bad, bad2 = run_block(vf, ticks, n)
+        assert good[6].all() and not bad[6].any() and not bad2[6].any()
+        for j in range(6):
+            np.testing.assert_array_equal(bad[j], good[j])
+            np.testing.assert_array_equal(bad2[j], good[j])
+    # before any valid sample: Fd = 0, Ad = 180, P = (0, 0)
+    first, = run_block(VirtualFrame(angles="desired"), [(Y1, Y2, Y3, F2)], n)
+    assert not first[6].any() and not first[0].any() and (first[3] == 180.0).all() and not first[5].any()
+
+
+def test_virtual_frame_abs_projection_reflects_and_gives_unbalanced_forces():
+    n = 400
+    Y1, Y2, Y3, s = outside_geometries(4 * n, seed=6)
+    behind = s < -1.0
+    Y1, Y2, Y3 = Y1[behind][:n], Y2[behind][:n], Y3[behind][:n]
+    F2 = np.full(len(Y1), 10.0)
+    Fd1, Fd2, Fd3, Ad1, Ad3, P, valid = run_block(VirtualFrame(angles="desired", projection="abs"),
+                                                  [(Y1, Y2, Y3, F2)], len(Y1))[0]
+    assert valid.all()                                    # the paper's Eq. 7 has no guard
+    G = (Y1 + Y2 + Y3) / 3
+    np.testing.assert_allclose(P[:, 1], Y2[:, 1] + np.abs((G - Y2) @ D2), atol=1e-9)   # reflected
+    u1 = (P - Y1) / np.linalg.norm(P - Y1, axis=1)[:, None]
+    u3 = (P - Y3) / np.linalg.norm(P - Y3, axis=1)[:, None]
+    resid = np.linalg.norm(Fd1[:, None] * u1 + Fd2[:, None] * D2 + Fd3[:, None] * u3, axis=1)
+    bad = (Fd1 <= 0) | (Fd3 <= 0) | (resid > 1e-6)
+    assert bad.mean() > 0.5, "a reflected projection should mostly fail (negative or unbalanced forces)"
+
+
+def symmetric_135(F2=5.0, d=10.0):
+    """Fingertips 1 and 3 at 135 deg from finger 2's push, the centroid's projection exactly at P = (0, 0)."""
+    c = math.sqrt(0.5)
+    X1 = np.array([-d * c, d * c])
+    X3 = np.array([d * c, d * c])
+    X2 = np.array([0.0, -2 * d * c])
+    return X1, X2, X3, F2
+
+
+def test_virtual_frame_sign_trap_at_135_degrees():
+    X1, X2, X3, F2 = symmetric_135()
+    expected = F2 * math.sqrt(0.5)                        # Lami: f1 = F2 sin 135 / sin 90 = 3.54 N
+    vf = VirtualFrame(angles="desired")
+    Fd1, _, Fd3, Ad1, Ad3, P, valid = run_block(vf, [(X1, X2, X3, F2)], 1)[0]
+    assert valid and Ad1 == pytest.approx(135.0, abs=1e-9) and Ad3 == pytest.approx(135.0, abs=1e-9)
+    assert Fd1 == pytest.approx(expected, rel=1e-12) and Fd3 == pytest.approx(expected, rel=1e-12)
+    np.testing.assert_allclose(P, [0.0, 0.0], atol=1e-12)
+    # acute deviation angles (45 deg) in the same formula: -3.54 N (the paper's formula as printed, no guard)
+    Fd1, _, Fd3, _, _, _, valid = run_block(VirtualFrame(angles="desired", convention="acute", projection="abs"),
+                                            [(X1, X2, X3, F2)], 1)[0]
+    assert valid and Fd1 == pytest.approx(-expected, rel=1e-12) and Fd3 == pytest.approx(-expected, rel=1e-12)
+    # with the guard the negative targets are refused
+    assert not run_block(VirtualFrame(angles="desired", convention="acute"), [(X1, X2, X3, F2)], 1)[0][6]
+    # the measured mode with the encoders at phi = 45 deg: 180 - 45 = 135 (obtuse), 45 with acute
+    m = run_block(VirtualFrame(), [(X1, X2, X3, 45.0, 45.0, F2)], 1)[0]
+    assert m[0] == pytest.approx(expected, rel=1e-12)
+    m = run_block(VirtualFrame(convention="acute", projection="abs"), [(X1, X2, X3, 45.0, 45.0, F2)], 1)[0]
+    assert m[0] == pytest.approx(-expected, rel=1e-12)
+
+
+def test_virtual_frame_angle_low_pass():
+    X1, X2, X3, F2 = symmetric_135()
+    Y1 = X1 + np.array([-3.0, 0.0])           # finger 1 further out: its desired angle changes
+    tau, T = 0.05, 1e-3
+    ticks = [(X1, X2, X3, F2)] + [(Y1, X2, X3, F2)] * 5
+    plain = run_block(VirtualFrame(angles="desired"), ticks, 1)
+    filt = run_block(VirtualFrame(angles="desired", angle_tau=tau), ticks, 1)
+    a = T / (tau + T)
+    ref = plain[0][3]
+    for k in range(1, 6):
+        ref = ref + a * (plain[k][3] - ref)
+        assert filt[k][3] == pytest.approx(ref, abs=1e-12)
+        assert filt[k][0] == plain[k][0]       # the forces use the unfiltered angles
+
+
+@pytest.mark.parametrize("angles", ["measured", "desired"])
+@pytest.mark.parametrize("projection", ["checked", "abs"])
+@pytest.mark.parametrize("convention", ["obtuse", "acute"])
+def test_virtual_frame_scalar_and_ensemble_paths_are_bit_identical(angles, projection, convention):
+    rng = np.random.default_rng(7)
+    n, K = 40, 25
+    Xs = [rng.uniform([-60, -80], [60, 80], (K, n, 2)) for _ in range(3)]
+    phis = rng.uniform(0, 100, (K, n, 2))
+    F2 = rng.uniform(1, 15, (K, n))
+    for x in Xs:                    # degenerate: all fingertips at one point (invalid in every mode)
+        x[3, :5] = 0.0
+
+    def ticks(sel):
+        out = []
+        for k in range(K):
+            X = [x[k][sel] for x in Xs]
+            a = [phis[k][sel, 0], phis[k][sel, 1]] if angles == "measured" else []
+            out.append((*X, *a, F2[k][sel]))
+        return out
+    make = lambda: VirtualFrame(angles=angles, projection=projection, convention=convention, angle_tau=0.02)  # noqa: E731
+    ens = run_block(make(), ticks(slice(None)), n)
+    for j in range(n):
+        single = run_block(make(), [tuple(float(v) if np.ndim(v) == 0 else v for v in t)
+                                    for t in ticks(j)], 1)
+        for k in range(K):
+            for p in range(7):
+                assert np.array_equal(np.asarray(single[k][p]), np.asarray(ens[k][p])[j]), (j, k, p)
+    assert any((~e[6]).any() for e in ens)
+    # acute angles inside the triangle always give negative targets, which the guard refuses
+    assert any(e[6].any() for e in ens) == (not (convention == "acute" and projection == "checked"
+                                                 and angles == "desired"))
+
+
+def test_single_run_reuses_outputs_only_when_inputs_repeat():
+    """The single-run kernels remember their last inputs (a resting finger repeats them): the values must be
+    those of a fresh evaluation, tick after tick, whether the inputs repeat or not."""
+    fk = ForwardKinematics()
+    seq = [(30.0, 33.0, 41.0, 20.0, 25.0), (30.0, 33.0, 41.0, 20.0, 25.0), (30.0, 33.5, 41.0, 21.0, 25.0),
+           (30.0, 33.5, 41.0, 20.0, 25.0), (30.0, 33.0, 41.0, 20.0, 25.0)]
+    got = run_block(fk, seq, 1)
+    for k, u in enumerate(seq):
+        fresh = run_block(ForwardKinematics(), [u], 1)[0]
+        for i in range(3):
+            assert np.array_equal(got[k][i], fresh[i])
+    assert got[1][0] is got[0][0] and got[3][0] is not got[2][0]
+    # the frame: the same fingertip objects, the angles changing, then an invalid sample, then repeats
+    X = got[0]
+    Y = (np.array([-20.0, 0.0]), np.array([0.0, 50.0]), np.array([20.0, 0.0]))      # centroid behind finger 2
+    ticks = [(*X, 20.0, 25.0, 10.0), (*X, 20.0, 25.0, 10.0), (*X, 20.0, 26.0, 10.0), (*Y, 20.0, 26.0, 10.0),
+             (*Y, 20.0, 26.0, 10.0), (*X, 20.0, 26.0, 12.0), (*X, 20.0, 26.0, 12.0)]
+    single = run_block(VirtualFrame(), ticks, 1)
+    two = [tuple(np.repeat(np.atleast_2d(v), 2, axis=0) if np.ndim(v) else np.array([v, v]) for v in t)
+           for t in ticks]
+    ens = run_block(VirtualFrame(), two, 2)
+    for k in range(len(ticks)):
+        for p in range(7):
+            assert np.array_equal(np.asarray(single[k][p]), np.asarray(ens[k][p])[0]), (k, p)
+    assert [bool(o[6]) for o in single] == [True, True, True, False, False, True, True]
+
+
+def test_virtual_frame_parameter_errors():
+    with pytest.raises(ParameterError, match="angles must be one of"):
+        VirtualFrame(angles="measure")
+    with pytest.raises(ParameterError, match="projection"):
+        VirtualFrame(projection="none")
+    with pytest.raises(ParameterError, match="convention"):
+        VirtualFrame(convention="right")
+    with pytest.raises(ParameterError, match="angle_tau must be >= 0"):
+        VirtualFrame(angle_tau=-1)
+    assert "A1" not in VirtualFrame(angles="desired").inputs and "A1" in VirtualFrame().inputs
+
+
+# ====================================================================== forward kinematics
+FK_PLANT = """
+name: fk-truth
+duration: 5.0
+blocks:
+  hand: {type: HandPlant, object: null, deterministic: true, lock_mean: 45.0, res_E: 1.0e-12, res_A: 1.0e-12}
+  u1: {type: Constant, value: 3.0}
+  u2: {type: Constant, value: 2.4}
+  u3: {type: Constant, value: 2.8}
+  r1: {type: Pulse, amplitude: 3.0, baseline: -1.0, pulse_period: 1.3}
+  r3: {type: Pulse, amplitude: 2.5, baseline: -0.5, pulse_period: 0.9, delay: 0.3}
+wires: [u1.y -> hand.u1, u2.y -> hand.u2, u3.y -> hand.u3, r1.y -> hand.ur1, r3.y -> hand.ur3]
+log: [hand.E*, hand.A*, hand.X*, hand.lock*]
+"""
+
+
+@pytest.fixture(scope="module")
+def fk_truth():
+    return sim.run(sim.loader.loads(FK_PLANT))
+
+
+def test_forward_kinematics_matches_the_plant_with_nominal_parameters(fk_truth):
+    r = fk_truth
+    assert (r["hand.lock1"] == 45.0).all()
+    E = [r[f"hand.E{i}"] for i in (1, 2, 3)]
+    A1, A3 = r["hand.A1"], r["hand.A3"]
+    assert E[0].min() < 1 and E[0].max() > 55 and np.ptp(A1) > 20 and np.ptp(A3) > 20   # through the lock
+    fk = ForwardKinematics()
+    X = run_block(fk, [tuple(E[i][k] for i in range(3)) + (A1[k], A3[k]) for k in range(0, len(A1), 7)], 1)
+    Xens = run_block(ForwardKinematics(), [(E[0], E[1], E[2], A1, A3)], len(A1))[0]
+    for i in range(3):
+        truth = r[f"hand.X{i + 1}"][:2].T          # results keep time on the last axis
+        np.testing.assert_allclose(Xens[i], truth, rtol=0, atol=1e-9)
+        scal = np.array([x[i] for x in X])
+        np.testing.assert_array_equal(scal, Xens[i][::7])          # scalar and ensemble paths: same bits
+
+
+def test_forward_kinematics_uses_the_nominal_lock_not_the_draw():
+    # at E = 47 mm a plant bend whose lock came out at 45.6 mm is 1.4 mm past its lock, the model 2 mm
+    fk = ForwardKinematics()
+    X1 = run_block(fk, [(47.0, 47.0, 47.0, 20.0, 20.0)], 1)[0][0]
+    X1b = run_block(ForwardKinematics(lock=45.6), [(47.0, 47.0, 47.0, 20.0, 20.0)], 1)[0][0]
+    assert np.linalg.norm(X1 - X1b) > 0.1
+    with pytest.raises(ParameterError, match="link_lengths"):
+        ForwardKinematics(link_lengths=[[70, 50]])
+    with pytest.raises(ParameterError, match="lock"):
+        ForwardKinematics(lock=[45, 45])
+    with pytest.raises(ParameterError, match="kappa1 must be > 0"):
+        ForwardKinematics(kappa1=0)
+
+
+# ====================================================================== phase logic
+def reference_phases(contacts, E, resets):
+    """The phase rules as a plain state machine, one tick at a time (independent of the block)."""
+    phase, lat, Es, in3 = [1, 1, 1], [False] * 3, [0.0] * 3, False
+    out = []
+    for c, e, rs in zip(contacts, E, resets):
+        enter2, enter3 = [False] * 3, False
+        if rs:
+            phase, lat, Es, in3 = [1, 1, 1], [False] * 3, list(e), False
+        else:
+            for i in range(3):
+                if phase[i] == 1 and c[i]:
+                    phase[i], lat[i], enter2[i] = 2, True, True
+                if not lat[i] or enter2[i]:
+                    Es[i] = e[i]
+            if all(lat) and not in3:
+                phase, in3, enter3 = [3, 3, 3], True, True
+        out.append((list(phase), list(lat), list(Es), enter2, enter3))
+    return out
+
+
+def phase_ticks(contacts, E, resets):
+    return [(*c, *e, r) for c, e, r in zip(contacts, E, resets)]
+
+
+def check_phase_outputs(got, ref):
+    for k, (g, (ph, lat, Es, e2, e3)) in enumerate(zip(got, ref)):
+        assert list(g[0:3]) == ph, k
+        assert list(g[3:6]) == lat, k
+        assert list(g[6:9]) == Es, k
+        assert list(g[9:12]) == e2, k
+        assert g[12] == e3, k
+
+
+def test_phase_logic_transitions():
+    # finger 2 first (tick 2), then 1 (tick 4, its contact drops later), finger 3 last (tick 7): 1 -> 2 -> 3 at once
+    C = [(0, 0, 0), (0, 0, 0), (0, 1, 0), (0, 1, 0), (1, 1, 0), (0, 1, 0), (0, 0, 0), (0, 0, 1), (0, 0, 0),
+         (1, 1, 1), (0, 0, 0), (0, 0, 0), (1, 0, 0), (1, 1, 1)]
+    C = [tuple(bool(v) for v in c) for c in C]
+    E = [(10.0 + k, 20.0 + k, 30.0 + k) for k in range(len(C))]
+    R = [False] * 10 + [True, False, False, False]
+    got = run_block(PhaseLogic(), phase_ticks(C, E, R), 1)
+    ref = reference_phases(C, E, R)
+    check_phase_outputs(got, ref)
+    ph = [g[0:3] for g in got]
+    assert ph[1] == (1.0, 1.0, 1.0) and ph[2] == (1.0, 2.0, 1.0) and ph[4] == (2.0, 2.0, 1.0)
+    assert ph[6] == (2.0, 2.0, 1.0)                       # contact lost: no way back
+    assert ph[7] == (3.0, 3.0, 3.0) and got[7][11] and got[7][12]      # the last finger: 1 -> 2 -> 3 in one tick
+    assert not any(g[12] for k, g in enumerate(got) if k != 7 and k < 10)
+    assert got[4][6] == 14.0 and got[8][6] == 14.0 and got[1][6] == 11.0   # E_stop frozen at detection
+    assert ph[10] == (1.0, 1.0, 1.0) and not any(got[10][3:6])            # reset ignores that tick's contact
+    assert ph[12] == (2.0, 1.0, 1.0) and ph[13] == (3.0, 3.0, 3.0)
+    assert got[13][9] is False and got[13][10] and got[13][11] and got[13][12]
+    # all three on the same first sample
+    got = run_block(PhaseLogic(), phase_ticks([(False,) * 3, (True,) * 3], E[:2], [False, False]), 1)
+    assert got[1][0:3] == (3.0, 3.0, 3.0) and all(got[1][9:13])
+
+
+def test_phase_logic_never_goes_backwards_and_paths_agree_on_random_sequences():
+    rng = np.random.default_rng(11)
+    n, K = 64, 120
+    C = rng.random((K, n, 3)) < 0.03
+    E = np.round(rng.uniform(0, 55, (K, n, 3)), 2)
+    R = rng.random((K, n)) < 0.01
+    ens = run_block(PhaseLogic(), [(*(C[k, :, i] for i in range(3)), *(E[k, :, i] for i in range(3)), R[k])
+                                   for k in range(K)], n)
+    for j in range(n):
+        cj = [tuple(bool(v) for v in C[k, j]) for k in range(K)]
+        ej = [tuple(float(v) for v in E[k, j]) for k in range(K)]
+        rj = [bool(R[k, j]) for k in range(K)]
+        single = run_block(PhaseLogic(), phase_ticks(cj, ej, rj), 1)
+        check_phase_outputs(single, reference_phases(cj, ej, rj))
+        for k in range(K):
+            for p in range(13):
+                assert np.asarray(single[k][p]) == np.asarray(ens[k][p])[j]
+            if k and not rj[k]:
+                assert all(a >= b for a, b in zip(single[k][0:3], single[k - 1][0:3]))   # never backwards
+    assert any(e[12].any() for e in ens)
+
+
+# ====================================================================== phase select
+def test_phase_select():
+    ps = PhaseSelect(n_inputs=3)
+    phases = [0.0, 1.0, 1.4, 2.0, 2.6, 3.0, 7.0, -2.0]
+    expect = [10.0, 10.0, 10.0, 20.0, 30.0, 30.0, 30.0, 10.0]
+    got = [run_block(ps, [(p, 10.0, 20.0, 30.0)], 1)[0] for p in phases]
+    assert got == expect
+    arr = run_block(PhaseSelect(n_inputs=3), [(np.array(phases), np.full(8, 10.0), np.full(8, 20.0), 30.0)], 8)[0]
+    np.testing.assert_array_equal(arr, expect)
+    with pytest.raises(ParameterError, match="n_inputs"):
+        PhaseSelect(n_inputs=0)
+
+
+# ====================================================================== in a diagram file
+def test_bad_parameters_are_located_in_the_file():
+    text = "duration: 1\nblocks:\n  vf: {type: VirtualFrame, angles: measure}\n"
+    with pytest.raises(UserError, match=r"3:\d+: blocks\.vf.*angles must be one of"):
+        sim.loader.loads(text)
+
+
+def test_blocks_document_their_equations():
+    from sim.commands import describe_block
+    for cls, words in ((ForwardKinematics, ["smin", "X_i  = B_i + r*h_i", "lock"]),
+                       (VirtualFrame, ["Eq. 7", "Eq. 9", "Eq. 10", "180 - phi_m", "strictly inside"]),
+                       (PhaseLogic, ["1 -> 2 -> 3", "enter3", "E_stop"]),
+                       (PhaseSelect, ["n_inputs"])):
+        text = describe_block(cls)
+        for w in words:
+            assert w in text, (cls.__name__, w)
+        assert set(cls.parameters()) <= set(cls.parameter_docs())
