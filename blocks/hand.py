@@ -96,18 +96,24 @@ def _outputs() -> dict:
     for i in (1, 2, 3):
         out[f"X{i}"] = Port(shape=(3,), feedthrough=(), unit="mm", doc=f"truth: fingertip {i} centre (x, y, z)")
     out["obj"] = Port(shape=(4,), feedthrough=(), unit="mm,deg", doc="truth: object pose (x, y, z, theta)")
+    out["slip"] = Port(feedthrough=(), unit="mm", doc="truth: vertical slip of the object since the lift (z down)")
+    out["dropped"] = Port(dtype=bool, feedthrough=(), doc="truth: the object was dropped (unsupported, untouched)")
+    for i in (1, 2, 3):
+        out[f"touching{i}"] = Port(dtype=bool, feedthrough=(), doc=f"truth: fingertip {i} touches the object")
     return out
 
 
 _N_SCALAR_OUT = 8 + 3 * len(_TRUTH3) + 2
 
 _DEFAULTS = {
-    "object": {"radius": 30.0, "mass": 0.3, "position": [0.0, 0.0], "spread": 5.0, "theta": 0.0},
+    "object": {"radius": 30.0, "mass": 0.3, "position": [0.0, 0.0], "spread": 5.0, "theta": 0.0, "height": 80.0,
+               "level": None, "floor": 100.0},
     "contact": {"k": 5.0, "c": 0.02, "mu": 0.6, "k_t": 2.0, "c_t": 0.01},
     "support": {"mu": 0.3, "remove_at": None},
     "disturbance": {"force": 12.0, "start": 0.0, "stop": 2.2, "ramp": 0.2, "direction": 90.0,
                     "direction_spread": 20.0},
-    "rotation": {"J": 2e-3, "b": 0.6, "k": 0.2, "u_max": 3.0, "lower": 0.0, "upper": 100.0},
+    "rotation": {"J": 2e-3, "b": 0.6, "k": 0.2, "u_max": 3.0, "lower": 0.0, "upper": 100.0, "mu_sl": 1.1,
+                 "T_c0": 0.01},
     "touch": {"finger": 1, "at": 25.0, "peak": 2.5, "duration": 0.4},
 }
 
@@ -166,7 +172,9 @@ class HandPlant(Block):
     Ground truth (for tests and reports): ``s1..3`` ``v1..3`` ``lock1..3`` ``lam1..3`` ``fn1..3`` ``Ftip1..3``,
     the load-cell decomposition ``Lgrav1..3 + Llock1..3 + Ldrag1..3 + Lcontact1..3 + Lnoise1..3`` (= L before
     quantization and saturation), ``phi1, phi3`` (deg), fingertip centres ``X1..3`` = (x, y, z) mm and the object
-    pose ``obj`` = (x, y, z mm, theta deg). No output reads an input at the same tick.
+    pose ``obj`` = (x, y, z mm, theta deg), ``slip`` (mm the object slid down since the support was removed),
+    ``dropped`` (true once the object is unsupported and no fingertip touches it; latched), ``touching1..3``.
+    No output reads an input at the same tick.
 
     Per-finger parameters take one number (all fingers) or a list of three. The defaults are SPEC 2's.
 
@@ -211,7 +219,8 @@ class HandPlant(Block):
     lock_sd : float
         Standard deviation of the per-bend lock draw, mm.
     lock_clip : float
-        Truncation of the lock draw, +- mm (SPEC: truncation matters).
+        Truncation of the lock draw, +- mm: a true truncated normal (out-of-range draws are drawn again). Every
+        other per-run Gaussian draw is truncated at +- 3 sd the same way.
     lock_width : float
         Width w_L of the tanh lock ramp, mm.
     rebend_below : float
@@ -220,6 +229,8 @@ class HandPlant(Block):
         Load-cell step dL_lock at the lock per finger, N (1.5, 1.8, 1.3).
     lock_step_sd : float
         Relative per-bend spread of dL_lock (x(1 + N(0, sd^2))).
+    lock_step_clip : float
+        Truncation of the relative lock-step draw, +- (resampled, not clipped; 0.2).
     gravity_gain : float or list
         Load-cell gravity gain g_i per finger (1.00, 1.06, 0.95).
     gravity_gain_sd : float
@@ -255,9 +266,16 @@ class HandPlant(Block):
     deterministic : bool
         True switches every random draw and every noise term off (nominal locks, gains, no noise); the
         quantization stays.
+    rotation_self_lock : bool
+        True makes the rotation joints self-locking (Karnopp friction rotation.mu_sl |tau_c| + rotation.T_c0
+        against the contact torque tau_c, like the screw): an uncontrolled joint then holds. False (default):
+        backdrivable.
     object : dict or None
         The cylinder: {radius: mm (30), mass: kg (0.3), position: [x, y] mm ([0, 0]), spread: +- mm uniform per-run
-        offset of the position (5), theta: deg (0)}. null: no object (finger-bend runs).
+        offset of the position (5), theta: deg (0), height: mm (80; a fingertip touches the cylinder only while
+        its centre's depth lies within the height), level: depth of the cylinder's centre below the palm at the
+        start, mm (null: the mean fingertip depth at the start), floor: mm below the support where a dropped
+        object comes to rest (100)}. null: no object (finger-bend runs).
     contact : dict
         Fingertip contact: {k: N/mm (5), c: N s/mm (0.02), mu: friction (0.6), k_t: bristle N/mm (2),
         c_t: bristle N s/mm (0.01)}.
@@ -274,7 +292,8 @@ class HandPlant(Block):
         step at which s_finger >= at.
     rotation : dict
         Rotation joints: {J: kg m^2 (2e-3), b: N m s/rad (0.6), k: N m/V (0.2), u_max: V (3), lower: deg (0),
-        upper: deg (100)}.
+        upper: deg (100), mu_sl: self-locking friction coefficient (1.1) and T_c0: N m (0.01), used only with
+        rotation_self_lock}.
     """
 
     inputs = {
@@ -298,13 +317,13 @@ class HandPlant(Block):
                  link_masses: list = (0.08, 0.05), link_centres: list = (35.0, 25.0),
                  lock_mean=(44.6, 45.4, 45.0), lock_sd: float = 0.4, lock_clip: float = 0.8,
                  lock_width: float = 0.25, rebend_below: float = 5.0,
-                 lock_step=(1.5, 1.8, 1.3), lock_step_sd: float = 0.1,
+                 lock_step=(1.5, 1.8, 1.3), lock_step_sd: float = 0.1, lock_step_clip: float = 0.2,
                  gravity_gain=(1.00, 1.06, 0.95), gravity_gain_sd: float = 0.03,
                  k_sp=(0.05, 0.06, 0.045), k_pre=(1.00, 1.03, 0.97), k_post=(0.70, 0.66, 0.73),
                  b_L: float = 0.02, zero_sd: float = 0.03, drift_step: float = 5e-4, noise_sd: float = 0.03,
                  vibration: float = 0.015, vibration_freq: list = (20.0, 40.0), home_sd: float = 0.02,
                  res_E: float = 0.01, res_L: float = 0.01, res_A: float = 0.1, L_range: float = 200.0,
-                 deterministic: bool = False,
+                 deterministic: bool = False, rotation_self_lock: bool = False,
                  object: dict | None = None, contact: dict | None = None, support: dict | None = {},
                  disturbance: dict | None = None, touches: list = (), rotation: dict | None = None):
         self.substeps = check_int(self, "substeps", substeps, minimum=1)
@@ -344,6 +363,9 @@ class HandPlant(Block):
             raise self.error(f"rebend_below ({self.rebend_below} mm) must lie below every lock position")
         self.lock_step = _per_finger(self, "lock_step", lock_step)
         self.lock_step_sd = check_nonnegative(self, "lock_step_sd", lock_step_sd)
+        self.lock_step_clip = check_nonnegative(self, "lock_step_clip", lock_step_clip, allow_inf=True)
+        if self.lock_step_clip >= 1.0:
+            raise self.error(f"lock_step_clip must be < 1 (the step keeps its sign), got {self.lock_step_clip}")
         self.gravity_gain = _per_finger(self, "gravity_gain", gravity_gain)
         self.gravity_gain_sd = check_nonnegative(self, "gravity_gain_sd", gravity_gain_sd)
         self.k_sp = _per_finger(self, "k_sp", k_sp)
@@ -366,6 +388,9 @@ class HandPlant(Block):
         if not isinstance(deterministic, (bool, np.bool_)):
             raise self.error(f"deterministic must be true or false, got {deterministic!r}")
         self.deterministic = bool(deterministic)
+        if not isinstance(rotation_self_lock, (bool, np.bool_)):
+            raise self.error(f"rotation_self_lock must be true or false, got {rotation_self_lock!r}")
+        self.rot_lock = bool(rotation_self_lock)
 
         # ---- object, contact, support, disturbance, touches, rotation
         if object is None:
@@ -378,6 +403,9 @@ class HandPlant(Block):
                 "position": check_vector(self, "object.position", o["position"], length=2),
                 "spread": check_nonnegative(self, "object.spread", o["spread"]),
                 "theta": check_finite(self, "object.theta", o["theta"]),
+                "height": check_positive(self, "object.height", o["height"]),
+                "level": None if o["level"] is None else check_finite(self, "object.level", o["level"]),
+                "floor": check_positive(self, "object.floor", o["floor"]),
             }
         c = _nested(self, "contact", {} if contact is None else contact, _DEFAULTS["contact"])
         self.kc = check_nonnegative(self, "contact.k", c["k"])
@@ -420,6 +448,8 @@ class HandPlant(Block):
         self.ur_max = check_positive(self, "rotation.u_max", rt["u_max"])
         self.phi_lo = check_finite(self, "rotation.lower", rt["lower"]) * DEG
         self.phi_hi = check_finite(self, "rotation.upper", rt["upper"]) * DEG
+        self.mu_r = check_nonnegative(self, "rotation.mu_sl", rt["mu_sl"])
+        self.Tc0_r = check_nonnegative(self, "rotation.T_c0", rt["T_c0"]) * 1e3      # N m -> N mm
         if not self.phi_lo < self.phi_hi:
             raise self.error(f"rotation.lower must be < rotation.upper, got {rt['lower']} >= {rt['upper']}")
         if np.any(self.phi0 * DEG < self.phi_lo) or np.any(self.phi0 * DEG > self.phi_hi):
@@ -443,6 +473,10 @@ class HandPlant(Block):
             self.R_o = self.obj["radius"]
             self.I_o = 0.5 * self.obj["mass"] * self.R_o ** 2 * 1e-3   # N mm s^2
             self.W_o = self.obj["mass"] * G                    # weight, N
+            self.H2_o = 0.5 * self.obj["height"]
+            self.floor = self.obj["floor"]
+            # the floor has the support's friction (the default one if there is no support)
+            self.mu_rest = (self.support or _DEFAULTS["support"])["mu"]
 
     # ------------------------------------------------------------------ state
     def init(self, n, rng):
@@ -451,7 +485,9 @@ class HandPlant(Block):
         det = self.deterministic
         S = lambda sd: 0.0 if det else sd  # noqa: E731
         streams = [g.spawn(5) for g in rng.generators]        # init, lock1..3, noise
-        draws = np.stack([st[0].standard_normal(18) for st in streams])   # (n, 18), fixed layout
+        bounds = np.concatenate([np.full(3, TRUNC_SIGMA), np.full(3, _bound(self.lock_step_clip, self.lock_step_sd)),
+                                 np.full(6, TRUNC_SIGMA), np.full(3, _bound(self.lock_clip, self.lock_sd))])
+        draws = np.stack([truncated_normals(st[0], bounds) for st in streams])   # (n, 15), fixed layout
         unif = np.stack([st[0].random(8) for st in streams])              # (n, 8)
         x = {"n": n}
         x["lock_gen"] = [[st[1 + i] for i in range(3)] for st in streams]
@@ -460,7 +496,7 @@ class HandPlant(Block):
         x["lockf"] = self.lock_step * (1.0 + S(self.lock_step_sd) * draws[:, 3:6])
         x["o_run"] = S(self.zero_sd) * draws[:, 6:9]
         x["s_home"] = S(self.home_sd) * draws[:, 9:12]
-        x["sL"] = self.lock_mean + np.clip(S(self.lock_sd) * draws[:, 12:15], -self.lock_clip, self.lock_clip)
+        x["sL"] = self.lock_mean + S(self.lock_sd) * draws[:, 12:15]
         lo, hi = self.vibration_freq
         x["vib_w"] = (2 * math.pi * (lo + (hi - lo) * unif[:, 0:1])) * np.ones((1, 3))
         x["vib_ph"] = 2 * math.pi * unif[:, 1:4]
@@ -491,12 +527,19 @@ class HandPlant(Block):
             x["zo"] = np.zeros(n)
             x["vz"] = np.zeros(n)
             x["supported"] = np.full(n, self.support is not None)
+            x["zlift"] = np.where(x["supported"], np.nan, 0.0)
+            x["dropped"] = np.zeros(n, dtype=bool)
             x["xi"] = np.zeros((n, 3, 2))
         if self.dist is not None:
             ds = 0.0 if det else self.dist["direction_spread"]
             ang = (self.dist["direction"] + ds * (2.0 * unif[:, 6:7] - 1.0)) * DEG
             x["dist_dir"] = np.concatenate([np.cos(ang), np.sin(ang)], axis=1)   # (n, 2)
         self._kinematics(x)
+        if self.obj is not None:
+            lvl = self.obj["level"]
+            x["zc0"] = np.full(n, float(np.mean(x["z"][0])) if lvl is None else lvl)
+        else:
+            x["dropped"] = np.zeros(n, dtype=bool)
         self._contact_end(x)
         return x
 
@@ -547,7 +590,7 @@ class HandPlant(Block):
         return h, dh
 
     # ------------------------------------------------------------------ contact forces
-    def _contact_forces(self, X, Z, V, VZ, xo, vo, om, vz, xi):
+    def _contact_forces(self, X, Z, V, VZ, xo, vo, om, vz, xi, zc):
         """Contact forces of the three fingertips on the object at one sub-step state.
 
         X (n,3,2) fingertip centres, Z (n,3) their z, V (n,3,2) and VZ (n,3) their velocities, the object's
@@ -558,7 +601,7 @@ class HandPlant(Block):
         d = xo[:, None, :] - X
         dist = np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
         delta = (self.R_o + self.r_t) - dist
-        touching = delta > 0.0
+        touching = (delta > 0.0) & (np.abs(Z - zc[:, None]) <= self.H2_o)
         if not touching.any():
             zero = np.zeros_like(delta)
             return np.zeros_like(X), zero, zero, np.zeros_like(xi), zero, False
@@ -600,11 +643,17 @@ class HandPlant(Block):
         """Forces at the current (end-of-step) state, cached for the sensors."""
         if self.obj is None:
             x["Fp"], x["Fz"], x["fn"], x["contact"] = None, x["zeros3"], x["zeros3"], False
+            x["touching"] = ~x["ones3"]
             return
         V = self._tip_velocity(x, x["v"], x["w"])
+        zc = x["zc0"] + x["zo"]
         Fp, Fz, fn, _, _, touching = self._contact_forces(
-            x["X"], x["z"], V, x["dzds"] * x["v"], x["xo"], x["vo"], x["om"], x["vz"], x["xi"])
+            x["X"], x["z"], V, x["dzds"] * x["v"], x["xo"], x["vo"], x["om"], x["vz"], x["xi"], zc)
         x["Fp"], x["Fz"], x["fn"], x["contact"] = Fp, Fz, fn, touching
+        d = x["xo"][:, None, :] - x["X"]
+        x["touching"] = ((self.R_o + self.r_t) - np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2) > 0.0) \
+            & (np.abs(x["z"] - zc[:, None]) <= self.H2_o)
+        x["dropped"] = x["dropped"] | (~x["supported"] & ~x["touching"].any(axis=1))
 
     # ------------------------------------------------------------------ outputs
     def _tip_load(self, x):
@@ -641,9 +690,15 @@ class HandPlant(Block):
             obj = np.stack([x["xo"][:, 0], x["xo"][:, 1], x["zo"], x["th"] * (1.0 / DEG)], axis=1)
         else:
             obj = np.zeros((x["n"], 4))
+        if self.obj is not None:
+            slip = np.where(np.isnan(x["zlift"]), 0.0, x["zo"] - x["zlift"])
+        else:
+            slip = np.zeros(x["n"])
+        tch = x["touching"]
         if x["n"] == 1:
-            return (*big[0].tolist(), X3[0, 0], X3[0, 1], X3[0, 2], obj[0])
-        return (*big.T, X3[:, 0], X3[:, 1], X3[:, 2], obj)
+            return (*big[0].tolist(), X3[0, 0], X3[0, 1], X3[0, 2], obj[0], float(slip[0]), bool(x["dropped"][0]),
+                    *(bool(b) for b in tch[0]))
+        return (*big.T, X3[:, 0], X3[:, 1], X3[:, 2], obj, slip, x["dropped"].copy(), *tch.T.copy())
 
     # ------------------------------------------------------------------ update
     def _inputs(self, x, u):
@@ -762,7 +817,8 @@ class HandPlant(Block):
                 X[:, 2, :] += ((phi[:, 1] - phi0[:, 1]) * r[:, 2])[:, None] * dh[:, 2, :]
                 Z = x["z"] + (s - s0) * dzds
                 V = self._tip_velocity(x, v, w)
-                Fp, Fz, fn, xi, ft, touching = self._contact_forces(X, Z, V, dzds * v, xo, vo, om, vz, xi)
+                Fp, Fz, fn, xi, ft, touching = self._contact_forces(X, Z, V, dzds * v, xo, vo, om, vz, xi,
+                                                                    x["zc0"] + zo)
             # screw: load = gravity + touch + contact (planar along h, and vertical); implicit friction
             Fload = F0
             if touching:
@@ -781,7 +837,15 @@ class HandPlant(Block):
                     # generalized force of the contact on the finger: r dh/dphi . (-F_on_object)
                     tau = tau - np.stack([r[:, 0] * (Fp[:, 0, :] * dh[:, 0, :]).sum(axis=1),
                                           r[:, 2] * (Fp[:, 2, :] * dh[:, 2, :]).sum(axis=1)], axis=1)
-                w = (w + (h / self.J_r) * tau) * (1.0 / (1.0 + h * self.b_r / self.J_r))
+                if self.rot_lock:
+                    # self-locking drive: Karnopp friction mu_r |tau_c| + T_c0 against the contact torque tau_c,
+                    # solved implicitly like the screw's
+                    tau_c = tau - (np.zeros((n, 2)) if UR is None else self.k_r * UR)
+                    pr = (self.J_r / h) * w + tau
+                    Tmax = self.mu_r * np.abs(tau_c) + self.Tc0_r
+                    w = np.copysign(np.maximum(np.abs(pr) - Tmax, 0.0), pr) * (1.0 / (self.J_r / h + self.b_r))
+                else:
+                    w = (w + (h / self.J_r) * tau) * (1.0 / (1.0 + h * self.b_r / self.J_r))
                 phi = phi + h * w
                 lo, hi = phi < self.phi_lo, phi > self.phi_hi
                 if lo.any() or hi.any():
@@ -830,6 +894,7 @@ class HandPlant(Block):
             th, om, zo, vz = float(x["th"][0]), float(x["om"][0]), float(x["zo"][0]), float(x["vz"][0])
             xi = x["xi"][0].tolist()
             sup = bool(x["supported"][0])
+            zc0 = float(x["zc0"][0])
             Fe = None if Fext is None else Fext[0].tolist()
         if rot:
             tau0 = [0.0, 0.0] if UR is None else [self.k_r * u for u in UR[0].tolist()]
@@ -854,7 +919,8 @@ class HandPlant(Block):
                     V.append(Vi)
                     Z.append(z0[i] + (s[i] - s0[i]) * dzds[i])
                     VZ.append(dzds[i] * v[i])
-                Fp, Fz, fn, xi, ft, touching = self._contact_forces_scalar(X, Z, V, VZ, xo, vo, om, vz, xi)
+                Fp, Fz, fn, xi, ft, touching = self._contact_forces_scalar(X, Z, V, VZ, xo, vo, om, vz, xi,
+                                                                           zc0 + zo)
             Fload = F0
             if touching:
                 Fload = [(F0[i] + drds[i] * (Fp[i][0] * hv[i][0] + Fp[i][1] * hv[i][1])) + dzds[i] * Fz[i]
@@ -875,7 +941,13 @@ class HandPlant(Block):
                     tau = [tau[0] - r[0] * (Fp[0][0] * dh[0][0] + Fp[0][1] * dh[0][1]),
                            tau[1] - r[2] * (Fp[2][0] * dh[2][0] + Fp[2][1] * dh[2][1])]
                 for m in range(2):
-                    wm = (w[m] + hJ * tau[m]) * damp
+                    if self.rot_lock:
+                        tau_c = tau[m] - tau0[m]
+                        pr = (self.J_r / h) * w[m] + tau[m]
+                        Tmax = self.mu_r * abs(tau_c) + self.Tc0_r
+                        wm = cs(max(abs(pr) - Tmax, 0.0), pr) * (1.0 / (self.J_r / h + self.b_r))
+                    else:
+                        wm = (w[m] + hJ * tau[m]) * damp
                     pm = phi[m] + h * wm
                     if pm < plo:
                         pm, wm = plo, max(wm, 0.0)
@@ -903,7 +975,7 @@ class HandPlant(Block):
             x["xi"] = np.array([xi], dtype=float).reshape(1, 3, 2)
 
 
-    def _contact_forces_scalar(self, X, Z, V, VZ, xo, vo, om, vz, xi):
+    def _contact_forces_scalar(self, X, Z, V, VZ, xo, vo, om, vz, xi, zc):
         """:meth:`_contact_forces` for one member (lists of floats); returns lists."""
         sqrt = math.sqrt
         Rt = self.R_o + self.r_t
@@ -913,7 +985,7 @@ class HandPlant(Block):
             dx, dy = xo[0] - X[i][0], xo[1] - X[i][1]
             dist = sqrt(dx * dx + dy * dy)
             delta = Rt - dist
-            t = delta > 0.0
+            t = delta > 0.0 and abs(Z[i] - zc) <= self.H2_o
             any_touch = any_touch or t
             geo.append((dx, dy, dist, delta, 1.0 if t else 0.0))
         if not any_touch:
@@ -951,21 +1023,22 @@ class HandPlant(Block):
         """:meth:`_object_step` for one member in floats."""
         h, m, I = self.h, self.m_o, self.I_o
         vz_free = vz + (h / m) * Fzs
-        on_table = sup and zo >= 0.0 and vz_free >= 0.0
+        on_table = vz_free >= 0.0 and ((sup and zo >= 0.0) or zo >= self.floor)
         vz = 0.0 if on_table else vz_free
         zo = zo + h * vz
         if sup:
             zo = min(zo, 0.0)
+        zo = min(zo, self.floor)
         vx = vo[0] + (h / m) * Fx
         vy = vo[1] + (h / m) * Fy
         omf = om + (h / I) * Tq
-        if self.support is not None and on_table:
+        if on_table:
             N = max(Fzs, 0.0) * 1.0
-            dv = (h / m) * self.support["mu"] * N
+            dv = (h / m) * self.mu_rest * N
             sp = math.sqrt(vx * vx + vy * vy)
             k = max(sp - dv, 0.0) / max(sp, 1e-300)
             vx, vy = vx * k, vy * k
-            dw = (h / I) * self.support["mu"] * N * (2.0 / 3.0) * self.R_o
+            dw = (h / I) * self.mu_rest * N * (2.0 / 3.0) * self.R_o
             omf = math.copysign(max(abs(omf) - dw, 0.0), omf)
         return [vx, vy], omf, vz, zo
 
@@ -973,20 +1046,21 @@ class HandPlant(Block):
         """One semi-implicit sub-step of the object's velocities (support friction solved implicitly)."""
         h, m, I = self.h, self.m_o, self.I_o
         vz_free = vz + (h / m) * Fzs
-        on_table = sup & (zo >= 0.0) & (vz_free >= 0.0)
+        on_table = (vz_free >= 0.0) & ((sup & (zo >= 0.0)) | (zo >= self.floor))
         vz = np.where(on_table, 0.0, vz_free)
         zo = zo + h * vz
         zo = np.where(sup, np.minimum(zo, 0.0), zo)
+        zo = np.minimum(zo, self.floor)
         vx = vo[:, 0] + (h / m) * Fx
         vy = vo[:, 1] + (h / m) * Fy
         omf = om + (h / I) * Tq
-        if self.support is not None and on_table.any():
+        if on_table.any():
             N = np.maximum(Fzs, 0.0) * on_table
-            dv = (h / m) * self.support["mu"] * N
+            dv = (h / m) * self.mu_rest * N
             sp = np.sqrt(vx * vx + vy * vy)
             k = np.maximum(sp - dv, 0.0) / np.maximum(sp, 1e-300)
             vx, vy = vx * k, vy * k
-            dw = (h / I) * self.support["mu"] * N * (2.0 / 3.0) * self.R_o
+            dw = (h / I) * self.mu_rest * N * (2.0 / 3.0) * self.R_o
             omf = np.copysign(np.maximum(np.abs(omf) - dw, 0.0), omf)
         return np.stack([vx, vy], axis=1), omf, vz, zo
 
@@ -1010,10 +1084,14 @@ class HandPlant(Block):
             return
         ra = self.support["remove_at"]
         off = (ra is not None and t >= ra - 1e-6 * self.dt)
+        was = x["supported"]
         if off:
             x["supported"] = np.zeros(x["n"], dtype=bool)
         elif not is_zero(lift):
             x["supported"] = x["supported"] & ~(np.asarray(lift) > 0.5)
+        removed = was & ~x["supported"]
+        if removed.any():
+            x["zlift"] = np.where(removed, x["zo"], x["zlift"])
 
     def _external_force(self, t, x, fx, fy):
         F = None
@@ -1064,14 +1142,35 @@ class HandPlant(Block):
         if start.any():
             det = self.deterministic
             sL, lockf = x["sL"].copy(), x["lockf"].copy()
+            bounds = np.array([_bound(self.lock_clip, self.lock_sd), _bound(self.lock_step_clip, self.lock_step_sd)])
             for k, i in zip(*np.nonzero(start)):
-                z1, z2 = x["lock_gen"][k][i].standard_normal(2)
+                z1, z2 = truncated_normals(x["lock_gen"][k][i], bounds)
                 if not det:
-                    sL[k, i] = self.lock_mean[i] + min(max(self.lock_sd * z1, -self.lock_clip), self.lock_clip)
+                    sL[k, i] = self.lock_mean[i] + self.lock_sd * z1
                     lockf[k, i] = self.lock_step[i] * (1.0 + self.lock_step_sd * z2)
             x["sL"], x["lockf"] = sL, lockf
             x["pending"] = x["pending"] & ~start
         x["was_high"] = x["was_high"] | ~low
+
+
+#: every per-run Gaussian draw without its own bound is truncated at +- this many standard deviations
+TRUNC_SIGMA = 3.0
+
+
+def _bound(clip: float, sd: float) -> float:
+    """A truncation of +-clip (in the draw's units) as a bound on the standard normal; inf if sd = 0."""
+    return math.inf if sd == 0.0 else clip / sd
+
+
+def truncated_normals(gen: np.random.Generator, bounds: np.ndarray) -> np.ndarray:
+    """Standard normals z_j truncated to |z_j| <= bounds[j] by resampling (a true truncated normal: rejected draws
+    are drawn again from the same stream, so nothing piles up at the bounds)."""
+    z = gen.standard_normal(bounds.shape[0])
+    bad = np.abs(z) > bounds
+    while bad.any():
+        z[bad] = gen.standard_normal(int(bad.sum()))
+        bad = np.abs(z) > bounds
+    return z
 
 
 def is_zero(v) -> bool:

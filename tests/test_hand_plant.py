@@ -132,7 +132,9 @@ def test_contact_spring_matches_solve_ivp():
     R, rt, m_o = 30.0, 8.0, 0.3e-3
     kc, cc = 5.0, 0.02
     u = 0.5
-    p, x = make(s0=0.0, **{**QUIET, "object": {"radius": R, "position": [0.0, 0.0], "spread": 0.0, "mass": 0.3},
+    # no support and a floor and height out of reach: the object falls freely while it is pushed sideways
+    p, x = make(s0=0.0, **{**QUIET, "object": {"radius": R, "position": [0.0, 0.0], "spread": 0.0, "mass": 0.3,
+                                                 "height": 1e6, "floor": 1e6},
                            "support": None, "contact": {"mu": 0.0}})
     sl = float(x["sL"][0, 1])
     # start just touching: object placed so the contact begins at s = 33 mm; run the screw there first
