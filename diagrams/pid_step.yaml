@@ -21,3 +21,12 @@ wires:
   - pid.u -> sat.u
   - sat.y -> plant.u
 log: [plant.y, pid.u]
+checks:
+  - name: step-response
+    kind: step
+    signal: plant.y
+    final: 1.0
+    rise_time: {max: 1.5}
+    settling_time: {max: 7.0}
+    overshoot: {max: 10.0}
+    steady_state_error: {max: 0.005}

@@ -31,6 +31,8 @@ def register(commands) -> None:
     p.add_argument("--duration", type=float, help="simulated time, s")
     p.add_argument("--plot", action="store_true", help="also write one PNG per block")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--workers", type=int, help="split the ensemble across this many local processes")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="split the ensemble over a Dask cluster at ADDRESS")
     p.set_defaults(func=cmd_run)
 
     p = commands.add_parser("validate", help="check a diagram file without running it",
@@ -64,17 +66,40 @@ def cmd_run(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / _slug(diagram.title)
     progress = sys.stderr.isatty() and not args.quiet
     try:
-        result = run(diagram, ensemble=args.ensemble, seed=args.seed, members=args.member,
-                     duration=args.duration, progress=progress)
+        if (args.workers or 0) > 1 or args.scheduler:    # members in chunks on processes or a cluster
+            if args.member:
+                raise UserError("--member runs members alone; it does not combine with --workers/--scheduler")
+            from .sweep import run_split
+            result, _ = run_split(path, args.set, ensemble=args.ensemble, seed=args.seed, duration=args.duration,
+                                  workers=args.workers, scheduler=args.scheduler, progress=progress)
+        else:
+            result = run(diagram, ensemble=args.ensemble, seed=args.seed, members=args.member,
+                         duration=args.duration, progress=progress)
     except SimulationError as e:
         if e.result is None:
             raise
         e.result.save(out)           # never lose what was computed
         raise SimulationError(f"{e.message} (partial results in {out}/)", e.where, e.result) from None
+    checks = _evaluate_checks(diagram, result, path, args.set)
     result.save(out, plot=args.plot)
     if not args.quiet:
         _print_run_summary(diagram, result, out)
+        if checks:
+            print(checks)
     return 0
+
+
+def _evaluate_checks(diagram, result, path, overrides) -> str:
+    """Evaluate the file's checks into result.info (so summary.json records them); one line to print."""
+    if not diagram.checks:
+        return ""
+    from .checks import evaluate, rerun_command, summary_json
+    outcomes = evaluate(diagram.checks, result)
+    rerun = rerun_command(path, result.info["ensemble"], result.info["seed"], overrides)
+    result.info["checks"] = summary_json(outcomes, rerun if result.n_members > 1 else None)
+    failed = [o.check.name for o in outcomes if not o.ok]
+    return (f"checks: {len(outcomes) - len(failed)} of {len(outcomes)} passed"
+            + (f" (failed: {', '.join(failed)}; graspsim check {path} shows why)" if failed else ""))
 
 
 def _print_run_summary(diagram, result, out) -> None:

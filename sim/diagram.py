@@ -62,6 +62,7 @@ class Diagram(Block):
         self.exported_outputs: dict[str, str] = {}
         self.where: dict[str, str] = {}        # block name -> file:line, for messages
         self.source: dict | None = None       # resolved configuration (set by the loader)
+        self.checks: list = []                 # sim.checks.Check entries of the file's checks: section
 
     # ------------------------------------------------------------------ building
     def add(self, name: str, block: Block, where: str = "") -> Block:

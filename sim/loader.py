@@ -63,6 +63,8 @@ class DiagramFile(_Strict):
     wires: list[str] = Field(default_factory=list, description="'src.port -> dst.port', one per line")
     log: Optional[list[str]] = Field(None, description="glob patterns of signals to record, e.g. 'hand.E*'; "
                                                        "default: every top-level signal")
+    checks: Optional[list[dict[str, Any]]] = Field(None, description="response checks evaluated after the run "
+                                                                     "(step, disturbance, bounds, latency)")
 
 
 # ---------------------------------------------------------------------- YAML with marks
@@ -277,7 +279,7 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
                 for k, v in data.items()}
     resolved["params"] = dict(names)
     try:
-        spec = DiagramFile.model_validate(resolved)
+        spec = DiagramFile.model_validate({k: v for k, v in resolved.items() if k != "checks"})
     except ValidationError as e:
         raise _pydantic_error(e, src) from None
     d = Diagram(spec.name, dt=spec.dt, duration=spec.duration, seed=spec.seed, ensemble=spec.ensemble,
@@ -295,7 +297,23 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
             select_signals(flat, d.log)
         except UserError as e:
             raise e.at(src.where(("log",))) from None
+    _load_checks(d, flat, resolved.get("checks"), src)
     return d
+
+
+def _load_checks(d: Diagram, flat, raw, src: Source) -> None:
+    """Parse ``checks:`` and require every signal they read to be logged (sim/checks.py)."""
+    from .checks import parse_checks, validate_signals
+    from .engine import select_signals
+    d.checks = parse_checks(raw, src.where)
+
+    def shape(name):
+        ref = flat.resolve_output(name)
+        block, _, port = ref.rpartition(".")
+        b = flat.blocks.get(block)
+        return None if b is None or port not in b.outputs else b.outputs[port].shape
+    if d.checks:
+        validate_signals(d.checks, select_signals(flat, d.log), shape, src.where)
 
 
 def _params(params: dict, src: Source, keypath: tuple, outer: dict | None = None) -> dict:
@@ -477,6 +495,10 @@ def schema() -> dict:
                  "properties": {"type": {"type": "string", "not": {"enum": sorted(registry.block_types())}}}}
     block_schema = {"oneOf": variants + [subsystem]}
     base["properties"]["blocks"]["additionalProperties"] = block_schema
+    from .checks import schema as checks_schema
+    checks = checks_schema()
+    base.setdefault("$defs", {}).update(checks.pop("$defs", {}))
+    base["properties"]["checks"] = {**checks, "description": base["properties"]["checks"].get("description", "")}
     base["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     base["title"] = "graspsim diagram file"
     return base

@@ -1,0 +1,163 @@
+"""Commands ``graspsim check`` (run diagrams, evaluate their checks, gate CI) and ``graspsim sweep``.
+
+Exit codes of ``check``: 0 every check passed, 1 a check failed, 2 bad input (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import xml.etree.ElementTree as ET
+
+from .errors import UserError
+
+
+def register(commands, reports) -> None:
+    p = commands.add_parser(
+        "check", help="run diagrams and evaluate their checks (exit 1 if one fails)",
+        description="Run each diagram file, evaluate its checks: section and print a table (check, metric, value, "
+                    "limit, pass). Exit code 0 if every check passes, 1 if one fails, 2 on bad input.")
+    p.add_argument("files", nargs="+", metavar="FILE", help="diagram YAML files")
+    p.add_argument("--ensemble", type=int, help="number of ensemble members (each check is evaluated per member)")
+    p.add_argument("--member", type=int, action="append", help="run only this member (repeatable)")
+    p.add_argument("--seed", type=int, help="seed of the runs")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a value of the files, e.g. blocks.pid.kp=3 (repeatable)")
+    p.add_argument("--json", action="store_true", help="print one JSON object per file instead of the table")
+    p.add_argument("--junit", metavar="FILE", help="also write JUnit XML (one test case per check)")
+    p.add_argument("--workers", type=int, help="split an ensemble across this many local processes")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="split an ensemble over a Dask cluster at ADDRESS")
+    p.set_defaults(func=cmd_check)
+
+    p = commands.add_parser(
+        "sweep", help="run a grid or Latin hypercube sweep of a diagram, with its checks",
+        description="Run every point of a sweep file (a grid or a Latin hypercube sample over --set keys), each a "
+                    "run or an ensemble with its checks; write results.csv (and results.parquet with pyarrow), "
+                    "summary.png and sweep.json. Finished points are kept: rerunning resumes.")
+    p.add_argument("sweep", metavar="SWEEP.yaml")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes (default 1)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run the points on a Dask cluster at ADDRESS")
+    p.add_argument("--out", help="results folder (default sweeps/<sweep file name>)")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=cmd_sweep)
+
+
+# ---------------------------------------------------------------------- check
+def cmd_check(args) -> int:
+    from .checks import run_checks
+    from .loader import load
+    if args.ensemble is not None and args.ensemble < 1:
+        raise UserError(f"--ensemble must be >= 1, got {args.ensemble}")
+    # load every file first: a bad file is bad input (exit 2) before anything runs
+    diagrams = [(path, load(path, overrides=args.set)) for path in args.files]
+    if not any(d.checks for _, d in diagrams):
+        raise UserError(f"no checks in {', '.join(args.files)} (add a checks: section; see docs/checks.md)")
+    progress = sys.stderr.isatty() and not args.json
+    reports = []
+    for path, d in diagrams:
+        if not d.checks:
+            if not args.json:
+                print(f"{path}: no checks")
+            continue
+        rep = run_checks(path, args.set, ensemble=args.ensemble, seed=args.seed, members=args.member,
+                         workers=args.workers, scheduler=args.scheduler, progress=progress, diagram=d)
+        reports.append(rep)
+        if args.json:
+            print(json.dumps(_strict_json(rep.to_json())))
+        else:
+            print_report(rep)
+    if args.junit:
+        write_junit(reports, args.junit)
+    n = sum(len(r.outcomes) for r in reports)
+    failed = sum(not o.ok for r in reports for o in r.outcomes)
+    if not args.json:
+        print((f"all {n} checks passed" if n > 1 else "the check passed") if not failed else f"{failed} of {n} check{'s' if n > 1 else ''} failed")
+    return 1 if failed else 0
+
+
+def print_report(rep) -> None:
+    from .checks import format_table, table_rows
+    info = rep.info
+    n = info.get("n_members", 1)
+    print(f"{rep.path}: {rep.diagram.title}, {info['ticks']} ticks of {info['dt']:g} s, {n} member"
+          f"{'s' if n > 1 else ''}, seed {info['seed']}")
+    if rep.stopped:
+        print(f"  the run stopped: {rep.stopped}")
+    print(format_table(table_rows(rep.outcomes)))
+    rerun = rep.rerun()
+    for o in rep.outcomes:
+        if o.ok and (n == 1 or o.passed.all()):
+            continue
+        if n == 1:
+            why = "; ".join(o.failures(0)) or o.notes[0]
+            print(f"  FAIL {o.check.name}: {why}")
+        else:
+            w = o.worst()
+            verdict = "FAIL" if not o.ok else "note"
+            print(f"  {verdict} {o.check.name}: {o.passed.sum()} of {len(o.passed)} members pass "
+                  f"(need {o.check.spec.pass_rate:.0%}); worst member {o.members[w]}: "
+                  f"{'; '.join(o.failures(w)) or o.notes[w]}")
+            print(f"       rerun it alone: {rerun(int(o.members[w]))}")
+
+
+def _strict_json(obj):
+    """NaN and infinities as strings, so the output is standard JSON."""
+    import math
+    if isinstance(obj, dict):
+        return {k: _strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_strict_json(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None if math.isnan(obj) else str(obj)
+    return obj
+
+
+def write_junit(reports, path) -> None:
+    """JUnit XML: a <testsuite> per diagram file, a <testcase> per check, a <failure> naming metric, value, limit."""
+    from .checks import format_table, table_rows
+    from .fileio import atomic_write_text
+    root = ET.Element("testsuites", name="graspsim check")
+    total = failures = 0
+    for rep in reports:
+        fails = sum(not o.ok for o in rep.outcomes)
+        suite = ET.SubElement(root, "testsuite", name=rep.path, tests=str(len(rep.outcomes)),
+                              failures=str(fails), errors="0", skipped="0",
+                              time=f"{rep.info.get('timings', {}).get('run_s', 0.0):.6f}")
+        total += len(rep.outcomes)
+        failures += fails
+        rerun = rep.rerun()
+        n = rep.info.get("n_members", 1)
+        for o in rep.outcomes:
+            case = ET.SubElement(suite, "testcase", classname=rep.diagram.title, name=o.check.name,
+                                 file=rep.path, time="0")
+            text = format_table(table_rows([o]))
+            if not o.ok:
+                w = o.worst() if n > 1 else 0
+                reasons = o.failures(w) or [o.notes[w]]
+                msg = "; ".join(reasons)
+                if n > 1:
+                    msg = f"pass rate {o.pass_rate:.1%}; worst member {o.members[w]}: {msg}"
+                    text += f"\nrerun it alone: {rerun(int(o.members[w]))}"
+                fail = ET.SubElement(case, "failure", message=msg, type="CheckFailed")
+                fail.text = text
+            else:
+                ET.SubElement(case, "system-out").text = text
+    root.set("tests", str(total))
+    root.set("failures", str(failures))
+    ET.indent(root)
+    atomic_write_text(path, '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(root, encoding="unicode")
+                      + "\n")
+
+
+# ---------------------------------------------------------------------- sweep
+def cmd_sweep(args) -> int:
+    from .sweep import run_sweep
+    progress = sys.stderr.isatty() and not args.quiet
+    s = run_sweep(args.sweep, out=args.out, workers=args.workers, scheduler=args.scheduler, progress=progress)
+    if not args.quiet:
+        resumed = f" ({s['resumed']} done before)" if s["resumed"] else ""
+        print(f"{s['sweep']}: {s['points']} points{resumed}; {s['passed']} passed, {s['failed']} failed"
+              + (f" ({s['errors']} with errors)" if s["errors"] else "") + f"; ran in {s['elapsed_s']:.2f} s")
+        for f in s["files"]:
+            print(f"  {f}")
+    return 0

@@ -1,0 +1,506 @@
+"""Work on many processes: ensembles split across workers, and parameter sweeps (grid or Latin hypercube).
+
+Both run on local worker processes by default, or on a Dask distributed cluster given its scheduler address
+(``dask.distributed`` is an optional extra). The unit of work is independent by construction: an ensemble member
+draws only from its own random streams (keyed by its index), and a sweep point is seeded from the sweep's seed
+and its coordinates, so results do not depend on where or in which order the work ran.
+
+    result, diagram = run_split("diagrams/finger_bend.yaml", ensemble=2000, workers=2)  # == sim.run(d, 2000)
+    run_sweep("sweep.yaml", out="sweeps/kp", workers=2)                             # results.csv, summary.png
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import zlib
+from pathlib import Path
+from typing import Any, Optional, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .errors import SimulationError, UserError
+
+
+# ---------------------------------------------------------------------- executors
+class Executor:
+    """Maps a function over jobs, yielding ``(index, result)`` as jobs finish.
+
+    workers=1 and no scheduler: in this process. workers>1: a pool of local processes (forked on Linux, so the
+    imported modules come along). scheduler: a Dask distributed cluster at that address ('tcp://host:8786').
+    """
+
+    def __init__(self, workers: int | None = 1, scheduler: str | None = None):
+        if workers is not None and workers < 1:
+            raise UserError(f"--workers must be >= 1, got {workers}")
+        self.scheduler = scheduler
+        self.client = None
+        self.pool = None
+        if scheduler:
+            try:
+                from distributed import Client
+            except ImportError:
+                raise UserError("--scheduler needs dask.distributed: pip install 'graspsim[dask]'") from None
+            try:
+                self.client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError, ValueError) as e:
+                raise UserError(f"--scheduler {scheduler}: cannot connect ({e})") from None
+            self.workers = workers or max(1, sum(self.client.nthreads().values()))
+        else:
+            self.workers = workers or 1
+            if self.workers > 1:
+                import multiprocessing
+                from concurrent.futures import ProcessPoolExecutor
+                methods = multiprocessing.get_all_start_methods()
+                ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+                self.pool = ProcessPoolExecutor(self.workers, mp_context=ctx)
+
+    def map_unordered(self, fn, jobs: list):
+        if self.client is not None:
+            from distributed import as_completed
+            futures = self.client.map(fn, jobs, pure=False)
+            index = {f.key: i for i, f in enumerate(futures)}
+            for f in as_completed(futures):
+                yield index[f.key], f.result()
+                f.release()
+        elif self.pool is not None:
+            from concurrent.futures import as_completed
+            futures = {self.pool.submit(fn, job): i for i, job in enumerate(jobs)}
+            for f in as_completed(futures):
+                yield futures[f], f.result()
+        else:
+            for i, job in enumerate(jobs):
+                yield i, fn(job)
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+        if self.client is not None:
+            self.client.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# ---------------------------------------------------------------------- an ensemble split across workers
+def _run_members(job: dict) -> dict:
+    """Worker: run some members of an ensemble; signals with the member axis always first."""
+    from .engine import run
+    from .loader import load
+    d = load(job["path"], overrides=job["overrides"])
+    stopped = None
+    try:
+        r = run(d, ensemble=job["ensemble"], seed=job["seed"], members=job["members"], duration=job["duration"])
+    except SimulationError as e:
+        if e.result is None:
+            raise
+        r, stopped = e.result, e.message
+    signals = {k: (v[None] if len(job["members"]) == 1 else v) for k, v in r.signals.items()}
+    return {"signals": signals, "ticks": len(r.t), "stopped": stopped, "run_s": r.info["timings"]["run_s"]}
+
+
+def chunks(n: int, k: int) -> list[list[int]]:
+    """Members 0..n-1 in k contiguous chunks of nearly equal size (none empty)."""
+    k = max(1, min(k, n))
+    edges = [round(i * n / k) for i in range(k + 1)]
+    return [list(range(a, b)) for a, b in zip(edges, edges[1:]) if b > a]
+
+
+def run_split(path, overrides=(), ensemble: int | None = None, seed: int | None = None, duration=None,
+              workers: int | None = 2, scheduler: str | None = None, progress: bool = False):
+    """Run an ensemble in member chunks on local processes or a Dask cluster; gather ``(RunResult, Diagram)``.
+
+    The gathered signals are bit-identical to ``sim.run(load(path), ensemble, seed)`` in one process: each member
+    draws only from its own streams. If a member's signal turns non-finite, every chunk is cut at the earliest
+    stopping tick, which is where the one-process run stops, and a SimulationError carries the gathered result.
+    """
+    from .loader import load
+    from .results import RunResult
+    t0 = time.perf_counter()
+    diagram = load(path, overrides=overrides)
+    ensemble = diagram.ensemble if ensemble is None else int(ensemble)
+    seed = diagram.seed if seed is None else int(seed)
+    duration = diagram.duration if duration is None else float(duration)
+    if ensemble < 1:
+        raise UserError(f"ensemble must be >= 1, got {ensemble}")
+    with Executor(workers, scheduler) as ex:
+        parts = chunks(ensemble, ex.workers)
+        jobs = [{"path": str(path), "overrides": list(overrides or ()), "ensemble": ensemble, "seed": seed,
+                 "duration": duration, "members": p} for p in parts]
+        bar = _bar(len(jobs), f"{diagram.title} ({ensemble} members)", "chunk") if progress else None
+        out: dict[str, np.ndarray] = {}
+        ticks, stops, run_s = [], [], 0.0
+        for i, part in ex.map_unordered(_run_members, jobs):
+            rows = slice(parts[i][0], parts[i][-1] + 1)
+            for name, v in part["signals"].items():
+                if name not in out:
+                    out[name] = np.empty((ensemble,) + v.shape[1:], dtype=v.dtype)
+                out[name][rows, ..., :v.shape[-1]] = v
+            ticks.append(part["ticks"])
+            run_s = max(run_s, part["run_s"])
+            if part["stopped"]:
+                stops.append((part["ticks"], i, part["stopped"]))
+            if bar:
+                bar.update(1)
+        if bar:
+            bar.close()
+        n_workers = ex.workers
+    K = min(ticks)
+    signals = {k: v[..., :K] for k, v in out.items()}
+    wall = time.perf_counter() - t0
+    info = {"diagram": diagram.title, "seed": seed, "ensemble": ensemble, "members": None, "dt": diagram.dt,
+            "duration": duration, "ticks": K, "n_members": ensemble, "stopped": None,
+            "workers": n_workers, "scheduler": scheduler,
+            "timings": {"build_s": 0.0, "run_s": wall, "us_per_tick": 1e6 * wall / max(K, 1),
+                        "slowest_chunk_s": run_s}}
+    config = None
+    if diagram.source is not None:
+        config = {**diagram.source, "seed": seed, "duration": duration, "ensemble": ensemble}
+    result = RunResult(np.arange(K) * diagram.dt, signals, info, config=config)
+    if stops:
+        msg = min(stops)[2]
+        info["stopped"] = msg
+        raise SimulationError(msg, result=result)
+    return result, diagram
+
+
+def _bar(total: int, desc: str, unit: str, initial: int = 0):
+    from tqdm import tqdm
+    return tqdm(total=total, initial=initial, desc=desc, unit=unit, leave=False, file=sys.stderr)
+
+
+# ---------------------------------------------------------------------- sweep files
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+class Linspace(_Strict):
+    """``num`` evenly spaced values from ``start`` to ``stop`` (both included)."""
+    start: float
+    stop: float
+    num: int = Field(ge=1)
+
+
+class Sample(_Strict):
+    """A Latin hypercube sample of ``n`` points over ``ranges`` (each ``[low, high]``)."""
+    n: int = Field(ge=1, description="number of points")
+    ranges: dict[str, tuple[float, float]] = Field(description="--set key -> [low, high]")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        for k, (lo, hi) in self.ranges.items():
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+                raise ValueError(f"range of {k} must be [low, high] with low <= high, got [{lo}, {hi}]")
+        if not self.ranges:
+            raise ValueError("sample needs at least one range")
+        return self
+
+
+class SweepFile(_Strict):
+    """A parameter sweep: a grid or a Latin hypercube sample over --set keys of one diagram."""
+    diagram: str = Field(description="diagram file, relative to the sweep file")
+    seed: int = Field(0, ge=0, description="the sweep's seed; each point's run seed comes from it and the "
+                                           "point's coordinates")
+    ensemble: int = Field(1, ge=1, description="members per point (each point is an ensemble when > 1)")
+    set: list[str] = Field(default_factory=list, description="fixed overrides KEY=VALUE applied to every point")
+    grid: Optional[dict[str, Union[list[Any], Linspace]]] = Field(
+        None, description="--set key -> values (a list, or {start, stop, num}); every combination runs")
+    sample: Optional[Sample] = None
+
+    @model_validator(mode="after")
+    def _one_design(self):
+        if (self.grid is None) == (self.sample is None):
+            raise ValueError("give exactly one of grid or sample")
+        if self.grid is not None:
+            if not self.grid:
+                raise ValueError("grid needs at least one key")
+            for k, v in self.grid.items():
+                if isinstance(v, list) and not v:
+                    raise ValueError(f"grid.{k}: no values")
+        return self
+
+
+def load_sweep(path) -> tuple[SweepFile, Path]:
+    """Read and check a sweep file (errors located as file:line:col: key.path)."""
+    from .checks import _near
+    from .loader import read_yaml
+    src = read_yaml(path)
+    try:
+        spec = SweepFile.model_validate(src.data)
+    except ValidationError as e:
+        err = next((x for x in e.errors() if x["type"] == "extra_forbidden"), e.errors()[0])
+        loc = tuple(err["loc"])
+        if err["type"] == "extra_forbidden" and len(loc) == 1:
+            fields = list(SweepFile.model_fields)
+            raise UserError(f"unknown key{_near(loc[-1], fields)} (expected one of: {', '.join(fields)})",
+                            src.where(loc)) from None
+        if err["type"] == "missing":
+            raise UserError(f"missing required key {loc[-1]!r}", src.where(loc[:-1]) if loc[:-1]
+                            else f"{src.path}:1:1") from None
+        msg = err["msg"]
+        msg = msg[len("Value error, "):] if msg.startswith("Value error, ") else \
+            f"{msg[0].lower()}{msg[1:]}, got {err.get('input')!r}"
+        # a union's alternatives add their names to the location: drop them
+        loc = tuple(p for p in loc if p not in ("list[any]", "Linspace"))
+        raise UserError(msg, src.where(loc)) from None
+    diagram = Path(spec.diagram)
+    if not diagram.is_absolute():
+        diagram = Path(path).parent / diagram
+    if not diagram.is_file():
+        raise UserError(f"no diagram file {diagram}", src.where(("diagram",)))
+    return spec, diagram
+
+
+def points(spec: SweepFile) -> list[dict]:
+    """The sweep's points, each ``{key: value}``, in a fixed order (grid: row-major over the keys as written)."""
+    if spec.grid is not None:
+        axes = []
+        for v in spec.grid.values():
+            axes.append(list(np.linspace(v.start, v.stop, v.num).tolist()) if isinstance(v, Linspace) else v)
+        return [dict(zip(spec.grid, combo)) for combo in itertools.product(*axes)]
+    from scipy.stats import qmc
+    keys = list(spec.sample.ranges)
+    u = qmc.LatinHypercube(d=len(keys), seed=spec.seed).random(spec.sample.n)
+    lo = np.array([spec.sample.ranges[k][0] for k in keys])
+    hi = np.array([spec.sample.ranges[k][1] for k in keys])
+    x = lo + u * (hi - lo)
+    return [{k: float(row[j]) for j, k in enumerate(keys)} for row in x]
+
+
+def point_seed(sweep_seed: int, coords: dict) -> int:
+    """The run seed of a point: from the sweep's seed and the point's coordinates only."""
+    key = json.dumps(coords, sort_keys=True)
+    ss = np.random.SeedSequence(entropy=sweep_seed, spawn_key=(zlib.crc32(key.encode()),))
+    return int(ss.generate_state(1, np.uint32)[0])
+
+
+def _override(key: str, value) -> str:
+    return f"{key}={json.dumps(value)}"      # JSON is YAML: numbers keep every digit, strings are quoted
+
+
+# ---------------------------------------------------------------------- one point
+def run_point(job: dict) -> dict:
+    """Worker: run one sweep point (a run or an ensemble), evaluate its checks, return its table row."""
+    from .checks import evaluate
+    from .engine import run
+    from .loader import load
+    t0 = time.perf_counter()
+    row: dict = {"point": job["index"], **job["coords"], "seed": job["seed"]}
+    try:
+        d = load(job["path"], overrides=job["overrides"])
+        result = run(d, ensemble=job["ensemble"], seed=job["seed"])
+        outcomes = evaluate(d.checks, result)
+        row.update(point_columns(outcomes, job["ensemble"]))
+        row["passed"] = all(o.ok for o in outcomes)
+        row["error"] = ""
+    except UserError as e:     # a point whose values the diagram refuses, or a run that blew up: a failed point
+        row["passed"] = False
+        row["error"] = str(e)
+    row["elapsed_s"] = time.perf_counter() - t0
+    return row
+
+
+def point_columns(outcomes, ensemble: int) -> dict:
+    cols = {}
+    for o in outcomes:
+        name = o.check.name
+        if ensemble == 1:
+            cols[f"{name}.passed"] = bool(o.passed[0])
+            for m, v in o.metrics.items():
+                cols[f"{name}.{m}"] = float(v[0])
+        else:
+            from .checks import distribution
+            cols[f"{name}.pass_rate"] = o.pass_rate
+            cols[f"{name}.passed"] = bool(o.ok)
+            for m, v in o.metrics.items():
+                for stat, x in distribution(v).items():
+                    cols[f"{name}.{m}.{stat}"] = math.nan if x is None else float(x)
+    return cols
+
+
+# ---------------------------------------------------------------------- a whole sweep
+def run_sweep(path, out=None, workers: int | None = 1, scheduler: str | None = None, progress: bool = False,
+              log=None) -> dict:
+    """Run every point of a sweep file not already finished in ``out``; write the table and the plot.
+
+    Each finished point is saved at once as ``out/points/NNNNN.json`` (atomically), keyed by a hash of the
+    diagram file's text and the point's overrides, seed and ensemble size: an interrupted sweep, rerun, skips
+    the points whose key matches and redoes the rest. Returns a summary dict (counts, paths).
+    """
+    from .fileio import atomic_write_text
+    from .loader import load
+    spec, diagram_path = load_sweep(path)
+    out = Path(out) if out else Path("sweeps") / Path(path).stem
+    coords = points(spec)
+    # check the diagram, the fixed overrides and the first point's keys now: a typo is a bad input (exit 2),
+    # not a table of failed points
+    first = load(diagram_path, overrides=spec.set + [_override(k, v) for k, v in coords[0].items()])
+    check_columns = [c.name for c in first.checks]
+    text_hash = hashlib.sha256(diagram_path.read_bytes()).hexdigest()
+    jobs = []
+    for i, c in enumerate(coords):
+        overrides = spec.set + [_override(k, v) for k, v in c.items()]
+        seed = point_seed(spec.seed, c)
+        key = hashlib.sha256(json.dumps([text_hash, overrides, seed, spec.ensemble]).encode()).hexdigest()[:16]
+        jobs.append({"index": i, "coords": c, "overrides": overrides, "seed": seed, "ensemble": spec.ensemble,
+                     "path": str(diagram_path.resolve()), "key": key})
+    pdir = out / "points"
+    rows: dict[int, dict] = {}
+    for job in jobs:
+        f = pdir / f"{job['index']:05d}.json"
+        if f.exists():
+            try:
+                saved = json.loads(f.read_text())
+            except (OSError, ValueError):
+                continue
+            if saved.get("key") == job["key"]:
+                rows[job["index"]] = saved["row"]
+    todo = [j for j in jobs if j["index"] not in rows]
+    t0 = time.perf_counter()
+    if todo:
+        bar = _bar(len(jobs), Path(path).stem, "point", initial=len(rows)) if progress else None
+        with Executor(workers, scheduler) as ex:
+            for i, row in ex.map_unordered(run_point, todo):
+                job = todo[i]
+                rows[job["index"]] = row
+                atomic_write_text(pdir / f"{job['index']:05d}.json",
+                                  json.dumps({"key": job["key"], "row": _jsonable(row)}))
+                if bar:
+                    bar.update(1)
+        if bar:
+            bar.close()
+    elapsed = time.perf_counter() - t0
+    table = [rows[i] for i in range(len(jobs))]
+    keys = list(coords[0])
+    files = write_table(table, out, keys)
+    plot = plot_sweep(table, keys, first.checks, out / "summary.png")
+    summary = {"sweep": str(path), "diagram": str(diagram_path), "points": len(jobs), "ran": len(todo),
+               "resumed": len(jobs) - len(todo), "passed": sum(bool(r.get("passed")) for r in table),
+               "failed": sum(not r.get("passed") for r in table), "errors": sum(bool(r.get("error")) for r in table),
+               "elapsed_s": elapsed, "checks": check_columns, "files": [str(f) for f in files + [plot]]}
+    atomic_write_text(out / "sweep.json", json.dumps(summary, indent=2))
+    return summary
+
+
+#: columns of the table that depend on where and when a point ran, kept out of results.csv
+VOLATILE = ("elapsed_s",)
+
+
+def table_columns(table: list[dict], keys: list[str]) -> list[str]:
+    cols = ["point"] + keys + ["seed", "passed", "error"]
+    for r in table:
+        for c in r:
+            if c not in cols and c not in VOLATILE:
+                cols.append(c)
+    return cols
+
+
+def write_table(table: list[dict], out: Path, keys: list[str]) -> list[Path]:
+    """results.csv (exact float text) and, when pyarrow is installed, results.parquet."""
+    import csv
+    import io
+    from .fileio import atomic_write_text, atomic_writer
+    cols = table_columns(table, keys)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for r in table:
+        w.writerow([_cell(r.get(c)) for c in cols])
+    files = [atomic_write_text(out / "results.csv", buf.getvalue())]
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return files
+    data = {c: [_parquet_cell(r.get(c)) for r in table] for c in cols}
+    arrays = {}
+    for c, v in data.items():
+        try:
+            arrays[c] = pa.array(v)
+        except (pa.ArrowInvalid, pa.ArrowTypeError):      # mixed types (a grid over strings and numbers)
+            arrays[c] = pa.array([None if x is None else str(x) for x in v])
+    files.append(atomic_writer(out / "results.parquet", lambda tmp: pq.write_table(pa.table(arrays), tmp)))
+    return files
+
+
+def _cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(v)
+    if isinstance(v, (list, dict)):
+        return json.dumps(v)
+    return str(v)
+
+
+def _parquet_cell(v):
+    if isinstance(v, (list, dict)):
+        return json.dumps(v)
+    return v
+
+
+def _jsonable(row: dict) -> dict:
+    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
+
+
+def read_table(path) -> list[dict]:
+    """results.csv back as rows of text (for tests and tools)."""
+    import csv
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def plot_sweep(table: list[dict], keys: list[str], checks, path: Path) -> Path:
+    """Each limited metric against each swept key, points coloured by whether that check passed."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from .fileio import atomic_writer
+    panels = []
+    for c in checks:
+        for m, lim in c.limits.items():
+            col = f"{c.name}.{m}"
+            if not any(col in r for r in table):
+                col = f"{c.name}.{m}.median"
+            panels.append((c.name, m, col, lim))
+    panels = panels[:8] or [(None, None, None, None)]
+    xs = [k for k in keys if all(isinstance(r.get(k), (int, float)) and not isinstance(r.get(k), bool)
+                                  for r in table)][:3] or keys[:1]
+    fig, axes = plt.subplots(len(panels), len(xs), figsize=(4.2 * len(xs), 2.8 * len(panels)), squeeze=False)
+    for i, (cname, metric, col, lim) in enumerate(panels):
+        for j, key in enumerate(xs):
+            ax = axes[i][j]
+            if col is None:
+                ax.text(0.5, 0.5, "no checks with limits", ha="center", transform=ax.transAxes)
+                continue
+            ok = [bool(r.get(f"{cname}.passed")) for r in table]
+            x = [r.get(key) for r in table]
+            y = [r.get(col) if isinstance(r.get(col), (int, float)) else math.nan for r in table]
+            for flag, colour, label in ((True, "tab:green", "pass"), (False, "tab:red", "fail")):
+                sel = [k for k, f in enumerate(ok) if f == flag]
+                ax.scatter([x[k] for k in sel], [y[k] for k in sel], s=14, c=colour, label=label)
+            for side in ("min", "max"):
+                if side in lim:
+                    ax.axhline(lim[side], color="0.4", ls="--", lw=0.8)
+            ax.set_xlabel(key)
+            ax.set_ylabel(f"{cname}\n{metric}", fontsize=8)
+            ax.grid(alpha=0.3)
+            if i == 0 and j == 0:
+                ax.legend(fontsize=7)
+    fig.tight_layout()
+    atomic_writer(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
+    plt.close(fig)
+    return path
+
+
+__all__ = ["Executor", "run_split", "chunks", "run_sweep", "load_sweep", "points", "point_seed", "run_point",
+           "read_table"]
