@@ -30,7 +30,6 @@ holds. Ensembles: a check is evaluated per member (vectorized over members that 
 
 from __future__ import annotations
 
-import difflib
 import math
 import re
 import shlex
@@ -40,7 +39,7 @@ from typing import Literal, Optional, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .errors import UserError
+from .errors import UserError, did_you_mean
 
 #: a time T falls on the first tick k with k*dt >= T - EDGE_TOL*dt (the Step block's rule)
 EDGE_TOL = 1e-6
@@ -389,7 +388,8 @@ def _located(e: ValidationError, kind: str, where, kp: tuple) -> UserError:
     err = next((x for x in e.errors() if x["type"] == "extra_forbidden"), e.errors()[0])
     loc = tuple(err["loc"])
     if err["type"] == "extra_forbidden":
-        fields = list((Envelope if loc[:1] == ("envelope",) else model).model_fields)
+        from .loader.fileformat import fields_at
+        fields = fields_at(loc[:-1], model)
         return UserError(f"unknown key{_near(loc[-1], fields)} (expected one of: {', '.join(fields)})",
                          where(kp + loc))
     if err["type"] == "missing":
@@ -406,8 +406,7 @@ def _located(e: ValidationError, kind: str, where, kp: tuple) -> UserError:
 
 
 def _near(word, options) -> str:
-    near = difflib.get_close_matches(str(word), [str(o) for o in options], n=1, cutoff=0.5)
-    return f"; did you mean {near[0]}?" if near else ""
+    return did_you_mean(word, options, cutoff=0.5)
 
 
 def validate_signals(checks: list[Check], log_names, signal_shape, where) -> None:
