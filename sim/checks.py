@@ -108,7 +108,8 @@ class StepCheck(_CheckBase):
                                                        "before it; the first sample for a step at 0)")
     final: Optional[float] = Field(None, description="target value (default: the last value in the window)")
     stop: Optional[float] = Field(None, gt=0, description="end of the window, s (default: the end of the run)")
-    rise: tuple[float, float] = Field((10.0, 90.0), description="rise time levels, % of the step")
+    rise: list[float] = Field([10.0, 90.0], min_length=2, max_length=2,
+                              description="rise time levels [low, high], % of the step")
     settling: float = Field(2.0, gt=0, lt=100, description="settling band, % of the step")
     settling_band: Optional[float] = Field(None, gt=0, description="settling band in signal units (instead of %)")
     envelope: Optional[Envelope] = None
@@ -202,7 +203,14 @@ def schema() -> dict:
     """JSON Schema of the ``checks:`` list (one variant per kind, chosen by ``kind``), with its ``$defs``."""
     from typing import Annotated
     from pydantic import TypeAdapter
-    return TypeAdapter(list[Annotated[Spec, Field(discriminator="kind")]]).json_schema()
+    from .loader.fileformat import _REFERENCE
+    s = TypeAdapter(list[Annotated[Spec, Field(discriminator="kind")]]).json_schema()
+    for model in s["$defs"].values():        # any value may be a $name / ${expression}, resolved at load time
+        for key, prop in model.get("properties", {}).items():
+            if key != "kind":
+                desc = prop.pop("description", None)
+                model["properties"][key] = {"anyOf": [prop, _REFERENCE]} | ({"description": desc} if desc else {})
+    return s
 
 
 # ---------------------------------------------------------------------- signals and conditions
@@ -358,7 +366,7 @@ def parse_checks(raw, where, keypath: tuple = ("checks",)) -> list[Check]:
         kind = entry.get("kind")
         if kind is None:
             raise UserError(f"missing required key 'kind' (one of: {', '.join(KINDS)})", where(kp))
-        if kind not in SPECS:
+        if not isinstance(kind, str) or kind not in SPECS:
             raise UserError(f"unknown check kind {kind!r}{_near(kind, KINDS)} (kinds: {', '.join(KINDS)})",
                             where(kp + ("kind",)))
         model = SPECS[kind]
@@ -400,7 +408,7 @@ def _located(e: ValidationError, kind: str, where, kp: tuple) -> UserError:
     else:
         msg = f"{msg[0].lower()}{msg[1:]}, got {err.get('input')!r}"
     # a limit like `overshoot: 10` is the common slip: say what a limit looks like
-    if len(loc) == 1 and loc[0] in METRICS[kind] and kind != "bounds":
+    if len(loc) == 1 and loc[0] in METRICS[kind] and kind != "bounds" and err["type"] == "model_type":
         msg = f"a limit is {{max: x}}, {{min: x}} or both, got {err.get('input')!r}"
     return UserError(msg, where(kp + loc))
 

@@ -20,7 +20,7 @@ import sys
 import time
 import zlib
 from pathlib import Path
-from typing import Any, Optional, Union
+from typing import Annotated, Any, Optional, Union
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -193,7 +193,8 @@ class Linspace(_Strict):
 class Sample(_Strict):
     """A Latin hypercube sample of ``n`` points over ``ranges`` (each ``[low, high]``)."""
     n: int = Field(ge=1, description="number of points")
-    ranges: dict[str, tuple[float, float]] = Field(description="--set key -> [low, high]")
+    ranges: dict[str, Annotated[list[float], Field(min_length=2, max_length=2)]] = Field(
+        description="--set key -> [low, high]")
 
     @model_validator(mode="after")
     def _ordered(self):

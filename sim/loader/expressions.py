@@ -75,8 +75,11 @@ def substitute(value, names: dict, src, keypath: tuple):
         # "-$u_max" or "2*$F2": an arithmetic expression over references; "models/$finger.npz": text.
         as_expr = _SUBST.sub(lambda mm: f"({mm.group(1)})" if mm.group(1) is not None else mm.group(2), value)
         try:
-            ast.parse(as_expr.strip(), mode="eval")
+            tree = ast.parse(as_expr.strip(), mode="eval")
         except SyntaxError:
+            tree = None
+        # text too: a condition on signals ("hand.fn1 > $threshold" in checks), never arithmetic on parameters
+        if tree is None or any(isinstance(n, (ast.Attribute, ast.Compare)) for n in ast.walk(tree)):
             return _SUBST.sub(lambda mm: str(_lookup(mm, names)), value)
         return evaluate(as_expr, names)
     except UserError as e:

@@ -60,7 +60,7 @@ class DiagramFile(Strict):
     wires: list[str] = Field(default_factory=list, description="'src.port -> dst.port', one per line")
     log: Optional[list[str]] = Field(None, description="glob patterns of signals to record, e.g. 'hand.E*'; "
                                                        "default: every top-level signal")
-    checks: Optional[list[dict[str, Any]]] = Field(
+    checks: Optional[list[Any]] = Field(
         None, description="response checks evaluated after the run: kind step, disturbance, bounds or latency "
                           "(docs/checks.md); each entry is checked by sim.checks")
 
