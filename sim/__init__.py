@@ -9,10 +9,12 @@
 import importlib
 
 from .errors import UserError, ParameterError, DiagramError, DataError, SimulationError  # noqa: F401
-from .block import Block, Port  # noqa: F401
 
-_LAZY = {"Diagram": ("sim.diagram", "Diagram"), "run": ("sim.engine", "run"), "load": ("sim.loader", "load")}
-_SUBMODULES = ("diagram", "engine", "loader", "results", "registry", "fileio", "cli", "commands")
+# Block and Port are lazy too: the pytest plugin (sim.pytest_plugin) is imported by every pytest session and must
+# not pull in numpy unless --graspsim is given.
+_LAZY = {"Diagram": ("sim.diagram", "Diagram"), "run": ("sim.engine", "run"), "load": ("sim.loader", "load"),
+         "Block": ("sim.block", "Block"), "Port": ("sim.block", "Port")}
+_SUBMODULES = ("diagram", "engine", "loader", "results", "registry", "fileio", "cli", "commands", "checks", "sweep")
 
 
 def __getattr__(name):

@@ -238,7 +238,10 @@ def load_sweep(path) -> tuple[SweepFile, Path]:
     try:
         spec = SweepFile.model_validate(src.data)
     except ValidationError as e:
-        err = next((x for x in e.errors() if x["type"] == "extra_forbidden"), e.errors()[0])
+        errors = e.errors()
+        # a grid value that is a mapping meant {start, stop, num}: report that alternative of the union
+        errors = [x for x in errors if "list[any]" not in x["loc"]] or errors
+        err = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
         loc = tuple(err["loc"])
         if err["type"] == "extra_forbidden" and len(loc) == 1:
             fields = list(SweepFile.model_fields)
@@ -258,7 +261,26 @@ def load_sweep(path) -> tuple[SweepFile, Path]:
         diagram = Path(path).parent / diagram
     if not diagram.is_file():
         raise UserError(f"no diagram file {diagram}", src.where(("diagram",)))
+    _keys_exist(spec, diagram, src)
     return spec, diagram
+
+
+def _keys_exist(spec: "SweepFile", diagram: Path, src) -> None:
+    """A swept key must name a value already in the diagram file: a typo would sweep nothing, silently."""
+    from .errors import did_you_mean
+    from .loader import read_yaml
+    data = read_yaml(diagram).data
+    section = "grid" if spec.grid is not None else "sample"
+    for key in (spec.grid or spec.sample.ranges):
+        node, parts = data, key.split(".")
+        for i, part in enumerate(parts):
+            if not isinstance(node, dict) or part not in node:
+                opts = list(node) if isinstance(node, dict) else []
+                under = ".".join(parts[:i]) or "the top level"
+                kp = (section, key) if section == "grid" else (section, "ranges", key)
+                raise UserError(f"{diagram.name} has no key {part!r} under {under}{did_you_mean(part, opts, cutoff=0.5)}",
+                                src.where(kp))
+            node = node[part]
 
 
 def points(spec: SweepFile) -> list[dict]:
