@@ -194,7 +194,8 @@ def main() -> int:
                 ("valid", valid)]
     outcomes: dict[str, Counter] = {name: Counter() for name, _ in families}
     failures, slowest, total = [], (0.0, ""), 0.0
-    one(gen.BASE, None, 60.0)            # imports (python-control, scipy) are not the first file's time
+    for text, _ in (valid(random.Random(i)) for i in range(40)):   # imports (python-control, scipy) are not
+        one(text, None, 120.0)                                        # part of the first files' times
     t_start = time.perf_counter()
     for i in range(args.files):
         name, make = families[i % len(families)]

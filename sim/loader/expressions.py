@@ -134,13 +134,15 @@ def substitute(value, names: dict, src, keypath: tuple):
 
 
 def _is_expression(text: str) -> bool:
+    """Arithmetic to evaluate, or text with references in it (a path, or a condition on signals)."""
     if len(text.strip()) > MAX_EXPRESSION_CHARS:
         return False
     try:
-        ast.parse(text.strip(), mode="eval")
+        tree = ast.parse(text.strip(), mode="eval")
     except (SyntaxError, ValueError, MemoryError, RecursionError):
         return False
-    return True
+    # text too: a condition on signals ("hand.fn1 > $threshold" in checks), never arithmetic on parameters
+    return not any(isinstance(n, (ast.Attribute, ast.Compare)) for n in ast.walk(tree))
 
 
 def _text(value, src) -> str:
