@@ -186,7 +186,8 @@ class ForceEstimator(Block):
     decay : float
         Ratio of successive exponential weights, in (0, 1] (used with weights='exponential').
     guard : int
-        Skip the newest g samples before detection (>= 0). Default 5: detection lags contact by a few samples
+        Skip the newest g samples before detection (>= 0). Default 20: on the hand plant detection lags the first
+        contact force by 4-12 samples before the lock and 9-34 after it, and those samples carry contact force
         (docs/force.md).
     start : str
         Buffer start: 'zero' (the paper), 'first' (first L) or 'count_aware'.
@@ -203,7 +204,7 @@ class ForceEstimator(Block):
     inputs = _INPUTS
     outputs = _OUTPUTS
 
-    def __init__(self, *, N: int = 10, weights: str = "uniform", decay: float = 0.8, guard: int = 5,
+    def __init__(self, *, N: int = 10, weights: str = "uniform", decay: float = 0.8, guard: int = 20,
                  start: str = "zero", latch: bool = True, shift: str = "fifo", statics: str | float = "nominal",
                  finger: int = 1):
         self.N = check_int(self, "N", N, minimum=1)
@@ -422,7 +423,7 @@ class KalmanForceEstimator(Block):
     Parameters
     ----------
     guard : int
-        Learn only samples older than g ticks (>= 0). Default 5, as ForceEstimator.
+        Learn only samples older than g ticks (>= 0). Default 20, as ForceEstimator.
     meas_sd : float
         Measurement noise R = meas_sd^2, N (> 0). Default: the plant's white noise, vibration and quantization
         combined, sqrt(0.03^2 + 0.015^2/2 + 0.01^2/12) = 0.0319 N.
@@ -430,7 +431,7 @@ class KalmanForceEstimator(Block):
         Level random walk per tick, N (>= 0). Default: the plant's load-cell drift step, 5e-4 N.
     slope_q : float
         Spectral density q of the slope's random walk in E, N^2/mm^3 (>= 0): how fast the slope of L_challenges
-        may change with posture. Default 0.05 (docs/force.md).
+        may change with posture. Default 3e-4 (tuned on plant touches, docs/force.md).
     level_sd0 : float
         Initial one-sigma uncertainty of the level, N (> 0).
     slope_sd0 : float
@@ -449,8 +450,8 @@ class KalmanForceEstimator(Block):
     inputs = _INPUTS
     outputs = {**_OUTPUTS, "F_std": Port(feedthrough=None, unit="N", doc="one-sigma uncertainty of F")}
 
-    def __init__(self, *, guard: int = 5, meas_sd: float = _MEAS_SD, drift_sd: float = _DRIFT_SD,
-                 slope_q: float = 0.05, level_sd0: float = 1.0, slope_sd0: float = 0.1, latch: bool = True,
+    def __init__(self, *, guard: int = 20, meas_sd: float = _MEAS_SD, drift_sd: float = _DRIFT_SD,
+                 slope_q: float = 3e-4, level_sd0: float = 1.0, slope_sd0: float = 0.1, latch: bool = True,
                  statics: str | float = "nominal", finger: int = 1, kernel: str = "inline"):
         self.guard = check_int(self, "guard", guard, minimum=0)
         self.meas_sd = check_positive(self, "meas_sd", meas_sd)

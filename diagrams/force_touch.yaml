@@ -26,7 +26,7 @@ params:
   u_max: 3.0          # V
   touch_at: 25.0      # mm: screw position of finger 1 that starts the touch (25: before the lock, 49: after)
   touch_N: 2.5        # N, peak of the half-sine touch
-  touch_s: 2.5        # s, duration of the touch
+  touch_s: 0.4        # s, duration of the touch (as finger_touch.yaml)
   stop: 1.0           # 1: stop finger 1 at detection (Phase 2); 0: keep bending
 blocks:
   target: {type: Step, step_time: $rest, initial: 0.0, final: $P_approach}
@@ -40,8 +40,8 @@ blocks:
     touches:
       - {finger: 1, at: $touch_at, peak: $touch_N, duration: $touch_s}
   det: {type: ContactDetector, model: $model, latch: true}
-  alg3: {type: ForceEstimator}                 # defaults: N 10, uniform, guard 5, latched, nominal statics
-  kalman: {type: KalmanForceEstimator}         # defaults: guard 5, the plant's noise figures, latched
+  alg3: {type: ForceEstimator}                 # defaults: N 10, uniform, guard 20, latched, nominal statics
+  kalman: {type: KalmanForceEstimator}         # defaults: guard 20, slope_q 3e-4, the plant noise figures, latched
   stopping: {type: Gain, k: $stop}
   zero: {type: Constant, value: 0.0}
   drive1: {type: Switch, criterion: 'control != 0'}    # y = u1 (0 V) once stopping, else the PID
