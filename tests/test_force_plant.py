@@ -26,6 +26,7 @@ import pytest
 import sim
 from blocks.contact import ContactModel
 from blocks.force import ForceEstimator, KalmanForceEstimator
+from reports.force import touch_figures
 from reports.hand_cli import clean_bends
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,32 +94,13 @@ def estimate_offline(block, run):
 
 
 def figures(run, F, Lch):
-    """Per touch run: |L_ch - (Lgrav + Llock + Ldrag)| at the detection sample, the lag, and |F - Ftip| over the
-    first WINDOW ticks of contact. Runs whose first detection precedes the touch are counted apart."""
-    Ft = run["hand.Ftip1"]
+    """Per touch run (reports.force.touch_figures, itself checked against hand-computed values in
+    tests/test_force_cli.py): |L_ch - (Lgrav + Llock + Ldrag)| at the detection sample, the lag, and |F - Ftip|
+    over the first 2 s of contact. Runs whose first detection precedes the touch are counted apart."""
     ref = run["hand.Lgrav1"] + run["hand.Llock1"] + run["hand.Ldrag1"]
-    C = run["det.contact"]
-    at_det, lags, ferr, early, missed = [], [], [], 0, 0
-    for m in range(C.shape[0]):
-        k0 = int(np.argmax(Ft[m] > 0))
-        if not (Ft[m] > 0).any():          # a false flag stopped the finger before the touch
-            early += 1
-            continue
-        if not C[m].any():
-            missed += 1
-            continue
-        kd = int(np.argmax(C[m]))
-        if kd < k0:
-            early += 1
-            continue
-        assert kd + WINDOW <= C.shape[1], "the run ends before the 2 s window does"
-        lags.append(kd - k0)
-        at_det.append(abs(Lch[m, kd] - ref[m, kd]))
-        ferr.append(np.abs(F[m, kd:kd + WINDOW] - Ft[m, kd:kd + WINDOW]))
-    at_det, ferr = np.array(at_det), np.concatenate(ferr)
-    return {"n": at_det.size, "within": float(np.mean(at_det <= 0.1)), "median": float(np.median(at_det)),
-            "p95": float(np.percentile(at_det, 95)), "lag": (int(np.min(lags)), int(np.median(lags)), int(np.max(lags))),
-            "F_mean": float(ferr.mean()), "F_p95": float(np.percentile(ferr, 95)), "early": early, "missed": missed}
+    kd = np.argmax(run["det.contact"], axis=1)
+    assert kd.max() + WINDOW <= run["det.contact"].shape[1], "a run ends before its 2 s window does"
+    return touch_figures(run["hand.Ftip1"], ref, run["det.contact"], F, Lch, WINDOW)
 
 
 def line(name, f):
@@ -212,3 +194,20 @@ def test_force_error_first_two_seconds(runs):
     assert res["pre-moving", "kalman"]["F_mean"] < 0.75 * res["pre-moving", "alg3"]["F_mean"]
     # moving just after the lock: the trend's slope still carries the lock ramp, so extrapolating it is worse
     assert res["post-moving", "kalman"]["F_mean"] > res["post-moving", "alg3"]["F_mean"]
+
+
+def test_report_force_on_a_plant_run(model_path, tmp_path, capsys):
+    """The shipped diagram through the CLI (run, then report): the table's figures are those of the results."""
+    from sim.cli import main
+    from sim.results import load
+    res, rep = tmp_path / "run", tmp_path / "rep"
+    assert main(["run", str(ROOT / "diagrams/force_touch.yaml"), "--set", f"params.model={model_path}",
+                 "--ensemble", "3", "--seed", "11", "--out", str(res)]) == 0
+    assert main(["report", "force", str(res), "--out", str(rep)]) == 0
+    capsys.readouterr()
+    r = load(res)
+    md = (rep / "report.md").read_text()
+    run = {k: np.asarray(r[k]) for k in LOG if k in r}
+    for est in ("alg3", "kalman"):
+        f = figures(run, run[f"{est}.F"], run[f"{est}.L_ch"])
+        assert f"| {est} | {f['n']} | {100 * f['within']:.1f} % | {round(f['median'], 4)} |" in md
