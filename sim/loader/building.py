@@ -35,11 +35,12 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     ctx = _Context(src, spec.subsystems, resolved.get("subsystems", {}), base_dir)
     ctx.fill(d, resolved["blocks"], resolved.get("wires", []), ("blocks",), ("wires",), names)
     d.source = resolved
-    _check(d, src)
+    flat = _check(d, src)
+    _load_checks(d, flat, resolved.get("checks"), src)
     return d
 
 
-def _check(d: Diagram, src: Source) -> None:
+def _check(d: Diagram, src: Source):
     """Flatten (wires, shapes, loops) and resolve the log patterns now, so a bad file fails at load time."""
     try:
         flat = d.flatten()
@@ -51,6 +52,22 @@ def _check(d: Diagram, src: Source) -> None:
             select_signals(flat, d.log)
         except UserError as e:
             raise e.at(src.where(("log",))) from None
+    return flat
+
+
+def _load_checks(d: Diagram, flat, raw, src: Source) -> None:
+    """Parse ``checks:`` (sim.checks) and require every signal a check reads to be logged."""
+    from ..checks import parse_checks, validate_signals
+    from ..engine import select_signals
+    d.checks = parse_checks(raw, src.where)
+    if not d.checks:
+        return
+
+    def shape(name):
+        block, _, port = flat.resolve_output(name).rpartition(".")
+        b = flat.blocks.get(block)
+        return None if b is None or port not in b.outputs else b.outputs[port].shape
+    validate_signals(d.checks, select_signals(flat, d.log), shape, src.where)
 
 
 class _Context:

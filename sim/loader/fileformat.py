@@ -60,6 +60,9 @@ class DiagramFile(Strict):
     wires: list[str] = Field(default_factory=list, description="'src.port -> dst.port', one per line")
     log: Optional[list[str]] = Field(None, description="glob patterns of signals to record, e.g. 'hand.E*'; "
                                                        "default: every top-level signal")
+    checks: Optional[list[Any]] = Field(
+        None, description="response checks evaluated after the run: kind step, disturbance, bounds or latency "
+                          "(docs/checks.md); each entry is checked by sim.checks")
 
 
 # ---------------------------------------------------------------------- validation errors, located
@@ -134,6 +137,10 @@ def schema() -> dict:
     subsystem = {"type": "object", "title": "subsystem instance", "required": ["type"],
                  "properties": {"type": {"type": "string", "not": {"enum": sorted(registry.block_types())}}}}
     base["properties"]["blocks"]["additionalProperties"] = {"oneOf": variants + [subsystem]}
+    from ..checks import schema as checks_schema
+    checks = checks_schema()
+    base.setdefault("$defs", {}).update(checks.pop("$defs", {}))
+    base["properties"]["checks"] = {**checks, "description": base["properties"]["checks"]["description"]}
     base["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     base["title"] = "graspsim diagram file"
     return base
