@@ -89,6 +89,7 @@ class _Statics:
             self.constant = check_positive(block, "statics", statics)
         self.finger = finger
         self.cache: dict = {}
+        self.table = None
 
     def scalar(self, E: float) -> float:
         if self.constant is not None:
@@ -108,9 +109,25 @@ class _Statics:
         changed = need & (E != last_E)
         if changed.any():
             idx = np.flatnonzero(changed)
-            last_K[idx] = nominal_contact_gain(E[idx], self.finger)
-            last_E[idx] = E[idx]
+            Ec = E[idx]
+            last_K[idx] = self._lookup(Ec)
+            last_E[idx] = Ec
         return last_K
+
+    def _lookup(self, E):
+        """K^ of an array: from a table on the 0.01-mm encoder lattice where E is exactly a lattice value k*0.01
+        (the plant's encoder output), else evaluated. The table holds nominal_contact_gain(arange*0.01), the same
+        element-wise evaluation, so both give the same bits."""
+        if self.table is None:
+            stroke = _geometry(self.finger)[6]
+            self.table = nominal_contact_gain(np.arange(int(round(stroke / 0.01)) + 1) * 0.01, self.finger)
+        k = np.rint(E * 100.0)
+        ok = (k * 0.01 == E) & (k >= 0.0) & (k < self.table.size)
+        if ok.all():
+            return self.table[k.astype(np.int64)]
+        out = nominal_contact_gain(E, self.finger)
+        out[ok] = self.table[k[ok].astype(np.int64)]
+        return out
 
 
 def _check_bool(block, name, value) -> bool:
@@ -126,9 +143,30 @@ def _check_finger(block, finger) -> int:
     return f
 
 
-def _active(contact, lat, reset):
-    """Ensemble: contact or (latched and not reset), for bool arrays or Python bools."""
-    return np.logical_or(contact, np.logical_and(lat, np.logical_not(reset)))
+def _active(contact, lat, reset, latch, n):
+    """Ensemble: contact or (latch and latched and not reset), as a bool array of shape (n,).
+
+    The common cases cost one numpy operation: an unconnected ``reset`` arrives as the Python constant False."""
+    if not latch:
+        c = contact
+    elif isinstance(reset, np.ndarray):
+        c = np.logical_or(contact, np.logical_and(lat, np.logical_not(reset)))
+    elif reset:
+        c = contact
+    else:
+        c = np.logical_or(contact, lat)
+    if not isinstance(c, np.ndarray) or c.shape != (n,):
+        c = np.broadcast_to(np.asarray(c, dtype=bool), (n,))
+    return c
+
+
+def _stashed_active(x, slot, contact, reset, latch, n):
+    """The ``active`` array ``output`` computed this tick from the same inputs (the engine passes update the very
+    objects it passed output), or a fresh one."""
+    st = x[slot]
+    if st is not None and st[0] is contact and st[1] is reset:
+        return st[2]
+    return _active(contact, x[0], reset, latch, n)
 
 
 _INPUTS = {
@@ -245,8 +283,12 @@ class ForceEstimator(Block):
         if n == 1:
             return [False, 0.0, 0.0, 0, 0, [0.0] * self.M]
         z = np.zeros(n)
-        return [np.zeros(n, dtype=bool), z, z.copy(), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
-                np.zeros((n, self.M)), np.full(n, np.nan), np.ones(n)]
+        zi = np.zeros(n, dtype=np.int64)
+        ring = np.zeros((n, self.M))
+        # ensemble extras: K^ cache (last E, last K), member offsets into the flat ring, the entering slot
+        # (p - g) mod M, the ring as a flat view, and the stash of output's ``active``
+        return [np.zeros(n, dtype=bool), z, z.copy(), zi, zi.copy(), ring, np.full(n, np.nan), np.ones(n),
+                np.arange(n, dtype=np.int64) * self.M, (zi - self.guard) % self.M, ring.reshape(-1), None]
 
     def buffer(self, x, member: int = 0) -> list:
         """The buffer in age order [L_{T-1}, L_{T-2}, ..., L_{T-N-g}] (for inspection and tests)."""
@@ -312,22 +354,27 @@ class ForceEstimator(Block):
 
     # ------------------------------------------------------------------ ensembles: arrays of shape (n,)
     def output(self, t, x, contact, L, E, reset):
-        active = _active(contact, x[0], reset)
+        n = x[1].shape[0]
+        active = _active(contact, x[0], reset, self.latch, n)
+        x[11] = (contact, reset, active)
         c = x[4]
-        lch = x[1] / self.den_arr[c]
+        lch = x[1] / self.den_arr[c] if self.start == "count_aware" else x[1] / self.den[0]
         if self.first:
             lch = np.where(c == 0, L, lch)
         if not active.any():
-            return np.zeros(active.shape), lch, active
+            return np.zeros(n), lch, active
         K = self.K.array(np.asarray(E, dtype=float), active, x[6], x[7])
         return np.where(active, (L - lch) / K, 0.0), lch, active
 
     def update(self, t, x, contact, L, E, reset):
-        active = _active(contact, x[0], reset)
-        x[0] = active & self.latch
+        n = x[1].shape[0]
+        active = _stashed_active(x, 11, contact, reset, self.latch, n)
+        x[11] = None
+        if self.latch:
+            x[0] = active
+        M, g = self.M, self.guard
+        some_active = active.any()
         push = ~active
-        n, M, g = push.shape[0], self.M, self.guard
-        R = x[5]
         fill = None
         if self.first:
             fill = x[4] == 0
@@ -336,33 +383,55 @@ class ForceEstimator(Block):
         if fill is not None and fill.any():
             L = np.broadcast_to(np.asarray(L, dtype=float), (n,))
             idx = np.flatnonzero(fill)
-            R[idx] = L[idx, None]
+            x[5][idx] = L[idx, None]
             x[4][idx] = M
             self._resum_members(x, idx)
             push = push & ~fill
-        if not push.any():
+            some_active = True
+        if some_active and not push.any():
             return x
         L = np.broadcast_to(np.asarray(L, dtype=float), (n,))
-        rows = np.arange(n)
-        p = x[3]
-        leave = R[rows, p]
-        enter = R[rows, (p - g) % M] if g else L
-        R[rows, p] = np.where(push, L, leave)
+        Rf, base, p = x[10], x[8], x[3]
+        idx = base + p
+        leave = Rf.take(idx)
+        enter = Rf.take(base + x[9]) if g else L
         W, S = x[1], x[2]
         wts = self.weights
         if wts == "uniform":
-            x[1] = np.where(push, W + enter - leave, W)
+            Wn = W + enter - leave
         elif wts == "linear":
-            x[1] = np.where(push, W + self.N * enter - S, W)
-            x[2] = np.where(push, S + enter - leave, S)
+            Wn = W + self.N * enter - S
+            Sn = S + enter - leave
         else:
-            x[1] = np.where(push, enter + self.decay * (W - self.decay_last * leave), W)
-        p = p + push
+            Wn = enter + self.decay * (W - self.decay_last * leave)
+        if some_active:               # some members frozen: they keep their slot, sums and counters
+            Rf[idx] = np.where(push, L, leave)
+            x[1] = np.where(push, Wn, W)
+            if wts == "linear":
+                x[2] = np.where(push, Sn, S)
+            p = p + push
+            if g:
+                x[9] = x[9] + push
+            if self.start == "count_aware":
+                x[4] = np.minimum(x[4] + push, M)
+        else:
+            Rf[idx] = L
+            x[1] = Wn
+            if wts == "linear":
+                x[2] = Sn
+            p = p + 1
+            if g:
+                x[9] = x[9] + 1
+            if self.start == "count_aware":
+                x[4] = np.minimum(x[4] + 1, M)
+        if g:
+            ew = x[9] == M
+            if ew.any():
+                x[9][ew] = 0
         wrap = p == M
-        p[wrap] = 0
         x[3] = p
-        x[4] = np.minimum(x[4] + push, M)
         if wrap.any():
+            p[wrap] = 0
             self._resum_members(x, np.flatnonzero(wrap))
         return x
 
@@ -497,8 +566,12 @@ class KalmanForceEstimator(Block):
             return [False, 0.0, 0.0, P11, 0.0, P22, 0.0, 0, 0, 0, [0.0] * g, [0.0] * g, kfs]
         z = np.zeros(n)
         zi = np.zeros(n, dtype=np.int64)
+        DE, DL = np.zeros((n, g)), np.zeros((n, g))
+        # ensemble extras: K^ cache (last E, last K), member offsets into the flat delay rings and flat views of
+        # them, the stash of output's ``active``, and whether every member's delay ring is full
         return [np.zeros(n, dtype=bool), z, z.copy(), np.full(n, P11), z.copy(), np.full(n, P22), z.copy(),
-                zi, zi.copy(), zi.copy(), np.zeros((n, g)), np.zeros((n, g)), kfs, np.full(n, np.nan), np.ones(n)]
+                zi, zi.copy(), zi.copy(), DE, DL, kfs, np.full(n, np.nan), np.ones(n),
+                np.arange(n, dtype=np.int64) * g, DE.reshape(-1), DL.reshape(-1), None, g == 0]
 
     # ------------------------------------------------------------------ single run: Python floats
     def scalar_output(self, t, x, contact, L, E, reset):
@@ -572,40 +645,58 @@ class KalmanForceEstimator(Block):
 
     # ------------------------------------------------------------------ ensembles: arrays of shape (n,)
     def output(self, t, x, contact, L, E, reset):
-        active = _active(contact, x[0], reset)
+        n = x[1].shape[0]
+        active = _active(contact, x[0], reset, self.latch, n)
+        x[18] = (contact, reset, active)
         d = E - x[6]
         lch = x[1] + x[2] * d
         if not active.any():
-            z = np.zeros(active.shape)
-            return z, lch, active, z.copy()
+            z = np.zeros(n)
+            return z, lch, active, z
         K = self.K.array(np.asarray(E, dtype=float), active, x[13], x[14])
         a = np.abs(d)
         var = x[3] + d * (2.0 * x[4] + d * x[5]) + self.q3 * (a * a * a) + self.qd * x[7] + self.r
         return (np.where(active, (L - lch) / K, 0.0), lch, active, np.where(active, np.sqrt(var) / K, 0.0))
 
     def update(self, t, x, contact, L, E, reset):
-        active = _active(contact, x[0], reset)
-        x[0] = active & self.latch
+        n, g = x[1].shape[0], self.guard
+        active = _stashed_active(x, 18, contact, reset, self.latch, n)
+        x[18] = None
+        if self.latch:
+            x[0] = active
+        some_active = bool(active.any())
         push = ~active
-        n, g = push.shape[0], self.guard
-        E = np.broadcast_to(np.asarray(E, dtype=float), (n,))
-        L = np.broadcast_to(np.asarray(L, dtype=float), (n,))
-        if not push.any():
+        if some_active and not push.any():
             x[7] = x[7] + 1
             return x
+        E = np.broadcast_to(np.asarray(E, dtype=float), (n,))
+        L = np.broadcast_to(np.asarray(L, dtype=float), (n,))
         if g:
-            rows = np.arange(n)
             j = x[9]
-            DE, DL = x[10], x[11]
-            Ef, Lf = DE[rows, j], DL[rows, j]
-            DE[rows, j] = np.where(push, E, Ef)
-            DL[rows, j] = np.where(push, L, Lf)
-            j1 = j + 1
-            x[9] = np.where(push, np.where(j1 == g, 0, j1), j)
-            ready = push & (x[8] >= g)
-            x[8] = np.where(push & (x[8] < g), x[8] + 1, x[8])
+            idx = x[15] + j
+            Ef, Lf = x[16].take(idx), x[17].take(idx)
+            if some_active:
+                x[16][idx] = np.where(push, E, Ef)
+                x[17][idx] = np.where(push, L, Lf)
+                j = j + push
+            else:
+                x[16][idx] = E
+                x[17][idx] = L
+                j = j + 1
+            jw = j == g
+            if jw.any():
+                j[jw] = 0
+            x[9] = j
+            if x[19]:
+                ready = push
+            else:
+                ready = push & (x[8] >= g)
+                x[8] = np.minimum(x[8] + push, g)
+                x[19] = bool(x[8].min() >= g)
+            masked = some_active or not x[19] or not ready.all()
         else:
             Ef, Lf, ready = E, L, push
+            masked = some_active
         if x[12] is not None:
             for i in np.flatnonzero(ready):
                 self._filterpy_step(x[12][i], x, i, float(Ef[i]), float(Lf[i]))
@@ -622,12 +713,16 @@ class KalmanForceEstimator(Block):
             k1 = p11 / s
             k2 = p12 / s
             y = Lf - lev
-            w = np.where
-            x[1] = w(ready, lev + k1 * y, x[1])
-            x[2] = w(ready, x[2] + k2 * y, x[2])
-            x[3] = w(ready, k1 * r, x[3])
-            x[4] = w(ready, k2 * r, x[4])
-            x[5] = w(ready, p22 - k2 * p12, x[5])
-        x[6] = np.where(ready, Ef, x[6])
-        x[7] = np.where(ready, g + 1, x[7] + 1)
+            new = (lev + k1 * y, x[2] + k2 * y, k1 * r, k2 * r, p22 - k2 * p12)
+            if masked:
+                for slot, v in zip(range(1, 6), new):
+                    x[slot] = np.where(ready, v, x[slot])
+            else:
+                x[1:6] = new
+        if masked:
+            x[6] = np.where(ready, Ef, x[6])
+            x[7] = np.where(ready, g + 1, x[7] + 1)
+        else:
+            x[6] = Ef
+            x[7] = np.full(n, g + 1, dtype=np.int64)
         return x

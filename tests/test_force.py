@@ -425,3 +425,17 @@ wires:
             assert np.array_equal(np.asarray(ens[name])[m], np.asarray(one[name]).reshape(-1)), name
     act = np.asarray(ens["a3.active"])
     assert act.any() and not act.all() and np.abs(np.asarray(ens["kf.F"])).max() > 0.2
+
+
+def test_nominal_gain_lookup_equals_direct_evaluation():
+    """The ensemble path's table on the 0.01-mm encoder lattice gives the very bits of a direct evaluation (the
+    single-run path), on lattice values as the plant's encoder writes them (rint(s/0.01)*0.01), off-lattice
+    values and values outside the travel (clipped)."""
+    b = ForceEstimator(statics="nominal", finger=2)
+    rng = np.random.default_rng(1)
+    lattice = np.rint(rng.uniform(-1.0, 61.0, 5000) * 100.0) * 0.01
+    other = np.concatenate([np.round(rng.uniform(0.0, 60.0, 2000), 2), rng.uniform(-2.0, 62.0, 2000)])
+    for E in (lattice, other, np.concatenate([lattice[:50], other[:50]])):
+        direct = np.array([nominal_contact_gain(np.array([e]), 2)[0] for e in E])
+        assert np.array_equal(b.K._lookup(E.copy()), direct)
+        assert np.array_equal(np.array([b.K.scalar(float(e)) for e in E]), direct)
