@@ -7,7 +7,7 @@
 #
 # The contact model is not shipped; learn it once (about a minute), from the repository root:
 #   graspsim run diagrams/finger_bend.yaml --ensemble 100 --out runs/bends100
-#   graspsim export runs/bends100 --csv runs/bends100/csv
+#   graspsim export runs/bends100 --csv runs/bends100/csv --fingers 1
 #   graspsim learn-contact runs/bends100/csv/finger1.csv --out models/finger1.npz
 # then: graspsim run diagrams/force_touch.yaml --seed 7 --out runs/force
 #       graspsim report force runs/force --out reports/force/
