@@ -23,7 +23,7 @@ import traceback
 from .errors import UserError
 
 #: modules that add commands (imported only if present)
-EXTENSIONS = ("reports.contact_cli", "reports.hand_cli", "sim.check_cli", "reports.tune_cli")
+EXTENSIONS = ("reports.contact_cli", "reports.hand_cli", "sim.check_cli", "reports.tune_cli", "reports.force_cli")
 
 
 def build_parser() -> argparse.ArgumentParser:
