@@ -1,8 +1,12 @@
 """The block library, one module per family.
 
-``MODULES`` lists the modules whose public block classes (``__all__``) the loader's registry offers under their
-class names. Modules are imported only when the registry is first used, and a module with heavy imports
-(scikit-learn) imports them inside the functions that need them.
+Every module (or subpackage) of this package whose name does not start with ``_`` is a block module: the registry
+(``sim.registry``) offers the public block classes it lists in ``__all__`` under their class names. ``MODULES`` is
+read from the package's folder, so it names exactly the modules that exist. Modules are imported only when the
+registry is first used, and a module with heavy imports (scikit-learn) imports them inside the functions that need
+them.
 """
 
-MODULES = ("sources", "linear", "nonlinear", "pid", "contact", "force", "grasp", "hand")
+import pkgutil as _pkgutil
+
+MODULES = tuple(sorted(m.name for m in _pkgutil.iter_modules(__path__) if not m.name.startswith("_")))

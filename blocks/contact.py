@@ -596,6 +596,12 @@ class ContactModel:
         self._mask = (1 << self.table_.sh) - 1
         self.index_bytes_ = self.table_.nbytes()
         self.index_tiles_ = len(self._tiles)
+        # Lattice indices farther than tEps from D's bounding box have no neighbour in D: they are contact (the
+        # exact answer whenever tMinPts >= 1, and the fail-safe one in any case). Checking this box first keeps
+        # every other query inside the table's tile range, so no absurd reading can alias another tile.
+        rE, rL = self.R_ // self.lattice.A, self.R_ // self.lattice.B
+        self.box_ = (int(self.U_[:, 0].min()) - rE, int(self.U_[:, 0].max()) + rE,
+                     int(self.U_[:, 1].min()) - rL, int(self.U_[:, 1].max()) + rL)
         # leave-one-out on D's own points: the others number self_count - 1
         self.loo_contact_fraction_ = float(np.mean(self.table_.self_counts - 1 < self.T_))
         self._kernel = _make_scalar_kernel(self)
@@ -613,18 +619,18 @@ class ContactModel:
 
     # -------------------------------------------------------------- Algorithm 2
     def is_contact(self, E, L, index="table"):
-        """Algorithm 2: True where (E, L) is a contact point. Scalars give a bool, arrays a bool array."""
+        """Algorithm 2: True where (E, L) is a contact point. Scalars give a bool, arrays a bool array.
+
+        A reading that is NaN or infinite, or farther than tEps from the bounding box of D (e.g. a load cell
+        reading of 1e9 N), is contact: fail-safe, and exact for such far points whenever tMinPts >= 1.
+        """
         self._need_fit()
         if is_scalar_mode(E) and is_scalar_mode(L):
             if index == "grid":
-                try:
-                    return self.grid_.contact(round(E / self.lattice.dE), round(L / self.lattice.dL))
-                except (ValueError, OverflowError):
-                    return True
+                return _grid_query(self.grid_, self.lattice.dE, self.lattice.dL, self.box_)(E, L)
             return self._kernel(E, L)
         E, L = np.broadcast_arrays(np.asarray(E, dtype=float), np.asarray(L, dtype=float))
-        fin = np.isfinite(E) & np.isfinite(L)
-        qE, qL = self.lattice.index(np.where(fin, E, 0.0), np.where(fin, L, 0.0))
+        qE, qL, inside = self.lattice_indices(E, L)
         if index == "grid":
             g = self.grid_
             out = np.array([g.contact(a, b) for a, b in zip(qE.ravel().tolist(), qL.ravel().tolist())],
@@ -633,24 +639,40 @@ class ContactModel:
             out = np.zeros(E.shape, dtype=bool)
         else:
             out = ~self.table_.noncontact(qE, qL)
-        return out | ~fin
+        return out | ~inside
+
+    def lattice_indices(self, E, L):
+        """(qE, qL, inside): int64 lattice indices of float arrays, 0 where the reading is outside the box of D
+        (see :meth:`is_contact`), and the mask of the readings inside it (NaN and inf are outside)."""
+        e_lo, e_hi, l_lo, l_hi = self.box_
+        with np.errstate(over="ignore", invalid="ignore"):
+            fE = np.rint(np.asarray(E, dtype=float) / self.lattice.dE)
+            fL = np.rint(np.asarray(L, dtype=float) / self.lattice.dL)
+            inside = (fE >= e_lo) & (fE <= e_hi) & (fL >= l_lo) & (fL <= l_hi)
+        return (np.where(inside, fE, 0.0).astype(np.int64), np.where(inside, fL, 0.0).astype(np.int64), inside)
 
     def contact_scalar(self, E, L) -> bool:
         """The pure-Python fast path for one point (floats)."""
         return self._kernel(E, L)
 
     def neighbour_counts(self, E, L) -> np.ndarray:
-        """Brute-force n_D((E, L); tEps) for arrays (exact integer arithmetic; the reference, O(|D|) per query)."""
+        """Brute-force n_D((E, L); tEps) for arrays (exact integer arithmetic; the reference, O(|D|) per query).
+
+        Readings outside the box of D (see :meth:`is_contact`), NaN and inf included, have no neighbour: 0.
+        Inside it every coordinate is below 2**31, so each squared difference fits int64; the test
+        ``dx^2 <= R^2 - dy^2`` never forms the sum, which could overflow.
+        """
         self._need_fit()
-        qE, qL = self.lattice.index(np.atleast_1d(E), np.atleast_1d(L))
+        qE, qL, inside = self.lattice_indices(np.atleast_1d(E), np.atleast_1d(L))
         X = _coords(self.U_, self.lattice)
         Q = np.column_stack([qE * self.lattice.A, qL * self.lattice.B])
         R2 = self.R_ * self.R_
         out = np.empty(Q.shape[0], dtype=np.int64)
         for s in range(0, Q.shape[0], 256):
             d = X[None, :, :] - Q[s:s + 256, None, :]
-            out[s:s + 256] = ((d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]) <= R2).sum(axis=1)
-        return out
+            dy2 = d[..., 1] * d[..., 1]
+            out[s:s + 256] = ((dy2 <= R2) & (d[..., 0] * d[..., 0] <= R2 - dy2)).sum(axis=1)
+        return np.where(inside, out, 0)
 
     def points(self) -> np.ndarray:
         """D as float [E, L] (the distinct lattice points)."""
@@ -718,6 +740,9 @@ class ContactModel:
             raise DataError(f"{p}: malformed contact model ({e})") from None
         if k < 1 or m < 1 or tk < 1 or tm < 1:
             raise DataError(f"{p}: malformed contact model (non-positive parameters)")
+        lim = _COORD_LIMIT // max(model.lattice.A, model.lattice.B)
+        if np.abs(D).max() >= lim:
+            raise DataError(f"{p}: malformed contact model (lattice indices beyond {lim})")
         D = np.unique(D, axis=0)
         model._set(D, n_raw, k, m, n_checks, n_evals, tk, tm)
         model.fit_seconds_ = float("nan")
@@ -770,13 +795,7 @@ class ContactDetector(Block):
             self.outputs = {"contact": Port(dtype=bool, feedthrough=("E", "L", "reset"), doc="contact (latched)")}
         m = model
         if self.index == "grid":
-            grid, dE, dL = m.grid_, m.lattice.dE, m.lattice.dL
-
-            def raw(E, L):
-                try:
-                    return grid.contact(round(E / dE), round(L / dL))
-                except (ValueError, OverflowError):
-                    return True
+            raw = _grid_query(m.grid_, m.lattice.dE, m.lattice.dL, m.box_)
         else:
             raw = m._kernel
         self._raw = raw
@@ -797,7 +816,7 @@ class ContactDetector(Block):
         return [False] if n == 1 else np.zeros(n, dtype=bool)
 
     def output(self, t, x, E, L, reset=False):
-        if is_scalar_mode(E):
+        if is_scalar_mode(E) and is_scalar_mode(L):      # in an ensemble one input may still be a float
             c = bool(self._raw(E, L))
             return c or (self.latch and bool(x[0]) and not reset)
         c = self.model.is_contact(E, L, index=self.index)
@@ -808,7 +827,7 @@ class ContactDetector(Block):
     def update(self, t, x, E, L, reset=False):
         if not self.latch:
             return x
-        if is_scalar_mode(E):
+        if is_scalar_mode(E) and is_scalar_mode(L):
             x[0] = self.output(t, x, E, L, reset)
             return x
         return self.output(t, x, E, L, reset)
@@ -824,6 +843,22 @@ class ContactDetector(Block):
         return x
 
 
+def _grid_query(grid: Grid, dE: float, dL: float, box):
+    """One-point query through the candidate grid, with the table's conventions for NaN, inf and far points."""
+    e_lo, e_hi, l_lo, l_hi = box
+
+    def raw(E, L):
+        try:
+            qe = round(E / dE)
+            ql = round(L / dL)
+        except (ValueError, OverflowError):
+            return True
+        if not (e_lo <= qe <= e_hi and l_lo <= ql <= l_hi):
+            return True
+        return grid.contact(qe, ql)
+    return raw
+
+
 def _make_scalar_kernel(m: ContactModel, block_signature=False):
     """A closure over the table with every constant bound locally: one query in well under 2 us.
 
@@ -833,6 +868,7 @@ def _make_scalar_kernel(m: ContactModel, block_signature=False):
     dE, dL = m.lattice.dE, m.lattice.dL
     sh, mask, K = m._sh, m._mask, _KEY
     absent = m.T_ > 0
+    e_lo, e_hi, l_lo, l_hi = m.box_
 
     # Two copies of the same few lines on purpose: wrapping one in the other would add a call (~0.1 us) to
     # every query of the 1 kHz loop.
@@ -842,6 +878,8 @@ def _make_scalar_kernel(m: ContactModel, block_signature=False):
                 qe = round(E / dE)
                 ql = round(L / dL)
             except (ValueError, OverflowError):
+                return True
+            if not (e_lo <= qe <= e_hi and l_lo <= ql <= l_hi):
                 return True
             tile = tiles_get(((qe >> sh) << K) + (ql >> sh))
             if tile is None:
@@ -855,6 +893,8 @@ def _make_scalar_kernel(m: ContactModel, block_signature=False):
             qe = round(E / dE)
             ql = round(L / dL)
         except (ValueError, OverflowError):
+            return True
+        if not (e_lo <= qe <= e_hi and l_lo <= ql <= l_hi):
             return True
         tile = tiles_get(((qe >> sh) << K) + (ql >> sh))
         if tile is None:

@@ -2,7 +2,8 @@
 
 A diagram file names a block ``type``; this registry maps it to a class. The built-in types are the public classes
 of the modules listed in ``blocks.MODULES``; other packages add theirs through the entry-point group
-``graspsim.blocks`` (each entry point loads a Block subclass, or a dict of them). A diagram file never names an
+``graspsim.blocks`` (each entry point loads a Block subclass, or a dict of them; one that does not load is reported
+in one line, naming it). A diagram file never names an
 import path, so loading a file cannot run arbitrary code.
 """
 
@@ -10,7 +11,6 @@ from __future__ import annotations
 
 import difflib
 import importlib
-import importlib.util
 from importlib import metadata
 
 from .block import Block
@@ -27,21 +27,32 @@ def _add(types: dict, obj) -> None:
         types[obj.type_name()] = obj
 
 
+def _is_block_or_dict(obj) -> bool:
+    if isinstance(obj, dict):
+        return all(_is_block_or_dict(v) for v in obj.values())
+    return isinstance(obj, type) and issubclass(obj, Block)
+
+
 def block_types() -> dict[str, type]:
     """All registered block classes by type name (loaded once)."""
     global _TYPES
     if _TYPES is None:
         types: dict[str, type] = {}
         library = importlib.import_module("blocks")
-        for mod_name in library.MODULES:
-            full = f"blocks.{mod_name}"
-            if importlib.util.find_spec(full) is None:
-                continue
-            mod = importlib.import_module(full)
+        for mod_name in library.MODULES:      # every module of the package: one that fails to import is a bug
+            mod = importlib.import_module(f"blocks.{mod_name}")
             for name in getattr(mod, "__all__", ()):
                 _add(types, getattr(mod, name))
         for ep in metadata.entry_points(group="graspsim.blocks"):
-            _add(types, ep.load())
+            try:
+                obj = ep.load()
+            except Exception as e:         # another package's plugin: the user's environment, named in one line
+                dist = f" of package {ep.dist.name}" if getattr(ep, "dist", None) else ""
+                raise UserError(f"block plugin {ep.name!r} ({ep.value}){dist} cannot be loaded: "
+                                f"{type(e).__name__}: {e}") from None
+            if not _is_block_or_dict(obj):
+                raise UserError(f"block plugin {ep.name!r} ({ep.value}) is not a Block subclass or a dict of them")
+            _add(types, obj)
         _TYPES = types
     return _TYPES
 

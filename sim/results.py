@@ -61,8 +61,8 @@ class RunResult:
 
     def summary(self) -> dict:
         final = {}
-        for k, v in self.signals.items():
-            last = np.asarray(v)[..., -1] if len(self.t) else np.asarray([])
+        for k, v in self.signals.items() if len(self.t) else ():     # a run stopped at tick 0 has no final value
+            last = np.asarray(v)[..., -1]
             final[k] = float(last) if last.ndim == 0 else {"mean": float(np.mean(last)), "min": float(np.min(last)),
                                                             "max": float(np.max(last))}
         return {**self.info, "signals": list(self.signals), "final": final, "versions": versions()}

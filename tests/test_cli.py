@@ -302,3 +302,47 @@ def test_version_help_and_broken_pipe():
     p = subprocess.run(" ".join(exe) + " schema | head -1", shell=True, capture_output=True, text=True, cwd=ROOT,
                        executable="/bin/bash")
     assert p.stdout.strip() == "{" and p.stderr == ""     # quietly, no BrokenPipeError traceback
+
+
+# ---------------------------------------------------------------------- reruns, permissions
+def test_config_yaml_reruns_bit_for_bit_with_relative_model_paths_and_members(capsys, tmp_path):
+    sys.path.insert(0, str(Path(__file__).parent))
+    import bands
+    from blocks.contact import ContactModel
+    (tmp_path / "models").mkdir()
+    (tmp_path / "exp").mkdir()
+    ContactModel(max_pts=10, fos=1.5).fit(bands.points(bands.make_bands(2, seed=3, e_max=20.0))).save(
+        tmp_path / "models" / "finger.npz")
+    diagram = _write(tmp_path / "exp", """
+name: touch
+duration: 0.05
+ensemble: 5
+blocks:
+  e: {type: Ramp, slope: 200.0}
+  l: {type: Noise, std: 1.0}
+  det: {type: ContactDetector, model: ../models/finger.npz}
+  sum: {type: Sum}
+wires: [e.y -> det.E, l.y -> det.L, e.y -> sum.u1, l.y -> sum.u2]
+""", name="touch.yaml")
+    first, again = tmp_path / "runs" / "a", tmp_path / "elsewhere" / "b"
+    code, _, err = run_cli(capsys, "run", str(diagram), "--out", str(first), "--member", "3", "--member", "1")
+    assert code == 0, err
+    code, _, err = run_cli(capsys, "run", str(first / "config.yaml"), "--out", str(again))   # the file alone
+    assert code == 0, err
+    a, b = sim.results.load(first), sim.results.load(again)
+    assert a.info["members"] == b.info["members"] == [3, 1] and a["l.y"].shape == (2, 50)
+    for name in a.names:
+        assert np.array_equal(a[name], b[name]), name
+    assert not np.array_equal(a["l.y"][0], a["l.y"][1])          # the members differ: the test can fail
+
+
+def test_output_files_honour_the_umask(capsys, tmp_path):
+    import os
+    old = os.umask(0o022)
+    try:
+        code, _, err = run_cli(capsys, "run", PID_STEP, "--out", str(tmp_path / "r"), "--duration", "0.01")
+    finally:
+        os.umask(old)
+    assert code == 0, err
+    modes = {p.name: p.stat().st_mode & 0o777 for p in (tmp_path / "r").iterdir()}
+    assert modes and set(modes.values()) == {0o644}, modes

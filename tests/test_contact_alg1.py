@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st, HealthCheck
+from hypothesis import assume, given, settings, strategies as st, HealthCheck
 
 sys.path.insert(0, os.path.dirname(__file__))
 import bands  # noqa: E402
@@ -167,7 +167,7 @@ def test_bad_points(P, msg):
 coords = st.lists(st.tuples(st.integers(0, 25), st.integers(0, 12)), min_size=2, max_size=30, unique=True)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(pts=coords, max_pts=st.integers(1, 6), fos=st.sampled_from([0.5, 1.0, 1.3, 1.5, 2.0]),
        dup=st.integers(0, 3))
 def test_property_fast_equals_literal(pts, max_pts, fos, dup):
@@ -179,12 +179,11 @@ def test_property_fast_equals_literal(pts, max_pts, fos, dup):
     assert a.t_min_pts_ >= 1 and a.t_eps_ >= a.delta_eps_ - 1e-12
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(pts=coords, rule=st.sampled_from(["gt_others", "ge_incl_self"]), max_pts=st.integers(1, 4))
 def test_property_other_rules(pts, rule, max_pts):
+    assume(rule != "gt_others" or len(pts) >= 3)      # gt_others needs 3 points for a cluster
     P = np.array(pts, dtype=float) * 0.01
-    if rule == "gt_others" and len(pts) < 3:
-        return
     a, b = both(P, max_pts=max_pts, fos=1.0, count_rule=rule)
     same(a, b)
 

@@ -161,7 +161,7 @@ def test_leave_one_out_fraction(fitted):
     assert m.loo_contact_fraction_ == pytest.approx(n.mean())
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(pts=st.lists(st.tuples(st.integers(0, 60), st.integers(0, 30)), min_size=2, max_size=60, unique=True),
        qs=st.lists(st.tuples(st.integers(-20, 80), st.integers(-20, 50)), min_size=1, max_size=40),
        max_pts=st.integers(1, 5), fos=st.sampled_from([0.8, 1.0, 1.5, 2.5]))
@@ -264,3 +264,63 @@ def test_registry_sees_block():
     r = subprocess.run([sys.executable, "-c", "import blocks.contact, sys; print('sklearn' in sys.modules)"],
                        capture_output=True, text=True, cwd=os.path.dirname(os.path.dirname(__file__)))
     assert r.stdout.strip() == "False"      # scikit-learn is imported lazily
+
+
+def exact_contact(m, E: float, L: float) -> bool:
+    """The test's own reference in Python integers (no overflow at any magnitude): contact <=> n < T, and a
+    non-finite reading (or one whose lattice index E/dE overflows to inf) is contact."""
+    if not (math.isfinite(E / m.resolution[0]) and math.isfinite(L / m.resolution[1])):
+        return True
+    A, B, R, T = params(m)
+    qE, qL = round(E / m.resolution[0]), round(L / m.resolution[1])     # Python ints, exact
+    n = sum(1 for e, l in m.U_.tolist() if A * A * (e - qE) ** 2 + B * B * (l - qL) ** 2 <= R * R)
+    return n < T
+
+
+ABSURD = [(-0.31, 1.37e9), (1e300, 0.0), (0.0, -1e300), (-1e300, 1e300), (5.0, 2.0 ** 40), (2.0 ** 36, 3.0),
+          (42949672.96, 1.0), (1.0, 42949672.96), (-42949672.97, -1.0), (1.7e308, 1.7e308)]
+
+
+def aliasing_reading(m):
+    """A reading whose lattice tile, packed as (tile_E << 32) + tile_L, collides with the tile of D's densest
+    point: one tile lower in E, 2**32 tiles higher in L (about 1.4e9 N at 0.01 N). Not contact (no neighbour)."""
+    S = 1 << m._sh
+    p = m.U_[int(np.argmax(m.table_.self_counts))].tolist()
+    return (p[0] - S) * m.resolution[0], (p[1] + (1 << (32 + m._sh))) * m.resolution[1]
+
+
+def test_absurd_finite_readings_are_contact_in_every_path(fitted, tmp_path):
+    m, _ = fitted
+    block = ContactDetector(model=m)
+    for E, L in ABSURD + [aliasing_reading(m)]:
+        assert exact_contact(m, E, L)              # far from D: no neighbour at all
+        assert m.is_contact(E, L) is True and m.is_contact(E, L, index="grid") is True, (E, L)
+        assert block.scalar_output(0.0, None, E, L) is True
+        assert bool(m.is_contact(np.array([E]), np.array([L]))[0])
+        assert bool(m.is_contact(np.array([E]), np.array([L]), index="grid")[0])
+    counts = m.neighbour_counts(np.array([e for e, _ in ABSURD]), np.array([l for _, l in ABSURD]))
+    assert counts.tolist() == [0] * len(ABSURD)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(E=st.one_of(st.floats(-1e12, 1e12), st.floats(allow_nan=True, allow_infinity=True), st.floats(-1.0, 31.0)),
+       L=st.one_of(st.floats(-1e12, 1e12), st.floats(allow_nan=True, allow_infinity=True), st.floats(-1.0, 12.0)))
+def test_property_any_reading_matches_the_exact_reference(fitted, E, L):
+    m, _ = fitted
+    want = exact_contact(m, E, L)
+    assert m.is_contact(E, L) is want
+    assert bool(m.is_contact(np.array([E]), np.array([L]))[0]) is want
+    assert m.is_contact(E, L, index="grid") is want
+    if math.isfinite(E) and math.isfinite(L):
+        A, B, R, T = params(m)
+        assert (int(m.neighbour_counts(np.array([E]), np.array([L]))[0]) < T) is want
+
+
+def test_block_in_an_ensemble_with_one_input_shared_by_all_members(fitted):
+    # a source without randomness gives every member the same float: E is a float, L an array of members
+    m, D_int = fitted
+    block = ContactDetector(model=m)
+    E, L = 12.34, np.array([D_int[0, 1] * 0.01, 1e6, -3.0, float("nan")])
+    got = block.output(0.0, None, E, L)
+    want = [m.is_contact(E, float(v)) for v in L]
+    assert got.dtype == bool and got.tolist() == want and want[1] and want[3]

@@ -9,7 +9,7 @@ import pytest
 import sim
 from sim.block import Block, Port
 from sim.diagram import Diagram
-from sim.errors import DiagramError, SimulationError
+from sim.errors import DiagramError, SimulationError, UserError
 from sim.loader import loads
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -273,3 +273,79 @@ def test_no_block_parameter_is_named_like_a_reserved_block_key():
     clashes = {(name, p) for name, cls in registry.block_types().items() for p in cls.parameters()
                if p in RESERVED_BLOCK_KEYS}
     assert clashes <= {("ZeroOrderHold", "period"), ("ZeroOrderHold", "offset")}   # the ZOH's are the engine's own
+
+
+# ---------------------------------------------------------------------- rates, copies, names
+def test_subsystem_period_and_offset_apply_to_its_blocks():
+    d = loads("""
+duration: 0.012
+subsystems:
+  slow:
+    blocks: {d: {type: UnitDelay, initial: 0.0}, z: {type: ZeroOrderHold, period: 2}}
+    wires: [d.y -> z.u]
+    inputs: {u: d.u}
+    outputs: {y: d.y, held: z.y}
+blocks:
+  r: {type: Ramp, slope: 1000.0}
+  s: {type: slow, period: 3, offset: 1}
+wires: [r.y -> s.u]
+""")
+    flat = d.flatten()
+    assert (flat.blocks["s.d"].period, flat.blocks["s.d"].offset) == (3, 1)
+    assert (flat.blocks["s.z"].period, flat.blocks["s.z"].offset) == (6, 1)    # 3 * 2 base steps, from tick 1
+    r = sim.run(d)
+    # d samples the ramp (y_k = k) at ticks 1, 4, 7, 10 and outputs the previous sample there, held in between
+    assert r["s.y"].tolist() == [0, 0, 0, 0, 1, 1, 1, 4, 4, 4, 7, 7]
+    # z samples d's output at ticks 1 and 7 only
+    assert r["s.held"].tolist() == [0, 0, 0, 0, 0, 0, 0, 4, 4, 4, 4, 4]
+
+
+def test_subsystem_offset_must_be_below_its_period_located():
+    with pytest.raises(UserError, match=r"<string>:\d+:\d+: blocks\.s\.offset: offset must be < period"):
+        loads("""
+duration: 0.01
+subsystems: {sub: {blocks: {g: {type: Gain}}, inputs: {u: g.u}}}
+blocks:
+  c: {type: Constant}
+  s: {type: sub, period: 2, offset: 2}
+wires: [c.y -> s.u]
+""")
+
+
+def test_one_block_object_at_two_rates_keeps_each_rate():
+    from blocks.linear import LTI
+    from blocks.sources import Step
+    lti = LTI(sys={"tf": [[1.0], [1.0, 1.0]]})           # one object, added twice
+    d = Diagram("two", dt=1e-3, duration=0.02)
+    d.add("u", Step(step_time=0.0))
+    d.add("fast", lti)
+    slow = Diagram("slow")
+    slow.add("lti", lti)
+    slow.export_input("u", "lti.u")
+    slow.export_output("y", "lti.y")
+    slow.period = 5
+    d.add("s", slow)
+    d.connect("u.y", "fast.u")
+    d.connect("u.y", "s.u")
+    r = sim.run(d)
+    import control
+    for name, Ts, n in (("fast.y", 1e-3, 20), ("s.y", 5e-3, 4)):
+        ref = control.forced_response(control.c2d(control.tf([1.0], [1.0, 1.0]), Ts, "zoh"),
+                                      T=np.arange(n) * Ts, U=np.ones(n)).outputs
+        got = r[name] if name == "fast.y" else r[name][::5]
+        assert np.allclose(got, ref, rtol=0, atol=1e-12), name
+    assert lti.name == "" and getattr(lti, "sysd", None) is None       # the object added was not configured
+
+
+def test_blocks_get_their_path_as_name_in_errors():
+    from blocks.linear import LTI
+    from blocks.sources import Constant
+    d = Diagram("named", dt=1e-3, duration=0.01)
+    sub = Diagram("sub")
+    sub.add("plant", LTI(sys={"tf": [[1.0], [1.0, 1.0]], "dt": 0.01}))
+    sub.export_input("u", "plant.u")
+    d.add("c", Constant())
+    d.add("loop", sub)
+    d.connect("c.y", "loop.u")
+    with pytest.raises(UserError, match=r"LTI: block loop\.plant: the discrete system has dt = 0\.01 s"):
+        sim.run(d)

@@ -51,7 +51,7 @@ def test_saturation_errors():
 
 
 @given(st.lists(floats, min_size=1, max_size=20), floats, floats)
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 def test_saturation_property(us, a, b):
     lo, hi = min(a, b), max(a, b)
     scal, arr = both(Saturation(lower=lo, upper=hi), us)
@@ -83,7 +83,7 @@ def test_quantizer_exact_grid_and_ties():
 
 
 @given(st.lists(floats, min_size=1, max_size=20), st.floats(min_value=1e-3, max_value=10.0))
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 def test_quantizer_property(us, interval):
     scal, arr = both(Quantizer(interval=interval), us)
     assert_identical(scal, arr)
