@@ -8,7 +8,8 @@ Each block is called the way the engine's generated loop calls it: for a single 
 shape (members,). Inputs are precomputed rows that exercise the path named in the case (approach = no contact,
 contact = estimating). The reference is the same loop calling an empty function ``def empty(t, x, *u)`` once per
 tick, so the ratio is (block's output + update per tick) / (one empty call per tick), both with the loop's own
-overhead included. Targets: single run <= 10x the empty call (about 2 us), ensemble <= 0.05 us per member-tick.
+overhead included. Times are the thread's CPU time (``time.thread_time``), so time the machine spends on other
+processes does not count; the best of several rounds is kept. Targets: single run <= 10x the empty call (about 2 us), ensemble <= 0.05 us per member-tick.
 
 Adding a block is one line in ``CASES``: (label, factory, {input port: value per tick}). A value is a constant,
 or a function of (tick index k, members n) returning a float or an (n,) array.
@@ -107,7 +108,8 @@ def rows_for(block, spec, ticks, n):
 
 
 def _loop_time(out, upd, x, rows):
-    t0 = time.perf_counter()
+    """CPU time of the loop (time.thread_time: a shared machine's preemption does not count)."""
+    t0 = time.thread_time()
     if upd is None:
         for a in rows:
             out(0.0, x, *a)
@@ -115,7 +117,7 @@ def _loop_time(out, upd, x, rows):
         for a in rows:
             out(0.0, x, *a)
             x = upd(0.0, x, *a)
-    return time.perf_counter() - t0
+    return time.thread_time() - t0
 
 
 def empty(t, x, *u):
@@ -144,8 +146,8 @@ def main(argv=None):
     p.add_argument("--ens-ticks", type=int, default=300, help="ticks of the ensemble run (default 300)")
     p.add_argument("--repeat", type=int, default=7, help="best of this many rounds (default 7)")
     args = p.parse_args(argv)
-    print(f"per tick, best of {args.repeat} rounds; each block alternates with the reference (an empty Python "
-          f"function call in the same loop); ensemble of {args.members}")
+    print(f"per tick, CPU time, best of {args.repeat} rounds; each block alternates with the reference (an empty "
+          f"Python function call in the same loop); ensemble of {args.members}")
     print(f"{'block (path)':34s} {'single us/tick':>14s} {'empty call us':>14s} {'ratio':>7s} "
           f"{'ensemble us/member-tick':>24s}")
     for label, factory, spec in CASES:

@@ -284,18 +284,19 @@ class ForceEstimator(Block):
             return [False, 0.0, 0.0, 0, 0, [0.0] * self.M]
         z = np.zeros(n)
         zi = np.zeros(n, dtype=np.int64)
-        ring = np.zeros((n, self.M))
-        # ensemble extras: K^ cache (last E, last K), member offsets into the flat ring, the entering slot
-        # (p - g) mod M, the ring as a flat view, and the stash of output's ``active``
+        ring = np.zeros((self.M, n))          # slot-major: ring[slot] is one row over the members
+        # ensemble extras: K^ cache (last E, last K), member indices, the entering slot (p - g) mod M per member,
+        # the ring as a flat view, the stash of output's ``active``, and the shared write slot while every member
+        # has pushed on every tick (None once members diverge: then x[3], x[9] hold per-member slots)
         return [np.zeros(n, dtype=bool), z, z.copy(), zi, zi.copy(), ring, np.full(n, np.nan), np.ones(n),
-                np.arange(n, dtype=np.int64) * self.M, (zi - self.guard) % self.M, ring.reshape(-1), None]
+                np.arange(n, dtype=np.int64), (zi - self.guard) % self.M, ring.reshape(-1), None, 0]
 
     def buffer(self, x, member: int = 0) -> list:
         """The buffer in age order [L_{T-1}, L_{T-2}, ..., L_{T-N-g}] (for inspection and tests)."""
         if isinstance(x[5], list):
             R, p = x[5], x[3]
         else:
-            R, p = x[5][member].tolist(), int(x[3][member])
+            R, p = x[5][:, member].tolist(), int(x[3][member] if x[12] is None else x[12])
         return [R[(p - a) % self.M] for a in range(1, self.M + 1)]
 
     # ------------------------------------------------------------------ single run: Python floats
@@ -364,7 +365,10 @@ class ForceEstimator(Block):
         if not active.any():
             return np.zeros(n), lch, active
         K = self.K.array(np.asarray(E, dtype=float), active, x[6], x[7])
-        return np.where(active, (L - lch) / K, 0.0), lch, active
+        F = (L - lch) / K
+        if active.all():
+            return F, lch, active
+        return np.where(active, F, 0.0), lch, active
 
     def update(self, t, x, contact, L, E, reset):
         n = x[1].shape[0]
@@ -381,22 +385,48 @@ class ForceEstimator(Block):
         if self.literal:
             fill = push if fill is None else fill | push
         if fill is not None and fill.any():
-            L = np.broadcast_to(np.asarray(L, dtype=float), (n,))
+            L = _as_members(L, n)
             idx = np.flatnonzero(fill)
-            x[5][idx] = L[idx, None]
+            x[5][:, idx] = L[idx]
             x[4][idx] = M
-            self._resum_members(x, idx)
+            self._resum_members(x, idx, self._slots(x)[idx])
             push = push & ~fill
             some_active = True
         if some_active and not push.any():
             return x
-        L = np.broadcast_to(np.asarray(L, dtype=float), (n,))
-        Rf, base, p = x[10], x[8], x[3]
-        idx = base + p
-        leave = Rf.take(idx)
-        enter = Rf.take(base + x[9]) if g else L
+        L = _as_members(L, n)
         W, S = x[1], x[2]
         wts = self.weights
+        sp = x[12]
+        if sp is not None and not some_active:
+            # every member pushes at every tick so far: one shared slot, whole rows of the ring
+            R = x[5]
+            leave = R[sp]
+            enter = R[sp - g] if g else L              # a negative index wraps: the slot of age g
+            if wts == "uniform":
+                x[1] = W + enter - leave
+            elif wts == "linear":
+                x[1] = W + self.N * enter - S
+                x[2] = S + enter - leave
+            else:
+                x[1] = enter + self.decay * (W - self.decay_last * leave)
+            R[sp] = L
+            if self.start == "count_aware":
+                x[4] = np.minimum(x[4] + 1, M)
+            sp += 1
+            if sp == M:
+                sp = 0
+                self._resum_members(x, x[8], np.zeros(n, dtype=np.int64))
+            x[12] = sp
+            return x
+        if sp is not None:               # members diverge from here on: per-member slots
+            x[3] = np.full(n, sp, dtype=np.int64)
+            x[9] = (x[3] - g) % M
+            x[12] = None
+        Rf, p = x[10], x[3]
+        idx = p * n + x[8]
+        leave = Rf.take(idx)
+        enter = Rf.take(x[9] * n + x[8]) if g else L
         if wts == "uniform":
             Wn = W + enter - leave
         elif wts == "linear":
@@ -404,49 +434,48 @@ class ForceEstimator(Block):
             Sn = S + enter - leave
         else:
             Wn = enter + self.decay * (W - self.decay_last * leave)
-        if some_active:               # some members frozen: they keep their slot, sums and counters
-            Rf[idx] = np.where(push, L, leave)
-            x[1] = np.where(push, Wn, W)
-            if wts == "linear":
-                x[2] = np.where(push, Sn, S)
-            p = p + push
-            if g:
-                x[9] = x[9] + push
-            if self.start == "count_aware":
-                x[4] = np.minimum(x[4] + push, M)
-        else:
-            Rf[idx] = L
-            x[1] = Wn
-            if wts == "linear":
-                x[2] = Sn
-            p = p + 1
-            if g:
-                x[9] = x[9] + 1
-            if self.start == "count_aware":
-                x[4] = np.minimum(x[4] + 1, M)
+        Rf[idx] = np.where(push, L, leave)       # frozen members keep their slot, sums and counters
+        x[1] = np.where(push, Wn, W)
+        if wts == "linear":
+            x[2] = np.where(push, Sn, S)
+        p = p + push
         if g:
-            ew = x[9] == M
-            if ew.any():
-                x[9][ew] = 0
+            e = x[9] + push
+            e[e == M] = 0
+            x[9] = e
+        if self.start == "count_aware":
+            x[4] = np.minimum(x[4] + push, M)
         wrap = p == M
         x[3] = p
         if wrap.any():
             p[wrap] = 0
-            self._resum_members(x, np.flatnonzero(wrap))
+            w = np.flatnonzero(wrap)
+            self._resum_members(x, w, p[w])
         return x
 
-    def _resum_members(self, x, idx):
-        """:meth:`_resum` for the members ``idx``, in the same order of operations."""
+    def _slots(self, x):
+        """Per-member write slots (the shared one broadcast while the members are in step)."""
+        return x[3] if x[12] is None else np.full(x[1].shape[0], x[12], dtype=np.int64)
+
+    def _resum_members(self, x, idx, p):
+        """:meth:`_resum` for the members ``idx`` (write slots ``p``), in the same order of operations."""
         g, M, w = self.guard, self.M, self.w
-        R, p = x[5], x[3][idx]
+        R = x[5]
         S = np.zeros(idx.size)
         W = np.zeros(idx.size)
         for i in range(self.N, 0, -1):
-            b = R[idx, (p - g - i) % M]
+            b = R[(p - g - i) % M, idx]
             S = S + b
             W = W + w[i - 1] * b
         x[1][idx] = W
         x[2][idx] = S
+
+
+def _as_members(v, n):
+    """An input as a float array of shape (n,) (a constant input arrives as a Python float)."""
+    if isinstance(v, np.ndarray) and v.shape == (n,) and v.dtype == np.float64:
+        return v
+    return np.broadcast_to(np.asarray(v, dtype=float), (n,))
 
 
 # ---------------------------------------------------------------------- Kalman-filter estimator
@@ -537,6 +566,7 @@ class KalmanForceEstimator(Block):
         self.qs = self.slope_q
         self.q2 = self.slope_q / 2.0
         self.q3 = self.slope_q / 3.0
+        self._age = None
 
     # ------------------------------------------------------------------ the filter, as filterpy sees it
     def make_filter(self):
@@ -566,12 +596,13 @@ class KalmanForceEstimator(Block):
             return [False, 0.0, 0.0, P11, 0.0, P22, 0.0, 0, 0, 0, [0.0] * g, [0.0] * g, kfs]
         z = np.zeros(n)
         zi = np.zeros(n, dtype=np.int64)
-        DE, DL = np.zeros((n, g)), np.zeros((n, g))
-        # ensemble extras: K^ cache (last E, last K), member offsets into the flat delay rings and flat views of
-        # them, the stash of output's ``active``, and whether every member's delay ring is full
+        DE, DL = np.zeros((g, n)), np.zeros((g, n))      # slot-major delay rings
+        # ensemble extras: K^ cache (last E, last K), member indices, flat views of the delay rings, the stash of
+        # output's ``active``, whether every member's delay ring is full, and the shared delay slot while every
+        # member has pushed on every tick (None once they diverge: then x[9] holds per-member slots)
         return [np.zeros(n, dtype=bool), z, z.copy(), np.full(n, P11), z.copy(), np.full(n, P22), z.copy(),
                 zi, zi.copy(), zi.copy(), DE, DL, kfs, np.full(n, np.nan), np.ones(n),
-                np.arange(n, dtype=np.int64) * g, DE.reshape(-1), DL.reshape(-1), None, g == 0]
+                np.arange(n, dtype=np.int64), DE.reshape(-1), DL.reshape(-1), None, g == 0, 0]
 
     # ------------------------------------------------------------------ single run: Python floats
     def scalar_output(self, t, x, contact, L, E, reset):
@@ -612,8 +643,9 @@ class KalmanForceEstimator(Block):
             a = abs(d)
             lev = x[1] + x[2] * d
             p22 = x[5]
-            p12 = x[4] + d * p22 + self.q2 * (d * a)
-            p11 = x[3] + d * (2.0 * x[4] + d * p22) + self.q3 * (a * a * a) + self.qd
+            dp = d * p22
+            p12 = x[4] + dp + self.q2 * (d * a)
+            p11 = x[3] + d * (2.0 * x[4] + dp) + self.q3 * (a * a * a) + self.qd
             p22 = p22 + self.qs * a
             r = self.r
             s = p11 + r
@@ -656,7 +688,10 @@ class KalmanForceEstimator(Block):
         K = self.K.array(np.asarray(E, dtype=float), active, x[13], x[14])
         a = np.abs(d)
         var = x[3] + d * (2.0 * x[4] + d * x[5]) + self.q3 * (a * a * a) + self.qd * x[7] + self.r
-        return (np.where(active, (L - lch) / K, 0.0), lch, active, np.where(active, np.sqrt(var) / K, 0.0))
+        F, Fs = (L - lch) / K, np.sqrt(var) / K
+        if active.all():
+            return F, lch, active, Fs
+        return np.where(active, F, 0.0), lch, active, np.where(active, Fs, 0.0)
 
     def update(self, t, x, contact, L, E, reset):
         n, g = x[1].shape[0], self.guard
@@ -669,24 +704,28 @@ class KalmanForceEstimator(Block):
         if some_active and not push.any():
             x[7] = x[7] + 1
             return x
-        E = np.broadcast_to(np.asarray(E, dtype=float), (n,))
-        L = np.broadcast_to(np.asarray(L, dtype=float), (n,))
+        E = _as_members(E, n)
+        L = _as_members(L, n)
         if g:
-            j = x[9]
-            idx = x[15] + j
-            Ef, Lf = x[16].take(idx), x[17].take(idx)
-            if some_active:
+            sj = x[20]
+            if sj is not None and not some_active:      # members in step: one shared slot, whole rows
+                Ef, Lf = x[10][sj].copy(), x[11][sj].copy()
+                x[10][sj] = E
+                x[11][sj] = L
+                sj += 1
+                x[20] = 0 if sj == g else sj
+            else:
+                if sj is not None:
+                    x[9] = np.full(n, sj, dtype=np.int64)
+                    x[20] = None
+                j = x[9]
+                idx = j * n + x[15]
+                Ef, Lf = x[16].take(idx), x[17].take(idx)
                 x[16][idx] = np.where(push, E, Ef)
                 x[17][idx] = np.where(push, L, Lf)
                 j = j + push
-            else:
-                x[16][idx] = E
-                x[17][idx] = L
-                j = j + 1
-            jw = j == g
-            if jw.any():
-                j[jw] = 0
-            x[9] = j
+                j[j == g] = 0
+                x[9] = j
             if x[19]:
                 ready = push
             else:
@@ -705,8 +744,9 @@ class KalmanForceEstimator(Block):
             a = np.abs(d)
             lev = x[1] + x[2] * d
             p22 = x[5]
-            p12 = x[4] + d * p22 + self.q2 * (d * a)
-            p11 = x[3] + d * (2.0 * x[4] + d * p22) + self.q3 * (a * a * a) + self.qd
+            dp = d * p22
+            p12 = x[4] + dp + self.q2 * (d * a)
+            p11 = x[3] + d * (2.0 * x[4] + dp) + self.q3 * (a * a * a) + self.qd
             p22 = p22 + self.qs * a
             r = self.r
             s = p11 + r
@@ -724,5 +764,12 @@ class KalmanForceEstimator(Block):
             x[7] = np.where(ready, g + 1, x[7] + 1)
         else:
             x[6] = Ef
-            x[7] = np.full(n, g + 1, dtype=np.int64)
+            x[7] = self._age_after_update(n)
         return x
+
+    def _age_after_update(self, n):
+        """The age array g + 1 of members just updated (shared: every later change makes a new array)."""
+        a = self._age
+        if a is None or a.shape[0] != n:
+            a = self._age = np.full(n, self.guard + 1, dtype=np.int64)
+        return a
