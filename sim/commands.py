@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -33,6 +34,8 @@ def register(commands) -> None:
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--workers", type=int, help="split the ensemble across this many local processes")
     p.add_argument("--scheduler", metavar="ADDRESS", help="split the ensemble over a Dask cluster at ADDRESS")
+    p.add_argument("--dump-loop", action="store_true",
+                   help="print the generated step loop (Python source, one comment per block) and exit")
     p.set_defaults(func=cmd_run)
 
     p = commands.add_parser("validate", help="check a diagram file without running it",
@@ -59,10 +62,16 @@ def cmd_run(args) -> int:
     from .loader import load
     path = Path(args.diagram) if args.diagram else DEFAULT_DIAGRAM
     diagram = load(path, overrides=args.set)
-    if args.ensemble is not None and args.ensemble < 1:
-        raise UserError(f"--ensemble must be >= 1, got {args.ensemble}")
-    if args.duration is not None and not args.duration > 0:
-        raise UserError(f"--duration must be > 0 s, got {args.duration}")
+    from .engine import MAX_ENSEMBLE
+    if args.ensemble is not None and not 1 <= args.ensemble <= MAX_ENSEMBLE:
+        raise UserError(f"--ensemble must be between 1 and {MAX_ENSEMBLE:,}, got {args.ensemble}")
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise UserError(f"--duration must be a positive number of seconds, got {args.duration}")
+    if args.dump_loop:
+        from .engine import compile_diagram
+        n = len(args.member) if args.member else args.ensemble or diagram.ensemble
+        print(compile_diagram(diagram, n).source, end="")
+        return 0
     out = Path(args.out) if args.out else Path("runs") / _slug(diagram.title)
     progress = sys.stderr.isatty() and not args.quiet
     try:
@@ -79,7 +88,7 @@ def cmd_run(args) -> int:
         if e.result is None:
             raise
         e.result.save(out)           # never lose what was computed
-        raise SimulationError(f"{e.message} (partial results in {out}/)", e.where, e.result) from None
+        raise type(e)(f"{e.message} (partial results in {out}/)", e.where, e.result) from e.__cause__
     checks = _evaluate_checks(diagram, result, path, args.set)
     result.save(out, plot=args.plot)
     if not args.quiet:

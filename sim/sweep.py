@@ -123,6 +123,7 @@ def run_split(path, overrides=(), ensemble: int | None = None, seed: int | None 
     draws only from its own streams. If a member's signal turns non-finite, every chunk is cut at the earliest
     stopping tick, which is where the one-process run stops, and a SimulationError carries the gathered result.
     """
+    from .engine import n_ticks
     from .loader import load
     from .results import RunResult
     t0 = time.perf_counter()
@@ -142,8 +143,9 @@ def run_split(path, overrides=(), ensemble: int | None = None, seed: int | None 
         for i, part in ex.map_unordered(_run_members, jobs):
             rows = slice(parts[i][0], parts[i][-1] + 1)
             for name, v in part["signals"].items():
-                if name not in out:
-                    out[name] = np.empty((ensemble,) + v.shape[1:], dtype=v.dtype)
+                if name not in out:    # room for every tick: a chunk that stopped early may arrive first
+                    out[name] = np.empty((ensemble,) + v.shape[1:-1] + (n_ticks(duration, diagram.dt),),
+                                         dtype=v.dtype)
                 out[name][rows, ..., :v.shape[-1]] = v
             ticks.append(part["ticks"])
             run_s = max(run_s, part["run_s"])

@@ -73,11 +73,11 @@ def test_quantizer_exact_grid_and_ties():
     q = Quantizer(interval=0.5)
     us = [0.25, -0.25, 0.75, -0.75, 0.2, 0.3, 1.0, -1.1, 0.0, 3.74, 3.76]
     scal, arr = both(q, us)
-    # interval 0.5 is exact, so (u - offset)/interval is exact and the reference can be computed in rationals
+    # interval 0.5 is exact, so (u - origin)/interval is exact and the reference can be computed in rationals
     assert scal == [0.5 * _round_half_away(Fraction(u) / Fraction(0.5)) for u in us]
     assert scal[:4] == [0.5, -0.5, 1.0, -1.0]           # ties go away from zero
     assert_identical(scal, arr)
-    scal, arr = both(Quantizer(interval=2.0, offset=0.5), [0.5, 1.4, 1.6, -0.6, -0.4])
+    scal, arr = both(Quantizer(interval=2.0, origin=0.5), [0.5, 1.4, 1.6, -0.6, -0.4])
     assert scal == [0.5, 0.5, 2.5, -1.5, 0.5]
     assert_identical(scal, arr)
 
