@@ -130,6 +130,35 @@ class _Statics:
         return out
 
 
+class _Drag:
+    """Linkage-drag compensation: L_ch is learned on L - b v^ and predicted as (that) + b v^_k, so the drag the
+    finger had while approaching does not stay in L_ch once it stops. v^_k = (E_k - E_{k-m}) / (m dt) from the
+    encoder (m = speed_window ticks; a ring of the last m encoder values, pushed every tick)."""
+
+    def __init__(self, block, drag, window):
+        if isinstance(drag, str):
+            check_choice(block, "drag", drag, ("nominal",))
+            drag = float(_plant_defaults()["b_L"])
+        self.b = check_nonnegative(block, "drag", drag)
+        self.m = check_int(block, "speed_window", window, minimum=1)
+        self.configure(1e-3)
+
+    def configure(self, dt):
+        self.inv = 1.0 / (self.m * dt)
+
+    def init(self, n):
+        return [[0.0] * self.m, 0] if n == 1 else [np.zeros((self.m, n)), 0]
+
+    def speed(self, st, E):
+        """v^ at this tick (E minus the encoder value m ticks ago, over m dt); floats or arrays."""
+        return (E - st[0][st[1]]) * self.inv
+
+    def push(self, st, E):
+        st[0][st[1]] = E
+        j = st[1] + 1
+        st[1] = 0 if j == self.m else j
+
+
 def _check_bool(block, name, value) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise block.error(f"{name} must be true or false, got {value!r}")
@@ -196,6 +225,7 @@ class ForceEstimator(Block):
         L_ch,k   = sum_{i=1..N} w_i b_{g+i} / sum_{i=1..n} w_i         (n = N, or the count-aware n below)
         F_k      = (L_k - L_ch,k) / K^(E_k)   if active_k,   0 otherwise
         update:  if not active_k: push L_k (b_1 := L_k, every other sample one older), else the buffer is frozen
+        with drag b > 0: push L_k - b v^_k instead, and add b v^_k to L_ch,k (v^_k = (E_k - E_{k-m})/(m dt))
 
     So at the first contact sample the average covers L_{T-g-1} .. L_{T-g-N} (the current sample is excluded, and
     the guard g skips the newest g samples, which already carry contact force because detection lags contact),
@@ -237,6 +267,13 @@ class ForceEstimator(Block):
         'nominal' (K^(E), the nominal contact-gain curve of ``finger``) or a positive constant K^, N per N.
     finger : int
         Which finger's nominal geometry K^(E) uses (1, 2, 3).
+    drag : float or str
+        Linkage-drag compensation b, N per mm/s (>= 0; 'nominal': the plant's nominal 0.02). 0 (default, the
+        paper): none. Otherwise the buffer holds L - b v^ and L_ch = (the average) + b v^_k, with the encoder
+        speed v^_k = (E_k - E_{k-m})/(m dt), so the drag of the approach does not stay in L_ch once the finger
+        stops (docs/force.md).
+    speed_window : int
+        m, ticks of the encoder-speed estimate used by ``drag``.
     """
 
     inputs = _INPUTS
@@ -244,7 +281,7 @@ class ForceEstimator(Block):
 
     def __init__(self, *, N: int = 10, weights: str = "uniform", decay: float = 0.8, guard: int = 20,
                  start: str = "zero", latch: bool = True, shift: str = "fifo", statics: str | float = "nominal",
-                 finger: int = 1):
+                 finger: int = 1, drag: float | str = 0.0, speed_window: int = 10):
         self.N = check_int(self, "N", N, minimum=1)
         self.weights = check_choice(self, "weights", weights, WEIGHTS)
         self.decay = check_positive(self, "decay", decay)
@@ -256,6 +293,8 @@ class ForceEstimator(Block):
         self.shift = check_choice(self, "shift", shift, SHIFTS)
         self.finger = _check_finger(self, finger)
         self.K = _Statics(self, statics, self.finger)
+        d = _Drag(self, drag, speed_window)
+        self.drag = d if d.b > 0.0 else None
         N_, g = self.N, self.guard
         self.M = N_ + g
         if self.weights == "uniform":
@@ -277,11 +316,17 @@ class ForceEstimator(Block):
         self.first = self.start == "first"
         self.literal = self.shift == "literal"
 
+    def configure(self, dt: float) -> None:
+        if self.drag is not None:
+            self.drag.configure(check_positive(self, "sample time", dt))
+
     # ------------------------------------------------------------------ state
     def init(self, n, rng=None):
-        """[latched, W (weighted window sum), S (window sum), write position, pushes (<= N+g), ring]."""
+        """[latched, W (weighted window sum), S (window sum), write position, pushes (<= N+g), ring, ...,
+        drag state (the encoder ring, or None)]."""
+        dr = None if self.drag is None else self.drag.init(n)
         if n == 1:
-            return [False, 0.0, 0.0, 0, 0, [0.0] * self.M]
+            return [False, 0.0, 0.0, 0, 0, [0.0] * self.M, dr]
         z = np.zeros(n)
         zi = np.zeros(n, dtype=np.int64)
         ring = np.zeros((self.M, n))          # slot-major: ring[slot] is one row over the members
@@ -289,7 +334,7 @@ class ForceEstimator(Block):
         # the ring as a flat view, the stash of output's ``active``, and the shared write slot while every member
         # has pushed on every tick (None once members diverge: then x[3], x[9] hold per-member slots)
         return [np.zeros(n, dtype=bool), z, z.copy(), zi, zi.copy(), ring, np.full(n, np.nan), np.ones(n),
-                np.arange(n, dtype=np.int64), (zi - self.guard) % self.M, ring.reshape(-1), None, 0]
+                np.arange(n, dtype=np.int64), (zi - self.guard) % self.M, ring.reshape(-1), None, 0, dr]
 
     def buffer(self, x, member: int = 0) -> list:
         """The buffer in age order [L_{T-1}, L_{T-2}, ..., L_{T-N-g}] (for inspection and tests)."""
@@ -302,12 +347,21 @@ class ForceEstimator(Block):
     # ------------------------------------------------------------------ single run: Python floats
     def scalar_output(self, t, x, contact, L, E, reset):
         c = x[4]
-        lch = x[1] / self.den[c] if c or not self.first else L
+        if c or not self.first:
+            lch = x[1] / self.den[c]
+            if self.drag is not None:
+                lch = lch + self.drag.b * self.drag.speed(x[-1], E)
+        else:
+            lch = L
         if contact or (x[0] and not reset):
             return (L - lch) / self.K.scalar(E), lch, True
         return 0.0, lch, False
 
     def scalar_update(self, t, x, contact, L, E, reset):
+        if self.drag is not None:          # learn L - b v^; the encoder ring advances every tick
+            dr, st = self.drag, x[-1]
+            L = L - dr.b * dr.speed(st, E)
+            dr.push(st, E)
         active = contact or (x[0] and not reset)
         x[0] = active and self.latch
         R = x[5]
@@ -360,6 +414,8 @@ class ForceEstimator(Block):
         x[11] = (contact, reset, active)
         c = x[4]
         lch = x[1] / self.den_arr[c] if self.start == "count_aware" else x[1] / self.den[0]
+        if self.drag is not None:
+            lch = lch + self.drag.b * self.drag.speed(x[-1], E)
         if self.first:
             lch = np.where(c == 0, L, lch)
         if not active.any():
@@ -372,6 +428,10 @@ class ForceEstimator(Block):
 
     def update(self, t, x, contact, L, E, reset):
         n = x[1].shape[0]
+        if self.drag is not None:
+            dr, st = self.drag, x[-1]
+            L = L - dr.b * dr.speed(st, E)
+            dr.push(st, E)
         active = _stashed_active(x, 11, contact, reset, self.latch, n)
         x[11] = None
         if self.latch:
@@ -543,6 +603,11 @@ class KalmanForceEstimator(Block):
     kernel : str
         'inline' (hand-inlined filter step, default) or 'filterpy' (filterpy's KalmanFilter.predict/update per
         member and tick; slow, for verification).
+    drag : float or str
+        Linkage-drag compensation b, N per mm/s, as in ForceEstimator: the filter learns L - b v^ and
+        L_ch = l + b D + b v^_k (0: none, the default; 'nominal': the plant's nominal 0.02).
+    speed_window : int
+        m, ticks of the encoder-speed estimate v^_k = (E_k - E_{k-m})/(m dt) used by ``drag``.
     """
 
     inputs = _INPUTS
@@ -550,7 +615,8 @@ class KalmanForceEstimator(Block):
 
     def __init__(self, *, guard: int = 20, meas_sd: float = _MEAS_SD, drift_sd: float = _DRIFT_SD,
                  slope_q: float = 3e-4, level_sd0: float = 1.0, slope_sd0: float = 0.1, latch: bool = True,
-                 statics: str | float = "nominal", finger: int = 1, kernel: str = "inline"):
+                 statics: str | float = "nominal", finger: int = 1, kernel: str = "inline",
+                 drag: float | str = 0.0, speed_window: int = 10):
         self.guard = check_int(self, "guard", guard, minimum=0)
         self.meas_sd = check_positive(self, "meas_sd", meas_sd)
         self.drift_sd = check_nonnegative(self, "drift_sd", drift_sd)
@@ -561,6 +627,8 @@ class KalmanForceEstimator(Block):
         self.finger = _check_finger(self, finger)
         self.K = _Statics(self, statics, self.finger)
         self.kernel = check_choice(self, "kernel", kernel, KERNELS)
+        d = _Drag(self, drag, speed_window)
+        self.drag = d if d.b > 0.0 else None
         self.r = self.meas_sd ** 2
         self.qd = self.drift_sd ** 2
         self.qs = self.slope_q
@@ -586,14 +654,20 @@ class KalmanForceEstimator(Block):
         Q = np.array([[self.q3 * (a * a * a) + self.qd, self.q2 * (d * a)], [self.q2 * (d * a), self.qs * a]])
         return F, Q
 
+    def configure(self, dt: float) -> None:
+        if self.drag is not None:
+            self.drag.configure(check_positive(self, "sample time", dt))
+
     # ------------------------------------------------------------------ state
     def init(self, n, rng=None):
-        """[latched, l, b, P11, P12, P22, E_f, age, delayed samples held, delay position, delay E, delay L, ...]."""
+        """[latched, l, b, P11, P12, P22, E_f, age, delayed samples held, delay position, delay E, delay L, ...,
+        drag state (the encoder ring, or None)]."""
+        dr = None if self.drag is None else self.drag.init(n)
         g = self.guard
         P11, P22 = self.level_sd0 ** 2, self.slope_sd0 ** 2
         kfs = [self.make_filter() for _ in range(n)] if self.kernel == "filterpy" else None
         if n == 1:
-            return [False, 0.0, 0.0, P11, 0.0, P22, 0.0, 0, 0, 0, [0.0] * g, [0.0] * g, kfs]
+            return [False, 0.0, 0.0, P11, 0.0, P22, 0.0, 0, 0, 0, [0.0] * g, [0.0] * g, kfs, dr]
         z = np.zeros(n)
         zi = np.zeros(n, dtype=np.int64)
         DE, DL = np.zeros((g, n)), np.zeros((g, n))      # slot-major delay rings
@@ -602,12 +676,14 @@ class KalmanForceEstimator(Block):
         # member has pushed on every tick (None once they diverge: then x[9] holds per-member slots)
         return [np.zeros(n, dtype=bool), z, z.copy(), np.full(n, P11), z.copy(), np.full(n, P22), z.copy(),
                 zi, zi.copy(), zi.copy(), DE, DL, kfs, np.full(n, np.nan), np.ones(n),
-                np.arange(n, dtype=np.int64), DE.reshape(-1), DL.reshape(-1), None, g == 0, 0]
+                np.arange(n, dtype=np.int64), DE.reshape(-1), DL.reshape(-1), None, g == 0, 0, dr]
 
     # ------------------------------------------------------------------ single run: Python floats
     def scalar_output(self, t, x, contact, L, E, reset):
         d = E - x[6]
         lch = x[1] + x[2] * d
+        if self.drag is not None:
+            lch = lch + self.drag.b * self.drag.speed(x[-1], E)
         if contact or (x[0] and not reset):
             K = self.K.scalar(E)
             a = abs(d)
@@ -616,6 +692,10 @@ class KalmanForceEstimator(Block):
         return 0.0, lch, False, 0.0
 
     def scalar_update(self, t, x, contact, L, E, reset):
+        if self.drag is not None:          # learn L - b v^; the encoder ring advances every tick
+            dr, st = self.drag, x[-1]
+            L = L - dr.b * dr.speed(st, E)
+            dr.push(st, E)
         active = contact or (x[0] and not reset)
         x[0] = active and self.latch
         if active:
@@ -682,6 +762,8 @@ class KalmanForceEstimator(Block):
         x[18] = (contact, reset, active)
         d = E - x[6]
         lch = x[1] + x[2] * d
+        if self.drag is not None:
+            lch = lch + self.drag.b * self.drag.speed(x[-1], E)
         if not active.any():
             z = np.zeros(n)
             return z, lch, active, z
@@ -695,6 +777,10 @@ class KalmanForceEstimator(Block):
 
     def update(self, t, x, contact, L, E, reset):
         n, g = x[1].shape[0], self.guard
+        if self.drag is not None:
+            dr, st = self.drag, x[-1]
+            L = L - dr.b * dr.speed(st, E)
+            dr.push(st, E)
         active = _stashed_active(x, 18, contact, reset, self.latch, n)
         x[18] = None
         if self.latch:

@@ -63,8 +63,10 @@ def run_ensemble(block, contact, L, E, reset):
     return [np.stack(col, axis=1) for col in zip(*rows)]
 
 
-def reference_alg3(contact, L, E, reset, *, N, weights, decay, guard, start, latch, shift, K):
-    """The corrected pseudo-code, plainly: buf[0] is L_{T-1}; the window is buf[guard:guard+N]."""
+def reference_alg3(contact, L, E, reset, *, N, weights, decay, guard, start, latch, shift, K, drag=0.0, window=10):
+    """The corrected pseudo-code, plainly: buf[0] is L_{T-1}; the window is buf[guard:guard+N]. With ``drag`` b:
+    the buffer learns L - b v and L_ch adds b v, v_k = (E_k - E_{k-window}) / (window * 1 ms), E before 0 = 0."""
+    E_hist = [0.0] * window + list(E)
     if weights == "uniform":
         w = [1.0] * N
     elif weights == "linear":
@@ -76,18 +78,21 @@ def reference_alg3(contact, L, E, reset, *, N, weights, decay, guard, start, lat
     pushed = 0
     latched = False
     F, Lch, act = [], [], []
-    for k, (c, l, e, r) in enumerate(zip(contact, L, E, reset)):
+    for k, (c, l_raw, e, r) in enumerate(zip(contact, L, E, reset)):
+        v = (e - E_hist[k]) / (window * 1e-3)
+        l = l_raw - drag * v
         if k == 0 and start == "first":
             buf = [l] * size          # T = 1: every slot holds the first L
             pushed = size
         active = bool(c) or (latch and latched and not r)
-        window = buf[guard:guard + N]
+        win = buf[guard:guard + N]
         if start == "count_aware":
             n = min(N, pushed - guard)
-            lch = sum(wi * b for wi, b in zip(w[:n], window[:n])) / sum(w[:n]) if n > 0 else 0.0
+            lch = sum(wi * b for wi, b in zip(w[:n], win[:n])) / sum(w[:n]) if n > 0 else 0.0
         else:
-            lch = sum(wi * b for wi, b in zip(w, window)) / sum(w)
-        F.append((l - lch) / K(e) if active else 0.0)
+            lch = sum(wi * b for wi, b in zip(w, win)) / sum(w)
+        lch += drag * v
+        F.append((l_raw - lch) / K(e) if active else 0.0)
         Lch.append(lch)
         act.append(active)
         if not active:
@@ -106,6 +111,9 @@ OPTIONS = [dict(weights=w, guard=g, start=s, latch=lt, shift="fifo")
            for lt in (True, False)]
 OPTIONS += [dict(weights="linear", guard=2, start=s, latch=lt, shift="literal")
             for s in ("zero", "first", "count_aware") for lt in (True, False)]
+#: linkage-drag compensation (N per mm/s, speed window in ticks)
+DRAG_OPTIONS = [dict(weights=w, guard=3, start=s, latch=True, shift="fifo", drag=0.02, window=4)
+                for w in ("uniform", "exponential") for s in ("zero", "count_aware")]
 
 
 # ------------------------------------------------------------------------------------------------ Algorithm 3
@@ -125,8 +133,25 @@ def test_alg3_matches_plain_reimplementation(opts):
         assert np.all(F[~act] == 0.0)
 
 
+@pytest.mark.parametrize("opts", DRAG_OPTIONS, ids=str)
+def test_alg3_drag_compensation_matches_plain_reimplementation(opts):
+    opts = dict(opts)
+    window = opts.pop("window")
+    block = ForceEstimator(N=6, statics=K_CONST, speed_window=window, **opts)
+    contact, L, E, reset = random_inputs(T=900, n=3, seed=21)
+    for m in range(3):
+        F, Lch, act = run_scalar(block, contact[m], L[m], E[m], reset[m])
+        rF, rL, rA = reference_alg3(contact[m], L[m], E[m], reset[m], N=6, decay=0.8, K=lambda e: K_CONST,
+                                    window=window, **opts)
+        assert np.array_equal(act, rA)
+        np.testing.assert_allclose(Lch, rL, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(F, rF, rtol=0, atol=1e-10)
+
+
 @pytest.mark.parametrize("opts", OPTIONS[::5] + [dict(weights="exponential", guard=4, start="first", latch=True,
-                                                     shift="literal")], ids=str)
+                                                     shift="literal"),
+                                                dict(weights="linear", guard=3, start="first", latch=False,
+                                                     shift="fifo", drag="nominal", speed_window=5)], ids=str)
 def test_alg3_scalar_and_ensemble_bit_identical(opts):
     block = ForceEstimator(N=7, statics="nominal", **opts)
     contact, L, E, reset = random_inputs(T=900, n=5, seed=3)
@@ -242,6 +267,9 @@ log: [hand.s1, hand.Ftip1, hand.Lcontact1]
     (KalmanForceEstimator, {"meas_sd": 0.0}, "meas_sd must be > 0"),
     (KalmanForceEstimator, {"slope_q": float("nan")}, "slope_q must be finite"),
     (KalmanForceEstimator, {"kernel": "numba"}, "kernel must be one of"),
+    (ForceEstimator, {"drag": -0.02}, "drag must be >= 0"),
+    (KalmanForceEstimator, {"drag": "nomnal"}, "did you mean 'nominal'"),
+    (ForceEstimator, {"speed_window": 0}, "speed_window must be >= 1"),
 ])
 def test_bad_parameters_one_line(cls, kw, msg):
     with pytest.raises(ParameterError) as e:
@@ -352,11 +380,11 @@ def test_kalman_inline_kernel_equals_filterpy_step_by_step():
         assert abs(kf.P[0, 1] - kf.P[1, 0]) < 1e-18
 
 
-@pytest.mark.parametrize("guard, latch", [(0, True), (4, True), (4, False)])
-def test_kalman_filterpy_kernel_equals_inline_kernel(guard, latch):
+@pytest.mark.parametrize("guard, latch, drag", [(0, True, 0.0), (4, True, 0.0), (4, False, 0.0), (3, True, 0.02)])
+def test_kalman_filterpy_kernel_equals_inline_kernel(guard, latch, drag):
     contact, L, E, reset = random_inputs(T=700, n=2, seed=8)
-    fast = KalmanForceEstimator(guard=guard, latch=latch, statics="nominal")
-    ref = KalmanForceEstimator(guard=guard, latch=latch, statics="nominal", kernel="filterpy")
+    fast = KalmanForceEstimator(guard=guard, latch=latch, statics="nominal", drag=drag)
+    ref = KalmanForceEstimator(guard=guard, latch=latch, statics="nominal", kernel="filterpy", drag=drag)
     for m in range(2):
         a = run_scalar(fast, contact[m], L[m], E[m], reset[m])
         b = run_scalar(ref, contact[m], L[m], E[m], reset[m])
@@ -368,9 +396,9 @@ def test_kalman_filterpy_kernel_equals_inline_kernel(guard, latch):
         np.testing.assert_allclose(u, v[1], rtol=1e-12, atol=1e-15)
 
 
-@pytest.mark.parametrize("guard, latch", [(0, True), (5, True), (3, False)])
-def test_kalman_scalar_and_ensemble_bit_identical(guard, latch):
-    block = KalmanForceEstimator(guard=guard, latch=latch)
+@pytest.mark.parametrize("guard, latch, drag", [(0, True, 0.0), (5, True, 0.0), (3, False, 0.0), (5, True, 0.02)])
+def test_kalman_scalar_and_ensemble_bit_identical(guard, latch, drag):
+    block = KalmanForceEstimator(guard=guard, latch=latch, drag=drag, speed_window=7)
     contact, L, E, reset = random_inputs(T=900, n=5, seed=13)
     ens = run_ensemble(block, contact, L, E, reset)
     for m in range(contact.shape[0]):

@@ -211,3 +211,22 @@ def test_report_force_on_a_plant_run(model_path, tmp_path, capsys):
     for est in ("alg3", "kalman"):
         f = figures(run, run[f"{est}.F"], run[f"{est}.L_ch"])
         assert f"| {est} | {f['n']} | {100 * f['within']:.1f} % | {round(f['median'], 4)} |" in md
+
+
+def test_drag_compensation_removes_the_stopped_finger_bias(runs):
+    """With drag: nominal (the plant's nominal linkage drag, 0.02 N per mm/s, and an encoder-speed estimate) the
+    drag of the approach no longer stays in L_ch once the finger stops: the 2-s force error of the stopped
+    (Phase 2) case drops well below the uncompensated one; the criterion at detection still holds. Reported for
+    the moving cases too, where the drag does not change and other errors dominate."""
+    print()
+    res = {}
+    for scen in SCENARIOS:
+        for name, block in (("alg3", ForceEstimator(drag="nominal")),
+                            ("kalman", KalmanForceEstimator(drag="nominal"))):
+            res[scen, name] = figures(runs[scen], *estimate_offline(block, runs[scen]))
+            print(line(f"{scen}, {name} drag nominal", res[scen, name]))
+    for scen in ("pre", "post"):
+        for est in ("alg3", "kalman"):
+            plain = in_loop(runs[scen], est)
+            assert res[scen, est]["F_mean"] < 0.6 * plain["F_mean"], (scen, est, res[scen, est], plain)
+            assert abs(res[scen, est]["F_bias"]) < 0.03 and res[scen, est]["within"] >= 0.9
