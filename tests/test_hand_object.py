@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from test_hand_plant import DEG, L12, QUIET, make, simulate, tip_rz
+from hand_reference import DEG, QUIET, make, per_finger, simulate, tip_rz
 
 G = 9.81
 R, RT, M = 30.0, 8.0, 0.3               # object radius mm, tip radius mm, object mass kg
@@ -90,7 +90,7 @@ def test_fingertip_touches_only_within_the_height():
     for below in (0.0, 50.0):
         p, x = make(**{**QUIET, "object": {"radius": R, "spread": 0.0, "height": 80.0, "level": None},
                        "rotation_self_lock": True}, s0=s0)
-        zt = float(np.mean(x["z"][0]))
+        zt = float(np.mean(per_finger(x, "kin", "z")[0]))
         p, x = make(**{**QUIET, "object": {"radius": R, "spread": 0.0, "height": 80.0, "level": zt + below},
                        "rotation_self_lock": True}, s0=s0)
         res[below], _ = simulate(p, x, 50, outs=("fn1", "fn2", "touching2"))
@@ -133,14 +133,16 @@ def test_lock_positions_are_a_true_truncated_normal():
     no pile-up at the bounds; lock steps within +-20 %; other per-run draws within +-3 sd."""
     p, x = make(n=3000, seed=3, object=None)
     for i, mu in enumerate(LOCKS):
-        sl = x["sL"][:, i]
+        sl = per_finger(x, "d", "sL")[:, i]
         assert np.all(np.abs(sl - mu) <= 0.8)
         assert stats.kstest(sl, stats.truncnorm(-2.0, 2.0, loc=mu, scale=0.4).cdf).pvalue > 0.01
         # no pile-up: the truncated density puts ~0.3 % in the last 0.01 mm, clipping would put ~4.6 % at 0.8
         assert np.mean(np.abs(sl - mu) > 0.79) < 0.01
-    step = x["lockf"] / np.array([1.5, 1.8, 1.3])
+    step = per_finger(x, "d", "lockf") / np.array([1.5, 1.8, 1.3])
     assert np.all(np.abs(step - 1.0) <= 0.2 + 1e-12)
     assert stats.kstest((step[:, 0] - 1.0) / 0.1, stats.truncnorm(-2.0, 2.0).cdf).pvalue > 0.01
-    assert np.all(np.abs(x["o_run"]) <= 3 * 0.03 + 1e-12) and np.all(np.abs(x["s_home"]) <= 3 * 0.02 + 1e-12)
-    gg = x["ggain"] / np.array([1.00, 1.06, 0.95])
+    o_run, s_home = per_finger(x, "d", "o_run"), per_finger(x, "d", "s_home")
+    assert np.all(np.abs(o_run) <= 3 * 0.03 + 1e-12) and np.all(np.abs(s_home) <= 3 * 0.02 + 1e-12)
+    assert 0.028 < o_run.std() < 0.031                               # truncated at 3 sd: sd 0.986 * 0.03
+    gg = per_finger(x, "d", "ggain") / np.array([1.00, 1.06, 0.95])
     assert np.all(np.abs(gg - 1.0) <= 3 * 0.03 + 1e-12)

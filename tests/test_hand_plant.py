@@ -1,7 +1,7 @@
 """HandPlant (SPEC 2) called directly: integrator against solve_ivp, energy and force balances, self-lock,
 determinism, lock draws, parameter errors.
 
-References here are computed independently of blocks/hand.py: SPEC 2.1's kinematics re-derived below with
+References are computed independently of blocks/hand (tests/hand_reference.py): the kinematics re-derived with
 finite differences, scipy's solve_ivp at tight tolerances, hand-computed thresholds.
 """
 
@@ -17,81 +17,8 @@ from blocks.hand import HandPlant
 from sim.block import MemberStreams
 from sim.errors import ParameterError
 
-G = 9.81
-DEG = math.pi / 180
-K1, K2, W = 35 / 45 * DEG, 50 / 15 * DEG, 0.1
-GF = 0.01 * (2 * math.pi * 4 / 1e-3) / 2            # N/V (SPEC 2.2)
-BEMF = 1e-4 * (2 * math.pi * 4 / 1e-3) ** 2 / 2 / 1000    # N/(mm/s)
-MEQ = 2e-6 * (2 * math.pi * 4 / 1e-3) ** 2 * 1e-3    # N s^2/mm
-MU, FC0 = 1.1, 5.0
-L12 = ((70.0, 50.0), (71.0, 49.0), (69.0, 51.0))
-
-
-# ---------------------------------------------------------------------- independent SPEC 2.1 model
-def smin(a, b, w=W):
-    return b - w * np.log1p(np.exp((b - a) / w))
-
-
-def angles(s, sl):
-    q1 = K1 * smin(s, sl)
-    return q1, q1 + K2 * (s - smin(s, sl))
-
-
-def tip_rz(s, sl, finger=0):
-    L1, L2 = L12[finger]
-    q1, q12 = angles(s, sl)
-    return L1 * np.sin(q1) + L2 * np.sin(q12), L1 * np.cos(q1) + L2 * np.cos(q12)
-
-
-def potential(s, sl, finger=0):
-    """Gravitational potential energy of the two links (N mm), palm down: PE = -g sum m_j z_cj."""
-    L1 = L12[finger][0]
-    q1, q12 = angles(s, sl)
-    zc1 = 35.0 * np.cos(q1)
-    zc2 = L1 * np.cos(q1) + 25.0 * np.cos(q12)
-    return -G * (0.08 * zc1 + 0.05 * zc2)
-
-
-def dds(f, s, *a, e=1e-5):
-    return (f(s + e, *a) - f(s - e, *a)) / (2 * e)
-
-
-def fgrav(s, sl, finger=0):
-    return dds(potential, s, sl, finger)
-
-
-def drds(s, sl, finger=0):
-    return dds(lambda q, *a: tip_rz(q, *a)[0], s, sl, finger)
-
-
-# ---------------------------------------------------------------------- driving the block directly
-IN = ("u1", "u2", "u3", "ur1", "ur3", "Fx", "Fy", "touch1", "touch2", "touch3", "lift")
-
-
-def make(n=1, seed=0, dt=1e-3, **kw):
-    p = HandPlant(**kw)
-    p.name = "hand"
-    p.configure(dt)
-    return p, p.init(n, MemberStreams(seed, "hand", range(n)))
-
-
-def simulate(p, x, ticks, dt=1e-3, inputs=lambda k, t: {}, outs=("s1", "v1")):
-    """Run ``ticks`` steps; returns {port: array (ticks,) or (ticks, n)} of the outputs *before* each update."""
-    names = list(p.outputs)
-    idx = [names.index(o) for o in outs]
-    rec = {o: [] for o in outs}
-    for k in range(ticks):
-        t = k * dt
-        y = p.output(t, x)
-        for o, i in zip(outs, idx):
-            rec[o].append(np.array(y[i], dtype=float))
-        u = {name: 0.0 for name in IN}
-        u.update(inputs(k, t))
-        x = p.update(t, x, *(u[name] for name in IN))
-    return {o: np.array(v) for o, v in rec.items()}, x
-
-
-QUIET = dict(deterministic=True, object=None)
+from hand_reference import (BEMF, DEG, FC0, G, GF, MEQ, MU, QUIET, drds, fgrav, make, per_finger, potential, simulate,
+                            smin, tip_rz)
 
 
 # ---------------------------------------------------------------------- integrator against solve_ivp
@@ -110,7 +37,7 @@ def test_screw_matches_solve_ivp(s0, u):
     res = {}
     for sub in (10, 40):
         p, x = make(s0=s0, substeps=sub, **QUIET)
-        sl = float(x["sL"][0, 0])
+        sl = float(x.get("d", "sL_0")[0])
         res[sub], _ = simulate(p, x, ticks + 1, inputs=lambda k, t: {"u1": u})
     t = np.arange(ticks + 1) * 1e-3
     ref = solve_ivp(_screw_rhs(u, sl), (0, T), [s0, 0.0], method="DOP853", rtol=1e-11, atol=1e-12, t_eval=t)
@@ -136,18 +63,17 @@ def test_contact_spring_matches_solve_ivp():
     p, x = make(s0=0.0, **{**QUIET, "object": {"radius": R, "position": [0.0, 0.0], "spread": 0.0, "mass": 0.3,
                                                  "height": 1e6, "floor": 1e6},
                            "support": None, "contact": {"mu": 0.0}})
-    sl = float(x["sL"][0, 1])
+    sl = float(x.get("d", "sL_1")[0])
     # start just touching: object placed so the contact begins at s = 33 mm; run the screw there first
     s_start = 33.0
     r0 = tip_rz(s_start, sl, 1)[0]
-    x["xo"][:, 1] = -90.0 + r0 + R + rt
-    x["s"][:, 1] = s_start
-    x["v"][:, 1] = 0.0
-    p._kinematics(x)
-    p._contact_end(x)
+    x.set("q", "yo", -90.0 + r0 + R + rt)
+    x.set("q", "s_1", s_start)
+    x.set("q", "v_1", 0.0)
+    p.refresh(x)
     T = 0.3
     ticks = int(T / 1e-3)
-    y0 = float(x["xo"][0, 1])
+    y0 = float(x.get("q", "yo")[0])
     out, _ = simulate(p, x, ticks + 1, inputs=lambda k, t: {"u2": u}, outs=("s2", "v2", "fn2", "obj"))
 
     def f(t, y):
@@ -189,7 +115,7 @@ def test_energy_balance_of_the_screw():
     """Motor work = kinetic + potential energy + back-EMF and friction losses (sub-step resolution)."""
     h = 1e-4
     p, x = make(dt=h, substeps=1, **QUIET)
-    sl = float(x["sL"][0, 0])
+    sl = float(x.get("d", "sL_0")[0])
     ticks = 40000                                   # 4 s: 0 -> ~46 mm, across the lock
     u = lambda k, t: {"u1": 3.0 if t < 3.9 else 1.0}  # noqa: E731
     out, _ = simulate(p, x, ticks + 1, dt=h, inputs=u)
@@ -239,10 +165,9 @@ def test_support_friction_holds_a_light_push():
     res = {}
     for u in (0.0, 0.30):   # a light pre-load held by the self-lock; and a clear push
         p, x = make(s0=[0.0, 32.0, 0.0], **base)
-        sl = float(x["sL"][0, 1])
-        x["xo"][:, 1] = -90.0 + tip_rz(32.0, sl, 1)[0] + R + rt - 0.1     # 0.1 mm pre-load: 0.5 N
-        p._kinematics(x)
-        p._contact_end(x)
+        sl = float(x.get("d", "sL_1")[0])
+        x.set("q", "yo", -90.0 + tip_rz(32.0, sl, 1)[0] + R + rt - 0.1)    # 0.1 mm pre-load: 0.5 N
+        p.refresh(x)
         out, _ = simulate(p, x, 1000, inputs=lambda k, t, u=u: {"u2": u}, outs=("fn2", "obj", "s2"))
         res[u] = out
     weight_friction = 0.3 * 0.3 * G
@@ -266,7 +191,7 @@ def test_hanging_object_vertical_balance():
     z = out["obj"][:, 2]
     assert abs(z[-1] - z[-200]) < 0.02                       # settled
     # vertical friction holds the weight: sum over fingers of f_z = m g, and stays inside the cones
-    fz = p.kt * x["xi"][0, :, 1]
+    fz = 2.0 * per_finger(x, "q", "xiz")[0]                    # k_t = 2 N/mm
     # force on the object from finger i is -k_t xi_z,i (z down): sum_i k_t xi_z,i = m_o g
     assert np.sum(fz) == pytest.approx(0.3 * G, rel=0.02)
 
@@ -346,14 +271,14 @@ def test_member_alone_equals_member_in_ensemble_while_grasping_and_pushed():
 
 def test_lock_draws_truncated_and_redrawn_per_bend():
     p, x = make(n=2000, seed=3, object=None)
-    sl = x["sL"]
+    sl = per_finger(x, "d", "sL")
     for i, mu in enumerate((44.6, 45.4, 45.0)):
         assert np.all(np.abs(sl[:, i] - mu) <= 0.8)
         assert 0.3 < sl[:, i].std() < 0.42                     # truncated N(0, 0.4^2) at +-2 sd: sd ~ 0.35
         assert abs(sl[:, i].mean() - mu) < 0.03
     # one member: bend past 5 mm, retract below it, bend again: a new lock; no new lock without a retract
     p, x = make(n=1, seed=3, object=None)
-    first = x["sL"].copy()
+    first = per_finger(x, "d", "sL")
     prof = lambda k, t: {"u1": 3.0 if t < 1.0 else (-3.0 if t < 2.0 else 3.0)}  # noqa: E731
     out, x = simulate(p, x, 2600, inputs=prof, outs=("lock1", "lock2", "s1"))
     assert out["s1"][1000] > 10 and out["s1"][1990] < 1 and out["s1"][-1] > 5
@@ -384,13 +309,17 @@ def test_outputs_have_no_feedthrough_and_floats_for_single_runs():
 @pytest.mark.parametrize("kw, msg", [
     ({"substeps": 0}, "substeps must be >= 1"),
     ({"link_lengths": [[70, 50], [71, 49]]}, "link_lengths must be three"),
-    ({"lock_mean": [44.6, 45.4]}, "lock_mean must be 3 numbers"),
+    ({"lock_mean": [44.6, 45.4]}, "lock_mean must be a number or 3 numbers, got [44.6, 45.4]"),
     ({"lock_sd": -0.1}, "lock_sd must be >= 0"),
     ({"mu_sl": float("nan")}, "mu_sl must be finite"),
     ({"object": {"radus": 30}}, "object.radus: unknown key; did you mean 'radius'?"),
     ({"object": {"radius": -3}}, "object.radius must be > 0"),
     ({"disturbance": {"force": 12, "start": 3.0, "stop": 2.0}}, "disturbance.stop"),
-    ({"touches": [{"finger": 4}]}, "touches[0].finger must be 1, 2 or 3"),
+    ({"touches": [{"finger": 4}]}, "touches[0].finger must be <= 3, got 4"),
+    ({"object": {"height": 0}}, "object.height must be > 0, got 0"),
+    ({"rotation_self_lock": 1}, "rotation_self_lock must be true or false, got 1"),
+    ({"lock_step_clip": 1.5}, "lock_step_clip must be < 1, got 1.5"),
+    ({"kappa1": "fast"}, "kappa1 must be a number, got 'fast'"),
     ({"touches": [{"finger": 1, "peek": 2}]}, "did you mean 'peak'?"),
     ({"deterministic": "yes"}, "deterministic must be true or false"),
     ({"s0": 70.0}, "s0 must lie in [0, stroke=60.0]"),

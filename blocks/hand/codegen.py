@@ -1,0 +1,274 @@
+"""One description, two kernels: the plant's physics is written once (``physics.py``) and compiled twice.
+
+The description is Python source in a restricted, "one member" style. This module rewrites its syntax tree into
+
+- a **scalar** kernel for a single run: Python floats and bools, conditionals as ``if``/``x if c else y``, the
+  functions ``max min abs sqrt copysign`` of the standard library; and
+- an **ensemble** kernel: every name holds a numpy array with one value per member, conditionals become
+  ``numpy.where``, ``and/or/not`` become ``& | ~``.
+
+Both evaluate the same IEEE operations in the same order (``+ - * /``, ``sqrt``, ``abs``, ``min``, ``max``,
+``copysign`` and selection are exact in both), so member k of an ensemble is bit-identical to that member run alone.
+Transcendental functions (``SIN COS TANH EXP LOGADDEXP0``) are evaluated by numpy in both kernels (for the scalar one
+on a short list: numpy's results differ from the ``math`` module's in the last bit on some machines, but not between
+array lengths), and only outside the sub-step loop.
+
+The description's conventions:
+
+- ``for i in FINGERS:`` (``FINGERS`` = 0, 1, 2) and ``for m, i in ROTS:`` (the rotation joints m = 0, 1 of fingers
+  i = 0, 2) are unrolled; ``name[i]`` with a lower-case name becomes the local ``name_0``, ``name_1``, ...; an
+  upper-case ``NAME[i]`` is a per-finger constant and becomes its float literal.
+- Upper-case names are constants (``H``, ``MU_SL``, ...), written into the kernel as float literals
+  (``repr(float)`` round-trips exactly); upper-case flags (``CONTACT``, ``OBJ``, ...) in ``if FLAG:`` select the
+  code of a kernel variant at generation time.
+- ``WHERE(c, a, b)`` selects per member. ``if WHEN(c): ... else: ...`` runs the branch per member: in the scalar
+  kernel a real ``if``; in the ensemble kernel both branches run and every name they assign is merged with
+  ``numpy.where``. Such branches assign only fresh names; the names the ``else`` branch assigns are the results
+  (merged), the others the branch's temporaries.
+- ``a, b, c = SIN(x, y, z)`` applies a numpy function elementwise to several values at once.
+
+The generated source is built from the description and numbers only (never from user text), and is kept for
+inspection (``HandPlant.generated_source``).
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+import math
+
+import numpy as np
+
+__all__ = ["Section", "generate", "compile_kernel", "FINGERS", "ROTS"]
+
+FINGERS = (0, 1, 2)
+ROTS = ((0, 0), (1, 2))
+_SELECT = {"MAX": ("max", "_np.maximum"), "MIN": ("min", "_np.minimum"), "ABS": ("abs", "_np.abs"),
+           "SQRT": ("_sqrt", "_np.sqrt"), "COPYSIGN": ("_copysign", "_np.copysign"), "RINT": ("_rint", "_np.rint")}
+_NUMPY = {"SIN": "_np.sin", "COS": "_np.cos", "TANH": "_np.tanh", "EXP": "_np.exp", "LOG1P": "_np.log1p",
+          "LOGADDEXP0": "_logaddexp0"}
+
+
+class Section:
+    """One kernel: a name, the groups of names it unpacks from its list arguments, its body and what it returns."""
+
+    def __init__(self, name: str, args: dict, body: str, returns: list):
+        self.name, self.args, self.body, self.returns = name, args, body, list(returns)
+
+
+def _expr(text: str) -> ast.expr:
+    return ast.parse(text, mode="eval").body
+
+
+class _Specialize(ast.NodeTransformer):
+    """Unroll finger loops, substitute constants and flags, lower the selection functions for one target."""
+
+    def __init__(self, consts: dict, flags: dict, scalar: bool):
+        self.consts, self.flags, self.scalar = consts, flags, scalar
+        self.env: dict = {}          # loop variables -> int
+        self.when = 0
+
+    # ---- constants, loop variables and per-finger names
+    def _literal(self, value):
+        if isinstance(value, (bool, np.bool_)):
+            return ast.Constant(bool(value))
+        if isinstance(value, (int, np.integer)):
+            return ast.Constant(int(value))
+        v = float(value)
+        if isinstance(v, float) and not math.isfinite(v):
+            return _expr("_inf" if v > 0 else "(-_inf)")
+        return ast.Constant(v)
+
+    def visit_Name(self, node):
+        if node.id in self.env:
+            return ast.Constant(self.env[node.id])
+        if node.id in self.consts:
+            return self._literal(self.consts[node.id])
+        return node
+
+    def visit_Subscript(self, node):
+        node.slice = self.visit(node.slice)
+        if isinstance(node.value, ast.Name) and isinstance(node.slice, ast.Constant):
+            k = node.slice.value
+            base = node.value.id
+            if base in self.consts:
+                return self._literal(self.consts[base][k])
+            return ast.copy_location(ast.Name(f"{base}_{k}", node.ctx), node)
+        raise SyntaxError(f"unsupported subscript in the physics description: {ast.unparse(node)}")
+
+    def visit_For(self, node):
+        it = node.iter
+        if isinstance(it, ast.Name) and it.id in ("FINGERS", "ROTS"):
+            out = []
+            for item in (FINGERS if it.id == "FINGERS" else ROTS):
+                if isinstance(node.target, ast.Tuple):
+                    binding = dict(zip([t.id for t in node.target.elts], item))
+                else:
+                    binding = {node.target.id: item}
+                saved = dict(self.env)
+                self.env.update(binding)
+                for stmt in node.body:
+                    res = self.visit(copy.deepcopy(stmt))
+                    out.extend(res if isinstance(res, list) else [res])
+                self.env = saved
+            return out
+        return self.generic_visit(node)
+
+    # ---- flags and per-member branches
+    def visit_If(self, node):
+        t = node.test
+        if isinstance(t, ast.Name) and t.id in self.flags:
+            body = node.body if self.flags[t.id] else node.orelse
+            out = []
+            for stmt in body:
+                res = self.visit(stmt)
+                out.extend(res if isinstance(res, list) else [res])
+            return out or [ast.Pass()]
+        if isinstance(t, ast.Call) and isinstance(t.func, ast.Name) and t.func.id == "WHEN":
+            cond = self.visit(t.args[0])
+            then = self._block(node.body)
+            other = self._block(node.orelse)
+            if self.scalar:
+                return ast.If(test=cond, body=then, orelse=other or [ast.Pass()])
+            return self._merge(cond, then, other)
+        return self.generic_visit(node)
+
+    def _block(self, stmts):
+        out = []
+        for stmt in stmts:
+            res = self.visit(stmt)
+            out.extend(res if isinstance(res, list) else [res])
+        return out
+
+    def _merge(self, cond, then, other):
+        """Both branches on every member, then numpy.where per assigned name."""
+        self.when += 1
+        tag = self.when
+        names_t = _assigned(then)
+        names_o = _assigned(other)
+        if not names_o <= names_t:
+            raise SyntaxError(f"WHEN: the else branch assigns names the branch does not: {sorted(names_o - names_t)}")
+        cname = f"_c{tag}"
+        out = [ast.Assign(targets=[ast.Name(cname, ast.Store())], value=cond)]
+        out += _rename(then, names_t, f"__t{tag}")
+        out += _rename(other, names_o, f"__f{tag}")
+        for nm in sorted(names_o):       # names only the branch assigns are its temporaries
+            out.append(ast.Assign(targets=[ast.Name(nm, ast.Store())],
+                                  value=_expr(f"_np.where({cname}, {nm}__t{tag}, {nm}__f{tag})")))
+        return out
+
+    # ---- expressions
+    def visit_Call(self, node):
+        node = self.generic_visit(node)
+        f = node.func.id if isinstance(node.func, ast.Name) else None
+        if f == "RINT" and self.scalar:
+            # numpy.rint for a float: round half to even, keeping the sign of a zero result (rint(-0.4) = -0.0)
+            (a,) = node.args
+            if not isinstance(a, ast.Name):
+                raise SyntaxError("RINT takes a name in the physics description")
+            return _expr(f"_copysign(round({a.id}), {a.id})")
+        elif f in _SELECT:
+            node.func = _expr(_SELECT[f][0 if self.scalar else 1])
+        elif f == "WHERE":
+            c, a, b = node.args
+            if self.scalar:
+                return ast.IfExp(test=c, body=a, orelse=b)
+            node.func = _expr("_np.where")
+        return node
+
+    def visit_Assign(self, node):
+        v = node.value
+        if isinstance(v, ast.Call) and isinstance(v.func, ast.Name) and v.func.id in _NUMPY:
+            fn = _NUMPY[v.func.id]
+            args = [self.visit(a) for a in v.args]
+            targets = [self.visit(t) for t in node.targets]
+            if self.scalar:
+                call = ast.Call(func=_expr(fn), args=[ast.List(elts=args, ctx=ast.Load())], keywords=[])
+                value = ast.Call(func=ast.Attribute(value=call, attr="tolist", ctx=ast.Load()), args=[], keywords=[])
+            else:                   # one call on the stacked members (rows are the values)
+                stack = ast.Call(func=_expr("_np.array"), args=[ast.List(elts=args, ctx=ast.Load())], keywords=[])
+                value = ast.Call(func=_expr(fn), args=[stack], keywords=[])
+            return ast.Assign(targets=targets, value=value)
+        return self.generic_visit(node)
+
+    def visit_BoolOp(self, node):
+        node = self.generic_visit(node)
+        if self.scalar:
+            return node
+        op = ast.BitAnd() if isinstance(node.op, ast.And) else ast.BitOr()
+        out = node.values[0]
+        for v in node.values[1:]:
+            out = ast.BinOp(left=out, op=op, right=v)
+        return out
+
+    def visit_UnaryOp(self, node):
+        node = self.generic_visit(node)
+        if isinstance(node.op, ast.Not) and not self.scalar:
+            return ast.UnaryOp(op=ast.Invert(), operand=node.operand)
+        return node
+
+
+def _assigned(stmts) -> set:
+    out = set()
+    for stmt in stmts:
+        for n in ast.walk(stmt):
+            if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store):
+                out.add(n.id)
+    return out
+
+
+def _rename(stmts, names, suffix):
+    class R(ast.NodeTransformer):
+        def visit_Name(self, node):
+            if node.id in names:
+                return ast.copy_location(ast.Name(node.id + suffix, node.ctx), node)
+            return node
+    return [R().visit(copy.deepcopy(s)) for s in stmts]
+
+
+def _expand(names: list) -> list:
+    """``s[*]`` -> s_0, s_1, s_2; ``phi[r]`` -> phi_0, phi_1 (the rotation joints); plain names stay."""
+    out = []
+    for nm in names:
+        if nm.endswith("[*]"):
+            out += [f"{nm[:-3]}_{i}" for i in FINGERS]
+        elif nm.endswith("[r]"):
+            out += [f"{nm[:-3]}_{m}" for m, _ in ROTS]
+        else:
+            out.append(nm)
+    return out
+
+
+def generate(section: Section, consts: dict, flags: dict, scalar: bool, fname: str | None = None) -> str:
+    """Python source of one kernel variant: ``def fname(group1, group2, ...)`` returning a list."""
+    tree = ast.parse(section.body)
+    spec = _Specialize(consts, flags, scalar)
+    body = spec._block(tree.body)
+    lines = [f"def {fname or section.name}({', '.join(section.args)}):"]
+    for group, names in section.args.items():
+        names = _expand(names)
+        if names:
+            lines.append(f"    {', '.join(names)}{',' if len(names) == 1 else ''} = {group}")
+    mod = ast.Module(body=body, type_ignores=[])
+    ast.fix_missing_locations(mod)
+    for line in ast.unparse(mod).splitlines():
+        lines.append("    " + line)
+    lines.append(f"    return [{', '.join(_expand(section.returns))}]")
+    return "\n".join(lines) + "\n"
+
+
+def _logaddexp0(v):
+    return np.logaddexp(0.0, v)
+
+
+def _rint(v: float) -> float:
+    """numpy.rint for a float: round half to even, keeping the sign of a zero result (rint(-0.4) = -0.0)."""
+    return math.copysign(round(v), v)
+
+
+def compile_kernel(source: str, fname: str):
+    """Compile one generated kernel; returns the function."""
+    namespace = {"_np": np, "_sqrt": math.sqrt, "_copysign": math.copysign, "_inf": math.inf,
+                 "_logaddexp0": _logaddexp0, "_rint": _rint}
+    exec(compile(source, f"<HandPlant {fname}>", "exec"), namespace)   # noqa: S102 - built from physics.py only
+    return namespace[fname]

@@ -1,0 +1,95 @@
+"""HandPlant's random draws: per-run, per-bend and their streams.
+
+Every Gaussian draw is truncated by resampling (a true truncated normal: a draw outside the bounds is drawn again
+from the same stream, so nothing piles up at the bounds): the lock position at +-lock_clip, the relative lock step
+at +-lock_step_clip, every other per-run Gaussian at +-3 standard deviations. An untruncated low lock step leaves a
+run below every training run of the contact model, which then flags a finger that is never touched.
+
+Streams (all from the member's own stream, so member k alone is bit-identical to member k of an ensemble): per
+member one ``init`` stream for the per-run draws, one per finger for the per-bend lock draws, one for the per-tick
+load-cell noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["TRUNC_SIGMA", "truncated_normals", "member_streams", "per_run_draws", "per_bend_draws"]
+
+#: every per-run Gaussian draw without its own bound is truncated at +- this many standard deviations
+TRUNC_SIGMA = 3.0
+
+
+@dataclass
+class Streams:
+    init: np.random.Generator
+    locks: list
+    noise: np.random.Generator
+
+
+def member_streams(rng) -> list:
+    """Per member: the init, lock (one per finger) and noise streams, spawned from the member's stream."""
+    out = []
+    for g in rng.generators:
+        st = g.spawn(5)
+        out.append(Streams(st[0], [st[1], st[2], st[3]], st[4]))
+    return out
+
+
+def _bound(clip: float, sd: float) -> float:
+    """A truncation of +-clip (in the draw's units) as a bound on the standard normal; inf if sd = 0."""
+    return math.inf if sd == 0.0 else clip / sd
+
+
+def truncated_normals(gen: np.random.Generator, bounds: np.ndarray) -> np.ndarray:
+    """Standard normals z_j with |z_j| <= bounds[j], by resampling from ``gen``."""
+    z = gen.standard_normal(bounds.shape[0])
+    bad = np.abs(z) > bounds
+    while bad.any():
+        z[bad] = gen.standard_normal(int(bad.sum()))
+        bad = np.abs(z) > bounds
+    return z
+
+
+def per_run_draws(p, gens: list) -> dict:
+    """The per-run draws of every member (arrays with a leading member axis)."""
+    det = p.deterministic
+    sd = (lambda v: 0.0) if det else (lambda v: v)       # noqa: E731
+    bounds = np.concatenate([np.full(3, TRUNC_SIGMA), np.full(3, _bound(p.lock_step_clip, p.lock_step_sd)),
+                             np.full(6, TRUNC_SIGMA), np.full(3, _bound(p.lock_clip, p.lock_sd))])
+    z = np.stack([truncated_normals(g, bounds) for g in gens])       # (n, 15), fixed layout
+    unif = np.stack([g.random(8) for g in gens])                      # (n, 8)
+    out = {
+        "ggain": np.asarray(p.gravity_gain) * (1.0 + sd(p.gravity_gain_sd) * z[:, 0:3]),
+        "lockf": np.asarray(p.lock_step) * (1.0 + sd(p.lock_step_sd) * z[:, 3:6]),
+        "o_run": sd(p.zero_sd) * z[:, 6:9],
+        "s_home": sd(p.home_sd) * z[:, 9:12],
+        "sL": np.asarray(p.lock_mean) + sd(p.lock_sd) * z[:, 12:15],
+    }
+    lo, hi = p.vibration_freq
+    out["vib_w"] = 2 * math.pi * (lo + (hi - lo) * unif[:, 0])
+    out["vib_ph"] = 2 * math.pi * unif[:, 1:4]
+    n = len(gens)
+    if p.object is not None:
+        spread = 0.0 if det else p.object.spread
+        out["obj_xy"] = np.asarray(p.object.position) + spread * (2.0 * unif[:, 4:6] - 1.0)
+    dist = p.disturbance
+    if dist is not None:
+        ds = 0.0 if det else dist.direction_spread
+        ang = (dist.direction + ds * (2.0 * unif[:, 6] - 1.0)) * (math.pi / 180.0)
+        out["dirx"], out["diry"] = np.cos(ang), np.sin(ang)
+    else:
+        out["dirx"], out["diry"] = np.zeros(n), np.zeros(n)
+    return out
+
+
+def per_bend_draws(p, finger: int, gens: list):
+    """New lock position and lock step of ``finger`` (0-based) for the members whose lock streams are ``gens``."""
+    bounds = np.array([_bound(p.lock_clip, p.lock_sd), _bound(p.lock_step_clip, p.lock_step_sd)])
+    z = np.stack([truncated_normals(g, bounds) for g in gens])
+    if p.deterministic:
+        z[:] = 0.0
+    return p.lock_mean[finger] + p.lock_sd * z[:, 0], p.lock_step[finger] * (1.0 + p.lock_step_sd * z[:, 1])

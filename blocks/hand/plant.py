@@ -1,0 +1,464 @@
+"""The HandPlant block: ports, parameters, random draws and the tick logic around the generated physics kernels."""
+
+from __future__ import annotations
+
+import inspect
+import math
+
+import numpy as np
+
+from sim.block import Block, Port
+from sim.errors import ParameterError
+
+from . import physics
+from .codegen import compile_kernel, generate
+from .draws import member_streams, per_bend_draws, per_run_draws
+from .kinematics import FINGER_BASES
+from .params import HandParams, parameters_doc, parse, signature_defaults
+from .state import HandState, names
+
+__all__ = ["HandPlant"]
+
+G = 9.81                                    # m/s^2
+DEG = math.pi / 180.0
+CHUNK = 1000                                # ticks of load-cell noise drawn at a time
+
+#: ground-truth per-finger ports, in output order (name, unit, doc)
+_TRUTH3 = (
+    ("s", "mm", "true lead-screw position"),
+    ("v", "mm/s", "true lead-screw speed"),
+    ("lock", "mm", "lock position s_L of the current bend"),
+    ("lam", "", "lock engagement lambda(s) in [0, 1]"),
+    ("fn", "N", "true contact normal force on the object"),
+    ("Ftip", "N", "force on the fingertip opposing its motion (object contact along -h, plus touch)"),
+    ("Lgrav", "N", "load-cell term: gravity g_i*F_grav"),
+    ("Llock", "N", "load-cell term: locking lambda*(dL + k_sp*(s - s_L)+)"),
+    ("Ldrag", "N", "load-cell term: linkage drag b_L*v"),
+    ("Lcontact", "N", "load-cell term: contact K_c*F_tip (+ vertical dz/ds part)"),
+    ("Lnoise", "N", "load-cell term: zeroing error + drift + white noise + vibration"),
+)
+
+
+def _outputs() -> dict:
+    out = {}
+    for i in (1, 2, 3):
+        out[f"E{i}"] = Port(feedthrough=(), unit="mm", doc=f"finger {i} lead-screw encoder (quantized)")
+    for i in (1, 2, 3):
+        out[f"L{i}"] = Port(feedthrough=(), unit="N", doc=f"finger {i} load cell (quantized, saturating)")
+    for m in (1, 3):
+        out[f"A{m}"] = Port(feedthrough=(), unit="deg", doc=f"finger {m} rotation encoder (quantized)")
+    for name, unit, doc in _TRUTH3:
+        for i in (1, 2, 3):
+            out[f"{name}{i}"] = Port(feedthrough=(), unit=unit, doc=f"truth: finger {i} {doc}")
+    for m in (1, 3):
+        out[f"phi{m}"] = Port(feedthrough=(), unit="deg", doc=f"truth: finger {m} rotation angle")
+    for i in (1, 2, 3):
+        out[f"X{i}"] = Port(shape=(3,), feedthrough=(), unit="mm", doc=f"truth: fingertip {i} centre (x, y, z)")
+    out["obj"] = Port(shape=(4,), feedthrough=(), unit="mm,deg", doc="truth: object pose (x, y, z, theta)")
+    out["slip"] = Port(feedthrough=(), unit="mm", doc="truth: vertical slip of the object since the lift (z down)")
+    out["dropped"] = Port(dtype=bool, feedthrough=(), doc="truth: the object was dropped (unsupported, untouched)")
+    for i in (1, 2, 3):
+        out[f"touching{i}"] = Port(dtype=bool, feedthrough=(), doc=f"truth: fingertip {i} touches the object")
+    return out
+
+
+_N_PLAIN = 8 + 3 * len(_TRUTH3) + 2         # scalar outputs before the fingertip vectors
+
+
+class _Ops:
+    """The few per-member operations of the tick logic, for floats (single run) or arrays (ensemble)."""
+
+    def __init__(self, scalar: bool):
+        self.scalar = scalar
+
+    def where(self, c, a, b):
+        if self.scalar:
+            return a if c else b
+        return np.where(c, a, b)
+
+    def any(self, v) -> bool:
+        return bool(v) if self.scalar or not isinstance(v, np.ndarray) else bool(v.any())
+
+    def sin(self, values: list) -> list:
+        """numpy's sine in both modes (numpy and the math module may differ in the last bit)."""
+        if self.scalar:
+            return np.sin(values).tolist()
+        return [np.sin(v) for v in values]
+
+
+_SCALAR, _ENSEMBLE = _Ops(True), _Ops(False)
+
+
+class HandPlant(Block):
+    inputs = {
+        **{f"u{i}": Port(default=0.0, unit="V", doc=f"finger {i} lead-screw motor command") for i in (1, 2, 3)},
+        **{f"ur{m}": Port(default=0.0, unit="V", doc=f"finger {m} rotation motor command") for m in (1, 3)},
+        "Fx": Port(default=0.0, unit="N", doc="external force on the object centre, x"),
+        "Fy": Port(default=0.0, unit="N", doc="external force on the object centre, y"),
+        **{f"touch{i}": Port(default=0.0, unit="N", doc=f"force on fingertip {i} opposing its motion")
+           for i in (1, 2, 3)},
+        "lift": Port(default=0.0, doc="> 0.5 removes the object's support"),
+    }
+    outputs = _outputs()
+    #: True takes the full contact path every step (tests compare it with the geometric skip)
+    always_contact = False
+
+    def __init__(self, **params):
+        self.params: HandParams = parse(params)
+        p = self.params
+        self.has_obj = p.object is not None
+        self.touches = [(t.finger - 1, t.at, t.peak, t.duration) for t in p.touches]
+        self.dt = None
+        self._kernels: dict = {}
+        self.generated_source: dict = {}
+
+    # ------------------------------------------------------------------ compile time
+    def configure(self, dt: float) -> None:
+        if not (isinstance(dt, (int, float)) and dt > 0 and math.isfinite(dt)):
+            raise ParameterError(f"HandPlant: sample time must be > 0, got {dt!r}")
+        self.dt = float(dt)
+        self.consts = _constants(self.params, self.dt)
+        self._consts_key = repr(sorted(self.consts.items())) + repr(self.params.rotation_self_lock)
+        self._kernels.clear()
+        self.generated_source.clear()
+
+    def kernel(self, section: str, scalar: bool, CONTACT=False, ROT=False, OBJ=False):
+        """The compiled kernel of one physics section for one mode and flag set (generated on first use)."""
+        key = (section, scalar, CONTACT, ROT, OBJ)
+        fn = self._kernels.get(key)
+        if fn is None:
+            if self.dt is None:
+                self.configure(1e-3)
+            flags = {"SELF_LOCK": self.params.rotation_self_lock, "CONTACT": CONTACT, "ROT": ROT, "OBJ": OBJ}
+            tag = "".join(k[0] for k, v in sorted(flags.items()) if v)
+            fname = f"{section}_{'scalar' if scalar else 'ensemble'}_{tag or 'plain'}"
+            ckey = (fname, self._consts_key)
+            if ckey not in _COMPILED:                  # plants with equal constants share their kernels
+                src = generate(physics.SECTIONS[section], self.consts, flags, scalar, fname)
+                _COMPILED[ckey] = (src, compile_kernel(src, fname))
+            self.generated_source[fname], fn = _COMPILED[ckey]
+            self._kernels[key] = fn
+        return fn
+
+    # ------------------------------------------------------------------ state
+    def init(self, n, rng):
+        if self.dt is None:
+            self.configure(1e-3)
+        p = self.params
+        scalar = n == 1
+        streams = member_streams(rng)
+        run = per_run_draws(p, [st.init for st in streams])           # {slot: (n,) or (n, 3)}
+        x = HandState(n=n, q=[], d=[])
+        x.lock_gen = [st.locks for st in streams]
+        x.noise_gen = [st.noise for st in streams]
+        d = {"sL": run["sL"], "lockf": run["lockf"], "ggain": run["ggain"], "o_run": run["o_run"],
+             "s_home": run["s_home"], "vib_ph": run["vib_ph"]}
+        dflat = []
+        for slot in physics.D:
+            base = slot[:-3] if slot.endswith("[*]") else slot
+            if slot.endswith("[*]"):
+                dflat += [d[base][:, i] for i in range(3)]
+            elif base == "zc0":
+                dflat.append(np.zeros(n))                      # set below, from the kinematics
+            else:
+                dflat.append(run[base])
+        x.d = [_mode(v, scalar) for v in dflat]
+        obj = p.object
+        s0 = np.asarray(p.s0, dtype=float)
+        phi0 = np.asarray(p.phi0, dtype=float) * DEG
+        q = {"s": [np.full(n, s0[i]) for i in range(3)], "v": [np.zeros(n)] * 3,
+             "phi": [np.full(n, phi0[m]) for m in range(2)], "w": [np.zeros(n)] * 2}
+        xy = run["obj_xy"] if obj is not None else np.zeros((n, 2))
+        sup = obj is not None and p.support is not None
+        q.update({"xo": xy[:, 0], "yo": xy[:, 1], "vxo": np.zeros(n), "vyo": np.zeros(n),
+                  "th": np.full(n, (obj.theta if obj else 0.0) * DEG), "om": np.zeros(n), "zo": np.zeros(n),
+                  "vz": np.zeros(n), "xit": [np.zeros(n)] * 3, "xiz": [np.zeros(n)] * 3,
+                  "sup": np.full(n, sup), "dropped": np.zeros(n, dtype=bool),
+                  "zlift": np.full(n, math.nan if sup or obj is None else 0.0)})
+        qflat = []
+        for slot in physics.Q:
+            base = slot[:-3] if slot[-3:] in ("[*]", "[r]") else slot
+            v = q[base]
+            qflat += list(v) if isinstance(v, list) else [v]
+        x.q = [_mode(v, scalar) for v in qflat]
+        x.kin = (self._kernels.get(("kinematics", scalar, False, False, False)) or self.kernel("kinematics", scalar))(x.q, x.d)
+        if obj is not None:
+            zt = x.kin[names(physics.KIN).index("z_0"):names(physics.KIN).index("z_2") + 1]
+            level = float(np.mean([np.atleast_1d(v)[0] for v in zt])) if obj.level is None else obj.level
+            x.d[names(physics.D).index("zc0")] = _mode(np.full(n, level), scalar)
+        x.tch = [0.0, 0.0, 0.0]
+        x.was_high = [_mode(np.full(n, s0[i] >= p.rebend_below), scalar) for i in range(3)]
+        x.pending = [_mode(np.zeros(n, dtype=bool), scalar) for _ in range(3)]
+        x.touch_t0 = [_mode(np.full(n, math.nan), scalar) for _ in self.touches]
+        x.ni = CHUNK
+        x.noise = [_mode(np.zeros(n), scalar)] * 6
+        self._draw_noise(x)
+        self._sense(x)
+        return x
+
+    # ------------------------------------------------------------------ noise
+    def _draw_noise(self, x: HandState) -> None:
+        """Advance the load cell's per-tick noise: white n(t) and the drift random walk d(t), 3 fingers each.
+
+        Each member's standard normals come from its own noise stream in chunks of CHUNK ticks (3 white, 3 drift
+        increments per tick); the drift is the running sum of its increments."""
+        p = self.params
+        if x.ni >= CHUNK:
+            W = np.stack([g.standard_normal((CHUNK, 6)) for g in x.noise_gen], axis=2)     # (CHUNK, 6, n)
+            if p.deterministic:
+                W[:] = 0.0
+            drift0 = np.array([np.atleast_1d(v) for v in x.noise[3:6]])                      # (3, n)
+            white = p.noise_sd * W[:, 0:3, :]
+            drift = drift0 + np.cumsum(p.drift_step * W[:, 3:6, :], axis=0)
+            if x.n == 1:
+                x.wbuf = np.concatenate([white, drift], axis=1)[:, :, 0].tolist()
+            else:
+                x.wbuf = np.concatenate([white, drift], axis=1)
+            x.ni = 0
+        x.noise = list(x.wbuf[x.ni])
+        x.ni += 1
+
+    # ------------------------------------------------------------------ outputs
+    def output(self, t, x, *u):
+        scalar = x.n == 1
+        ops = _SCALAR if scalar else _ENSEMBLE
+        a_v = 0.0 if self.params.deterministic else self.params.vibration
+        di = self._d_index
+        if a_v:
+            vw = x.d[di["vib_w"]]
+            vib = [a_v * v for v in ops.sin([vw * t + x.d[di[f"vib_ph_{i}"]] for i in range(3)])]
+        else:
+            vib = [0.0, 0.0, 0.0]
+        y = (self._kernels.get(("outputs", scalar, False, False, False)) or self.kernel("outputs", scalar))(x.q, x.d, x.kin, x.sense, x.noise + vib, x.tch)
+        k = _N_PLAIN
+        if scalar:
+            X = [np.array([y[k + i], y[k + 3 + i], y[k + 6 + i]]) for i in range(3)]
+            obj = np.array(y[k + 9:k + 13])
+            return (*y[:k], *X, obj, *y[k + 13:])
+        n = x.n
+        y = [v if isinstance(v, np.ndarray) and v.shape == (n,) else np.full(n, v) for v in y]
+        X = [np.stack([y[k + i], y[k + 3 + i], y[k + 6 + i]], axis=1) for i in range(3)]
+        obj = np.stack(y[k + 9:k + 13], axis=1)
+        return (*y[:k], *X, obj, *y[k + 13:])
+
+    @property
+    def _d_index(self) -> dict:
+        return _D_INDEX
+
+    # ------------------------------------------------------------------ update
+    def update(self, t, x, u1, u2, u3, ur1, ur3, fx, fy, t1, t2, t3, lift):
+        scalar = x.n == 1
+        ops = _SCALAR if scalar else _ENSEMBLE
+        tch = [t1, t2, t3]
+        if self.touches:
+            tch = self._touch_events(t, x, tch, ops)
+        x.tch = tch
+        q = x.q
+        fex, fey = self._external_force(t, x, fx, fy)
+        inp = [u1, u2, u3, ur1, ur3, *tch, fex, fey]
+        contact = False
+        moving = False
+        if self.has_obj:
+            self._support(t, x, lift, ops)
+            contact = self.always_contact or ops.any((self._kernels.get(("possible", scalar, False, False, False)) or self.kernel("possible", scalar))(q, x.kin, inp)[0])
+            # the object needs integrating unless it rests on its support, untouched and unpushed
+            moving = contact or ops.any(fex != 0.0) or ops.any(fey != 0.0) or ops.any(q[_Q_INDEX["sup"]] ^ True) \
+                or any(ops.any(q[_Q_INDEX[k]] != 0.0) for k in ("vxo", "vyo", "om", "vz", "zo"))
+        if scalar:
+            rot = contact or ur1 != 0.0 or ur3 != 0.0 or q[_W0] != 0.0 or q[_W1] != 0.0
+        else:
+            rot = contact or ops.any(ur1 != 0.0) or ops.any(ur3 != 0.0) or ops.any(q[_W0] != 0.0) or \
+                ops.any(q[_W1] != 0.0)
+        step = self._kernels.get(("step", scalar, contact, rot, moving)) or \
+            self.kernel("step", scalar, contact, rot, moving)
+        x.q = step(q, x.d, x.kin, inp)
+        self._draw_noise(x)
+        self._bends(x, ops)
+        x.kin = (self._kernels.get(("kinematics", scalar, False, False, False)) or self.kernel("kinematics", scalar))(x.q, x.d)
+        self._sense(x)
+        return x
+
+    def refresh(self, x: HandState) -> HandState:
+        """Recompute the kinematic map and the contact forces after the state was edited (``x.set``)."""
+        x.kin = self.kernel("kinematics", x.n == 1)(x.q, x.d)
+        self._sense(x)
+        return x
+
+    def _sense(self, x: HandState) -> None:
+        """Contact forces at the current state, and the dropped flag (latched once unsupported and untouched)."""
+        scalar = x.n == 1
+        if not self.has_obj:
+            zero = 0.0 if scalar else np.zeros(x.n)
+            no = False if scalar else np.zeros(x.n, dtype=bool)
+            x.sense = [zero] * 9 + [no] * 3
+            return
+        x.sense = (self._kernels.get(("sense", scalar, False, False, False)) or self.kernel("sense", scalar))(x.q, x.d, x.kin)
+        tc = x.sense[9:12]
+        i_sup, i_drop = _Q_INDEX["sup"], _Q_INDEX["dropped"]
+        untouched = (tc[0] | tc[1] | tc[2]) ^ True
+        x.q[i_drop] = x.q[i_drop] | ((x.q[i_sup] ^ True) & untouched)
+
+    def _support(self, t, x, lift, ops) -> None:
+        sp = self.params.support
+        if sp is None:
+            return
+        i_sup = _Q_INDEX["sup"]
+        sup = x.q[i_sup]
+        off = sp.remove_at is not None and t >= sp.remove_at - 1e-6 * self.dt
+        new = sup & (not off) & ((lift > 0.5) ^ True)
+        if ops.any(sup & (new ^ True)):
+            i_z, i_l = _Q_INDEX["zlift"], _Q_INDEX["zo"]
+            x.q[i_z] = ops.where(sup & (new ^ True), x.q[i_l], x.q[i_z])
+        x.q[i_sup] = new
+
+    def _external_force(self, t, x, fx, fy):
+        """The push of ``disturbance`` (ramp up, hold, ramp down, along the member's direction) plus Fx, Fy."""
+        dist = self.params.disturbance
+        if dist is None or not self.has_obj:
+            return fx, fy
+        t0, t1, rp = dist.start, dist.stop, dist.ramp
+        if rp > 0:
+            prof = min(max((t - t0) / rp, 0.0), 1.0) - min(max((t - t1) / rp, 0.0), 1.0)
+        else:
+            prof = float(t0 <= t < t1)
+        if prof == 0.0:
+            return fx, fy
+        F = dist.force * prof
+        return F * x.d[_D_INDEX["dirx"]] + fx, F * x.d[_D_INDEX["diry"]] + fy
+
+    def _touch_events(self, t, x, tch, ops):
+        """Configured touches: a half-sine force opposing finger i's motion, from the first tick with s_i >= at."""
+        tch = list(tch)
+        for j, (i, at, peak, dur) in enumerate(self.touches):
+            t0 = x.touch_t0[j]
+            trig = (t0 != t0) & (x.q[i] >= at)
+            if ops.any(trig):
+                t0 = x.touch_t0[j] = ops.where(trig, t, t0)
+            tau = (t - t0) * (1.0 / dur)
+            act = (tau >= 0.0) & (tau <= 1.0)
+            if ops.any(act):
+                f = peak * np.sin(math.pi * ops.where(act, tau, 0.0))
+                f = ops.where(act, float(f) if ops.scalar else f, 0.0)
+                tch[i] = tch[i] + f
+        return tch
+
+    def _bends(self, x: HandState, ops) -> None:
+        """Per-bend lock draws: a bend starts when s rises again after having fallen below ``rebend_below``."""
+        p = self.params
+        rb = p.rebend_below
+        for i in range(3):
+            s = x.q[i]
+            low = s < rb
+            if not ops.any(low):
+                x.was_high[i] = True if ops.scalar else np.ones(x.n, dtype=bool)
+                continue
+            fell = x.was_high[i] & low
+            x.pending[i] = x.pending[i] | fell
+            x.was_high[i] = x.was_high[i] & (fell ^ True)
+            start = x.pending[i] & (x.q[3 + i] > 0.0)
+            if ops.any(start):
+                members = [0] if ops.scalar else np.flatnonzero(start).tolist()
+                sL, lockf = per_bend_draws(p, i, [x.lock_gen[k][i] for k in members])
+                iL, iF = _D_INDEX[f"sL_{i}"], _D_INDEX[f"lockf_{i}"]
+                if ops.scalar:
+                    x.d[iL], x.d[iF] = float(sL[0]), float(lockf[0])
+                else:
+                    a, b = x.d[iL].copy(), x.d[iF].copy()
+                    a[members], b[members] = sL, lockf
+                    x.d[iL], x.d[iF] = a, b
+                x.pending[i] = x.pending[i] & (start ^ True)
+            x.was_high[i] = x.was_high[i] | (low ^ True)
+
+
+#: generated kernels by (name, constants): (source, function)
+_COMPILED: dict = {}
+_Q_INDEX = {nm: k for k, nm in enumerate(names(physics.Q))}
+_D_INDEX = {nm: k for k, nm in enumerate(names(physics.D))}
+_W0, _W1 = _Q_INDEX["w_0"], _Q_INDEX["w_1"]
+
+
+def _mode(v: np.ndarray, scalar: bool):
+    """A (n,) array as the slot value of the mode: its one element as a Python scalar, or a contiguous copy."""
+    v = np.asarray(v)
+    return v.tolist()[0] if scalar else np.ascontiguousarray(v).copy()
+
+
+def _constants(p: HandParams, dt: float) -> dict:
+    """The constants the physics description names, from the parameters and the control step dt (s)."""
+    h = dt / p.substeps
+    L1 = [ll[0] for ll in p.link_lengths]
+    L2 = [ll[1] for ll in p.link_lengths]
+    m1, m2 = p.link_masses
+    c1, c2 = p.link_centres
+    k1, k2 = p.kappa1 * DEG, p.kappa2 * DEG
+    a_s = p.m_eq * 1e-3 / h                             # m_eq kg -> N s^2/mm, over h
+    rot = p.rotation
+    J, b, kr = rot.J * 1e3, rot.b * 1e3, rot.k * 1e3      # kg m^2 -> N mm s^2; N m s -> N mm s; N m/V -> N mm/V
+    c = {
+        "NSUB": p.substeps, "H": h, "DT": dt, "INV_WS": 1.0 / p.smin_width, "WS": p.smin_width,
+        "INV_WL2": 2.0 / p.lock_width, "HALF_PI": 0.5 * math.pi, "K1": k1, "K2": k2, "L1": L1, "L2": L2,
+        "GA": [G * (m1 * c1 + m2 * L1[i]) for i in range(3)], "GC": G * m2 * c2,
+        "BX": [b_[0] for b_ in FINGER_BASES], "BY": [b_[1] for b_ in FINGER_BASES],
+        "A_S": a_s, "INV_S": 1.0 / (a_s + p.B_emf), "MU_SL": p.mu_sl, "FC0": p.F_c0, "GF": p.G_F,
+        "UMAX": p.u_max, "STROKE": p.stroke,
+        "KR": kr, "URMAX": rot.u_max, "JH": J / h, "INV_R": 1.0 / (J / h + b), "HJ": h / J,
+        "DAMP": 1.0 / (1.0 + h * b / J), "MU_R": rot.mu_sl, "TC0_R": rot.T_c0 * 1e3,
+        "PHI_LO": rot.lower * DEG, "PHI_HI": rot.upper * DEG,
+        "B_L": p.b_L, "KSP": list(p.k_sp), "KPRE": list(p.k_pre), "KPOST": list(p.k_post),
+        "RES_E": p.res_E, "INV_RES_E": 1.0 / p.res_E, "RES_L": p.res_L, "INV_RES_L": 1.0 / p.res_L,
+        "RES_A": p.res_A, "INV_RES_A": 1.0 / p.res_A, "L_RANGE": p.L_range, "INV_DEG": 1.0 / DEG,
+    }
+    o, ct = p.object, p.contact
+    R = o.radius if o else 1.0
+    mass = o.mass if o else 1.0
+    m_o = mass * 1e-3                                   # kg -> N s^2/mm
+    I_o = 0.5 * mass * R ** 2 * 1e-3                    # N mm s^2
+    c.update({
+        "RT_O": R + p.tip_radius, "H2_O": 0.5 * (o.height if o else 1.0), "KC": ct.k, "CC": ct.c, "KT": ct.k_t,
+        "CT": ct.c_t, "MU": ct.mu, "R_O": R, "HM": h / m_o, "HI": h / I_o, "W_O": mass * G,
+        "FLOOR": o.floor if o else 1.0, "MU_REST": (p.support.mu if p.support is not None else 0.3),
+        "TWO3R": (2.0 / 3.0) * R, "INV_M": 1.0 / m_o,
+        # bounds of the contact-possible test (physics.POSSIBLE)
+        "JR_MAX": max(L1[i] * k1 + L2[i] * max(k1, k2) for i in range(3)), "RMAX": max(L1[i] + L2[i] for i in range(3)),
+        "VTERM": (p.G_F * p.u_max / p.B_emf if p.B_emf > 0 and p.mu_sl >= 1.0 else math.inf),
+        "WTERM": (kr * rot.u_max / b if b > 0 else math.inf),
+    })
+    return c
+
+
+def _signature():
+    params = [inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD)]
+    for name, default in signature_defaults().items():
+        params.append(inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default))
+    return inspect.Signature(params)
+
+
+HandPlant.__init__.__signature__ = _signature()
+HandPlant.__doc__ = """The lumped Jinki hand: three self-locking lead-screw fingers, load cells, rotation joints, an object.
+
+Inputs (all default to 0, so a diagram wires only what it drives): ``u1, u2, u3`` lead-screw motor commands
+(V, saturated at +-u_max), ``ur1, ur3`` rotation motor commands (V), ``Fx, Fy`` an external force on the object
+centre (N, added to ``disturbance``), ``touch1..3`` a force on fingertip i opposing its motion (N, added to
+``touches``), ``lift`` (> 0.5 removes the support).
+
+Outputs, sensors (quantized, what a controller may read): ``E1..3`` (mm), ``L1..3`` (N), ``A1, A3`` (deg).
+Ground truth (for tests and reports): ``s1..3`` ``v1..3`` ``lock1..3`` ``lam1..3`` ``fn1..3`` ``Ftip1..3``,
+the load-cell decomposition ``Lgrav1..3 + Llock1..3 + Ldrag1..3 + Lcontact1..3 + Lnoise1..3`` (= L before
+quantization and saturation), ``phi1, phi3`` (deg), fingertip centres ``X1..3`` = (x, y, z) mm (z: depth below
+the palm), the object pose ``obj`` = (x, y, z mm, theta deg; z down, 0 = on the support), ``slip`` (mm the object
+slid down since the support was removed), ``dropped`` (true once the object is unsupported and no fingertip touches
+it; latched) and ``touching1..3``. No output reads an input at the same tick.
+
+Equations (docs/model.md has them in full, with the parameters): per finger a DC motor drives a self-locking lead
+screw (Karnopp friction mu_sl |F_load| + F_c0, solved implicitly per sub-step, so the load alone never moves it);
+the finger bends about its base until the self-lock near 45 mm (a per-bend random position), then only the distal
+link bends; the load cell sees gravity, the lock step and return spring, linkage drag, the contact force through
+K_c = (dr/ds)(k_pre (1 - lam) + k_post lam), zeroing error, drift, noise and vibration. Rotation joints of
+fingers 1 and 3 are backdrivable (or self-locking). The object is a finite cylinder on a support, touched through
+contact springs with bristle friction; once unsupported it hangs on friction, may slip and is dropped to a floor.
+
+Per-finger parameters take one number (all fingers) or a list of three. The physics is one description
+(``blocks/hand/physics.py``) compiled into a float kernel for single runs and a numpy kernel for ensembles, bit for
+bit the same; ``generated_source`` holds the kernels.
+
+""" + parameters_doc()
