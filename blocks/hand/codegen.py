@@ -16,8 +16,14 @@ array lengths), and only outside the sub-step loop.
 The description's conventions:
 
 - ``for i in FINGERS:`` (``FINGERS`` = 0, 1, 2) and ``for m, i in ROTS:`` (the rotation joints m = 0, 1 of fingers
-  i = 0, 2) are unrolled; ``name[i]`` with a lower-case name becomes the local ``name_0``, ``name_1``, ...; an
-  upper-case ``NAME[i]`` is a per-finger constant and becomes its float literal.
+  i = 0, 2): the scalar kernel unrolls them (``name[i]`` becomes the local ``name_0``, ``name_1``, ...; an
+  upper-case ``NAME[i]`` is a per-finger constant and becomes its float literal); the ensemble kernel runs the body
+  once on (3, n) arrays, one row per finger (``name[i]`` is the array, ``NAME[i]`` a (3, 1) column; inside a ROTS
+  loop ``name[m]`` is a (2, n) array and ``name[i]`` the finger rows 0 and 2). Outside the loops ``name[k]`` reads
+  finger k (one finger's value is written only inside a loop).
+- ``x[ALL], y[ROT] = SIN(a[ALL], b[ROT])`` applies a numpy function elementwise to every finger's (joint's) value:
+  one numpy call on a short list in the scalar kernel, one per array in the ensemble kernel;
+  ``x[ALL] = FINGERWISE(a, b, c)`` sets the three fingers' values.
 - Upper-case names are constants (``H``, ``MU_SL``, ...), written into the kernel as float literals
   (``repr(float)`` round-trips exactly); upper-case flags (``CONTACT``, ``OBJ``, ...) in ``if FLAG:`` select the
   code of a kernel variant at generation time.
@@ -25,7 +31,6 @@ The description's conventions:
   kernel a real ``if``; in the ensemble kernel both branches run and every name they assign is merged with
   ``numpy.where``. Such branches assign only fresh names; the names the ``else`` branch assigns are the results
   (merged), the others the branch's temporaries.
-- ``a, b, c = SIN(x, y, z)`` applies a numpy function elementwise to several values at once.
 
 The generated source is built from the description and numbers only (never from user text), and is kept for
 inspection (``HandPlant.generated_source``).
@@ -39,7 +44,7 @@ import math
 
 import numpy as np
 
-__all__ = ["Section", "generate", "compile_kernel", "FINGERS", "ROTS"]
+__all__ = ["Section", "generate", "compile_kernel", "layout", "FINGERS", "ROTS"]
 
 FINGERS = (0, 1, 2)
 ROTS = ((0, 0), (1, 2))
@@ -61,12 +66,14 @@ def _expr(text: str) -> ast.expr:
 
 
 class _Specialize(ast.NodeTransformer):
-    """Unroll finger loops, substitute constants and flags, lower the selection functions for one target."""
+    """Unroll (scalar) or vectorize (ensemble) the finger loops, substitute constants and flags, lower the
+    selection functions for one target."""
 
     def __init__(self, consts: dict, flags: dict, scalar: bool):
         self.consts, self.flags, self.scalar = consts, flags, scalar
-        self.env: dict = {}          # loop variables -> int
+        self.env: dict = {}          # loop variables -> int (scalar) or a marker (ensemble)
         self.when = 0
+        self.columns: dict = {}      # ensemble: per-finger constants as (k, 1) columns, by name
 
     # ---- constants, loop variables and per-finger names
     def _literal(self, value):
@@ -79,37 +86,67 @@ class _Specialize(ast.NodeTransformer):
             return _expr("_inf" if v > 0 else "(-_inf)")
         return ast.Constant(v)
 
+    def _column(self, base, rows):
+        name = f"_col_{base}" if rows == FINGERS else f"_rcol_{base}"
+        self.columns[name] = [float(self.consts[base][k]) for k in rows]
+        return ast.Name(name, ast.Load())
+
     def visit_Name(self, node):
         if node.id in self.env:
-            return ast.Constant(self.env[node.id])
+            if isinstance(self.env[node.id], int):
+                return ast.Constant(self.env[node.id])
+            raise SyntaxError(f"loop variable {node.id} used outside a subscript in the physics description")
         if node.id in self.consts:
             return self._literal(self.consts[node.id])
         return node
 
     def visit_Subscript(self, node):
-        node.slice = self.visit(node.slice)
-        if isinstance(node.value, ast.Name) and isinstance(node.slice, ast.Constant):
-            k = node.slice.value
-            base = node.value.id
+        sl = node.slice
+        if not isinstance(node.value, ast.Name):
+            raise SyntaxError(f"unsupported subscript in the physics description: {ast.unparse(node)}")
+        base = node.value.id
+        store = isinstance(node.ctx, ast.Store)
+        marker = self.env.get(sl.id) if isinstance(sl, ast.Name) else None
+        if isinstance(marker, str):                      # ensemble: a vectorized loop index
+            if marker == "finger":                       # for i in FINGERS: x[i] is the (3, n) array x
+                return self._column(base, FINGERS) if base in self.consts else ast.Name(base, node.ctx)
+            if marker == "rot":                          # for m, i in ROTS: x[m] is the (2, n) array x
+                return ast.Name(base, node.ctx)
+            # marker == "rot_finger": x[i] with i = 0, 2 are the rows 0 and 2 of the finger array x
+            if base in self.consts:
+                return self._column(base, (0, 2))
+            if store:
+                raise SyntaxError(f"{base}[i] is read-only inside a ROTS loop")
+            return ast.Subscript(value=ast.Name(base, ast.Load()),
+                                 slice=ast.Slice(lower=None, upper=None, step=ast.Constant(2)), ctx=ast.Load())
+        sl = self.visit(sl)
+        if isinstance(sl, ast.Constant):
+            k = sl.value
             if base in self.consts:
                 return self._literal(self.consts[base][k])
-            return ast.copy_location(ast.Name(f"{base}_{k}", node.ctx), node)
+            if self.scalar:
+                return ast.copy_location(ast.Name(f"{base}_{k}", node.ctx), node)
+            if store:
+                raise SyntaxError(f"{base}[{k}] = ...: write one finger's value inside a finger loop instead")
+            return ast.Subscript(value=ast.Name(base, ast.Load()), slice=ast.Constant(k), ctx=ast.Load())
         raise SyntaxError(f"unsupported subscript in the physics description: {ast.unparse(node)}")
 
     def visit_For(self, node):
         it = node.iter
         if isinstance(it, ast.Name) and it.id in ("FINGERS", "ROTS"):
+            targets = [t.id for t in node.target.elts] if isinstance(node.target, ast.Tuple) else [node.target.id]
+            if not self.scalar:                          # one vectorized pass over the fingers (or joints)
+                saved = dict(self.env)
+                self.env.update(dict(zip(targets, ("finger",) if it.id == "FINGERS" else ("rot", "rot_finger"))))
+                out = self._block(copy.deepcopy(node.body))
+                self.env = saved
+                return out
             out = []
             for item in (FINGERS if it.id == "FINGERS" else ROTS):
-                if isinstance(node.target, ast.Tuple):
-                    binding = dict(zip([t.id for t in node.target.elts], item))
-                else:
-                    binding = {node.target.id: item}
+                binding = dict(zip(targets, item if isinstance(item, tuple) else (item,)))
                 saved = dict(self.env)
                 self.env.update(binding)
-                for stmt in node.body:
-                    res = self.visit(copy.deepcopy(stmt))
-                    out.extend(res if isinstance(res, list) else [res])
+                out.extend(self._block(copy.deepcopy(node.body)))
                 self.env = saved
             return out
         return self.generic_visit(node)
@@ -119,11 +156,7 @@ class _Specialize(ast.NodeTransformer):
         t = node.test
         if isinstance(t, ast.Name) and t.id in self.flags:
             body = node.body if self.flags[t.id] else node.orelse
-            out = []
-            for stmt in body:
-                res = self.visit(stmt)
-                out.extend(res if isinstance(res, list) else [res])
-            return out or [ast.Pass()]
+            return self._block(body) or [ast.Pass()]
         if isinstance(t, ast.Call) and isinstance(t.func, ast.Name) and t.func.id == "WHEN":
             cond = self.visit(t.args[0])
             then = self._block(node.body)
@@ -176,19 +209,38 @@ class _Specialize(ast.NodeTransformer):
             node.func = _expr("_np.where")
         return node
 
+    def _group(self, e):
+        """``x[ALL]`` / ``x[ROT]`` -> the element names (scalar) or the array name (ensemble); others as they are."""
+        if isinstance(e, ast.Subscript) and isinstance(e.slice, ast.Name) and e.slice.id in ("ALL", "ROT"):
+            base = e.value.id
+            if not self.scalar:
+                return [ast.Name(base, e.ctx)]
+            idx = FINGERS if e.slice.id == "ALL" else tuple(range(len(ROTS)))
+            return [ast.Name(f"{base}_{k}", e.ctx) for k in idx]
+        return [self.visit(e)]
+
     def visit_Assign(self, node):
         v = node.value
-        if isinstance(v, ast.Call) and isinstance(v.func, ast.Name) and v.func.id in _NUMPY:
+        if isinstance(v, ast.Call) and isinstance(v.func, ast.Name) and v.func.id in (*_NUMPY, "FINGERWISE"):
+            tnode = node.targets[0]
+            telts = tnode.elts if isinstance(tnode, ast.Tuple) else [tnode]
+            targets = [t for e in telts for t in self._group(e)]
+            args = [a for e in v.args for a in self._group(e)]
+            tgt = ast.Tuple(elts=targets, ctx=ast.Store()) if len(targets) > 1 else targets[0]
+            if v.func.id == "FINGERWISE":
+                if self.scalar:
+                    value = ast.Tuple(elts=args, ctx=ast.Load())
+                else:
+                    value = ast.Call(func=_expr("_fw"), args=args, keywords=[])
+                return ast.Assign(targets=[tgt], value=value)
             fn = _NUMPY[v.func.id]
-            args = [self.visit(a) for a in v.args]
-            targets = [self.visit(t) for t in node.targets]
             if self.scalar:
                 call = ast.Call(func=_expr(fn), args=[ast.List(elts=args, ctx=ast.Load())], keywords=[])
                 value = ast.Call(func=ast.Attribute(value=call, attr="tolist", ctx=ast.Load()), args=[], keywords=[])
-            else:                   # one call on the stacked members (rows are the values)
-                stack = ast.Call(func=_expr("_np.array"), args=[ast.List(elts=args, ctx=ast.Load())], keywords=[])
-                value = ast.Call(func=_expr(fn), args=[stack], keywords=[])
-            return ast.Assign(targets=targets, value=value)
+            else:                   # one call per group array
+                calls = [ast.Call(func=_expr(fn), args=[a], keywords=[]) for a in args]
+                value = ast.Tuple(elts=calls, ctx=ast.Load()) if len(calls) > 1 else calls[0]
+            return ast.Assign(targets=[tgt], value=value)
         return self.generic_visit(node)
 
     def visit_BoolOp(self, node):
@@ -239,22 +291,44 @@ def _expand(names: list) -> list:
     return out
 
 
+def layout(names: list, scalar: bool) -> list:
+    """The slots of a group in one mode: every element a slot (scalar), or one (3, n) / (2, n) array per
+    per-finger / per-joint name (ensemble)."""
+    if scalar:
+        return _expand(names)
+    return [nm[:-3] if nm[-3:] in ("[*]", "[r]") else nm for nm in names]
+
+
 def generate(section: Section, consts: dict, flags: dict, scalar: bool, fname: str | None = None) -> str:
     """Python source of one kernel variant: ``def fname(group1, group2, ...)`` returning a list."""
     tree = ast.parse(section.body)
     spec = _Specialize(consts, flags, scalar)
     body = spec._block(tree.body)
-    lines = [f"def {fname or section.name}({', '.join(section.args)}):"]
+    lines = [f"{name} = _np.array({vals!r}).reshape(-1, 1)" for name, vals in sorted(spec.columns.items())]
+    lines.append(f"def {fname or section.name}({', '.join(section.args)}):")
     for group, names in section.args.items():
-        names = _expand(names)
+        names = layout(names, scalar)
         if names:
             lines.append(f"    {', '.join(names)}{',' if len(names) == 1 else ''} = {group}")
     mod = ast.Module(body=body, type_ignores=[])
     ast.fix_missing_locations(mod)
     for line in ast.unparse(mod).splitlines():
         lines.append("    " + line)
-    lines.append(f"    return [{', '.join(_expand(section.returns))}]")
+    lines.append(f"    return [{', '.join(layout(section.returns, scalar))}]")
     return "\n".join(lines) + "\n"
+
+
+def _fw(*values):
+    """Per-finger values (arrays of n members or numbers) as one (k, n) array (ensemble kernels)."""
+    n = 1
+    for v in values:
+        if v.__class__ is np.ndarray and v.ndim:
+            n = v.shape[-1]
+            break
+    out = np.empty((len(values), n))
+    for j, v in enumerate(values):
+        out[j] = v
+    return out
 
 
 def _logaddexp0(v):
@@ -269,6 +343,6 @@ def _rint(v: float) -> float:
 def compile_kernel(source: str, fname: str):
     """Compile one generated kernel; returns the function."""
     namespace = {"_np": np, "_sqrt": math.sqrt, "_copysign": math.copysign, "_inf": math.inf,
-                 "_logaddexp0": _logaddexp0, "_rint": _rint}
+                 "_logaddexp0": _logaddexp0, "_rint": _rint, "_fw": _fw}
     exec(compile(source, f"<HandPlant {fname}>", "exec"), namespace)   # noqa: S102 - built from physics.py only
     return namespace[fname]

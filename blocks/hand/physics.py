@@ -17,8 +17,8 @@ from .codegen import Section
 Q = ["s[*]", "v[*]", "phi[r]", "w[r]", "xo", "yo", "vxo", "vyo", "th", "om", "zo", "vz", "xit[*]", "xiz[*]",
      "sup", "dropped", "zlift"]
 D = ["sL[*]", "lockf[*]", "ggain[*]", "o_run[*]", "s_home[*]", "vib_w", "vib_ph[*]", "dirx", "diry", "zc0"]
-KIN = ["r[*]", "z[*]", "drds[*]", "dzds[*]", "Fgrav[*]", "lam[*]", "smax[*]", "hx[*]", "hy[*]", "dhx[r]",
-       "dhy[r]", "X[*]", "Y[*]"]
+KIN = ["r[*]", "z[*]", "drds[*]", "dzds[*]", "Fgrav[*]", "lam[*]", "smax[*]", "hx[*]", "hy[*]", "dhx[*]",
+       "dhy[*]", "X[*]", "Y[*]"]
 INP = ["u[*]", "ur[r]", "tch[*]", "fex", "fey"]
 SENSE = ["fn[*]", "fh[*]", "Fzo[*]", "tc[*]"]
 NOISE = ["white[*]", "drift[*]", "vib[*]"]
@@ -36,8 +36,8 @@ for i in FINGERS:
     t[i] = (sL[i] - s[i]) * INV_WS
     at[i] = -ABS(t[i])
     g2[i] = (s[i] - sL[i]) * INV_WL2
-e[0], e[1], e[2], eg[0], eg[1], eg[2] = EXP(at[0], at[1], at[2], g2[0], g2[1], g2[2])
-l1p[0], l1p[1], l1p[2] = LOG1P(e[0], e[1], e[2])
+e[ALL], eg[ALL] = EXP(at[ALL], g2[ALL])
+l1p[ALL] = LOG1P(e[ALL])
 for i in FINGERS:
     sp[i] = MAX(t[i], 0.0) + l1p[i]
     smin[i] = sL[i] - WS * sp[i]
@@ -48,27 +48,22 @@ for i in FINGERS:
     q12[i] = q1[i] + K2 * smax[i]
     dq1[i] = K1 * sig[i]
     dq12[i] = K2 + (K1 - K2) * sig[i]
-(s1[0], s1[1], s1[2], s12[0], s12[1], s12[2], sph[0], sph[1],
- c1[0], c1[1], c1[2], c12[0], c12[1], c12[2], cph[0], cph[1]) = SIN(
-    q1[0], q1[1], q1[2], q12[0], q12[1], q12[2], phi[0], phi[1],
-    q1[0] + HALF_PI, q1[1] + HALF_PI, q1[2] + HALF_PI, q12[0] + HALF_PI, q12[1] + HALF_PI, q12[2] + HALF_PI,
-    phi[0] + HALF_PI, phi[1] + HALF_PI)
+    q1c[i] = q1[i] + HALF_PI
+    q12c[i] = q12[i] + HALF_PI
+for m, i in ROTS:
+    phic[m] = phi[m] + HALF_PI
+s1[ALL], s12[ALL], sph[ROT], c1[ALL], c12[ALL], cph[ROT] = SIN(q1[ALL], q12[ALL], phi[ROT], q1c[ALL], q12c[ALL],
+                                                              phic[ROT])
 for i in FINGERS:
     r[i] = L1[i] * s1[i] + L2[i] * s12[i]
     z[i] = L1[i] * c1[i] + L2[i] * c12[i]
     drds[i] = L1[i] * c1[i] * dq1[i] + L2[i] * c12[i] * dq12[i]
     dzds[i] = -(L1[i] * s1[i] * dq1[i] + L2[i] * s12[i] * dq12[i])
     Fgrav[i] = GA[i] * s1[i] * dq1[i] + GC * s12[i] * dq12[i]
-hx[0] = sph[0]
-hy[0] = -cph[0]
-hx[1] = 0.0
-hy[1] = 1.0
-hx[2] = -sph[1]
-hy[2] = -cph[1]
-dhx[0] = cph[0]
-dhy[0] = sph[0]
-dhx[1] = -cph[1]
-dhy[1] = sph[1]
+hx[ALL] = FINGERWISE(sph[0], 0.0, -sph[1])
+hy[ALL] = FINGERWISE(-cph[0], 1.0, -cph[1])
+dhx[ALL] = FINGERWISE(cph[0], 0.0, -cph[1])
+dhy[ALL] = FINGERWISE(sph[0], 0.0, sph[1])
 for i in FINGERS:
     X[i] = BX[i] + r[i] * hx[i]
     Y[i] = BY[i] + r[i] * hy[i]
@@ -120,15 +115,13 @@ for i in FINGERS:
 
 # the fingertips' velocities at the current state (screw and rotation joint along the step's Jacobians)
 _TIP_VELOCITY = """
+wf[ALL] = FINGERWISE(w[0], 0.0, w[1])
 for i in FINGERS:
     dv[i] = drds[i] * v[i]
-    VX[i] = dv[i] * hx[i]
-    VY[i] = dv[i] * hy[i]
+    cw[i] = r[i] * wf[i]
+    VX[i] = dv[i] * hx[i] + cw[i] * dhx[i]
+    VY[i] = dv[i] * hy[i] + cw[i] * dhy[i]
     VZ[i] = dzds[i] * v[i]
-for m, i in ROTS:
-    cw[m] = r[i] * w[m]
-    VX[i] = VX[i] + cw[m] * dhx[m]
-    VY[i] = VY[i] + cw[m] * dhy[m]
 """
 
 # ---------------------------------------------------------------------------------------------- one control step
@@ -158,21 +151,20 @@ if ROT:
         tcm[m] = 0.0
 for _ in range(NSUB):
     if CONTACT:
+        dph[ALL] = FINGERWISE(phi[0] - phi0[0], 0.0, phi[1] - phi0[1])
         for i in FINGERS:
             ds[i] = (s[i] - s0[i]) * drds[i]
-            PX[i] = X[i] + ds[i] * hx[i]
-            PY[i] = Y[i] + ds[i] * hy[i]
+            cr[i] = dph[i] * r[i]
+            PX[i] = (X[i] + ds[i] * hx[i]) + cr[i] * dhx[i]
+            PY[i] = (Y[i] + ds[i] * hy[i]) + cr[i] * dhy[i]
             PZ[i] = z[i] + (s[i] - s0[i]) * dzds[i]
-        for m, i in ROTS:
-            cr[m] = (phi[m] - phi0[m]) * r[i]
-            PX[i] = PX[i] + cr[m] * dhx[m]
-            PY[i] = PY[i] + cr[m] * dhy[m]
         TIP_VELOCITY
         CONTACT_FORCES
         for i in FINGERS:
             Fl[i] = F0[i] + (drds[i] * (Fpx[i] * hx[i] + Fpy[i] * hy[i]) + dzds[i] * Fzo[i])
             cc[i] = WHERE(tc[i], GU[i] - Fl[i], cc0[i])
             Fm[i] = WHERE(tc[i], MU_SL * ABS(Fl[i]) + FC0, Fm0[i])
+            tcf[i] = WHERE(tc[i], -(r[i] * (Fpx[i] * dhx[i] + Fpy[i] * dhy[i])), 0.0)
     for i in FINGERS:
         p[i] = A_S * v[i] + cc[i]
         v[i] = COPYSIGN(MAX(ABS(p[i]) - Fm[i], 0.0), p[i]) * INV_S
@@ -182,7 +174,7 @@ for _ in range(NSUB):
     if ROT:
         for m, i in ROTS:
             if CONTACT:
-                tcm[m] = WHERE(tc[i], -(r[i] * (Fpx[i] * dhx[m] + Fpy[i] * dhy[m])), 0.0)
+                tcm[m] = tcf[i]
                 tq[m] = WHERE(tc[i], tm[m] + tcm[m], tm[m])
             if SELF_LOCK:
                 pr[m] = JH * w[m] + tq[m]

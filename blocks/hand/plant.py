@@ -11,11 +11,11 @@ from sim.block import Block, Port
 from sim.errors import ParameterError
 
 from . import physics
-from .codegen import compile_kernel, generate
+from .codegen import _fw, compile_kernel, generate
 from .draws import member_streams, per_bend_draws, per_run_draws
 from .kinematics import FINGER_BASES
 from .params import HandParams, parameters_doc, parse, signature_defaults
-from .state import HandState, names
+from .state import LAYOUTS, HandState
 
 __all__ = ["HandPlant"]
 
@@ -147,51 +147,42 @@ class HandPlant(Block):
         p = self.params
         scalar = n == 1
         streams = member_streams(rng)
-        run = per_run_draws(p, [st.init for st in streams])           # {slot: (n,) or (n, 3)}
+        run = per_run_draws(p, [st.init for st in streams])           # {name: (n,) or (n, 3)}
         x = HandState(n=n, q=[], d=[])
         x.lock_gen = [st.locks for st in streams]
         x.noise_gen = [st.noise for st in streams]
-        d = {"sL": run["sL"], "lockf": run["lockf"], "ggain": run["ggain"], "o_run": run["o_run"],
-             "s_home": run["s_home"], "vib_ph": run["vib_ph"]}
-        dflat = []
-        for slot in physics.D:
-            base = slot[:-3] if slot.endswith("[*]") else slot
-            if slot.endswith("[*]"):
-                dflat += [d[base][:, i] for i in range(3)]
-            elif base == "zc0":
-                dflat.append(np.zeros(n))                      # set below, from the kinematics
-            else:
-                dflat.append(run[base])
-        x.d = [_mode(v, scalar) for v in dflat]
+        el = {}
+        for name in ("sL", "lockf", "ggain", "o_run", "s_home", "vib_ph"):
+            for i in range(3):
+                el[f"{name}_{i}"] = run[name][:, i]
+        el.update({"vib_w": run["vib_w"], "dirx": run["dirx"], "diry": run["diry"], "zc0": np.zeros(n)})
+        x.d = x.layout("d").pack(el, n)
         obj = p.object
-        s0 = np.asarray(p.s0, dtype=float)
-        phi0 = np.asarray(p.phi0, dtype=float) * DEG
-        q = {"s": [np.full(n, s0[i]) for i in range(3)], "v": [np.zeros(n)] * 3,
-             "phi": [np.full(n, phi0[m]) for m in range(2)], "w": [np.zeros(n)] * 2}
-        xy = run["obj_xy"] if obj is not None else np.zeros((n, 2))
         sup = obj is not None and p.support is not None
-        q.update({"xo": xy[:, 0], "yo": xy[:, 1], "vxo": np.zeros(n), "vyo": np.zeros(n),
-                  "th": np.full(n, (obj.theta if obj else 0.0) * DEG), "om": np.zeros(n), "zo": np.zeros(n),
-                  "vz": np.zeros(n), "xit": [np.zeros(n)] * 3, "xiz": [np.zeros(n)] * 3,
-                  "sup": np.full(n, sup), "dropped": np.zeros(n, dtype=bool),
-                  "zlift": np.full(n, math.nan if sup or obj is None else 0.0)})
-        qflat = []
-        for slot in physics.Q:
-            base = slot[:-3] if slot[-3:] in ("[*]", "[r]") else slot
-            v = q[base]
-            qflat += list(v) if isinstance(v, list) else [v]
-        x.q = [_mode(v, scalar) for v in qflat]
-        x.kin = (self._kernels.get(("kinematics", scalar, False, False, False)) or self.kernel("kinematics", scalar))(x.q, x.d)
+        xy = run["obj_xy"] if obj is not None else np.zeros((n, 2))
+        z = np.zeros(n)
+        el = {f"s_{i}": np.full(n, float(p.s0[i])) for i in range(3)}
+        el.update({f"v_{i}": z for i in range(3)})
+        el.update({f"phi_{m}": np.full(n, p.phi0[m] * DEG) for m in range(2)})
+        el.update({f"w_{m}": z for m in range(2)})
+        el.update({f"xit_{i}": z for i in range(3)})
+        el.update({f"xiz_{i}": z for i in range(3)})
+        el.update({"xo": xy[:, 0], "yo": xy[:, 1], "vxo": z, "vyo": z, "th": np.full(n, (obj.theta if obj else 0.0) * DEG),
+                   "om": z, "zo": z, "vz": z, "sup": np.full(n, sup), "dropped": np.zeros(n, dtype=bool),
+                   "zlift": np.full(n, math.nan if sup or obj is None else 0.0)})
+        x.q = x.layout("q").pack(el, n)
+        self.refresh(x, sense=False)
         if obj is not None:
-            zt = x.kin[names(physics.KIN).index("z_0"):names(physics.KIN).index("z_2") + 1]
-            level = float(np.mean([np.atleast_1d(v)[0] for v in zt])) if obj.level is None else obj.level
-            x.d[names(physics.D).index("zc0")] = _mode(np.full(n, level), scalar)
-        x.tch = [0.0, 0.0, 0.0]
-        x.was_high = [_mode(np.full(n, s0[i] >= p.rebend_below), scalar) for i in range(3)]
+            z0 = [x.get("kin", f"z_{i}")[0] for i in range(3)]
+            level = float(np.mean(z0)) if obj.level is None else obj.level
+            x.set("d", "zc0", level)
+        zero = 0.0 if scalar else np.zeros(n)
+        x.tch = [zero] * 3 if scalar else [np.zeros((3, n))]
+        x.was_high = [_mode(np.full(n, p.s0[i] >= p.rebend_below), scalar) for i in range(3)]
         x.pending = [_mode(np.zeros(n, dtype=bool), scalar) for _ in range(3)]
         x.touch_t0 = [_mode(np.full(n, math.nan), scalar) for _ in self.touches]
         x.ni = CHUNK
-        x.noise = [_mode(np.zeros(n), scalar)] * 6
+        x.noise = [0.0] * 6 if scalar else [np.zeros((3, n)), np.zeros((3, n))]
         self._draw_noise(x)
         self._sense(x)
         return x
@@ -203,113 +194,127 @@ class HandPlant(Block):
         Each member's standard normals come from its own noise stream in chunks of CHUNK ticks (3 white, 3 drift
         increments per tick); the drift is the running sum of its increments."""
         p = self.params
+        scalar = x.n == 1
         if x.ni >= CHUNK:
             W = np.stack([g.standard_normal((CHUNK, 6)) for g in x.noise_gen], axis=2)     # (CHUNK, 6, n)
             if p.deterministic:
                 W[:] = 0.0
-            drift0 = np.array([np.atleast_1d(v) for v in x.noise[3:6]])                      # (3, n)
+            drift0 = np.array(x.noise[3:6])[:, None] if scalar else x.noise[1]                 # (3, n)
             white = p.noise_sd * W[:, 0:3, :]
             drift = drift0 + np.cumsum(p.drift_step * W[:, 3:6, :], axis=0)
-            if x.n == 1:
-                x.wbuf = np.concatenate([white, drift], axis=1)[:, :, 0].tolist()
-            else:
-                x.wbuf = np.concatenate([white, drift], axis=1)
+            buf = np.concatenate([white, drift], axis=1)                                     # (CHUNK, 6, n)
+            x.wbuf = buf[:, :, 0].tolist() if scalar else buf
             x.ni = 0
-        x.noise = list(x.wbuf[x.ni])
+        row = x.wbuf[x.ni]
+        x.noise = row if scalar else [row[0:3], row[3:6]]
         x.ni += 1
 
     # ------------------------------------------------------------------ outputs
     def output(self, t, x, *u):
         scalar = x.n == 1
-        ops = _SCALAR if scalar else _ENSEMBLE
         a_v = 0.0 if self.params.deterministic else self.params.vibration
-        di = self._d_index
-        if a_v:
-            vw = x.d[di["vib_w"]]
-            vib = [a_v * v for v in ops.sin([vw * t + x.d[di[f"vib_ph_{i}"]] for i in range(3)])]
+        d = x.d
+        if scalar:
+            if a_v:
+                vw = d[_DI1["vib_w"]]
+                vib = np.sin([vw * t + d[_DI1["vib_ph_0"]], vw * t + d[_DI1["vib_ph_1"]],
+                              vw * t + d[_DI1["vib_ph_2"]]]).tolist()
+                vib = [a_v * vib[0], a_v * vib[1], a_v * vib[2]]
+            else:
+                vib = [0.0, 0.0, 0.0]
+            noise = x.noise + vib
         else:
-            vib = [0.0, 0.0, 0.0]
-        y = (self._kernels.get(("outputs", scalar, False, False, False)) or self.kernel("outputs", scalar))(x.q, x.d, x.kin, x.sense, x.noise + vib, x.tch)
+            lay = x.layout("d")
+            vib = a_v * np.sin(lay.get(d, "vib_w") * t + d[lay.where["vib_ph_0"][0]]) if a_v else np.zeros((3, x.n))
+            noise = [x.noise[0], x.noise[1], vib]
+        y = (self._kernels.get(("outputs", scalar, False, False, False)) or self.kernel("outputs", scalar))(
+            x.q, d, x.kin, x.sense, noise, x.tch)
         k = _N_PLAIN
         if scalar:
             X = [np.array([y[k + i], y[k + 3 + i], y[k + 6 + i]]) for i in range(3)]
             obj = np.array(y[k + 9:k + 13])
             return (*y[:k], *X, obj, *y[k + 13:])
-        n = x.n
-        y = [v if isinstance(v, np.ndarray) and v.shape == (n,) else np.full(n, v) for v in y]
-        X = [np.stack([y[k + i], y[k + 3 + i], y[k + 6 + i]], axis=1) for i in range(3)]
-        obj = np.stack(y[k + 9:k + 13], axis=1)
-        return (*y[:k], *X, obj, *y[k + 13:])
-
-    @property
-    def _d_index(self) -> dict:
-        return _D_INDEX
+        # ensemble: (3, n) arrays per per-finger output; the fingertips (x, y, z) as (n, 3) per finger
+        tips = np.stack(y[_OX:_OX + 3], axis=2)                                          # (3, n, 3)
+        obj = np.stack(y[_OX + 3:_OX + 7], axis=1)
+        lay = LAYOUTS["outputs", False]
+        return (*lay.unpack(y, 0, _OX), tips[0], tips[1], tips[2], obj, *lay.unpack(y, _OX + 7))
 
     # ------------------------------------------------------------------ update
     def update(self, t, x, u1, u2, u3, ur1, ur3, fx, fy, t1, t2, t3, lift):
         scalar = x.n == 1
         ops = _SCALAR if scalar else _ENSEMBLE
+        ql = x.layout("q")
+        q = x.q
         tch = [t1, t2, t3]
         if self.touches:
             tch = self._touch_events(t, x, tch, ops)
-        x.tch = tch
-        q = x.q
         fex, fey = self._external_force(t, x, fx, fy)
-        inp = [u1, u2, u3, ur1, ur3, *tch, fex, fey]
-        contact = False
-        moving = False
+        if scalar:
+            x.tch = tch
+            inp = [u1, u2, u3, ur1, ur3, *tch, fex, fey]
+        else:
+            x.tch = [_fw(*tch)]
+            inp = [_fw(u1, u2, u3), _fw(ur1, ur3), x.tch[0], fex, fey]
+        contact = moving = False
         if self.has_obj:
             self._support(t, x, lift, ops)
-            contact = self.always_contact or ops.any((self._kernels.get(("possible", scalar, False, False, False)) or self.kernel("possible", scalar))(q, x.kin, inp)[0])
+            contact = self.always_contact or ops.any(
+                (self._kernels.get(("possible", scalar, False, False, False)) or self.kernel("possible", scalar))(
+                    q, x.kin, inp)[0])
             # the object needs integrating unless it rests on its support, untouched and unpushed
-            moving = contact or ops.any(fex != 0.0) or ops.any(fey != 0.0) or ops.any(q[_Q_INDEX["sup"]] ^ True) \
-                or any(ops.any(q[_Q_INDEX[k]] != 0.0) for k in ("vxo", "vyo", "om", "vz", "zo"))
+            moving = contact or ops.any(fex != 0.0) or ops.any(fey != 0.0) or \
+                ops.any(ql.get(q, "sup") ^ True) or any(ops.any(ql.get(q, k) != 0.0)
+                                                        for k in ("vxo", "vyo", "om", "vz", "zo"))
         if scalar:
             rot = contact or ur1 != 0.0 or ur3 != 0.0 or q[_W0] != 0.0 or q[_W1] != 0.0
         else:
-            rot = contact or ops.any(ur1 != 0.0) or ops.any(ur3 != 0.0) or ops.any(q[_W0] != 0.0) or \
-                ops.any(q[_W1] != 0.0)
+            rot = contact or ops.any(ur1 != 0.0) or ops.any(ur3 != 0.0) or ops.any(q[_WE] != 0.0)
         step = self._kernels.get(("step", scalar, contact, rot, moving)) or \
             self.kernel("step", scalar, contact, rot, moving)
         x.q = step(q, x.d, x.kin, inp)
         self._draw_noise(x)
         self._bends(x, ops)
-        x.kin = (self._kernels.get(("kinematics", scalar, False, False, False)) or self.kernel("kinematics", scalar))(x.q, x.d)
-        self._sense(x)
+        self.refresh(x)
         return x
 
-    def refresh(self, x: HandState) -> HandState:
-        """Recompute the kinematic map and the contact forces after the state was edited (``x.set``)."""
-        x.kin = self.kernel("kinematics", x.n == 1)(x.q, x.d)
-        self._sense(x)
+    def refresh(self, x: HandState, sense: bool = True) -> HandState:
+        """Recompute the kinematic map (and the contact forces) from the state, e.g. after ``x.set``."""
+        scalar = x.n == 1
+        x.kin = (self._kernels.get(("kinematics", scalar, False, False, False)) or
+                 self.kernel("kinematics", scalar))(x.q, x.d)
+        if sense:
+            self._sense(x)
         return x
 
     def _sense(self, x: HandState) -> None:
         """Contact forces at the current state, and the dropped flag (latched once unsupported and untouched)."""
         scalar = x.n == 1
         if not self.has_obj:
-            zero = 0.0 if scalar else np.zeros(x.n)
-            no = False if scalar else np.zeros(x.n, dtype=bool)
-            x.sense = [zero] * 9 + [no] * 3
+            if scalar:
+                x.sense = [0.0] * 9 + [False] * 3
+            else:
+                x.sense = [np.zeros((3, x.n))] * 3 + [np.zeros((3, x.n), dtype=bool)]
             return
-        x.sense = (self._kernels.get(("sense", scalar, False, False, False)) or self.kernel("sense", scalar))(x.q, x.d, x.kin)
-        tc = x.sense[9:12]
-        i_sup, i_drop = _Q_INDEX["sup"], _Q_INDEX["dropped"]
+        x.sense = (self._kernels.get(("sense", scalar, False, False, False)) or self.kernel("sense", scalar))(
+            x.q, x.d, x.kin)
+        tc = x.sense[9:12] if scalar else x.sense[3]
+        ql = x.layout("q")
         untouched = (tc[0] | tc[1] | tc[2]) ^ True
-        x.q[i_drop] = x.q[i_drop] | ((x.q[i_sup] ^ True) & untouched)
+        ql.set(x.q, "dropped", ql.get(x.q, "dropped") | ((ql.get(x.q, "sup") ^ True) & untouched))
 
     def _support(self, t, x, lift, ops) -> None:
         sp = self.params.support
         if sp is None:
             return
-        i_sup = _Q_INDEX["sup"]
-        sup = x.q[i_sup]
+        ql = x.layout("q")
+        sup = ql.get(x.q, "sup")
         off = sp.remove_at is not None and t >= sp.remove_at - 1e-6 * self.dt
         new = sup & (not off) & ((lift > 0.5) ^ True)
-        if ops.any(sup & (new ^ True)):
-            i_z, i_l = _Q_INDEX["zlift"], _Q_INDEX["zo"]
-            x.q[i_z] = ops.where(sup & (new ^ True), x.q[i_l], x.q[i_z])
-        x.q[i_sup] = new
+        removed = sup & (new ^ True)
+        if ops.any(removed):
+            ql.set(x.q, "zlift", ops.where(removed, ql.get(x.q, "zo"), ql.get(x.q, "zlift")))
+        ql.set(x.q, "sup", new)
 
     def _external_force(self, t, x, fx, fy):
         """The push of ``disturbance`` (ramp up, hold, ramp down, along the member's direction) plus Fx, Fy."""
@@ -324,14 +329,16 @@ class HandPlant(Block):
         if prof == 0.0:
             return fx, fy
         F = dist.force * prof
-        return F * x.d[_D_INDEX["dirx"]] + fx, F * x.d[_D_INDEX["diry"]] + fy
+        dl = x.layout("d")
+        return F * dl.get(x.d, "dirx") + fx, F * dl.get(x.d, "diry") + fy
 
     def _touch_events(self, t, x, tch, ops):
         """Configured touches: a half-sine force opposing finger i's motion, from the first tick with s_i >= at."""
         tch = list(tch)
+        ql = x.layout("q")
         for j, (i, at, peak, dur) in enumerate(self.touches):
             t0 = x.touch_t0[j]
-            trig = (t0 != t0) & (x.q[i] >= at)
+            trig = (t0 != t0) & (ql.get(x.q, f"s_{i}") >= at)
             if ops.any(trig):
                 t0 = x.touch_t0[j] = ops.where(trig, t, t0)
             tau = (t - t0) * (1.0 / dur)
@@ -346,8 +353,12 @@ class HandPlant(Block):
         """Per-bend lock draws: a bend starts when s rises again after having fallen below ``rebend_below``."""
         p = self.params
         rb = p.rebend_below
+        ql, dl = x.layout("q"), x.layout("d")
+        if not ops.scalar and bool((x.q[_SE] >= rb).all()):       # every finger of every member is bending
+            x.was_high = [_TRUE] * 3
+            return
         for i in range(3):
-            s = x.q[i]
+            s = ql.get(x.q, f"s_{i}")
             low = s < rb
             if not ops.any(low):
                 x.was_high[i] = True if ops.scalar else np.ones(x.n, dtype=bool)
@@ -355,26 +366,31 @@ class HandPlant(Block):
             fell = x.was_high[i] & low
             x.pending[i] = x.pending[i] | fell
             x.was_high[i] = x.was_high[i] & (fell ^ True)
-            start = x.pending[i] & (x.q[3 + i] > 0.0)
+            start = x.pending[i] & (ql.get(x.q, f"v_{i}") > 0.0)
             if ops.any(start):
                 members = [0] if ops.scalar else np.flatnonzero(start).tolist()
                 sL, lockf = per_bend_draws(p, i, [x.lock_gen[k][i] for k in members])
-                iL, iF = _D_INDEX[f"sL_{i}"], _D_INDEX[f"lockf_{i}"]
                 if ops.scalar:
-                    x.d[iL], x.d[iF] = float(sL[0]), float(lockf[0])
+                    dl.set(x.d, f"sL_{i}", float(sL[0]))
+                    dl.set(x.d, f"lockf_{i}", float(lockf[0]))
                 else:
-                    a, b = x.d[iL].copy(), x.d[iF].copy()
+                    a, b = dl.get(x.d, f"sL_{i}").copy(), dl.get(x.d, f"lockf_{i}").copy()
                     a[members], b[members] = sL, lockf
-                    x.d[iL], x.d[iF] = a, b
+                    dl.set(x.d, f"sL_{i}", a)
+                    dl.set(x.d, f"lockf_{i}", b)
                 x.pending[i] = x.pending[i] & (start ^ True)
             x.was_high[i] = x.was_high[i] | (low ^ True)
 
 
 #: generated kernels by (name, constants): (source, function)
 _COMPILED: dict = {}
-_Q_INDEX = {nm: k for k, nm in enumerate(names(physics.Q))}
-_D_INDEX = {nm: k for k, nm in enumerate(names(physics.D))}
-_W0, _W1 = _Q_INDEX["w_0"], _Q_INDEX["w_1"]
+_W0, _W1 = LAYOUTS["q", True].where["w_0"][0], LAYOUTS["q", True].where["w_1"][0]
+_WE = LAYOUTS["q", False].where["w_0"][0]
+_SE = LAYOUTS["q", False].where["s_0"][0]
+_TRUE = True
+_DI1 = {nm: k for nm, (k, _) in LAYOUTS["d", True].where.items()}
+#: ensemble outputs kernel: index of its X slot (then Y, z, xo, yo, zo, thd)
+_OX = LAYOUTS["outputs", False].group.index("X[*]")
 
 
 def _mode(v: np.ndarray, scalar: bool):

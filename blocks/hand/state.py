@@ -14,12 +14,77 @@ import numpy as np
 from . import physics
 from .codegen import _expand
 
-__all__ = ["HandState", "names"]
+__all__ = ["HandState", "Layout", "LAYOUTS", "names"]
 
 
 def names(group: list) -> list:
     """The expanded slot names of a group (``s[*]`` -> s_0, s_1, s_2)."""
     return _expand(group)
+
+
+class Layout:
+    """Where each element of a group lives in one mode: slot k (scalar: one float per element), or row j of the
+    (3, n) / (2, n) array in slot k (ensemble: one array per per-finger or per-joint name)."""
+
+    def __init__(self, group: list, scalar: bool):
+        self.group, self.scalar = list(group), scalar
+        self.where: dict = {}
+        if scalar:
+            for k, nm in enumerate(_expand(group)):
+                self.where[nm] = (k, None)
+        else:
+            for k, nm in enumerate(group):
+                if nm[-3:] in ("[*]", "[r]"):
+                    base = nm[:-3]
+                    for j, el in enumerate(_expand([nm])):
+                        self.where[el] = (k, j)
+                else:
+                    self.where[nm] = (k, None)
+        self.size = len(_expand(group)) if scalar else len(group)
+        self._plans: dict = {}
+
+    def get(self, values: list, name: str):
+        k, j = self.where[name]
+        return values[k] if j is None else values[k][j]
+
+    def set(self, values: list, name: str, value) -> None:
+        k, j = self.where[name]
+        if j is None:
+            values[k] = value
+        else:
+            a = values[k].copy()
+            a[j] = value
+            values[k] = a
+
+    def pack(self, elements: dict, n: int) -> list:
+        """Slot values from {element name: (n,) array}."""
+        if self.scalar:
+            return [np.asarray(elements[nm]).tolist()[0] for nm in _expand(self.group)]
+        out = []
+        for nm in self.group:
+            if nm[-3:] in ("[*]", "[r]"):
+                out.append(np.array([np.broadcast_to(elements[el], (n,)) for el in _expand([nm])]))
+            else:
+                out.append(np.ascontiguousarray(np.broadcast_to(elements[nm], (n,))).copy())
+        return out
+
+    def unpack(self, values: list, start: int = 0, stop: int | None = None) -> list:
+        """The element values of slots start..stop-1 in the expanded order (rows of the ensemble arrays)."""
+        if self.scalar:
+            return list(values[start:stop])
+        key = (start, stop)
+        plan = self._plans.get(key)
+        if plan is None:
+            end = len(self.group) if stop is None else stop
+            plan = self._plans[key] = [(k, j) for nm, (k, j) in self.where.items()
+                                       if start <= k < end and (j is not None or nm == self.group[k])]
+        return [values[k] if j is None else values[k][j] for k, j in plan]
+
+
+_GROUPS = {"q": physics.Q, "d": physics.D, "kin": physics.KIN, "sense": physics.SENSE, "inp": physics.INP,
+           "noise": physics.NOISE, "tch": ["tch[*]"], "outputs": physics.OUTPUTS.returns}
+#: the layouts of every group, by (group, scalar)
+LAYOUTS = {(g, sc): Layout(lst, sc) for g, lst in _GROUPS.items() for sc in (True, False)}
 
 
 @dataclass
@@ -39,14 +104,13 @@ class HandState:
     sense: list = field(default_factory=list)
     #: touch forces of the last update (per finger), read by the outputs as part of F_tip
     tch: list = field(default_factory=list)
-    #: load-cell noise of the current tick (physics.NOISE without the vibration): white[*], drift[*]
+    #: load-cell noise of the current tick: white[*], drift[*]
     noise: list = field(default_factory=list)
     #: random streams: per member, one for each finger's per-bend lock draws and one for the per-tick noise
     lock_gen: list = field(default_factory=list)
     noise_gen: list = field(default_factory=list)
-    #: per-tick noise, drawn in chunks: (chunk, 3) white and drift per member, and the read position
+    #: per-tick noise, drawn in chunks (white and drift of each finger per tick), and the read position
     wbuf: object = None
-    dbuf: object = None
     ni: int = 0
     #: bend bookkeeping per finger: above ``rebend_below`` since the last bend; a new bend is pending
     was_high: object = None
@@ -54,23 +118,24 @@ class HandState:
     #: start time of each configured touch per member (NaN: not triggered yet)
     touch_t0: object = None
 
+    def layout(self, group: str) -> Layout:
+        return LAYOUTS[group, self.n == 1]
+
     def slots(self) -> dict:
-        """{group.slot: value} of the layout (for a reader and for tests)."""
+        """{group.element: value} of the layout (for a reader and for tests)."""
         out = {}
-        for group, layout in (("q", physics.Q), ("d", physics.D), ("kin", physics.KIN), ("sense", physics.SENSE)):
-            values = getattr(self, group)
-            for nm, v in zip(names(layout), values):
-                out[f"{group}.{nm}"] = v
+        for group in ("q", "d", "kin", "sense"):
+            lay = self.layout(group)
+            for nm in lay.where:
+                if nm in _expand(lay.group):
+                    out[f"{group}.{nm}"] = lay.get(getattr(self, group), nm)
         return out
 
-    def get(self, group: str, slot: str):
-        """One slot's value(s) as a numpy array of shape (n,)."""
-        layout = names({"q": physics.Q, "d": physics.D, "kin": physics.KIN, "sense": physics.SENSE}[group])
-        return np.atleast_1d(np.asarray(getattr(self, group)[layout.index(slot)]))
+    def get(self, group: str, name: str):
+        """One element's value(s) as a numpy array of shape (n,)."""
+        return np.atleast_1d(np.asarray(self.layout(group).get(getattr(self, group), name)))
 
-    def set(self, group: str, slot: str, value) -> None:
-        """Set one slot (a float for a single run, an array of n values for an ensemble)."""
-        layout = names({"q": physics.Q, "d": physics.D, "kin": physics.KIN, "sense": physics.SENSE}[group])
-        v = np.asarray(value, dtype=float if slot not in ("sup", "dropped") else bool)
-        v = np.broadcast_to(v, (self.n,)).copy()
-        getattr(self, group)[layout.index(slot)] = v.tolist()[0] if self.n == 1 else v
+    def set(self, group: str, name: str, value) -> None:
+        """Set one element (every member to ``value``, or one value per member)."""
+        v = np.broadcast_to(np.asarray(value, dtype=bool if name in ("sup", "dropped") else float), (self.n,))
+        self.layout(group).set(getattr(self, group), name, v.tolist()[0] if self.n == 1 else v.copy())
