@@ -173,9 +173,9 @@ class HandPlant(Block):
         x.q = x.layout("q").pack(el, n)
         self.refresh(x, sense=False)
         if obj is not None:
-            z0 = [x.get("kin", f"z_{i}")[0] for i in range(3)]
-            level = float(np.mean(z0)) if obj.level is None else obj.level
-            x.set("d", "zc0", level)
+            # each member's own fingertips (their depth depends on its lock draws)
+            z0 = [x.get("kin", f"z_{i}") for i in range(3)]
+            x.set("d", "zc0", ((z0[0] + z0[1]) + z0[2]) * (1.0 / 3.0) if obj.level is None else obj.level)
         zero = 0.0 if scalar else np.zeros(n)
         x.tch = [zero] * 3 if scalar else [np.zeros((3, n))]
         x.was_high = [_mode(np.full(n, p.s0[i] >= p.rebend_below), scalar) for i in range(3)]
