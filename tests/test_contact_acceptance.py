@@ -1,9 +1,8 @@
 """SPEC section 3's acceptance scenarios for the contact detector (Figs. 9/13, 10, 11, 13, 14) on hand-plant data.
 
-D is made by the plant, not by tests/bands.py: ``diagrams/finger_bend.yaml`` run as an ensemble of ``N_D`` bends
-(seed 1, members 0..N_D-1), cleaned as ``graspsim export`` does (``reports.hand_cli.clean_bends``: rounded to
-0.01, duplicate lattice points removed over all runs), and Algorithm 1 fitted once per finger with the defaults
-(MaxPts 20, FoS 1.5, resolution 0.01 x 0.01).
+D is made by the plant, not by tests/bands.py: ``diagrams/finger_bend.yaml`` run as an ensemble of 200 bends
+(seed 1, members 0..199), cleaned as ``graspsim export`` does, and Algorithm 1 fitted once per finger with the
+defaults (MaxPts 20, FoS 1.5, resolution 0.01 x 0.01); tests/plant_data.py makes both once per test session.
 
 Held-out data never shares a random stream with D: the plant's streams are keyed by (seed, block path, member)
 (``sim.block.MemberStreams``), D uses seed 1, the contact-twice runs seed ``TOUCH_SEED`` and the no-contact
@@ -13,10 +12,10 @@ References are independent of the code under test: the plant's ground truth (``h
 fingertip opposing its motion, i.e. the touch; ``hand.fn1`` is the object contact force and stays 0 without an
 object; ``hand.lam1``: lock engagement), scikit-learn's DBSCAN, scipy's cKDTree, and SPEC's thresholds.
 
-Size: N_D = 100 bends (~151k points for finger 1). With 40-60 bends the Fig. 14 criterion is a coin toss
-(measured on 300 held-out runs: 60 bends give 16/300 false runs, so 5 of 10 disjoint groups of 30 fail >= 29/30;
-100 bends give 3/300, 1 group of 10 fails) and Fig. 11's band median drops below 10 at 40 bends (9 vs 15 at
-100): both are coverage effects of a small D, not defects. Run with ``-rP`` to see every metric of passing tests.
+Size: 200 bends, as the paper (with 40-60 bends the Fig. 14 criterion is a coin toss and Fig. 11's band median
+drops below 10: coverage effects of a small D). The plant's random draws are truncated by resampling (lock position
++-0.8 mm, lock step +-20 %, others +-3 sd), so no held-out bend lies outside what 200 training bends cover: the
+tests below require no false flag at all, in the lock zone too. Run with ``-rP`` to see every metric.
 """
 
 from __future__ import annotations
@@ -28,17 +27,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import plant_data
 import sim
-from blocks.contact import ContactModel
 from reports.hand_cli import clean_bends
 
 ROOT = Path(__file__).resolve().parents[1]
 RES = 0.01                  # mm and N: sensor quantisation and the contact model's lattice
-MAX_PTS, FOS = 20, 1.5      # the defaults under test
-N_D, D_SEED = 100, 1        # bends in D
+MAX_PTS, FOS = plant_data.MAX_PTS, plant_data.FOS      # the defaults under test
+N_D, D_SEED = plant_data.N_D, plant_data.D_SEED        # bends in D
 HELD_SEED, N_HELD = 2, 30   # held-out no-contact runs (Fig. 14)
 TOUCH_SEED, N_TOUCH = 99, 4  # held-out contact-twice runs (Figs. 10, 11)
-LOCK_ZONE = (43.0, 47.0)    # mm: lock means 44.6-45.4 +- 0.8 mm clip, plus the ramp width
+LOCK_ZONE = (43.0, 47.0)    # mm: lock means 44.6-45.4 +- 0.8 mm truncation, plus the ramp width
 FINGERS = (1, 2)            # finger 1 for everything, finger 2 for the per-finger difference (Figs. 9/13)
 TIP_EPS = 1e-6              # lattice units: distances are sqrt of integers, the next one above k is >= k + 1/(2k+1)
 
@@ -51,37 +50,26 @@ def _rows(a):
 # ------------------------------------------------------------------------------------------------ fixtures
 @pytest.fixture(scope="module")
 def bends():
-    d = sim.load(ROOT / "diagrams/finger_bend.yaml")
-    log = [f"hand.{n}{i}" for n in ("E", "L", "lock") for i in FINGERS]
-    return sim.run(d, ensemble=N_D, seed=D_SEED, log=log)
+    return plant_data.bends()
 
 
 @pytest.fixture(scope="module")
-def lattice_D(bends):
+def lattice_D():
     """Per finger: D as unique integer lattice points (n, 2) [iE, iL], cleaned as ``graspsim export``."""
-    out = {}
-    for i in FINGERS:
-        iE, iL, _ = clean_bends(_rows(bends[f"hand.E{i}"]), _rows(bends[f"hand.L{i}"]), RES, RES, "all")
-        out[i] = np.column_stack([iE, iL])
-    return out
+    return {i: plant_data.lattice(i) for i in FINGERS}
 
 
 class _Models(dict):
-    """Fit each finger's model once, on first use."""
-
-    def __init__(self, lattice_D):
-        super().__init__()
-        self.D = lattice_D
+    """Each finger's model, fitted once per session on first use."""
 
     def __missing__(self, i):
-        m = ContactModel(max_pts=MAX_PTS, fos=FOS, resolution=(RES, RES)).fit(self.D[i] * RES)
-        self[i] = m
+        m = self[i] = plant_data.model(i)
         return m
 
 
 @pytest.fixture(scope="module")
-def models(lattice_D):
-    return _Models(lattice_D)
+def models():
+    return _Models()
 
 
 @pytest.fixture(scope="module")
@@ -121,8 +109,8 @@ def test_held_out_runs_are_not_members_of_D(bends, held, touch):
 
 # ------------------------------------------------------------------------------------------------ Fig. 10
 def test_fig10_contact_twice_flagged(models, touch):
-    """>= 95 % of samples with Ftip >= 0.5 N (pre-lock) / >= 1.0 N (post-lock) flagged; no flag at Ftip = 0
-    outside the lock zone."""
+    """>= 95 % of samples with Ftip >= 0.5 N (pre-lock) / >= 1.0 N (post-lock) flagged; no flag at Ftip = 0,
+    outside the lock zone or in it."""
     m = models[1]
     report, failures = [], []
     for k in range(N_TOUCH):
@@ -146,7 +134,7 @@ def test_fig10_contact_twice_flagged(models, touch):
                 f"{false_out.size} at E {np.round(E[false_out], 2).tolist()[:10]}, inside {false_in}; "
                 f"latency (samples, Ftip N, E mm) {lat}")
         report.append(line)
-        if c[pre].mean() < 0.95 or c[post].mean() < 0.95 or false_out.size:
+        if c[pre].mean() < 0.95 or c[post].mean() < 0.95 or false_out.size or false_in:
             failures.append(line)
     print("\n".join(report))
     assert not failures, "\n".join(failures)
@@ -232,7 +220,28 @@ def test_fig14_held_out_no_contact_runs(models, held, finger):
            f"{{member: (E min, E max, samples)}} {where}; runs with flags outside the lock zone {LOCK_ZONE}: "
            f"{outside}")
     print(msg)
-    assert N_HELD - flagged.size >= 29, msg
+    assert N_HELD - flagged.size >= 29 and not outside, msg
+
+
+# ------------------------------------------------------------------------------------------------ untouched fingers
+HELD_TOUCH_SEEDS = (*range(2, 10), 99)    # a subset of seeds 2-99 (each run costs ~0.2 s); 99 is the README's
+
+
+@pytest.mark.parametrize("seed", HELD_TOUCH_SEEDS)
+def test_untouched_fingers_never_flagged_in_held_out_touch_runs(models, seed):
+    """Models learned from the 200 seed-1 bends flag no sample of the untouched fingers 2 and 3 in the held-out
+    contact-twice runs (finger 1 is touched), and no sample of finger 1 while nothing touches it in seed 99."""
+    r = plant_data.touch_run(seed)
+    flags = {f: int(models[f].is_contact(r[f"hand.E{f}"], r[f"hand.L{f}"]).sum()) for f in (2, 3)}
+    c1 = models[1].is_contact(r["hand.E1"], r["hand.L1"])
+    quiet = r["hand.Ftip1"] == 0.0
+    msg = (f"seed {seed}: flags on untouched fingers {flags}; finger 1 flags at Ftip = 0: {int((c1 & quiet).sum())} "
+           f"at E {np.round(r['hand.E1'][c1 & quiet], 2).tolist()[:10]}; touched samples flagged "
+           f"{c1[~quiet].mean():.3f}")
+    print(msg)
+    assert flags == {2: 0, 3: 0}, msg
+    if seed == 99:
+        assert not (c1 & quiet).any() and c1[~quiet].mean() > 0.5, msg
 
 
 def test_fig9_per_finger_models(models, lattice_D, held):

@@ -35,10 +35,21 @@ def test_plant_bends_touch_run(tmp_path, capsys):
     capsys.readouterr()
     with open(flagged) as f:
         rows = list(csv.DictReader(f))
-    c = np.array([int(r["contact"]) for r in rows])
+    c = np.array([int(r["contact"]) for r in rows]).astype(bool)
     E = np.array([float(r["E"]) for r in rows])
-    # both touches (E ~ 25 and ~ 49 mm) are flagged; few flags elsewhere (the lock zone may have some)
-    assert c[(E > 25.5) & (E < 28)].mean() > 0.5
-    assert c[(E > 49.2) & (E < 51)].mean() > 0.3
-    outside = (E < 24) | ((E > 31) & (E < 43))
-    assert c[outside].mean() < 0.01
+    # the plant's ground truth: the touch force on fingertip 1 and the lock engagement, sample by sample
+    from sim import results
+    truth = results.load(tmp_path / "touch")
+    F, lam = np.asarray(truth["hand.Ftip1"]), np.asarray(truth["hand.lam1"])
+    assert F.shape == c.shape and np.array_equal(np.round(np.asarray(truth["hand.E1"]), 2), E)
+    pre, post = (F >= 0.5) & (lam < 0.5), (F >= 1.0) & (lam >= 0.5)
+    assert pre.sum() > 100 and post.sum() > 100                    # both touches happened
+    msg = (f"pre-lock flagged {c[pre].mean():.3f} of {pre.sum()}, post-lock {c[post].mean():.3f} of {post.sum()}, "
+           f"false flags at Ftip = 0: {int((c & (F == 0)).sum())} at E {np.round(E[c & (F == 0)], 2).tolist()[:8]}")
+    print(msg)
+    # a model from only 6 bends: every touch sample above half a newton is flagged, before and after the lock
+    assert c[pre].mean() >= 0.95 and c[post].mean() >= 0.95, msg
+    # and no sample of the approach is flagged while nothing touches, away from the lock zone (6 bends do not
+    # cover every lock position, so the lock zone may hold a few)
+    outside = (F == 0) & ((E < 24) | ((E > 31) & (E < 43)) | (E > 47))
+    assert not c[outside].any(), msg

@@ -153,9 +153,16 @@ def test_load_cell_terms_match_virtual_work():
         assert out[f"Lcontact{f}"][-1] == pytest.approx(Kc * out[f"Ftip{f}"][-1], rel=1e-6)
         total = sum(out[f"{n}{f}"][-1] for n in ("Lgrav", "Llock", "Ldrag", "Lcontact", "Lnoise"))
         assert abs(out[f"L{f}"][-1] - total) <= 0.005 + 1e-12
-    # K_c's shape (SPEC 1.5): ~1.6 before the lock, ~0.4 by 58 mm
-    assert 1.5 < drds(20.0, 44.6) * 1.0 < 1.65
-    assert 0.3 < drds(58.0, 44.6) * 0.7 < 0.5
+    # the plant's own contact gain K_c = Lcontact / Ftip: ~1.6 before the lock, ~1.67 just after it (the formula's
+    # value: dr/ds rises as the distal link takes over), ~0.4 by 58 mm; and the nominal model agrees with it
+    from blocks.hand import nominal
+    p, x = make(**{**QUIET, "s0": [20.0, 45.6, 58.0], "lock_mean": 45.0})
+    out, _ = simulate(p, x, 2, inputs=lambda k, t: {"touch1": 1.0, "touch2": 1.0, "touch3": 1.0},
+                      outs=("Lcontact1", "Lcontact2", "Lcontact3", "Ftip1"))
+    Kc = [out[f"Lcontact{i}"][-1] / out["Ftip1"][-1] for i in (1, 2, 3)]
+    assert 1.5 < Kc[0] < 1.65 and 1.45 < Kc[1] < 1.75 and 0.3 < Kc[2] < 0.5, Kc
+    for i, s in enumerate((20.0, 45.6, 58.0)):
+        assert nominal.contact_gain(s, lock=45.0, finger=i + 1) == pytest.approx(Kc[i], rel=1e-9)
 
 
 def test_support_friction_holds_a_light_push():
