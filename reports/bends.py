@@ -5,7 +5,8 @@
 
 Inputs are run results of ``diagrams/finger_bend.yaml`` (an ensemble: one member = one bend) and optionally of
 ``diagrams/finger_touch.yaml``. Needed signals: ``hand.E1..3`` and ``hand.L1..3``; ``hand.lock1..3`` (the true
-lock positions) are used when logged, otherwise the lock is estimated from the steepest rise of L.
+lock positions) are used when logged, otherwise the lock is estimated from the steepest rise of L; with
+``hand.lockstep1..3`` logged too (``hand.lock*`` logs both) the page shows the distribution of the lock draws.
 """
 
 from __future__ import annotations
@@ -233,4 +234,58 @@ def build_report(r, out, touch=None, finger: int = 1, title: str | None = None):
         ["max mean-curve difference on [5, 52] mm (N, >= 0.1)",
          *(f"{m['curve_max_diffs'][k]:.2f}" for k in ("1-2", "1-3", "2-3"))],
     ])
+    _lock_draws(page, r, colors, plt)
     return page.write(out)
+
+
+def lock_draws(r) -> dict:
+    """Per finger: the lock positions and lock steps of the bends (the plant's truth ``hand.lock<i>`` and
+    ``hand.lockstep<i>`` at the end of each run), with their summary. Fingers without those signals are left out."""
+    out = {}
+    for i in (1, 2, 3):
+        try:
+            lock = finger_signals(r, i, ("lock",))[0][:, -1]
+            step = finger_signals(r, i, ("lockstep",))[0][:, -1]
+        except Exception:
+            continue
+        out[i] = {"lock": lock, "step": step}
+    return out
+
+
+def _lock_draws(page, r, colors, plt) -> None:
+    """The distribution of the per-bend lock draws: position and step, with the truncated normal they are drawn
+    from (the plant resamples draws outside the bounds, so nothing piles up there)."""
+    from scipy import stats
+    draws = lock_draws(r)
+    if not draws:
+        return
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6))
+    rows = []
+    for j, i in enumerate((1, 2, 3)):
+        if i not in draws:
+            continue
+        lock, step = draws[i]["lock"], draws[i]["step"]
+        for ax, v, label in ((axes[0, j], lock, "lock position [mm]"), (axes[1, j], step, "lock step [N]")):
+            ax.hist(v, bins=20, density=True, color=colors[i], alpha=0.7)
+            ax.set_xlabel(label)
+        ax = axes[0, j]
+        ax.set_title(f"finger {i}: {lock.size} bends")
+        rows.append([f"finger {i}", f"{lock.mean():.3f}", f"{lock.std():.3f}", f"{lock.min():.2f} / {lock.max():.2f}",
+                     f"{step.mean():.3f}", f"{step.std():.3f}", f"{step.min():.2f} / {step.max():.2f}"])
+        # the truncated normals of the defaults (lock: N(mu_L, 0.4^2) within +-0.8 mm; step: dL (1 + N(0, 0.1^2))
+    # within +-20 %), drawn over the histograms
+    from blocks.hand.params import HandParams
+    p = HandParams()
+    for j in range(3):
+        a = p.lock_clip / p.lock_sd
+        x = np.linspace(p.lock_mean[j] - p.lock_clip, p.lock_mean[j] + p.lock_clip, 200)
+        axes[0, j].plot(x, stats.truncnorm(-a, a, loc=p.lock_mean[j], scale=p.lock_sd).pdf(x), "k", lw=1)
+        b = p.lock_step_clip / p.lock_step_sd
+        dl = p.lock_step[j]
+        x = np.linspace(dl * (1 - p.lock_step_clip), dl * (1 + p.lock_step_clip), 200)
+        axes[1, j].plot(x, stats.truncnorm(-b, b, loc=dl, scale=dl * p.lock_step_sd).pdf(x), "k", lw=1)
+    fig.tight_layout()
+    page.figure(fig, "lock_draws", caption="Per-bend lock draws: positions and load-cell steps, against the "
+                                           "truncated normals of the plant's defaults (black)")
+    page.table(["lock draws", "position mean (mm)", "position sd", "position min / max", "step mean (N)", "step sd",
+                "step min / max"], rows)

@@ -71,6 +71,12 @@ def test_report_bends_writes_the_three_figures(runs, capsys):
         assert (out / name).stat().st_size > 0
     md = (out / "report.md").read_text()
     assert "lock span" in md and "touch before lock" in md
+    # the lock draws: the table's numbers are the logged truth of the bends
+    assert (out / "lock_draws.png").stat().st_size > 0
+    z = np.load(bends / "signals.npz")
+    lock, step = z["hand.lock1"][:, -1], z["hand.lockstep1"][:, -1]
+    assert f"{lock.mean():.3f}" in md and f"{step.min():.2f} / {step.max():.2f}" in md
+    assert np.all(np.abs(lock - 44.6) <= 0.8) and np.all(np.abs(step / 1.5 - 1.0) <= 0.2 + 1e-12)
 
 
 @pytest.mark.parametrize("argv, needle", [

@@ -278,6 +278,6 @@ thd = th * INV_DEG
 slip = WHERE(zlift != zlift, 0.0, zo - zlift)
 """, ["E[*]", "L[*]", "A[r]", "s[*]", "v[*]", "sL[*]", "lam[*]", "fn[*]", "Ftip[*]", "Lgrav[*]", "Llock[*]",
       "Ldrag[*]", "Lcontact[*]", "Lnoise[*]", "phid[r]", "X[*]", "Y[*]", "z[*]", "xo", "yo", "zo", "thd", "slip",
-      "dropped", "tc[*]"])
+      "dropped", "tc[*]", "lockf[*]"])
 
 SECTIONS = {sec.name: sec for sec in (KINEMATICS, STEP, SENSE_FORCES, POSSIBLE, OUTPUTS)}

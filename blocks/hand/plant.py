@@ -59,6 +59,9 @@ def _outputs() -> dict:
     out["dropped"] = Port(dtype=bool, feedthrough=(), doc="truth: the object was dropped (unsupported, untouched)")
     for i in (1, 2, 3):
         out[f"touching{i}"] = Port(dtype=bool, feedthrough=(), doc=f"truth: fingertip {i} touches the object")
+    for i in (1, 2, 3):
+        out[f"lockstep{i}"] = Port(feedthrough=(), unit="N",
+                                   doc=f"truth: finger {i} load-cell lock step dL_lock (1 + eps) of the current bend")
     return out
 
 
@@ -463,7 +466,8 @@ the load-cell decomposition ``Lgrav1..3 + Llock1..3 + Ldrag1..3 + Lcontact1..3 +
 quantization and saturation), ``phi1, phi3`` (deg), fingertip centres ``X1..3`` = (x, y, z) mm (z: depth below
 the palm), the object pose ``obj`` = (x, y, z mm, theta deg; z down, 0 = on the support), ``slip`` (mm the object
 slid down since the support was removed), ``dropped`` (true once the object is unsupported and no fingertip touches
-it; latched) and ``touching1..3``. No output reads an input at the same tick.
+it; latched), ``touching1..3`` and ``lockstep1..3`` (the lock step of the current bend, N). No output reads an input
+at the same tick.
 
 Equations (docs/model.md has them in full, with the parameters): per finger a DC motor drives a self-locking lead
 screw (Karnopp friction mu_sl |F_load| + F_c0, solved implicitly per sub-step, so the load alone never moves it);
