@@ -338,3 +338,20 @@ def test_bad_parameters_get_clear_errors(kw, msg):
         HandPlant(**kw)
     assert str(e.value).startswith("HandPlant: ")
     assert msg in str(e.value)
+
+
+# ---------------------------------------------------------------------- accuracy at the default sub-steps
+def test_default_substeps_are_accurate_against_solve_ivp():
+    """At the default sub-steps (2 per 1 ms tick) every scenario of the accuracy study stays within a tenth of the
+    encoder resolution for the screws, and within 0.05 mm (lift: 0.04 mm of a ~1 mm transient) for the object;
+    halving the sub-step halves the error (first order), so the error is the integrator's, not a modelling
+    difference."""
+    from hand_reference import SCENARIOS
+    assert HandPlant.parameters()["substeps"].default == 2
+    errs = {name: f(2) for name, f in SCENARIOS.items()}
+    finer = {name: f(4) for name, f in SCENARIOS.items()}
+    for name in SCENARIOS:
+        for key, e in errs[name].items():
+            limit = 1e-3 if key.startswith("s ") else 0.05
+            assert e < limit, (name, key, e)
+            assert 0.4 < finer[name][key] / e < 0.6, (name, key, e, finer[name][key])
