@@ -263,3 +263,13 @@ def test_dtype_mismatch_float_into_bool():
     d.connect("c.y", "b.flag")
     with pytest.raises(DiagramError, match="a float output cannot drive a bool input"):
         d.flatten()
+
+
+def test_no_block_parameter_is_named_like_a_reserved_block_key():
+    # "type", "period" and "offset" of a block entry are the engine's; a constructor parameter of that name could
+    # never be set from a file (a Quantizer "offset" once silently became the block's first tick).
+    from sim import registry
+    from sim.loader import RESERVED_BLOCK_KEYS
+    clashes = {(name, p) for name, cls in registry.block_types().items() for p in cls.parameters()
+               if p in RESERVED_BLOCK_KEYS}
+    assert clashes <= {("ZeroOrderHold", "period"), ("ZeroOrderHold", "offset")}   # the ZOH's are the engine's own
