@@ -95,7 +95,8 @@ def main(argv=None) -> int:
     substeps = HandPlant.parameters()["substeps"].default
     bend = sim.load(ROOT / "diagrams" / "finger_bend.yaml")
     grasp = sim.load(ROOT / "diagrams" / "finger_bend.yaml",
-                     overrides=["blocks.hand.object={radius: 30, spread: 0}", "log=[hand.E*, hand.L*, hand.fn*]"])
+                     overrides=["blocks.hand.object={radius: 30, spread: 0}",
+                                "log=[hand.E*, hand.L*, hand.lock*, hand.lam*, hand.fn*]"])
     squeeze = loads(SQUEEZE_LIFT)
     for d in (bend, grasp):                   # generate and compile the kernels once, outside the timings
         sim.run(d, duration=2.0)
