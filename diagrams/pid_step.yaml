@@ -21,8 +21,8 @@ wires:
   - pid.u -> sat.u
   - sat.y -> plant.u
 log: [plant.y, pid.u]
-checks:
-  - name: step-response
+checks:                             # graspsim check diagrams/pid_step.yaml (docs/checks.md)
+  - name: step-response             # 10-90 % rise, 2 % settling to the target 1.0, overshoot, final error
     kind: step
     signal: plant.y
     final: 1.0
@@ -30,3 +30,8 @@ checks:
     settling_time: {max: 7.0}
     overshoot: {max: 10.0}
     steady_state_error: {max: 0.005}
+  - name: envelope                  # the same response against a Simulink-style StepResponseEnvelope
+    kind: step
+    signal: plant.y
+    envelope: {StepTime: 0.0, InitialValue: 0.0, FinalValue: 1.0, RiseTime: 1.5, PercentRise: 80,
+               SettlingTime: 7.0, PercentSettling: 2, PercentOvershoot: 10, PercentUndershoot: 1}

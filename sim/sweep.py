@@ -96,6 +96,7 @@ def _run_members(job: dict) -> dict:
     """Worker: run some members of an ensemble; signals with the member axis always first."""
     from .engine import run
     from .loader import load
+    cpu0 = time.process_time()
     d = load(job["path"], overrides=job["overrides"])
     stopped = None
     try:
@@ -105,7 +106,8 @@ def _run_members(job: dict) -> dict:
             raise
         r, stopped = e.result, e.message
     signals = {k: (v[None] if len(job["members"]) == 1 else v) for k, v in r.signals.items()}
-    return {"signals": signals, "ticks": len(r.t), "stopped": stopped, "run_s": r.info["timings"]["run_s"]}
+    return {"signals": signals, "ticks": len(r.t), "stopped": stopped, "run_s": r.info["timings"]["run_s"],
+            "cpu_s": time.process_time() - cpu0}
 
 
 def chunks(n: int, k: int) -> list[list[int]]:
@@ -132,21 +134,24 @@ def run_split(path, overrides=(), ensemble: int | None = None, seed: int | None 
     duration = diagram.duration if duration is None else float(duration)
     if ensemble < 1:
         raise UserError(f"ensemble must be >= 1, got {ensemble}")
+    from .engine import n_ticks
+    n_full = n_ticks(duration, diagram.dt)
     with Executor(workers, scheduler) as ex:
         parts = chunks(ensemble, ex.workers)
         jobs = [{"path": str(path), "overrides": list(overrides or ()), "ensemble": ensemble, "seed": seed,
                  "duration": duration, "members": p} for p in parts]
         bar = _bar(len(jobs), f"{diagram.title} ({ensemble} members)", "chunk") if progress else None
         out: dict[str, np.ndarray] = {}
-        ticks, stops, run_s = [], [], 0.0
+        ticks, stops, run_s, cpu = [], [], 0.0, []
         for i, part in ex.map_unordered(_run_members, jobs):
             rows = slice(parts[i][0], parts[i][-1] + 1)
             for name, v in part["signals"].items():
-                if name not in out:
-                    out[name] = np.empty((ensemble,) + v.shape[1:], dtype=v.dtype)
+                if name not in out:      # every tick of the run: a chunk that stopped early is shorter
+                    out[name] = np.empty((ensemble,) + v.shape[1:-1] + (n_full,), dtype=v.dtype)
                 out[name][rows, ..., :v.shape[-1]] = v
             ticks.append(part["ticks"])
             run_s = max(run_s, part["run_s"])
+            cpu.append(part["cpu_s"])
             if part["stopped"]:
                 stops.append((part["ticks"], i, part["stopped"]))
             if bar:
@@ -161,7 +166,7 @@ def run_split(path, overrides=(), ensemble: int | None = None, seed: int | None 
             "duration": duration, "ticks": K, "n_members": ensemble, "stopped": None,
             "workers": n_workers, "scheduler": scheduler,
             "timings": {"build_s": 0.0, "run_s": wall, "us_per_tick": 1e6 * wall / max(K, 1),
-                        "slowest_chunk_s": run_s}}
+                        "slowest_chunk_s": run_s, "chunk_cpu_s": cpu}}
     config = None
     if diagram.source is not None:
         config = {**diagram.source, "seed": seed, "duration": duration, "ensemble": ensemble}
@@ -316,7 +321,7 @@ def run_point(job: dict) -> dict:
     from .checks import evaluate
     from .engine import run
     from .loader import load
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     row: dict = {"point": job["index"], **job["coords"], "seed": job["seed"]}
     try:
         d = load(job["path"], overrides=job["overrides"])
@@ -329,6 +334,8 @@ def run_point(job: dict) -> dict:
         row["passed"] = False
         row["error"] = str(e)
     row["elapsed_s"] = time.perf_counter() - t0
+    row["cpu_s"] = time.process_time() - cpu0
+    row["pid"] = os.getpid()
     return row
 
 
@@ -409,13 +416,22 @@ def run_sweep(path, out=None, workers: int | None = 1, scheduler: str | None = N
     summary = {"sweep": str(path), "diagram": str(diagram_path), "points": len(jobs), "ran": len(todo),
                "resumed": len(jobs) - len(todo), "passed": sum(bool(r.get("passed")) for r in table),
                "failed": sum(not r.get("passed") for r in table), "errors": sum(bool(r.get("error")) for r in table),
-               "elapsed_s": elapsed, "checks": check_columns, "files": [str(f) for f in files + [plot]]}
+               "elapsed_s": elapsed, "cpu_s_by_worker": _cpu_by_worker(rows[j["index"]] for j in todo),
+               "checks": check_columns, "files": [str(f) for f in files + [plot]]}
     atomic_write_text(out / "sweep.json", json.dumps(summary, indent=2))
     return summary
 
 
+def _cpu_by_worker(rows) -> list[float]:
+    """CPU seconds spent on points by each worker process (those that ran now), largest first."""
+    by: dict = {}
+    for r in rows:
+        by[r.get("pid")] = by.get(r.get("pid"), 0.0) + float(r.get("cpu_s") or 0.0)
+    return sorted(by.values(), reverse=True)
+
+
 #: columns of the table that depend on where and when a point ran, kept out of results.csv
-VOLATILE = ("elapsed_s",)
+VOLATILE = ("elapsed_s", "cpu_s", "pid")
 
 
 def table_columns(table: list[dict], keys: list[str]) -> list[str]:

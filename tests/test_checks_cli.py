@@ -59,7 +59,7 @@ def test_shipped_pid_step_passes_with_a_table(capsys):
     assert lines[1].split() == ["check", "metric", "value", "limit", "pass"]
     row = next(l for l in lines if "rise_time" in l).split()
     assert row[0] == "step-response" and row[-1] == "pass" and float(row[2]) < 1.5
-    assert out.strip().endswith("the check passed")
+    assert out.strip().endswith("all 2 checks passed")
 
 
 def test_failing_check_exits_1_and_says_why(capsys):
@@ -85,7 +85,9 @@ def test_json_single_run_shape(capsys):
     (line,) = out.splitlines()
     obj = json.loads(line)
     assert list(obj) == ["diagram", "passed", "checks"] and obj["passed"] is True
-    (c,) = obj["checks"]
+    c, envelope = obj["checks"]
+    assert envelope["limits"] == {"rise_time": {"max": 1.5}, "settling_time": {"max": 7.0},
+                                  "overshoot": {"max": 10.0}, "undershoot": {"max": 1.0}}
     assert list(c) == ["name", "kind", "signal", "passed", "metrics", "limits"]
     assert (c["name"], c["kind"], c["signal"]) == ("step-response", "step", "plant.y")
     assert set(c["metrics"]) == {"rise_time", "settling_time", "overshoot", "undershoot", "peak", "peak_time",
@@ -142,11 +144,12 @@ def test_junit_xml_parses_with_one_case_per_check(capsys, tmp_path, noisy):
     code, out, _ = cli(capsys, "check", PID_STEP, noisy, "--set", "params.kp=6", "--junit", junit)
     assert code == 1
     root = ET.parse(junit).getroot()
-    assert root.tag == "testsuites" and root.get("tests") == "3"
+    assert root.tag == "testsuites" and root.get("tests") == "4"
     suites = root.findall("testsuite")
     assert [s.get("name") for s in suites] == [PID_STEP, str(noisy)]
     cases = {(c.get("classname"), c.get("name")): c for s in suites for c in s.findall("testcase")}
-    assert set(cases) == {("pid-step", "step-response"), ("noisy-loop", "rise"), ("noisy-loop", "effort")}
+    assert set(cases) == {("pid-step", "step-response"), ("pid-step", "envelope"), ("noisy-loop", "rise"),
+                          ("noisy-loop", "effort")}
     fail = cases[("noisy-loop", "rise")].find("failure")
     assert fail is not None and "overshoot = " in fail.get("message") and "> max 6.5" in fail.get("message")
     assert cases[("pid-step", "step-response")].find("failure") is not None      # kp=6 applies to both files

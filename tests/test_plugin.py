@@ -41,38 +41,30 @@ def tree(pytester, monkeypatch):
 
 
 def test_every_check_is_an_item_and_a_failure_shows_metric_value_limit(tree):
-    r = tree.runpytest_subprocess(*PLUGIN, "--graspsim", "diagrams", "-v")
-    r.assert_outcomes(passed=2, failed=1)
+    (tree.path / "diagrams" / "broken.yaml").write_text(FAILING.replace("signal: pid.u", "signal: pid.v"))
+    r = tree.runpytest_subprocess(*PLUGIN, "--graspsim", "diagrams", "-v", "--continue-on-collection-errors")
+    r.assert_outcomes(passed=3, failed=1, errors=1)
     r.stdout.fnmatch_lines([
         "*diagrams/aggressive.yaml::overshoot-small FAILED*",
         "*diagrams/aggressive.yaml::effort-bounded PASSED*",
         "*diagrams/pid_step.yaml::step-response PASSED*",
+        "*diagrams/pid_step.yaml::envelope PASSED*",
         "*check overshoot-small (step, plant.y) failed at *aggressive.yaml:11:5: checks.0:*",
         "overshoot = * % > max 10",
     ])
-
-
-def test_k_selects_checks_and_options_reach_the_run(tree):
-    r = tree.runpytest_subprocess(*PLUGIN, "--graspsim", "diagrams", "-k", "step-response",
-                                  "--graspsim-set", "blocks.pid.kp=8")
-    r.assert_outcomes(failed=1, deselected=2)
-    r.stdout.fnmatch_lines(["*overshoot = * > max 10*"])
-
-
-def test_ensemble_failure_names_the_worst_member_and_its_rerun(tree):
-    r = tree.runpytest_subprocess(*PLUGIN, "--graspsim", "diagrams/aggressive.yaml", "--graspsim-ensemble", "3",
-                                  "-k", "overshoot")
-    r.assert_outcomes(failed=1, deselected=1)
-    r.stdout.fnmatch_lines(["*0 of 3 members pass*worst member*",
-                            "*rerun it alone: graspsim check *aggressive.yaml --ensemble 3 --seed 0 --member *"])
-
-
-def test_a_bad_diagram_is_one_located_collection_error(tree):
-    (tree.path / "diagrams" / "aggressive.yaml").write_text(FAILING.replace("signal: pid.u", "signal: pid.v"))
-    r = tree.runpytest_subprocess(*PLUGIN, "--graspsim", "diagrams")
-    r.assert_outcomes(errors=1)
-    r.stdout.fnmatch_lines(["*aggressive.yaml:12:*: checks.1.signal: no signal 'pid.v'*"])
+    # a bad diagram file is one located collection error, not a traceback
+    r.stdout.fnmatch_lines(["*broken.yaml:12:*: checks.1.signal: no signal 'pid.v'*"])
     assert "Traceback" not in r.stdout.str()
+
+
+def test_options_reach_the_run_and_an_ensemble_failure_names_the_worst_member(tree):
+    r = tree.runpytest_subprocess(*PLUGIN, "--graspsim", "diagrams", "-k", "step-response or overshoot",
+                                  "--graspsim-set", "blocks.pid.kp=8", "--graspsim-ensemble", "3")
+    r.assert_outcomes(failed=2, deselected=2)
+    r.stdout.fnmatch_lines(["*0 of 3 members pass*worst member*",
+                            "*overshoot = * > max 10*",
+                            "*rerun it alone: graspsim check *aggressive.yaml --ensemble 3 --seed 0 --member * "
+                            "--set blocks.pid.kp=8*"])
 
 
 def test_without_the_option_it_collects_nothing_and_imports_nothing_heavy(tree):

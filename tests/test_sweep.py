@@ -203,8 +203,14 @@ def test_run_cli_with_workers_saves_the_same_results(tmp_path, capsys, loop_dir)
     assert main(["run", path, "--ensemble", "6", "--workers", "2", "--member", "1"]) == 2
 
 
-def test_a_split_run_that_blows_up_stops_where_one_process_stops(tmp_path):
-    """Member 3 diverges (a huge gain only in the Noise of ... every member: use a Ramp to overflow)."""
+@pytest.mark.parametrize("order", ["forward", "reversed"])
+def test_a_split_run_that_blows_up_stops_where_one_process_stops(tmp_path, monkeypatch, order):
+    """Huge noise overflows each member at its own tick: the chunks stop at different ticks, arriving in either
+    order; the gathered result stops where the one-process run stops, with the same bits."""
+    def in_order(self, fn, jobs):
+        for i in (range(len(jobs)) if order == "forward" else reversed(range(len(jobs)))):
+            yield i, fn(jobs[i])
+    monkeypatch.setattr(sim.sweep.Executor, "map_unordered", in_order)
     p = tmp_path / "blow.yaml"
     p.write_text(LOOP.replace("noise: {type: Noise, std: 0.02}", "noise: {type: Noise, std: 1.0e307}"))
     with pytest.raises(SimulationError) as one:
