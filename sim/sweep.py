@@ -125,6 +125,7 @@ def run_split(path, overrides=(), ensemble: int | None = None, seed: int | None 
     draws only from its own streams. If a member's signal turns non-finite, every chunk is cut at the earliest
     stopping tick, which is where the one-process run stops, and a SimulationError carries the gathered result.
     """
+    from .engine import n_ticks
     from .loader import load
     from .results import RunResult
     t0 = time.perf_counter()
@@ -134,7 +135,6 @@ def run_split(path, overrides=(), ensemble: int | None = None, seed: int | None 
     duration = diagram.duration if duration is None else float(duration)
     if ensemble < 1:
         raise UserError(f"ensemble must be >= 1, got {ensemble}")
-    from .engine import n_ticks
     n_full = n_ticks(duration, diagram.dt)
     with Executor(workers, scheduler) as ex:
         parts = chunks(ensemble, ex.workers)
