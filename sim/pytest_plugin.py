@@ -51,8 +51,11 @@ class DiagramChecks(pytest.File):
     """One diagram file: its checks are the items; the file runs once, when the first of them runs."""
 
     def collect(self):
+        import os
         from sim.loader import load
-        self.diagram = load(self.path, overrides=self.config.getoption("graspsim_set"))
+        # the path as the user would type it, so messages and rerun commands read 'diagrams/x.yaml:12:5'
+        self.file = os.path.relpath(self.path, self.config.invocation_params.dir)
+        self.diagram = load(self.file, overrides=self.config.getoption("graspsim_set"))
         self._report = None
         for check in self.diagram.checks:
             yield CheckItem.from_parent(self, name=check.name, check=check)
@@ -61,7 +64,7 @@ class DiagramChecks(pytest.File):
         """The run of this file with every check evaluated (cached: one run per file per session)."""
         if self._report is None:
             from sim.checks import run_checks
-            self._report = run_checks(self.path, self.config.getoption("graspsim_set"),
+            self._report = run_checks(self.file, self.config.getoption("graspsim_set"),
                                       ensemble=self.config.getoption("graspsim_ensemble"),
                                       seed=self.config.getoption("graspsim_seed"), diagram=self.diagram)
         return self._report

@@ -326,3 +326,22 @@ def test_schema_describes_checks_and_accepts_every_kind():
     bad = yaml.safe_load(BASE + "  - {name: a, kind: step, signal: g.y, overshot: {max: 1}}\n")
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(bad, schema)
+
+
+def test_the_examples_in_docs_are_valid_checks():
+    """Every YAML example of docs/checks.md (and the README section) with checks parses ($names: 1, 2, 3 ...)."""
+    import itertools
+    import re
+    from pathlib import Path
+    import yaml
+    root = Path(__file__).resolve().parent.parent
+    n = 0
+    for doc in ("docs/checks.md", "docs/readme/checks.md"):
+        for block in re.findall(r"```yaml\n(.*?)```", (root / doc).read_text(), flags=re.S):
+            count = itertools.count(1)
+            data = yaml.safe_load(re.sub(r"\$\w+", lambda m: f"{next(count)}.0", block))
+            entries = data.get("checks") if isinstance(data, dict) else data
+            if isinstance(entries, list) and entries and "kind" in entries[0]:
+                assert parse_checks(entries, lambda kp: doc), doc
+                n += 1
+    assert n >= 4
