@@ -82,6 +82,8 @@ CASES = [
                                                   "reset": False}),
     ("ForceEstimator linear (approach)", lambda: ForceEstimator(weights="linear"),
      {"contact": False, "L": noisy(0.3), "E": ramp(10.0, 0.0118, 0.5), "reset": False}),
+    ("ForceEstimator drag (approach)", lambda: ForceEstimator(drag="nominal"),
+     {"contact": False, "L": noisy(0.3), "E": ramp(10.0, 0.0118, 0.5), "reset": False}),
     ("KalmanForceEstimator (approach)", KalmanForceEstimator,
      {"contact": False, "L": noisy(0.3), "E": ramp(10.0, 0.0118, 0.5), "reset": False}),
     ("KalmanForceEstimator (contact)", KalmanForceEstimator,
