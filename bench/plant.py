@@ -9,7 +9,11 @@ Cases (best of ``--repeat``; the machine may be shared, so compare the ratios):
 - squeeze and lift: 100 members of 5 s, each closing its three fingers at 0.6 V on a 30 mm object (random offset),
   the support removed at 2.5 s; <= 10 s;
 - the reference: a hand-written pure-Python float loop of the three screws' implicit-friction sub-steps (no
-  kinematics, no sensors), 5000 ticks at the plant's default sub-steps.
+  kinematics, no sensors), 5000 ticks of 10 sub-steps (the reference of the earlier benchmark: 0.68 us per sub-step,
+  about 0.034 s, on a quiet machine), timed right before each case.
+
+The targets are the issue's seconds on a quiet machine, stated as ratios to that reference (0.2 s = 5.9x, 0.25 s =
+7.4x, the 2.94 s of the earlier 200-bend run = 86x, 10 s = 294x), so they can be checked on a busy one.
 """
 
 from __future__ import annotations
@@ -46,7 +50,8 @@ wires:
 log: [hand.E*, hand.L*, hand.fn*, hand.slip, hand.dropped]
 """
 
-TARGETS = {"free": 0.2, "grasp": 0.25, "bends": 3.0, "squeeze": 10.0}
+REF_QUIET = 5000 * 10 * 0.68e-6          # s: the reference loop on a quiet machine (earlier benchmark)
+TARGETS = {"free": 0.2, "grasp": 0.25, "bends": 2.94, "squeeze": 10.0}     # s on a quiet machine
 
 
 def best(f, repeat):
@@ -93,6 +98,7 @@ def main(argv=None) -> int:
     if args.quick:
         args.repeat, args.members, args.squeeze_members = 1, 10, 5
     substeps = HandPlant.parameters()["substeps"].default
+    ref = lambda: best(lambda: reference_loop(5000, 10), args.repeat)[0]  # noqa: E731
     bend = sim.load(ROOT / "diagrams" / "finger_bend.yaml")
     grasp = sim.load(ROOT / "diagrams" / "finger_bend.yaml",
                      overrides=["blocks.hand.object={radius: 30, spread: 0}",
@@ -102,30 +108,33 @@ def main(argv=None) -> int:
         sim.run(d, duration=2.0)
     sim.run(squeeze, ensemble=2, duration=3.0)
 
-    t_ref, _ = best(lambda: reference_loop(5000, substeps), args.repeat)
     rows = []
+    r0 = ref()
     t, _ = best(lambda: sim.run(bend, duration=5.0), args.repeat)
-    rows.append(("free", "finger_bend.yaml, single 5 s run", t))
+    rows.append(("free", "finger_bend.yaml, single 5 s run", t, min(r0, ref())))
+    r0 = ref()
     t, rg = best(lambda: sim.run(grasp, duration=5.0), args.repeat)
     contact_ticks = int((rg["hand.fn2"] > 0).sum())
-    rows.append(("grasp", f"closing on a 30 mm object, single 5 s ({contact_ticks} ticks in contact)", t))
+    rows.append(("grasp", f"closing on a 30 mm object, single 5 s ({contact_ticks} ticks in contact)", t,
+                 min(r0, ref())))
+    r0 = ref()
     t, _ = best(lambda: sim.run(bend, ensemble=args.members), max(1, args.repeat // 2))
-    rows.append(("bends", f"finger_bend.yaml, {args.members} members x 6 s", t))
+    rows.append(("bends", f"finger_bend.yaml, {args.members} members x 6 s", t, min(r0, ref())))
+    r0 = ref()
     t, rs = best(lambda: sim.run(squeeze, ensemble=args.squeeze_members), 1)
     held = int((rs["hand.slip"][:, -1] < 5.0).sum())
-    rows.append(("squeeze", f"squeeze and lift, {args.squeeze_members} members x 5 s ({held} held)", t))
-    t_ref2, _ = best(lambda: reference_loop(5000, substeps), args.repeat)
-    t_ref = min(t_ref, t_ref2)
+    rows.append(("squeeze", f"squeeze and lift, {args.squeeze_members} members x 5 s ({held} held)", t,
+                 min(r0, ref())))
 
-    print(f"HandPlant benchmark: {substeps} sub-steps per 1 ms tick; best of {args.repeat}; reference = float loop "
-          f"of the 3 screws, 5000 ticks: {t_ref:.3f} s")
-    print(f"{'case':62s} {'time':>8s} {'/ ref':>7s} {'target':>8s}")
+    print(f"HandPlant benchmark: {substeps} sub-steps per 1 ms tick; best of {args.repeat}; ratios to the float "
+          f"reference loop (3 screws x 10 sub-steps x 5000 ticks, timed next to each case)")
+    print(f"{'case':62s} {'time':>8s} {'ref':>7s} {'/ ref':>7s} {'target':>8s}")
     ok = True
-    for key, label, t in rows:
-        target = TARGETS[key]
-        met = t <= target or args.quick
+    for key, label, t, t_ref in rows:
+        target = TARGETS[key] / REF_QUIET
+        met = t / t_ref <= target or args.quick
         ok = ok and met
-        print(f"{label:62s} {t:7.3f}s {t / t_ref:6.1f}x {target:7.2f}s{'' if met else '  MISSED'}")
+        print(f"{label:62s} {t:7.3f}s {t_ref:6.3f}s {t / t_ref:6.1f}x {target:7.1f}x{'' if met else '  MISSED'}")
     return 0 if ok else 1
 
 

@@ -31,7 +31,7 @@ NOISE = ["white[*]", "drift[*]", "vib[*]"]
 # GA sin(q1) dq1/ds + GC sin(q12) dq12/ds; the lock engagement lam = (1 + tanh((s - s_L)/w_L))/2 =
 # 1 - 1/(1 + exp(2 (s - s_L)/w_L)); headings h_i(phi) and dh_i/dphi; fingertip X_i = B_i + r_i h_i.
 # Three numpy calls in all (numpy, not the math module, so both kernels give the same bits).
-KINEMATICS = Section("kinematics", {"q": Q, "d": D}, """
+KINEMATICS = Section("kinematics", {"q": Q, "d": D, "kin": KIN}, """
 for i in FINGERS:
     t[i] = (sL[i] - s[i]) * INV_WS
     at[i] = -ABS(t[i])
@@ -50,20 +50,24 @@ for i in FINGERS:
     dq12[i] = K2 + (K1 - K2) * sig[i]
     q1c[i] = q1[i] + HALF_PI
     q12c[i] = q12[i] + HALF_PI
-for m, i in ROTS:
-    phic[m] = phi[m] + HALF_PI
-s1[ALL], s12[ALL], sph[ROT], c1[ALL], c12[ALL], cph[ROT] = SIN(q1[ALL], q12[ALL], phi[ROT], q1c[ALL], q12c[ALL],
-                                                              phic[ROT])
+if ROT:
+    for m, i in ROTS:
+        phic[m] = phi[m] + HALF_PI
+    s1[ALL], s12[ALL], sph[ROT], c1[ALL], c12[ALL], cph[ROT] = SIN(q1[ALL], q12[ALL], phi[ROT], q1c[ALL],
+                                                                  q12c[ALL], phic[ROT])
+else:
+    s1[ALL], s12[ALL], c1[ALL], c12[ALL] = SIN(q1[ALL], q12[ALL], q1c[ALL], q12c[ALL])
 for i in FINGERS:
     r[i] = L1[i] * s1[i] + L2[i] * s12[i]
     z[i] = L1[i] * c1[i] + L2[i] * c12[i]
     drds[i] = L1[i] * c1[i] * dq1[i] + L2[i] * c12[i] * dq12[i]
     dzds[i] = -(L1[i] * s1[i] * dq1[i] + L2[i] * s12[i] * dq12[i])
     Fgrav[i] = GA[i] * s1[i] * dq1[i] + GC * s12[i] * dq12[i]
-hx[ALL] = FINGERWISE(sph[0], 0.0, -sph[1])
-hy[ALL] = FINGERWISE(-cph[0], 1.0, -cph[1])
-dhx[ALL] = FINGERWISE(cph[0], 0.0, -cph[1])
-dhy[ALL] = FINGERWISE(sph[0], 0.0, sph[1])
+if ROT:                    # the headings change only with the joint angles: else the previous ones stand
+    hx[ALL] = FINGERWISE(sph[0], 0.0, -sph[1])
+    hy[ALL] = FINGERWISE(-cph[0], 1.0, -cph[1])
+    dhx[ALL] = FINGERWISE(cph[0], 0.0, -cph[1])
+    dhy[ALL] = FINGERWISE(sph[0], 0.0, sph[1])
 for i in FINGERS:
     X[i] = BX[i] + r[i] * hx[i]
     Y[i] = BY[i] + r[i] * hy[i]

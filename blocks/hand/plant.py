@@ -262,7 +262,9 @@ class HandPlant(Block):
         contact = moving = False
         if self.has_obj:
             self._support(t, x, lift, ops)
-            contact = self.always_contact or ops.any(
+            # a fingertip touching now needs the contact path anyway; else the geometric bound decides
+            tc = x.sense[9:12] if scalar else x.sense[3]
+            contact = self.always_contact or (tc[0] or tc[1] or tc[2] if scalar else bool(tc.any())) or ops.any(
                 (self._kernels.get(("possible", scalar, False, False, False)) or self.kernel("possible", scalar))(
                     q, x.kin, inp)[0])
             # the object needs integrating unless it rests on its support, untouched and unpushed
@@ -278,14 +280,17 @@ class HandPlant(Block):
         x.q = step(q, x.d, x.kin, inp)
         self._draw_noise(x)
         self._bends(x, ops)
-        self.refresh(x)
+        self.refresh(x, rotated=rot)
         return x
 
-    def refresh(self, x: HandState, sense: bool = True) -> HandState:
-        """Recompute the kinematic map (and the contact forces) from the state, e.g. after ``x.set``."""
+    def refresh(self, x: HandState, sense: bool = True, rotated: bool = True) -> HandState:
+        """Recompute the kinematic map (and the contact forces) from the state, e.g. after ``x.set``;
+        ``rotated=False`` keeps the fingers' headings (the joints did not move)."""
         scalar = x.n == 1
-        x.kin = (self._kernels.get(("kinematics", scalar, False, False, False)) or
-                 self.kernel("kinematics", scalar))(x.q, x.d)
+        if not x.kin:
+            rotated = True
+        x.kin = (self._kernels.get(("kinematics", scalar, False, rotated, False)) or
+                 self.kernel("kinematics", scalar, ROT=rotated))(x.q, x.d, x.kin or _NO_KIN[scalar])
         if sense:
             self._sense(x)
         return x
@@ -390,6 +395,8 @@ _COMPILED: dict = {}
 _W0, _W1 = LAYOUTS["q", True].where["w_0"][0], LAYOUTS["q", True].where["w_1"][0]
 _WE = LAYOUTS["q", False].where["w_0"][0]
 _SE = LAYOUTS["q", False].where["s_0"][0]
+#: a placeholder kinematic map for the first evaluation (every slot computed)
+_NO_KIN = {True: [0.0] * LAYOUTS["kin", True].size, False: [0.0] * LAYOUTS["kin", False].size}
 _TRUE = True
 _DI1 = {nm: k for nm, (k, _) in LAYOUTS["d", True].where.items()}
 #: ensemble outputs kernel: index of its X slot (then Y, z, xo, yo, zo, thd)
