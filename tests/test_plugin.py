@@ -58,13 +58,14 @@ def test_every_check_is_an_item_and_a_failure_shows_metric_value_limit(tree):
 
 
 def test_options_reach_the_run_and_an_ensemble_failure_names_the_worst_member(tree):
-    r = tree.runpytest_subprocess(*PLUGIN, "--graspsim", "diagrams", "-k", "step-response or overshoot",
-                                  "--graspsim-set", "blocks.pid.kp=8", "--graspsim-ensemble", "3")
-    r.assert_outcomes(failed=2, deselected=2)
+    r = tree.runpytest_subprocess(*PLUGIN, "--graspsim", "diagrams/pid_step.yaml", "-k", "step-response",
+                                  "--graspsim-set", "blocks.pid.kp=8", "--graspsim-set", "duration=4",
+                                  "--graspsim-ensemble", "3")
+    r.assert_outcomes(failed=1, deselected=1)               # kp = 8 overshoots: the override reached the run
     r.stdout.fnmatch_lines(["*0 of 3 members pass*worst member*",
                             "*overshoot = * > max 10*",
-                            "*rerun it alone: graspsim check *aggressive.yaml --ensemble 3 --seed 0 --member * "
-                            "--set blocks.pid.kp=8*"])
+                            "*rerun it alone: graspsim check diagrams/pid_step.yaml --ensemble 3 --seed 0 --member * "
+                            "--set blocks.pid.kp=8 --set duration=4*"])
 
 
 def test_without_the_option_it_collects_nothing_and_imports_nothing_heavy(tree):

@@ -46,6 +46,13 @@ def loop_dir(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def grid_once(loop_dir, tmp_path_factory):
+    """The grid sweep on 1 worker (this process), run once for the module: (summary, out folder)."""
+    out = tmp_path_factory.mktemp("grid") / "a"
+    return run_sweep(loop_dir / "grid.yaml", out=out, workers=1), out
+
+
+@pytest.fixture(scope="module")
 def cluster():
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None,
@@ -53,14 +60,14 @@ def cluster():
         yield c
 
 
-def test_grid_table_identical_on_1_and_2_workers_and_dask(loop_dir, tmp_path, cluster):
-    a = run_sweep(loop_dir / "grid.yaml", out=tmp_path / "a", workers=1)
+def test_grid_table_identical_on_1_and_2_workers_and_dask(loop_dir, tmp_path, cluster, grid_once):
+    a, a_out = grid_once
     run_sweep(loop_dir / "grid.yaml", out=tmp_path / "b", workers=2)
     run_sweep(loop_dir / "grid.yaml", out=tmp_path / "c", scheduler=cluster.scheduler_address)
-    text = (tmp_path / "a" / "results.csv").read_text()
+    text = (a_out / "results.csv").read_text()
     assert text == (tmp_path / "b" / "results.csv").read_text() == (tmp_path / "c" / "results.csv").read_text()
     assert a["points"] == 6 and a["ran"] == 6
-    rows = read_table(tmp_path / "a" / "results.csv")
+    rows = read_table(a_out / "results.csv")
     assert [(float(r["params.kp"]), float(r["params.kd"])) for r in rows] == \
         [(kp, kd) for kp in (1.0, 3.0, 6.0) for kd in (0.0, 0.1)]
     # each row is exactly the run of its point: its overrides and its seed
@@ -71,14 +78,14 @@ def test_grid_table_identical_on_1_and_2_workers_and_dask(loop_dir, tmp_path, cl
     assert float(r["rise.overshoot"]) == pytest.approx(max(0.0, 100 * (y.max() - 1.0)), abs=1e-12)
     assert r["rise.passed"] == str(bool(y.max() <= 1.15 and float(r["rise.rise_time"]) <= 0.9))
     pq = pytest.importorskip("pyarrow.parquet")
-    table = pq.read_table(tmp_path / "a" / "results.parquet").to_pylist()
+    table = pq.read_table(a_out / "results.parquet").to_pylist()
     assert [t["rise.overshoot"] for t in table] == [float(x["rise.overshoot"]) for x in rows]
-    assert (tmp_path / "a" / "summary.png").stat().st_size > 1000
+    assert (a_out / "summary.png").stat().st_size > 1000
 
 
-def test_point_seeds_come_from_the_sweep_seed_and_coordinates_only(loop_dir, tmp_path):
+def test_point_seeds_come_from_the_sweep_seed_and_coordinates_only(loop_dir, tmp_path, grid_once):
     spec, _ = load_sweep(loop_dir / "grid.yaml")
-    rows = read_table(run_sweep(loop_dir / "grid.yaml", out=tmp_path / "a")["files"][0])
+    rows = read_table(grid_once[1] / "results.csv")
     # the same points listed in another order give the same rows
     (loop_dir / "grid_reversed.yaml").write_text(
         "diagram: loop.yaml\nseed: 11\ngrid:\n  params.kp: [6.0, 3.0, 1.0]\n  params.kd: [0.1, 0.0]\n")
@@ -92,9 +99,10 @@ def test_point_seeds_come_from_the_sweep_seed_and_coordinates_only(loop_dir, tmp
     assert point_seed(12, points(spec)[0]) != point_seed(11, points(spec)[0])
 
 
-def test_resume_skips_finished_points(loop_dir, tmp_path):
+def test_resume_skips_finished_points(loop_dir, tmp_path, grid_once):
+    first, done = grid_once
     out = tmp_path / "s"
-    first = run_sweep(loop_dir / "grid.yaml", out=out)
+    shutil.copytree(done, out)
     text = (out / "results.csv").read_text()
     (out / "points" / "00002.json").unlink()                    # interrupted before this point finished
     (out / "points" / "00004.json").write_text("{not json")     # ... or while writing it
@@ -152,9 +160,9 @@ def test_bad_sweep_files_exit_2(loop_dir, tmp_path, capsys, text, message):
 
 
 def test_sweep_cli_prints_counts(loop_dir, tmp_path, capsys):
-    code = main(["sweep", str(loop_dir / "grid.yaml"), "--out", str(tmp_path / "o"), "--workers", "2"])
+    code = main(["sweep", str(loop_dir / "lhs.yaml"), "--out", str(tmp_path / "o")])
     out = capsys.readouterr().out
-    assert code == 0 and "6 points" in out and "results.csv" in out
+    assert code == 0 and "4 points" in out and "results.csv" in out
 
 
 # ---------------------------------------------------------------------- split ensembles
@@ -226,3 +234,11 @@ def test_a_split_run_that_blows_up_stops_where_one_process_stops(tmp_path, monke
 def test_workers_must_be_positive():
     with pytest.raises(UserError, match="--workers"):
         run_split(FINGER_BEND, ensemble=2, workers=0)
+
+
+def test_check_cli_with_workers_reports_the_same(loop_dir, capsys):
+    path = str(loop_dir / "loop.yaml")
+    main(["check", path, "--ensemble", "4", "--json"])
+    one = capsys.readouterr().out
+    main(["check", path, "--ensemble", "4", "--json", "--workers", "2"])
+    assert capsys.readouterr().out == one
