@@ -160,7 +160,8 @@ def run_split(path, overrides=(), ensemble: int | None = None, seed: int | None 
             bar.close()
         n_workers = ex.workers
     K = min(ticks)
-    signals = {k: v[..., :K] for k, v in out.items()}
+    # one member has no member axis, as in sim.run
+    signals = {k: (v[0, ..., :K] if ensemble == 1 else v[..., :K]) for k, v in out.items()}
     wall = time.perf_counter() - t0
     info = {"diagram": diagram.title, "seed": seed, "ensemble": ensemble, "members": None, "dt": diagram.dt,
             "duration": duration, "ticks": K, "n_members": ensemble, "stopped": None,

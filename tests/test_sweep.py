@@ -231,6 +231,13 @@ def test_a_split_run_that_blows_up_stops_where_one_process_stops(tmp_path, monke
         assert np.array_equal(a[name], b[name], equal_nan=True)
 
 
+def test_a_split_single_run_is_a_single_run(loop_dir):
+    r, _ = run_split(loop_dir / "loop.yaml", ensemble=1, seed=2, workers=2)
+    one = sim.run(sim.load(loop_dir / "loop.yaml"), seed=2)
+    assert r["plant.y"].shape == one["plant.y"].shape == (1500,)
+    assert np.array_equal(r["plant.y"], one["plant.y"])
+
+
 def test_workers_must_be_positive():
     with pytest.raises(UserError, match="--workers"):
         run_split(FINGER_BEND, ensemble=2, workers=0)
