@@ -21,7 +21,7 @@ import numpy as np
 
 from sim.block import Block, Port, check_choice, check_finite, check_nonnegative, check_positive, check_vector
 
-__all__ = ["ForwardKinematics", "VirtualFrame", "PhaseLogic", "PhaseSelect"]
+__all__ = ["ForwardKinematics", "VirtualFrame", "PhaseLogic", "PhaseSelect", "OnDelay"]
 
 DEG = math.pi / 180.0          # rad per deg
 RAD2DEG = 180.0 / math.pi      # deg per rad
@@ -587,3 +587,72 @@ class PhaseSelect(Block):
         for i in range(1, self.n_inputs):
             y = np.where(j == i, u[i], y)
         return y
+
+
+# ====================================================================== on-delay timer
+class OnDelay(Block):
+    """On-delay timer: true once its input has stayed at or above a threshold for a given time (a PLC's TON).
+
+    With T the sample time and c_k = (u_k >= threshold): n_k = n_{k-1} + 1 if c_k else 0 (n_{-1} = 0), the
+    samples of the current streak, and ``y_k = (n_k - 1)*T >= delay - T/2``: y turns on at the sample ``delay``
+    s after the first sample of the streak (delay rounded to samples), so delay 0 passes c_k through. With
+    ``latch: true`` y stays true once on. The grasp uses it to remove the object's support a set time after
+    Phase 3 begins.
+
+    Parameters
+    ----------
+    delay : float
+        Time the condition must hold, s (>= 0).
+    threshold : float
+        The condition is u >= threshold.
+    latch : bool
+        Stay on once on (default true).
+    """
+
+    inputs = {"u": Port(doc="the signal tested against the threshold")}
+    outputs = {"y": Port(dtype=bool, feedthrough=("u",), doc="condition held for delay s")}
+
+    def __init__(self, *, delay: float = 1.0, threshold: float = 0.5, latch: bool = True):
+        self.delay = check_nonnegative(self, "delay", delay)
+        self.threshold = check_finite(self, "threshold", threshold)
+        self.latch = _check_bool(self, "latch", latch)
+        self._need = None
+
+    def configure(self, dt: float) -> None:
+        T = check_positive(self, "sample time", dt)
+        # samples of the streak (counting the current one) needed: (n - 1)*T >= delay - T/2
+        self._need = int(math.floor(self.delay / T + 0.5)) + 1
+
+    # state: [count (the streak in samples, held at the need), on]
+    def init(self, n, rng):
+        if n == 1:
+            return [0, False]
+        return [np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)]
+
+    def _need_count(self):
+        if self._need is None:
+            raise self.error("configure(dt) must be called before the block runs")
+        return self._need
+
+    def scalar_output(self, t, x, u):
+        if x[1]:
+            return True
+        return u >= self.threshold and x[0] + 1 >= self._need_count()
+
+    def scalar_update(self, t, x, u):
+        if x[1]:
+            return x
+        c = x[0] + 1 if u >= self.threshold else 0
+        x[0] = min(c, self._need_count())
+        x[1] = self.latch and x[0] >= self._need
+        return x
+
+    def output(self, t, x, u):
+        need = self._need_count()
+        return x[1] | ((np.asarray(u) >= self.threshold) & (x[0] + 1 >= need))
+
+    def update(self, t, x, u):
+        need = self._need_count()
+        c = np.where(np.asarray(u) >= self.threshold, np.minimum(x[0] + 1, need), 0)
+        on = x[1] | ((c >= need) & self.latch)
+        return [np.where(x[1], x[0], c), on]

@@ -19,7 +19,7 @@ import sys
 from .errors import UserError
 
 #: modules that add commands (imported only if present)
-EXTENSIONS = ("reports.contact_cli", "reports.hand_cli")
+EXTENSIONS = ("reports.contact_cli", "reports.hand_cli", "reports.grasp_cli")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,7 +14,9 @@ from pathlib import Path
 from .errors import SimulationError, UserError
 
 #: the diagram ``graspsim run`` runs when given none
-DEFAULT_DIAGRAM = Path(__file__).resolve().parent.parent / "diagrams" / "pid_step.yaml"
+DEFAULT_DIAGRAM = Path(__file__).resolve().parent.parent / "diagrams" / "stable_grasp.yaml"
+#: modules whose ``summarize(diagram, result) -> str | None`` adds a domain summary to ``run``'s output
+RUN_SUMMARIES = ("reports.grasp_summary",)
 
 
 def register(commands) -> None:
@@ -93,7 +95,21 @@ def _print_run_summary(diagram, result, out) -> None:
                   f"{float(last.max()):.6g}]")
     if len(result.names) > 12:
         print(f"  ... and {len(result.names) - 12} more signals")
+    for text in _domain_summaries(diagram, result):
+        print(text)
     print(f"results in {out}/")
+
+
+def _domain_summaries(diagram, result) -> list[str]:
+    import importlib
+    import importlib.util
+    texts = []
+    for mod_name in RUN_SUMMARIES:
+        if importlib.util.find_spec(mod_name) is not None:
+            text = importlib.import_module(mod_name).summarize(diagram, result)
+            if text:
+                texts.append(text)
+    return texts
 
 
 def cmd_validate(args) -> int:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import sim
-from blocks.grasp import ForwardKinematics, PhaseLogic, PhaseSelect, VirtualFrame
+from blocks.grasp import ForwardKinematics, OnDelay, PhaseLogic, PhaseSelect, VirtualFrame
 from sim.errors import ParameterError, UserError
 
 D2 = np.array([0.0, 1.0])
@@ -419,6 +419,33 @@ def test_phase_select():
         PhaseSelect(n_inputs=0)
 
 
+# ====================================================================== on-delay timer
+def reference_on_delay(u, threshold, need, latch):
+    out, n, on = [], 0, False
+    for v in u:
+        n = n + 1 if v >= threshold else 0
+        y = on or n >= need
+        on = on or (latch and y)
+        out.append(y)
+    return out
+
+
+@pytest.mark.parametrize("latch", [True, False])
+def test_on_delay(latch):
+    u = [0, 3, 3, 3, 1, 3, 3, 3, 3, 3, 0, 0, 3, 3, 3, 3, 0]
+    for delay, need in ((0.0, 1), (0.003, 4), (0.0024, 3), (0.0026, 4), (1.0, 1001)):
+        blk = OnDelay(delay=delay, threshold=2.5, latch=latch)
+        got = run_block(blk, [(float(v),) for v in u], 1)
+        assert got == reference_on_delay(u, 2.5, need, latch), delay
+        ens = run_block(OnDelay(delay=delay, threshold=2.5, latch=latch),
+                        [(np.array([float(v), 0.0]),) for v in u], 2)
+        assert [bool(e[0]) for e in ens] == got and not any(e[1] for e in ens)
+    with pytest.raises(ParameterError, match="delay must be >= 0"):
+        OnDelay(delay=-1)
+    with pytest.raises(ParameterError, match="latch"):
+        OnDelay(latch=1)
+
+
 # ====================================================================== in a diagram file
 def test_bad_parameters_are_located_in_the_file():
     text = "duration: 1\nblocks:\n  vf: {type: VirtualFrame, angles: measure}\n"
@@ -431,7 +458,7 @@ def test_blocks_document_their_equations():
     for cls, words in ((ForwardKinematics, ["smin", "X_i  = B_i + r*h_i", "lock"]),
                        (VirtualFrame, ["Eq. 7", "Eq. 9", "Eq. 10", "180 - phi_m", "strictly inside"]),
                        (PhaseLogic, ["1 -> 2 -> 3", "enter3", "E_stop"]),
-                       (PhaseSelect, ["n_inputs"])):
+                       (PhaseSelect, ["n_inputs"]), (OnDelay, ["(n_k - 1)*T >= delay - T/2"])):
         text = describe_block(cls)
         for w in words:
             assert w in text, (cls.__name__, w)

@@ -12,6 +12,7 @@ from ..diagram import Diagram, split_ref
 from ..errors import UserError, did_you_mean
 from .expressions import resolve_params, substitute
 from .fileformat import EMPTY_MEANS_NONE, RESERVED_BLOCK_KEYS, UNSUBSTITUTED_SECTIONS, validate_file
+from .includes import collect
 from .overrides import apply_overrides, overridden_paths
 from .yamlsource import Source
 
@@ -32,8 +33,15 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     spec = validate_file(resolved, src)
     d = Diagram(spec.name, dt=spec.dt, duration=spec.duration, seed=spec.seed, ensemble=spec.ensemble,
                 log=spec.log)
-    ctx = _Context(src, spec.subsystems, resolved.get("subsystems", {}), base_dir)
+    included = collect(resolved.get("include"), src, base_dir, spec.subsystems)
+    subsystems = {**{n: inc.spec for n, inc in included.items()}, **spec.subsystems}
+    raw_subsystems = {**{n: inc.raw for n, inc in included.items()}, **resolved.get("subsystems", {})}
+    ctx = _Context(src, subsystems, raw_subsystems, base_dir, {n: inc.src for n, inc in included.items()})
     ctx.fill(d, resolved["blocks"], resolved.get("wires", []), ("blocks",), ("wires",), names)
+    # the configuration as run stands alone: the included subsystems are written out, the include list dropped
+    resolved.pop("include", None)
+    if raw_subsystems:
+        resolved["subsystems"] = raw_subsystems
     d.source = resolved
     _check(d, src)
     return d
@@ -56,8 +64,10 @@ def _check(d: Diagram, src: Source) -> None:
 class _Context:
     """What building one file needs while it walks blocks and subsystem instances."""
 
-    def __init__(self, src: Source, subsystems: dict, raw_subsystems: dict, base_dir: Path):
+    def __init__(self, src: Source, subsystems: dict, raw_subsystems: dict, base_dir: Path,
+                 sources: dict | None = None):
         self.src, self.subsystems, self.raw_subsystems, self.base_dir = src, subsystems, raw_subsystems, base_dir
+        self.sources = sources or {}      # subsystem name -> the included file it is defined in
         self.stack: list[str] = []
 
     def fill(self, d: Diagram, blocks: dict, wires: list, bpath: tuple, wpath: tuple, names: dict) -> None:
@@ -136,6 +146,14 @@ class _Context:
             if key not in spec.params:
                 raise UserError(f"unknown parameter of subsystem {type_name}{did_you_mean(key, spec.params, 0.5)} "
                                 f"(parameters: {', '.join(spec.params) or 'none'})", self.src.where(kp + (key,)))
+        # inside the subsystem, errors are located in the file that defines it (an included library)
+        outer_src, self.src = self.src, self.sources.get(type_name, self.src)
+        try:
+            return self._fill_subsystem(type_name, spec, raw, spath, params, outer)
+        finally:
+            self.src = outer_src
+
+    def _fill_subsystem(self, type_name: str, spec, raw: dict, spath: tuple, params: dict, outer: dict) -> Diagram:
         names = resolve_params(spec.params, self.src, spath + ("params",), outer)
         names.update(params)
         blocks = substitute(raw.get("blocks", {}), names, self.src, spath + ("blocks",))

@@ -25,7 +25,7 @@ RESERVED_BLOCK_KEYS = ("type", "period", "offset")
 #: sections whose ``$name`` references are resolved later (per subsystem instance), not at the top level
 UNSUBSTITUTED_SECTIONS = ("params", "subsystems")
 #: sections where ``key:`` with nothing under it means an empty section, not an error
-EMPTY_MEANS_NONE = ("params", "subsystems", "wires")
+EMPTY_MEANS_NONE = ("params", "subsystems", "wires", "include")
 
 
 class Strict(BaseModel):
@@ -53,6 +53,9 @@ class DiagramFile(Strict):
     seed: int = Field(0, ge=0, description="seed of every random stream in the run")
     ensemble: int = Field(1, ge=1, description="number of members; each draws its own randomness")
     params: dict[str, Any] = Field(default_factory=dict, description="named values, used as $name anywhere below")
+    include: list[str] = Field(default_factory=list,
+                               description="library files whose subsystems this file uses, each relative to this "
+                                           "file's folder; a library holds include and subsystems only")
     subsystems: dict[str, SubsystemSpec] = Field(default_factory=dict,
                                                  description="reusable diagrams, usable as block types")
     blocks: dict[str, dict[str, Any]] = Field(

@@ -1,0 +1,102 @@
+# The stable grasp's controllers as subsystems (the paper's Figs. 18 and 19), for diagrams that `include` this file.
+#
+# fingertip_controller (Fig. 18), one per finger: its own contact detector (Algorithm 2) and force estimator
+# (Algorithm 3); a position PID (Eq. 11) that approaches P_approach in Phase 1 and holds E_stop in Phase 2; a force
+# PID (Eq. 12) on the estimated force in Phase 3. The phase itself comes from the hand's PhaseLogic (it needs all
+# three contacts), so the controller exports `contact` and takes `phase`, `E_stop` and the one-tick entry pulses
+# back. Each PID restarts on the entry of the phase in which it takes over: the integrator from zero and the
+# derivative without a kick, so right after a switch the command is the new loop's proportional share.
+#
+# angle_controller (Fig. 19, Eq. 13), for fingers 1 and 3: the rotation angle phi follows A_approach in Phases 1-2
+# and clamp(180 - A_d, 0, 100) in Phase 3, where A_d is the virtual frame's desired force angle (deg, obtuse:
+# a finger at rotation phi pushes at the force angle 180 - phi).
+#
+# Units: E in mm, L and forces in N, angles in deg, commands in V. The angle gains are those of 10 V/rad,
+# 5 V/(rad s) and 0.2 V s/rad written per degree.
+
+subsystems:
+  fingertip_controller:
+    params:
+      model: models/finger1.npz   # contact model of this finger (relative to the diagram that instantiates it)
+      finger: 1                   # which finger's nominal statics the force estimator uses
+      latch: true                 # latch the contact and L_challenges from detection (false: the paper's form)
+      P_approach: 52.0            # mm, Phase 1 setpoint
+      rest: 0.2                   # s at rest before the approach (as when the bends of the contact model were taken)
+      kp_pos: 0.5                 # V/mm        (Eq. 11)
+      ki_pos: 0.05                # V/(mm s)
+      kp_F: 0.1                   # V/N         (Eq. 12)
+      ki_F: 0.3                   # V/(N s)
+      u_max: 3.0                  # V
+      est_N: 10                   # samples averaged by Algorithm 3
+      est_guard: 5                # newest samples skipped (detection lags contact)
+      est_weights: uniform
+      est_shift: fifo
+      est_start: zero
+      est_statics: nominal        # or a constant K^ (N per N)
+    inputs:
+      E: [det.E, est.E, pos.y]
+      L: [det.L, est.L]
+      phase: [ref.phase, sel.phase]
+      E_stop: [ref.u2, ref.u3]
+      F_d: force.r
+      enter2: pos.reset
+      enter3: force.reset
+    outputs:
+      u: sel.y
+      contact: det.contact
+      F_est: est.F
+      L_ch: est.L_ch
+      u_pos: pos.u
+      u_force: force.u
+    blocks:
+      det: {type: ContactDetector, model: $model, latch: $latch}
+      est: {type: ForceEstimator, finger: $finger, latch: $latch, N: $est_N, guard: $est_guard,
+            weights: $est_weights, shift: $est_shift, start: $est_start, statics: $est_statics}
+      approach: {type: Step, step_time: $rest, initial: 0.0, final: $P_approach}
+      ref: {type: PhaseSelect, n_inputs: 3}             # position setpoint: P_approach, E_stop, E_stop
+      pos: {type: PID, kp: $kp_pos, ki: $ki_pos, kd: 0.0, N: null, lower: -$u_max, upper: $u_max,
+            anti_windup: clamping}
+      force: {type: PID, kp: $kp_F, ki: $ki_F, kd: 0.0, N: null, lower: -$u_max, upper: $u_max,
+              anti_windup: clamping}
+      sel: {type: PhaseSelect, n_inputs: 3}             # command: position, position (hold), force
+    wires:
+      - det.contact -> est.contact
+      - approach.y -> ref.u1
+      - ref.y -> pos.r
+      - est.F -> force.y
+      - pos.u -> sel.u1
+      - pos.u -> sel.u2
+      - force.u -> sel.u3
+
+  angle_controller:
+    params:
+      A_approach: 20.0            # deg, rotation during Phases 1-2
+      kp: 0.17453292519943295     # V/deg   (10 V/rad, Eq. 13)
+      ki: 0.08726646259971647     # V/(deg s)   (5 V/(rad s))
+      kd: 0.003490658503988659    # V s/deg (0.2 V s/rad)
+      N: 200.0                    # 1/s, derivative low-pass (5 ms): the encoder is quantized to 0.1 deg
+      u_max: 3.0                  # V
+      lower: 0.0                  # deg, rotation range of the setpoint
+      upper: 100.0
+    inputs:
+      A: pid.y
+      Ad: flip.u2
+      phase: ref.phase
+      enter3: pid.reset
+    outputs:
+      u: pid.u
+      ref: ref.y
+    blocks:
+      straight: {type: Constant, value: 180.0}
+      flip: {type: Sum, signs: "+-"}                    # 180 - A_d: the rotation that points the force at P
+      clamp: {type: Saturation, lower: $lower, upper: $upper}
+      approach: {type: Constant, value: $A_approach}
+      ref: {type: PhaseSelect, n_inputs: 3}             # A_approach, A_approach, clamp(180 - A_d)
+      pid: {type: PID, kp: $kp, ki: $ki, kd: $kd, N: $N, lower: -$u_max, upper: $u_max, anti_windup: clamping}
+    wires:
+      - straight.y -> flip.u1
+      - flip.y -> clamp.u
+      - approach.y -> ref.u1
+      - approach.y -> ref.u2
+      - clamp.y -> ref.u3
+      - ref.y -> pid.r

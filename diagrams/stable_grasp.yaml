@@ -1,0 +1,89 @@
+# The stable grasp (the paper's Fig. 20): three fingers approach an unknown cylinder, each stops on its own
+# detected contact (Phase 2), then all three squeeze with force targets that balance on the object (Phase 3, the
+# virtual frame of Eqs. 7-10); the support is removed 1 s after Phase 3 begins and the fingers hold the object by
+# friction. The controllers are the subsystems of lib/grasp.yaml; the contact models are the shipped ones
+# (diagrams/models, rebuilt by `graspsim models`). `graspsim run` with no argument runs this file.
+name: stable-grasp
+dt: 1.0e-3            # s (1 kHz)
+duration: 8.0         # s
+seed: 0
+include: [lib/grasp.yaml]
+params:
+  P_approach: 52.0    # mm, Phase 1 setpoint of every finger
+  A_approach: 20.0    # deg, rotation of fingers 1 and 3 during Phases 1-2
+  F2: 10.0            # N, the user-set force of finger 2 in Phase 3
+  R_o: 30.0           # mm, object radius
+  lift_after: 1.0     # s after Phase 3 begins, the support is removed
+blocks:
+  hand: {type: HandPlant, object: {radius: $R_o}}
+  phase: {type: PhaseLogic}
+  fk: {type: ForwardKinematics}
+  vf: {type: VirtualFrame}
+  F2: {type: Constant, value: $F2}
+  finger1: {type: fingertip_controller, model: models/finger1.npz, finger: 1, P_approach: $P_approach}
+  finger2: {type: fingertip_controller, model: models/finger2.npz, finger: 2, P_approach: $P_approach}
+  finger3: {type: fingertip_controller, model: models/finger3.npz, finger: 3, P_approach: $P_approach}
+  angle1: {type: angle_controller, A_approach: $A_approach}
+  angle3: {type: angle_controller, A_approach: $A_approach}
+  lift: {type: OnDelay, delay: $lift_after, threshold: 2.5}     # phase 3 held for lift_after s
+wires:
+  # sensors -> the fingertip controllers, their commands -> the motors
+  - hand.E1 -> finger1.E
+  - hand.L1 -> finger1.L
+  - finger1.u -> hand.u1
+  - hand.E2 -> finger2.E
+  - hand.L2 -> finger2.L
+  - finger2.u -> hand.u2
+  - hand.E3 -> finger3.E
+  - hand.L3 -> finger3.L
+  - finger3.u -> hand.u3
+  # contacts -> the phase logic -> phases, stop positions and entry pulses back to the controllers
+  - finger1.contact -> phase.contact1
+  - finger2.contact -> phase.contact2
+  - finger3.contact -> phase.contact3
+  - hand.E1 -> phase.E1
+  - hand.E2 -> phase.E2
+  - hand.E3 -> phase.E3
+  - phase.phase1 -> finger1.phase
+  - phase.phase2 -> finger2.phase
+  - phase.phase3 -> finger3.phase
+  - phase.E_stop1 -> finger1.E_stop
+  - phase.E_stop2 -> finger2.E_stop
+  - phase.E_stop3 -> finger3.E_stop
+  - phase.enter2_1 -> finger1.enter2
+  - phase.enter2_2 -> finger2.enter2
+  - phase.enter2_3 -> finger3.enter2
+  - phase.enter3 -> finger1.enter3
+  - phase.enter3 -> finger2.enter3
+  - phase.enter3 -> finger3.enter3
+  # the virtual frame: encoders -> nominal kinematics -> desired forces and angles
+  - hand.E1 -> fk.E1
+  - hand.E2 -> fk.E2
+  - hand.E3 -> fk.E3
+  - hand.A1 -> fk.A1
+  - hand.A3 -> fk.A3
+  - fk.X1 -> vf.X1
+  - fk.X2 -> vf.X2
+  - fk.X3 -> vf.X3
+  - hand.A1 -> vf.A1
+  - hand.A3 -> vf.A3
+  - F2.y -> vf.F2
+  - vf.Fd1 -> finger1.F_d
+  - vf.Fd2 -> finger2.F_d
+  - vf.Fd3 -> finger3.F_d
+  # the angle controllers of fingers 1 and 3
+  - hand.A1 -> angle1.A
+  - vf.Ad1 -> angle1.Ad
+  - phase.phase1 -> angle1.phase
+  - phase.enter3 -> angle1.enter3
+  - angle1.u -> hand.ur1
+  - hand.A3 -> angle3.A
+  - vf.Ad3 -> angle3.Ad
+  - phase.phase3 -> angle3.phase
+  - phase.enter3 -> angle3.enter3
+  - angle3.u -> hand.ur3
+  # the support goes away lift_after s into Phase 3
+  - phase.phase1 -> lift.u
+  - lift.y -> hand.lift
+log: [hand.*, phase.phase*, phase.enter*, phase.E_stop*, finger*.contact, finger*.F_est, finger*.L_ch, finger*.u,
+      vf.Fd*, vf.Ad*, vf.P, vf.valid, angle*.u, angle*.ref, lift.y]

@@ -1,0 +1,90 @@
+"""``include: [path, ...]``: subsystems defined in other YAML files (libraries).
+
+A diagram file (or a library) may list library files under ``include``. A path is relative to the folder of the
+file that names it. A library holds ``subsystems`` (and its own ``include``) only; its subsystems become usable as
+block types exactly as if they were written under the including file's ``subsystems``. Errors inside a library are
+located in the library (``lib/grasp.yaml:12:7: subsystems.x.blocks.pid.kp: ...``); an include cycle, a missing
+file or a subsystem defined twice is one located line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, ValidationError
+
+from ..errors import UserError, did_you_mean
+from .fileformat import Strict, SubsystemSpec, pydantic_error
+from .yamlsource import Source, read_yaml
+
+
+class LibraryFile(Strict):
+    """A file of reusable subsystems, named by another file's ``include``."""
+    include: list[str] = Field(default_factory=list,
+                               description="further library files, each relative to this file's folder")
+    subsystems: dict[str, SubsystemSpec] = Field(default_factory=dict,
+                                                 description="reusable diagrams, usable as block types")
+
+
+@dataclass
+class Included:
+    """One subsystem defined in a library: its validated spec, its raw data and the file it came from."""
+    spec: SubsystemSpec
+    raw: dict
+    src: Source
+
+
+def collect(include: Any, src: Source, base_dir: Path, local: dict) -> dict[str, Included]:
+    """Every subsystem reachable through ``include`` of the file ``src`` (whose folder is ``base_dir``).
+
+    ``local`` are the names the including file defines itself; a library may not redefine them (nor may two
+    libraries define one name).
+    """
+    found: dict[str, Included] = {}
+    _walk(include, src, base_dir, [_key(src.path, base_dir, top=True)], set(), found, dict.fromkeys(local, src))
+    return found
+
+
+def _key(path: str, base_dir: Path, top: bool = False) -> str:
+    p = Path(path)
+    if top and not p.exists():           # a diagram given as text (``loads``): name it by its folder
+        return str((base_dir / "<string>").resolve())
+    return str(p.resolve())
+
+
+def _walk(include, src: Source, base_dir: Path, stack: list[str], seen: set, found: dict, owner: dict) -> None:
+    if include is None:
+        return
+    if not isinstance(include, list) or not all(isinstance(p, str) for p in include):
+        raise UserError(f"include must be a list of file paths, got {include!r}", src.where(("include",)))
+    for i, rel in enumerate(include):
+        where = src.where(("include", i))
+        path = Path(rel) if Path(rel).is_absolute() else base_dir / rel
+        key = str(path.resolve())
+        if key in stack:
+            names = [Path(s).name for s in stack[stack.index(key):]] + [Path(key).name]
+            raise UserError(f"include cycle: {' -> '.join(names)}", where)
+        if key in seen:                  # included twice through different files: its subsystems are already in
+            continue
+        if not path.is_file():
+            raise UserError(f"included file {rel!r} not found (looked for {path})", where)
+        lib = read_yaml(path)
+        for k in lib.data:
+            if k not in LibraryFile.model_fields:
+                raise UserError(f"unknown key {k!r} in an included file{did_you_mean(k, LibraryFile.model_fields)} "
+                                f"(a library holds include and subsystems only)", lib.where((k,)))
+        try:
+            spec = LibraryFile.model_validate(lib.data)
+        except ValidationError as e:
+            raise pydantic_error(e, lib) from None
+        seen.add(key)
+        _walk(lib.data.get("include"), lib, path.parent, stack + [key], seen, found, owner)
+        for name, sub in spec.subsystems.items():
+            if name in owner:
+                first = owner[name]
+                raise UserError(f"subsystem {name} is already defined in {first.where(('subsystems', name))}",
+                                lib.where(("subsystems", name)))
+            owner[name] = lib
+            found[name] = Included(sub, lib.data["subsystems"][name], lib)

@@ -1,0 +1,152 @@
+"""``include: [path, ...]``: subsystems from library files, relative paths, located errors, cycles."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import sim
+from sim.errors import UserError
+
+LIB = """\
+subsystems:
+  scaled:
+    params: {gain: 1.0}
+    inputs: {u: g.u}
+    outputs: {y: g.y}
+    blocks:
+      g: {type: Gain, k: $gain}
+"""
+
+MAIN = """\
+name: inc
+duration: 0.01
+include: [lib/scaled.yaml]
+blocks:
+  src: {type: Ramp, slope: 10.0}
+  a: {type: scaled, gain: 3.0}
+wires: [src.y -> a.u]
+"""
+
+INLINE = """\
+name: inc
+duration: 0.01
+subsystems:
+  scaled:
+    params: {gain: 1.0}
+    inputs: {u: g.u}
+    outputs: {y: g.y}
+    blocks:
+      g: {type: Gain, k: $gain}
+blocks:
+  src: {type: Ramp, slope: 10.0}
+  a: {type: scaled, gain: 3.0}
+wires: [src.y -> a.u]
+"""
+
+
+def write(root: Path, files: dict) -> None:
+    for rel, text in files.items():
+        p = root / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(text)
+
+
+def test_included_subsystems_work_like_inline_ones(tmp_path):
+    write(tmp_path, {"lib/scaled.yaml": LIB, "main.yaml": MAIN})
+    r = sim.run(sim.load(tmp_path / "main.yaml"))
+    ref = sim.run(sim.loader.loads(INLINE))
+    np.testing.assert_array_equal(r["a.y"], ref["a.y"])
+    assert r["a.y"][-1] == pytest.approx(3.0 * 10.0 * 0.009)
+
+
+def test_paths_are_relative_to_the_file_that_names_them(tmp_path):
+    nested = "include: [inner/gain2.yaml]\n" + LIB.replace("g: {type: Gain, k: $gain}",
+                                                          "g: {type: twice, k2: $gain}")
+    inner = "subsystems:\n  twice:\n    params: {k2: 1.0}\n    inputs: {u: g.u}\n    outputs: {y: g.y}\n" \
+            "    blocks:\n      g: {type: Gain, k: '${2*k2}'}\n"
+    write(tmp_path, {"lib/scaled.yaml": nested, "lib/inner/gain2.yaml": inner, "main.yaml": MAIN})
+    r = sim.run(sim.load(tmp_path / "main.yaml"))
+    assert r["a.y"][-1] == pytest.approx(6.0 * 10.0 * 0.009)
+    # loads() resolves against base_dir
+    assert sim.run(sim.loader.loads(MAIN, base_dir=tmp_path))["a.y"][-1] == pytest.approx(0.54)
+
+
+def test_an_error_inside_a_library_is_located_in_the_library(tmp_path):
+    write(tmp_path, {"lib/scaled.yaml": LIB.replace("k: $gain", "kk: $gain"), "main.yaml": MAIN})
+    with pytest.raises(UserError) as e:
+        sim.load(tmp_path / "main.yaml")
+    lib = str(tmp_path / "lib" / "scaled.yaml")
+    assert str(e.value).startswith(f"{lib}:7:")
+    assert "subsystems.scaled.blocks.g.kk: unknown parameter of Gain; did you mean k?" in str(e.value)
+    # a bad wire inside the library, and an unknown instance parameter (located at the instance)
+    write(tmp_path, {"lib/scaled.yaml": LIB.replace("outputs: {y: g.y}", "outputs: {y: g.z}")})
+    with pytest.raises(UserError, match=rf"^{lib}:5:\d+: subsystems\.scaled\.outputs\.y"):
+        sim.load(tmp_path / "main.yaml")
+    write(tmp_path, {"lib/scaled.yaml": LIB, "main.yaml": MAIN.replace("gain: 3.0", "gian: 3.0")})
+    with pytest.raises(UserError, match=r"main\.yaml:6:\d+: blocks\.a\.gian: unknown parameter of subsystem "
+                                        r"scaled; did you mean gain\?"):
+        sim.load(tmp_path / "main.yaml")
+
+
+def test_missing_file_cycles_and_bad_libraries_give_one_located_line(tmp_path):
+    write(tmp_path, {"main.yaml": MAIN})
+    with pytest.raises(UserError, match=r"main\.yaml:3:\d+: include\.0: included file 'lib/scaled\.yaml' not found"):
+        sim.load(tmp_path / "main.yaml")
+    # a -> b -> a
+    write(tmp_path, {"lib/scaled.yaml": "include: [b.yaml]\n" + LIB, "lib/b.yaml": "include: [scaled.yaml]\n"})
+    with pytest.raises(UserError, match=r"b\.yaml:1:\d+: include\.0: include cycle: scaled\.yaml -> b\.yaml -> "
+                                        r"scaled\.yaml"):
+        sim.load(tmp_path / "main.yaml")
+    # a file including itself
+    write(tmp_path, {"self.yaml": MAIN.replace("lib/scaled.yaml", "self.yaml")})
+    with pytest.raises(UserError, match=r"self\.yaml:3:\d+: include\.0: include cycle: self\.yaml -> self\.yaml"):
+        sim.load(tmp_path / "self.yaml")
+    # a library with blocks in it
+    write(tmp_path, {"lib/scaled.yaml": LIB + "blocks: {}\n"})
+    with pytest.raises(UserError, match=r"scaled\.yaml:8:1: blocks: unknown key 'blocks' in an included file "
+                                        r"\(a library holds include and subsystems only\)"):
+        sim.load(tmp_path / "main.yaml")
+    # not a list
+    write(tmp_path, {"lib/scaled.yaml": LIB, "bad.yaml": MAIN.replace("[lib/scaled.yaml]", "lib/scaled.yaml")})
+    with pytest.raises(UserError, match=r"bad\.yaml:3:\d+: include: .*valid list"):
+        sim.load(tmp_path / "bad.yaml")
+
+
+def test_a_subsystem_defined_twice_is_refused_but_a_shared_library_is_not(tmp_path):
+    write(tmp_path, {"lib/scaled.yaml": LIB, "lib/other.yaml": LIB,
+                     "two.yaml": MAIN.replace("[lib/scaled.yaml]", "[lib/scaled.yaml, lib/other.yaml]")})
+    with pytest.raises(UserError, match=r"other\.yaml:2:3: subsystems\.scaled: subsystem scaled is already "
+                                        r"defined in .*scaled\.yaml:2:3"):
+        sim.load(tmp_path / "two.yaml")
+    local = INLINE.replace("name: inc\n", "name: inc\ninclude: [lib/scaled.yaml]\n")
+    write(tmp_path, {"local.yaml": local})
+    with pytest.raises(UserError, match="subsystem scaled is already defined in .*local.yaml"):
+        sim.load(tmp_path / "local.yaml")
+    # a diamond: two libraries include the same third one
+    write(tmp_path, {"lib/x.yaml": "include: [scaled.yaml]\n", "lib/y.yaml": "include: [scaled.yaml]\n",
+                     "diamond.yaml": MAIN.replace("[lib/scaled.yaml]", "[lib/x.yaml, lib/y.yaml]")})
+    assert sim.run(sim.load(tmp_path / "diamond.yaml"))["a.y"][-1] == pytest.approx(0.27)
+
+
+def test_the_saved_configuration_stands_alone(tmp_path):
+    write(tmp_path, {"lib/scaled.yaml": LIB, "main.yaml": MAIN})
+    d = sim.load(tmp_path / "main.yaml")
+    assert "include" not in d.source and "scaled" in d.source["subsystems"]
+    again = sim.loader.loads(yaml.safe_dump(d.source), base_dir=tmp_path / "elsewhere")
+    np.testing.assert_array_equal(sim.run(again)["a.y"], sim.run(d)["a.y"])
+
+
+def test_schema_and_cli(tmp_path):
+    props = sim.loader.schema()["properties"]
+    assert props["include"]["type"] == "array" and "relative" in props["include"]["description"]
+    write(tmp_path, {"lib/scaled.yaml": LIB.replace("k: $gain", "k: nope"), "main.yaml": MAIN})
+    p = subprocess.run([sys.executable, "-m", "sim.cli", "validate", str(tmp_path / "main.yaml")],
+                       capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent)
+    assert p.returncode == 2 and p.stdout == ""
+    assert len(p.stderr.strip().splitlines()) == 1 and "scaled.yaml:7:" in p.stderr
