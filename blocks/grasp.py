@@ -202,8 +202,8 @@ def _edge_sides(x1, y1, x2, y2, x3, y3, px, py):
 class VirtualFrame(Block):
     """The virtual frame (Eqs. 7-10): one user force F2 -> three desired fingertip forces that balance on the object.
 
-    Inputs: ``X1, X2, X3`` (mm, planar fingertip centres), ``A1, A3`` (deg, rotation encoders phi_1, phi_3; only
-    with ``angles: measured``), ``F2`` (N, the user-set force of finger 2, a scalar > 0).
+    Inputs: ``X1, X2, X3`` (mm, planar fingertip centres), ``A1, A3`` (deg, rotation encoders phi_1, phi_3; read
+    only with ``angles: measured``, and then they must be wired), ``F2`` (N, the user-set force of finger 2).
     Outputs: ``Fd1, Fd2, Fd3`` (N, desired force magnitudes), ``Ad1, Ad3`` (deg, desired force angles, always in
     the obtuse convention below), ``P`` (mm, the point the three forces aim at), ``valid`` (bool). When the
     geometry is not valid every output but ``valid`` holds its last valid value (before the first valid sample:
@@ -266,8 +266,11 @@ class VirtualFrame(Block):
         self.convention = check_choice(self, "convention", convention, ("obtuse", "acute"))
         self.angle_tau = check_nonnegative(self, "angle_tau", angle_tau)
         ins = {f"X{i}": Port(shape=(2,), unit="mm", doc=f"fingertip {i} centre (x, y)") for i in (1, 2, 3)}
-        if self.angles == "measured":
-            ins.update({f"A{m}": Port(unit="deg", doc=f"finger {m} rotation encoder phi_{m}") for m in (1, 3)})
+        # the encoders are read only with measured angles; otherwise they may stay unwired (and are ignored)
+        measured = self.angles == "measured"
+        ins.update({f"A{m}": Port(unit="deg", default=None if measured else 0.0,
+                                  doc=f"finger {m} rotation encoder phi_{m}" + ("" if measured else " (not read)"))
+                    for m in (1, 3)})
         ins["F2"] = Port(unit="N", doc="user-set force of finger 2")
         self.inputs = ins
         self._measured = self.angles == "measured"
@@ -297,10 +300,7 @@ class VirtualFrame(Block):
 
     # ------------------------------------------------------------------ single run
     def _scalar_eval(self, x, u):
-        if self._measured:
-            X1, X2, X3, A1, A3, F2 = u
-        else:
-            (X1, X2, X3, F2), A1, A3 = u, None, None
+        X1, X2, X3, A1, A3, F2 = u
         x1, y1 = X1.tolist()
         x2, y2 = X2.tolist()
         x3, y3 = X3.tolist()
@@ -369,10 +369,7 @@ class VirtualFrame(Block):
 
     # ------------------------------------------------------------------ ensembles
     def _array_eval(self, x, u):
-        if self._measured:
-            X1, X2, X3, A1, A3, F2 = u
-        else:
-            (X1, X2, X3, F2), A1, A3 = u, None, None
+        X1, X2, X3, A1, A3, F2 = u
         x1, y1 = X1[:, 0], X1[:, 1]
         x2, y2 = X2[:, 0], X2[:, 1]
         x3, y3 = X3[:, 0], X3[:, 1]

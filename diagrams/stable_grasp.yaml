@@ -14,17 +14,27 @@ params:
   F2: 10.0            # N, the user-set force of finger 2 in Phase 3
   R_o: 30.0           # mm, object radius
   lift_after: 1.0     # s after Phase 3 begins, the support is removed
+  kp_pos: 0.5         # V/mm       position loop (Eq. 11), Phases 1-2
+  ki_pos: 0.05        # V/(mm s)
+  kp_F: 0.1           # V/N        force loop (Eq. 12), Phase 3
+  ki_F: 0.3           # V/(N s)
+  kp_A: ${radians(10)}     # V/deg      angle loop (Eq. 13): 10 V/rad
+  ki_A: ${radians(5)}      # V/(deg s)  5 V/(rad s)
+  kd_A: ${radians(0.2)}    # V s/deg    0.2 V s/rad
 blocks:
   hand: {type: HandPlant, object: {radius: $R_o}}
   phase: {type: PhaseLogic}
   fk: {type: ForwardKinematics}
   vf: {type: VirtualFrame}
   F2: {type: Constant, value: $F2}
-  finger1: {type: fingertip_controller, model: models/finger1.npz, finger: 1, P_approach: $P_approach}
-  finger2: {type: fingertip_controller, model: models/finger2.npz, finger: 2, P_approach: $P_approach}
-  finger3: {type: fingertip_controller, model: models/finger3.npz, finger: 3, P_approach: $P_approach}
-  angle1: {type: angle_controller, A_approach: $A_approach}
-  angle3: {type: angle_controller, A_approach: $A_approach}
+  finger1: {type: fingertip_controller, model: models/finger1.npz, finger: 1, P_approach: $P_approach,
+            kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F}
+  finger2: {type: fingertip_controller, model: models/finger2.npz, finger: 2, P_approach: $P_approach,
+            kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F}
+  finger3: {type: fingertip_controller, model: models/finger3.npz, finger: 3, P_approach: $P_approach,
+            kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F}
+  angle1: {type: angle_controller, A_approach: $A_approach, kp: $kp_A, ki: $ki_A, kd: $kd_A}
+  angle3: {type: angle_controller, A_approach: $A_approach, kp: $kp_A, ki: $ki_A, kd: $kd_A}
   lift: {type: OnDelay, delay: $lift_after, threshold: 2.5}     # phase 3 held for lift_after s
 wires:
   # sensors -> the fingertip controllers, their commands -> the motors
@@ -86,4 +96,4 @@ wires:
   - phase.phase1 -> lift.u
   - lift.y -> hand.lift
 log: [hand.*, phase.phase*, phase.enter*, phase.E_stop*, finger*.contact, finger*.F_est, finger*.L_ch, finger*.u,
-      vf.Fd*, vf.Ad*, vf.P, vf.valid, angle*.u, angle*.ref, lift.y]
+      vf.Fd*, vf.Ad*, vf.P, vf.valid, fk.X*, angle*.u, angle*.ref, lift.y]

@@ -61,7 +61,7 @@ def test_virtual_frame_balances_forces_on_random_geometries():
     assert len(X1) == n
     F2 = np.random.default_rng(2).uniform(1.0, 20.0, n)
     vf = VirtualFrame(angles="desired")
-    (Fd1, Fd2, Fd3, Ad1, Ad3, Pout, valid), = run_block(vf, [(X1, X2, X3, F2)], n)
+    (Fd1, Fd2, Fd3, Ad1, Ad3, Pout, valid), = run_block(vf, [(X1, X2, X3, 0.0, 0.0, F2)], n)
     assert valid.all()
     np.testing.assert_allclose(Pout, P, atol=1e-9)
     u1 = (P - X1) / np.linalg.norm(P - X1, axis=1)[:, None]
@@ -90,7 +90,7 @@ def test_virtual_frame_balances_forces_on_random_geometries():
 def test_virtual_frame_measured_angles_equal_desired_at_the_fixed_point():
     X1, X2, X3, P = random_geometries(300, seed=3)
     F2 = np.full(len(X1), 10.0)
-    d = run_block(VirtualFrame(angles="desired"), [(X1, X2, X3, F2)], len(X1))[0]
+    d = run_block(VirtualFrame(angles="desired"), [(X1, X2, X3, 0.0, 0.0, F2)], len(X1))[0]
     # encoders reading phi = 180 - Ad: the measured mode must give the same forces
     m = run_block(VirtualFrame(angles="measured"), [(X1, X2, X3, 180.0 - d[3], 180.0 - d[4], F2)], len(X1))[0]
     np.testing.assert_allclose(m[0], d[0], rtol=1e-9)
@@ -129,14 +129,14 @@ def test_virtual_frame_outside_the_triangle_is_invalid_and_holds_the_last_target
     F2 = np.full(n, 10.0)
     for tau in (0.0, 0.05):
         vf = VirtualFrame(angles="desired", angle_tau=tau)
-        ticks = [(X1, X2, X3, F2), (Y1, Y2, Y3, F2 * 2), (Y1, Y2, Y3, F2 * 3)]
+        ticks = [(X1, X2, X3, 0.0, 0.0, F2), (Y1, Y2, Y3, 0.0, 0.0, F2 * 2), (Y1, Y2, Y3, 0.0, 0.0, F2 * 3)]
         good, bad, bad2 = run_block(vf, ticks, n)
         assert good[6].all() and not bad[6].any() and not bad2[6].any()
         for j in range(6):
             np.testing.assert_array_equal(bad[j], good[j])
             np.testing.assert_array_equal(bad2[j], good[j])
     # before any valid sample: Fd = 0, Ad = 180, P = (0, 0)
-    first, = run_block(VirtualFrame(angles="desired"), [(Y1, Y2, Y3, F2)], n)
+    first, = run_block(VirtualFrame(angles="desired"), [(Y1, Y2, Y3, 0.0, 0.0, F2)], n)
     assert not first[6].any() and not first[0].any() and (first[3] == 180.0).all() and not first[5].any()
 
 
@@ -147,7 +147,7 @@ def test_virtual_frame_abs_projection_reflects_and_gives_unbalanced_forces():
     Y1, Y2, Y3 = Y1[behind][:n], Y2[behind][:n], Y3[behind][:n]
     F2 = np.full(len(Y1), 10.0)
     Fd1, Fd2, Fd3, Ad1, Ad3, P, valid = run_block(VirtualFrame(angles="desired", projection="abs"),
-                                                  [(Y1, Y2, Y3, F2)], len(Y1))[0]
+                                                  [(Y1, Y2, Y3, 0.0, 0.0, F2)], len(Y1))[0]
     assert valid.all()                                    # the paper's Eq. 7 has no guard
     G = (Y1 + Y2 + Y3) / 3
     np.testing.assert_allclose(P[:, 1], Y2[:, 1] + np.abs((G - Y2) @ D2), atol=1e-9)   # reflected
@@ -171,16 +171,16 @@ def test_virtual_frame_sign_trap_at_135_degrees():
     X1, X2, X3, F2 = symmetric_135()
     expected = F2 * math.sqrt(0.5)                        # Lami: f1 = F2 sin 135 / sin 90 = 3.54 N
     vf = VirtualFrame(angles="desired")
-    Fd1, _, Fd3, Ad1, Ad3, P, valid = run_block(vf, [(X1, X2, X3, F2)], 1)[0]
+    Fd1, _, Fd3, Ad1, Ad3, P, valid = run_block(vf, [(X1, X2, X3, 0.0, 0.0, F2)], 1)[0]
     assert valid and Ad1 == pytest.approx(135.0, abs=1e-9) and Ad3 == pytest.approx(135.0, abs=1e-9)
     assert Fd1 == pytest.approx(expected, rel=1e-12) and Fd3 == pytest.approx(expected, rel=1e-12)
     np.testing.assert_allclose(P, [0.0, 0.0], atol=1e-12)
     # acute deviation angles (45 deg) in the same formula: -3.54 N (the paper's formula as printed, no guard)
     Fd1, _, Fd3, _, _, _, valid = run_block(VirtualFrame(angles="desired", convention="acute", projection="abs"),
-                                            [(X1, X2, X3, F2)], 1)[0]
+                                            [(X1, X2, X3, 0.0, 0.0, F2)], 1)[0]
     assert valid and Fd1 == pytest.approx(-expected, rel=1e-12) and Fd3 == pytest.approx(-expected, rel=1e-12)
     # with the guard the negative targets are refused
-    assert not run_block(VirtualFrame(angles="desired", convention="acute"), [(X1, X2, X3, F2)], 1)[0][6]
+    assert not run_block(VirtualFrame(angles="desired", convention="acute"), [(X1, X2, X3, 0.0, 0.0, F2)], 1)[0][6]
     # the measured mode with the encoders at phi = 45 deg: 180 - 45 = 135 (obtuse), 45 with acute
     m = run_block(VirtualFrame(), [(X1, X2, X3, 45.0, 45.0, F2)], 1)[0]
     assert m[0] == pytest.approx(expected, rel=1e-12)
@@ -192,7 +192,7 @@ def test_virtual_frame_angle_low_pass():
     X1, X2, X3, F2 = symmetric_135()
     Y1 = X1 + np.array([-3.0, 0.0])           # finger 1 further out: its desired angle changes
     tau, T = 0.05, 1e-3
-    ticks = [(X1, X2, X3, F2)] + [(Y1, X2, X3, F2)] * 5
+    ticks = [(X1, X2, X3, 0.0, 0.0, F2)] + [(Y1, X2, X3, 0.0, 0.0, F2)] * 5
     plain = run_block(VirtualFrame(angles="desired"), ticks, 1)
     filt = run_block(VirtualFrame(angles="desired", angle_tau=tau), ticks, 1)
     a = T / (tau + T)
@@ -219,7 +219,7 @@ def test_virtual_frame_scalar_and_ensemble_paths_are_bit_identical(angles, proje
         out = []
         for k in range(K):
             X = [x[k][sel] for x in Xs]
-            a = [phis[k][sel, 0], phis[k][sel, 1]] if angles == "measured" else []
+            a = [phis[k][sel, 0], phis[k][sel, 1]]
             out.append((*X, *a, F2[k][sel]))
         return out
     make = lambda: VirtualFrame(angles=angles, projection=projection, convention=convention, angle_tau=0.02)  # noqa: E731
@@ -272,7 +272,7 @@ def test_virtual_frame_parameter_errors():
         VirtualFrame(convention="right")
     with pytest.raises(ParameterError, match="angle_tau must be >= 0"):
         VirtualFrame(angle_tau=-1)
-    assert "A1" not in VirtualFrame(angles="desired").inputs and "A1" in VirtualFrame().inputs
+    assert VirtualFrame(angles="desired").inputs["A1"].default == 0.0 and VirtualFrame().inputs["A1"].default is None
 
 
 # ====================================================================== forward kinematics

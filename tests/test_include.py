@@ -150,3 +150,38 @@ def test_schema_and_cli(tmp_path):
                        capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent)
     assert p.returncode == 2 and p.stdout == ""
     assert len(p.stderr.strip().splitlines()) == 1 and "scaled.yaml:7:" in p.stderr
+
+
+# ---------------------------------------------------------------------- extends: variants of a diagram
+def test_a_variant_states_only_what_differs(tmp_path):
+    write(tmp_path, {"lib/scaled.yaml": LIB, "main.yaml": MAIN,
+                     "fast.yaml": "extends: main.yaml\nname: fast\nblocks:\n  a: {gain: 5.0}\n  src: {slope: 20.0}\n",
+                     "twice.yaml": "extends: fast.yaml\nduration: 0.02\n"})
+    r = sim.run(sim.load(tmp_path / "fast.yaml"))
+    assert r["a.y"][-1] == pytest.approx(5.0 * 20.0 * 0.009)
+    d = sim.load(tmp_path / "twice.yaml")
+    assert d.title == "fast" and d.duration == 0.02 and "extends" not in d.source
+    assert sim.run(d)["a.y"][-1] == pytest.approx(5.0 * 20.0 * 0.019)
+    # --set still works on the merged file
+    assert sim.run(sim.load(tmp_path / "fast.yaml", overrides=["blocks.a.gain=1"]))["a.y"][-1] == \
+        pytest.approx(20.0 * 0.009)
+
+
+def test_variant_errors_are_located_in_the_file_that_wrote_the_key(tmp_path):
+    write(tmp_path, {"lib/scaled.yaml": LIB, "main.yaml": MAIN,
+                     "bad.yaml": "extends: main.yaml\nblocks:\n  a: {gian: 5.0}\n"})
+    with pytest.raises(UserError, match=r"bad\.yaml:3:\d+: blocks\.a\.gian: unknown parameter"):
+        sim.load(tmp_path / "bad.yaml")
+    write(tmp_path, {"main2.yaml": MAIN.replace("slope: 10.0", "slope: ten"),
+                     "v.yaml": "extends: main2.yaml\nname: v\n"})
+    with pytest.raises(UserError, match=r"main2\.yaml:5:\d+: blocks\.src\.slope"):
+        sim.load(tmp_path / "v.yaml")
+    write(tmp_path, {"c1.yaml": "extends: c2.yaml\n", "c2.yaml": "extends: c1.yaml\n"})
+    with pytest.raises(UserError, match=r"c2\.yaml:1:\d+: extends: extends cycle: c1\.yaml -> c2\.yaml -> c1\.yaml"):
+        sim.load(tmp_path / "c1.yaml")
+    write(tmp_path, {"sub/v.yaml": "extends: ../main.yaml\n"})
+    with pytest.raises(UserError, match=r"v\.yaml:1:\d+: extends: a variant must sit in the folder"):
+        sim.load(tmp_path / "sub" / "v.yaml")
+    write(tmp_path, {"nope.yaml": "extends: gone.yaml\n"})
+    with pytest.raises(UserError, match=r"nope\.yaml:1:\d+: extends: extended file 'gone\.yaml' not found"):
+        sim.load(tmp_path / "nope.yaml")

@@ -12,13 +12,14 @@ from ..diagram import Diagram, split_ref
 from ..errors import UserError, did_you_mean
 from .expressions import resolve_params, substitute
 from .fileformat import EMPTY_MEANS_NONE, RESERVED_BLOCK_KEYS, UNSUBSTITUTED_SECTIONS, validate_file
-from .includes import collect
+from .includes import collect, extend
 from .overrides import apply_overrides, overridden_paths
 from .yamlsource import Source
 
 
 def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     """Apply ``overrides`` to ``src``, substitute ``$names``, validate, and build and check the diagram."""
+    src = extend(src, base_dir)
     data = apply_overrides(src.data, overrides)
     src.overridden += overridden_paths(overrides)
     data = {k: v for k, v in data.items() if not (v is None and k in EMPTY_MEANS_NONE)}

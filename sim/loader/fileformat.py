@@ -53,6 +53,8 @@ class DiagramFile(Strict):
     seed: int = Field(0, ge=0, description="seed of every random stream in the run")
     ensemble: int = Field(1, ge=1, description="number of members; each draws its own randomness")
     params: dict[str, Any] = Field(default_factory=dict, description="named values, used as $name anywhere below")
+    extends: Optional[str] = Field(None, description="a base diagram file (relative to this file's folder) that this "
+                                                     "file is a variant of: its keys are merged over the base's")
     include: list[str] = Field(default_factory=list,
                                description="library files whose subsystems this file uses, each relative to this "
                                            "file's folder; a library holds include and subsystems only")

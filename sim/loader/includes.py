@@ -1,10 +1,15 @@
-"""``include: [path, ...]``: subsystems defined in other YAML files (libraries).
+"""Composing diagram files: ``include: [path, ...]`` (libraries of subsystems) and ``extends: path`` (variants).
 
 A diagram file (or a library) may list library files under ``include``. A path is relative to the folder of the
 file that names it. A library holds ``subsystems`` (and its own ``include``) only; its subsystems become usable as
 block types exactly as if they were written under the including file's ``subsystems``. Errors inside a library are
 located in the library (``lib/grasp.yaml:12:7: subsystems.x.blocks.pid.kp: ...``); an include cycle, a missing
 file or a subsystem defined twice is one located line.
+
+A *variant* names one base diagram under ``extends`` (relative to the variant's folder) and states only what
+differs: its mapping is merged over the base's, key by key at every depth (a mapping merges into a mapping; any
+other value, a list included, replaces the base's). A variant sits in its base's folder, so every relative path
+means the same in both. Every key is located in the file that wrote it.
 """
 
 from __future__ import annotations
@@ -88,3 +93,71 @@ def _walk(include, src: Source, base_dir: Path, stack: list[str], seen: set, fou
                                 lib.where(("subsystems", name)))
             owner[name] = lib
             found[name] = Included(sub, lib.data["subsystems"][name], lib)
+
+
+# ---------------------------------------------------------------------- extends
+class MergedSource(Source):
+    """A variant merged over its base: each key path is located in the file that wrote it."""
+
+    def __init__(self, data, marks: dict, files: dict, path: str):
+        super().__init__(path, data, marks)
+        self.files = files
+
+    def where(self, keypath: tuple = ()) -> str:
+        kp = tuple(keypath)
+        if any(kp[:len(o)] == o for o in self.overridden):
+            return super().where(kp)
+        while kp and kp not in self.marks:
+            kp = kp[:-1]
+        line, col = self.marks.get(kp, (1, 1))
+        dotted = ".".join(str(k) for k in keypath)
+        return f"{self.files.get(kp, self.path)}:{line}:{col}" + (f": {dotted}" if dotted else "")
+
+
+def extend(src: Source, base_dir: Path, stack: tuple = ()) -> Source:
+    """``src`` merged over the file it ``extends`` (recursively), or ``src`` itself when it extends nothing."""
+    rel = src.data.get("extends")
+    if rel is None:
+        return src
+    where = src.where(("extends",))
+    if not isinstance(rel, str):
+        raise UserError(f"extends must be the path of one diagram file, got {rel!r}", where)
+    path = Path(rel) if Path(rel).is_absolute() else base_dir / rel
+    me = _key(src.path, base_dir, top=True)
+    key = str(path.resolve())
+    chain = stack + (me,)
+    if key in chain:
+        names = [Path(s).name for s in chain[chain.index(key):]] + [Path(key).name]
+        raise UserError(f"extends cycle: {' -> '.join(names)}", where)
+    if not path.is_file():
+        raise UserError(f"extended file {rel!r} not found (looked for {path})", where)
+    if path.resolve().parent != base_dir.resolve():
+        raise UserError(f"a variant must sit in the folder of the file it extends (the base's relative paths "
+                        f"stay valid only there), got {rel!r}", where)
+    base = extend(read_yaml(path), path.parent, chain)
+    files = dict(getattr(base, "files", {}))
+    files.update({kp: base.path for kp in base.marks if kp not in files})
+    marks = dict(base.marks)
+    data = _merge(base.data, {k: v for k, v in src.data.items() if k != "extends"}, (), src, marks, files)
+    return MergedSource(data, marks, files, src.path)
+
+
+def _merge(base, over, kp: tuple, src: Source, marks: dict, files: dict):
+    """``over`` merged into a copy of ``base``; the marks of what ``over`` sets come from ``src``."""
+    if isinstance(base, dict) and isinstance(over, dict):
+        out = dict(base)
+        for k, v in over.items():
+            out[k] = _merge(base.get(k), v, kp + (k,), src, marks, files)
+            if kp + (k,) in src.marks:
+                marks[kp + (k,)] = src.marks[kp + (k,)]
+                files[kp + (k,)] = src.path
+        return out
+    # a replaced value: forget the base's marks below it, take the variant's
+    for old in [p for p in marks if p[:len(kp)] == kp and len(p) > len(kp)]:
+        del marks[old]
+        files.pop(old, None)
+    for p, m in src.marks.items():
+        if p[:len(kp)] == kp and len(p) > len(kp):
+            marks[p] = m
+            files[p] = src.path
+    return over

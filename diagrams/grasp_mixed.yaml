@@ -1,0 +1,9 @@
+# The stable grasp on the mixed object: a 20 mm cylinder at the palm centre (+-5 mm per run). Fingers 1 and 3
+# touch it near or after their self-lock (E ~ 47.5 mm), finger 2 before it (E ~ 40 mm). A variant of
+# stable_grasp.yaml.
+extends: stable_grasp.yaml
+name: grasp-mixed
+params:
+  R_o: 20.0
+blocks:
+  hand: {object: {radius: $R_o, position: [0.0, 0.0]}}

@@ -1,0 +1,14 @@
+# The stable grasp under a push (the paper's Fig. 24): after the lift, a 12 N force on the object's centre from
+# finger 2's side toward fingers 1 and 3 (+y, +-20 deg per run), ramped up over 0.2 s, held 2 s, ramped down; then
+# 3 s to watch the object return. 10 and 15 N: `--set params.push=10`. A variant of stable_grasp.yaml.
+extends: stable_grasp.yaml
+name: grasp-push
+duration: 11.0        # s: grasp, lift by ~5 s, push 5.5-7.9 s, 3 s after the release
+params:
+  push: 12.0          # N
+  push_start: 5.5     # s (the support is gone by then: Phase 3 begins by ~4 s, the lift 1 s later)
+  push_hold: 2.0      # s at full force
+blocks:
+  hand:
+    disturbance: {force: $push, start: $push_start, stop: '${push_start + 0.2 + push_hold}', ramp: 0.2,
+                  direction: 90.0, direction_spread: 20.0}

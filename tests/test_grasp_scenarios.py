@@ -1,0 +1,231 @@
+"""The stable grasp on the shipped diagrams: the acceptance criteria of the paper's Figs. 22, 23 and 24, computed here
+from the plant's ground truth (true contact forces, fingertip and object positions), plus an ensemble's success
+rate, the phase logic's monotonicity and the PID switches.
+
+Every scenario runs once per session (one ensemble each, cached) and every metric is printed (``-rP`` or ``-s``
+shows them). Thresholds are the project's (docs/grasp.md):
+
+- Fig. 22, detection: each finger detected <= 10 samples after its first true contact force before the lock
+  (<= 60 after it), with a true tip force <= 1 N at detection; E moves <= 0.5 mm after detection and, once the
+  finger has stopped, stays within +-0.05 mm through Phase 2; Phase 3 begins on the last finger's detection.
+- Fig. 23, force tracking, from 2 s after Phase 3 begins: |F_est - F_d| <= max(5 % F_d, 0.25 N) throughout, RMS
+  <= 0.2 N, the true force within 20 % of the target on average; the targets balance (|sum F_d,i u_i| <= 1e-6 N
+  on the controller's own geometry); the object slower than 1 mm/s from 3 s on; each rotation within 2 deg of
+  its target.
+- Fig. 24, a push of 10, 12 or 15 N: while it lasts every normal force > 0.2 N, at most 2 mm more vertical slip,
+  no drop, each rotation changes by >= 1 deg and the targets F_d,1, F_d,3 change; the return within 3 s of the
+  release (<= 30 % of the peak displacement, or <= 3 mm) is printed, not gated.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sim
+
+ROOT = Path(__file__).resolve().parents[1]
+DIAGRAMS = ROOT / "diagrams"
+DT = 1e-3
+N_PRELOCK = 50                # the success-rate ensemble: random object pose, lock draws and noise
+N_OTHER = 4
+
+
+def run(name, ensemble, seed=0, duration=None, sets=()):
+    d = sim.load(DIAGRAMS / name, overrides=list(sets))
+    return sim.run(d, ensemble=ensemble, seed=seed, duration=duration)
+
+
+@pytest.fixture(scope="session")
+def prelock():
+    return run("grasp_prelock.yaml", N_PRELOCK, seed=11, duration=7.5)
+
+
+@pytest.fixture(scope="session")
+def postlock():
+    return run("grasp_postlock.yaml", N_OTHER, seed=12, duration=7.5)
+
+
+@pytest.fixture(scope="session")
+def mixed():
+    return run("grasp_mixed.yaml", N_OTHER, seed=13, duration=7.5)
+
+
+@pytest.fixture(scope="session", params=[10.0, 12.0, 15.0], ids=lambda f: f"{f:g}N")
+def push(request):
+    return request.param, run("grasp_push.yaml", N_OTHER, seed=14, sets=[f"params.push={request.param}"])
+
+
+def members(r):
+    """Per member: a function name -> that member's signal (time on the last axis)."""
+    def getter(k):
+        return lambda name: np.asarray(r[name])[k] if r.n_members > 1 else np.asarray(r[name])
+    return [getter(k) for k in range(r.n_members)]
+
+
+def first(mask):
+    idx = np.flatnonzero(mask)
+    return int(idx[0]) if idx.size else None
+
+
+# ---------------------------------------------------------------------- the criteria, from ground truth
+def fig22(g):
+    """Detection metrics of one member, per finger."""
+    k3 = first(g("phase.phase1") >= 3)
+    out = {"k3": k3, "fingers": []}
+    for i in (1, 2, 3):
+        kd = first(g(f"finger{i}.contact"))
+        kt = first(g(f"hand.fn{i}") > 0)
+        E = g(f"hand.E{i}")
+        v = g(f"hand.v{i}")
+        post = bool(g(f"hand.lam{i}")[kd] >= 0.5)
+        end = k3 if k3 is not None else E.size
+        after = E[kd:end]
+        stop = kd + first(v[kd:end] == 0.0) if first(v[kd:end] == 0.0) is not None else end
+        out["fingers"].append({"lag": kd - kt, "post": post, "F_tip": float(g(f"hand.Ftip{i}")[kd]),
+                               "moved": float(np.abs(after - E[kd]).max()),
+                               "drift": float(np.abs(E[stop:end] - E[end - 1]).max()) if stop < end else 0.0,
+                               "kd": kd})
+    return out
+
+
+def check_fig22(m):
+    assert m["k3"] == max(f["kd"] for f in m["fingers"]), "Phase 3 begins on the last detection"
+    for f in m["fingers"]:
+        assert f["lag"] <= (60 if f["post"] else 10), f
+        assert f["F_tip"] <= 1.0 and f["moved"] <= 0.5 and f["drift"] <= 0.05, f
+
+
+def balance_residual(g, k0, k1):
+    """max_k |sum_i F_d,i u_i| with u_i = (P - X_i)/|P - X_i| on the controller's own (nominal) geometry."""
+    P = g("vf.P")[:, k0:k1]
+    tot = np.zeros_like(P)
+    for i in (1, 2, 3):
+        X = g(f"fk.X{i}")[:, k0:k1]
+        u = (P - X) / np.linalg.norm(P - X, axis=0)
+        tot += g(f"vf.Fd{i}")[k0:k1] * u
+    return float(np.linalg.norm(tot, axis=0).max())
+
+
+def fig23(g, k_end=None):
+    k3 = first(g("phase.phase1") >= 3)
+    ks = k3 + int(2.0 / DT)
+    k_end = k_end or g("phase.phase1").size
+    m = {"band": 0.0, "rms": 0.0, "true_mean": 0.0, "true_max": 0.0}
+    for i in (1, 2, 3):
+        Fd, Fe, Ft = g(f"vf.Fd{i}")[ks:k_end], g(f"finger{i}.F_est")[ks:k_end], g(f"hand.Ftip{i}")[ks:k_end]
+        m["band"] = max(m["band"], float(np.max(np.abs(Fe - Fd) / np.maximum(0.05 * Fd, 0.25))))
+        m["rms"] = max(m["rms"], float(np.sqrt(np.mean((Fe - Fd) ** 2))))
+        rel = np.abs(Ft - Fd) / Fd
+        m["true_mean"] = max(m["true_mean"], float(rel.mean()))
+        m["true_max"] = max(m["true_max"], float(rel.max()))
+    m["balance"] = balance_residual(g, k3, k_end)
+    xy = g("hand.obj")[:2, k3 + int(3.0 / DT):k_end]
+    m["speed"] = float((np.hypot(*(xy[:, 10:] - xy[:, :-10])) / (10 * DT)).max())
+    m["angle"] = max(float(np.abs(g(f"hand.A{j}")[ks:k_end] - np.clip(180.0 - g(f"vf.Ad{j}")[ks:k_end], 0, 100)).max())
+                     for j in (1, 3))
+    return m
+
+
+def check_fig23(m):
+    assert m["band"] <= 1.0 and m["rms"] <= 0.2 and m["true_mean"] <= 0.2, m
+    assert m["balance"] <= 1e-6 and m["speed"] < 1.0 and m["angle"] <= 2.0, m
+
+
+def report(title, rows):
+    print(f"\n{title}")
+    for row in rows:
+        print("  " + ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()))
+
+
+# ---------------------------------------------------------------------- Figs. 22 and 23 on the three objects
+@pytest.mark.parametrize("scenario", ["prelock", "postlock", "mixed"])
+def test_fig22_detection(scenario, request):
+    r = request.getfixturevalue(scenario)
+    ms = [fig22(g) for g in members(r)]
+    report(f"Fig. 22 {scenario}: per member, worst finger",
+           [{"lag": max(f["lag"] for f in m["fingers"]), "post-lock fingers": sum(f["post"] for f in m["fingers"]),
+             "F_tip": max(f["F_tip"] for f in m["fingers"]), "moved": max(f["moved"] for f in m["fingers"]),
+             "drift": max(f["drift"] for f in m["fingers"])} for m in ms[:8]])
+    for m in ms:
+        check_fig22(m)
+    if scenario == "prelock":
+        assert not any(f["post"] for m in ms for f in m["fingers"])
+    if scenario == "postlock":
+        assert all(f["post"] for m in ms for f in m["fingers"])
+
+
+@pytest.mark.parametrize("scenario", ["prelock", "postlock", "mixed"])
+def test_fig23_force_tracking(scenario, request):
+    r = request.getfixturevalue(scenario)
+    ms = [fig23(g) for g in members(r)]
+    report(f"Fig. 23 {scenario}", ms[:8])
+    for m in (ms if scenario != "prelock" else ms[:N_OTHER]):
+        check_fig23(m)
+
+
+def test_ensemble_success_rate(prelock):
+    """Held, not dropped, slip <= 5 mm and the estimated forces within the Fig. 23 band after 2 s."""
+    ok = []
+    for g in members(prelock):
+        m = fig23(g)
+        ok.append(not g("hand.dropped").any() and g("hand.slip").max() <= 5.0 and m["band"] <= 1.0)
+    rate = np.mean(ok)
+    print(f"\nsuccess rate over {len(ok)} grasps (random pose, locks, noise): {100 * rate:.1f} %")
+    assert rate >= 0.98
+
+
+# ---------------------------------------------------------------------- Fig. 24, the push
+def test_fig24_push(push):
+    force, r = push
+    cfg = r.config["blocks"]["hand"]["disturbance"]
+    k0, k_on = int(round(cfg["start"] / DT)), int(round((cfg["start"] + cfg["ramp"]) / DT))
+    k_off = int(round(cfg["stop"] / DT))
+    k_rel = int(round((cfg["stop"] + cfg["ramp"]) / DT))
+    rows = []
+    for g in members(r):
+        fn = np.stack([g(f"hand.fn{i}")[k_on:k_off] for i in (1, 2, 3)])
+        slip = g("hand.slip")
+        xy = g("hand.obj")[:2]
+        disp = np.hypot(xy[0] - xy[0, k0], xy[1] - xy[1, k0])
+        peak = float(disp[k0:k_rel].max())
+        back = float(disp[min(disp.size - 1, k_rel + int(3.0 / DT))])
+        row = {"fn_min": float(fn.min()), "slip": float(slip[k_rel] - slip[k0]),
+               "dropped": bool(g("hand.dropped").any()),
+               "dphi": min(float(np.ptp(g(f"hand.A{j}")[k0:k_rel])) for j in (1, 3)),
+               "dFd": min(float(np.ptp(g(f"vf.Fd{j}")[k0:k_rel])) for j in (1, 3)),
+               "peak": peak, "after 3 s": back, "returned (soft)": back <= max(0.3 * peak, 3.0)}
+        rows.append(row)
+    report(f"Fig. 24, {force:g} N push", rows)
+    for row in rows:
+        assert row["fn_min"] > 0.2 and row["slip"] <= 2.0 and not row["dropped"], row
+        assert row["dphi"] >= 1.0 and row["dFd"] > 0.0, row
+
+
+# ---------------------------------------------------------------------- phases and switches
+def test_phases_never_go_backwards(prelock, postlock, mixed):
+    for r in (prelock, postlock, mixed):
+        for g in members(r):
+            for i in (1, 2, 3):
+                p = g(f"phase.phase{i}")
+                assert np.all(np.diff(p) >= 0) and p[0] == 1.0 and p[-1] == 3.0
+
+
+def test_pid_outputs_at_a_switch_are_their_proportional_share(prelock):
+    """On the entry tick the PID that takes over has a zero integrator and no derivative kick, so its command is
+    exactly its proportional term: the command changes by no more than that share."""
+    kp_pos, kp_F = 0.5, prelock.config["params"]["kp_F"]
+    kp_A = prelock.config["params"]["kp_A"]
+    for g in members(prelock)[:N_OTHER]:
+        k3 = first(g("phase.enter3"))
+        for i in (1, 2, 3):
+            k2 = first(g(f"phase.enter2_{i}"))
+            e = g(f"phase.E_stop{i}")[k2] - g(f"hand.E{i}")[k2]
+            assert g(f"finger{i}.u")[k2] == pytest.approx(np.clip(kp_pos * e, -3, 3), abs=1e-12)
+            e = g(f"vf.Fd{i}")[k3] - g(f"finger{i}.F_est")[k3]
+            assert g(f"finger{i}.u")[k3] == pytest.approx(np.clip(kp_F * e, -3, 3), abs=1e-12)
+        for j in (1, 3):
+            e = g(f"angle{j}.ref")[k3] - g(f"hand.A{j}")[k3]
+            assert g(f"angle{j}.u")[k3] == pytest.approx(np.clip(kp_A * e, -3, 3), abs=1e-12)
