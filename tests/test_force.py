@@ -1,0 +1,427 @@
+"""ForceEstimator (Algorithm 3) and KalmanForceEstimator against independent references.
+
+- Algorithm 3: a plain re-implementation of the corrected pseudo-code (a Python list shifted oldest-first, the
+  weighted average of its slots g+1 .. g+N computed from scratch every tick), for every weights / guard / start /
+  latch / shift option, on random contact patterns with resets.
+- ``shift: literal``: the printed lines 9-12 leave every slot equal to the newest L.
+- Kalman: a pure random-walk level (finger at rest) converges to the scalar Riccati gain; a noise-free linear trend
+  in E is predicted exactly during contact; filterpy's KalmanFilter step by step equals the inlined kernel.
+- ``statics: nominal`` equals the plant's own contact gain Lcontact/Ftip with nominal parameters.
+- Scalar (single run) and ensemble paths are bit-identical; bad parameters give one located line.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sim
+from blocks.force import ForceEstimator, KalmanForceEstimator, nominal_contact_gain
+from sim.errors import ParameterError, UserError
+
+ROOT = Path(__file__).resolve().parents[1]
+K_CONST = 1.7
+
+
+# ------------------------------------------------------------------------------------------------ helpers
+def random_inputs(T=1500, n=5, seed=0, p_contact=0.02, p_reset=0.01):
+    """(contact, L, E, reset) as (n, T) arrays: a drifting load cell, a bending encoder, sparse contacts/resets."""
+    rng = np.random.default_rng(seed)
+    L = np.round(rng.normal(0.0, 0.03, (n, T)).cumsum(axis=1) + rng.normal(0, 0.03, (n, T)), 2)
+    E = np.round(np.linspace(0.0, 40.0, T)[None, :] + rng.normal(0.0, 0.01, (n, T)), 2)
+    # contacts come in bursts of a few ticks, so latched and unlatched modes differ
+    starts = rng.random((n, T)) < p_contact
+    contact = np.zeros((n, T), dtype=bool)
+    for d in range(int(rng.integers(3, 8))):
+        contact[:, d:] |= starts[:, :T - d]
+    reset = rng.random((n, T)) < p_reset
+    return contact, L, E, reset
+
+
+def run_scalar(block, contact, L, E, reset):
+    """Call the block as the engine's single-run loop does (scalar_output then scalar_update, Python scalars)."""
+    out, upd = block.kernels(1)
+    x = block.init(1, None)
+    rows = []
+    for c, l, e, r in zip(contact.tolist(), L.tolist(), E.tolist(), reset.tolist()):
+        rows.append(out(0.0, x, c, l, e, r))
+        x = upd(0.0, x, c, l, e, r)
+    return [np.array(col) for col in zip(*rows)]
+
+
+def run_ensemble(block, contact, L, E, reset):
+    out, upd = block.kernels(contact.shape[0])
+    x = block.init(contact.shape[0], None)
+    rows = []
+    for k in range(contact.shape[1]):
+        args = (contact[:, k], L[:, k], E[:, k], reset[:, k])
+        rows.append(tuple(np.array(v, copy=True) for v in out(0.0, x, *args)))
+        x = upd(0.0, x, *args)
+    return [np.stack(col, axis=1) for col in zip(*rows)]
+
+
+def reference_alg3(contact, L, E, reset, *, N, weights, decay, guard, start, latch, shift, K):
+    """The corrected pseudo-code, plainly: buf[0] is L_{T-1}; the window is buf[guard:guard+N]."""
+    if weights == "uniform":
+        w = [1.0] * N
+    elif weights == "linear":
+        w = [float(N - i) for i in range(N)]
+    else:
+        w = [decay ** i for i in range(N)]
+    size = N + guard
+    buf = [0.0] * size
+    pushed = 0
+    latched = False
+    F, Lch, act = [], [], []
+    for k, (c, l, e, r) in enumerate(zip(contact, L, E, reset)):
+        if k == 0 and start == "first":
+            buf = [l] * size          # T = 1: every slot holds the first L
+            pushed = size
+        active = bool(c) or (latch and latched and not r)
+        window = buf[guard:guard + N]
+        if start == "count_aware":
+            n = min(N, pushed - guard)
+            lch = sum(wi * b for wi, b in zip(w[:n], window[:n])) / sum(w[:n]) if n > 0 else 0.0
+        else:
+            lch = sum(wi * b for wi, b in zip(w, window)) / sum(w)
+        F.append((l - lch) / K(e) if active else 0.0)
+        Lch.append(lch)
+        act.append(active)
+        if not active:
+            if shift == "literal":
+                buf = [l] * size      # L_{T-1} := L, then L_{T-2} := L_{T-1}, ...: all equal
+                pushed = size
+            else:
+                buf = [l] + buf[:-1]  # oldest-first shift, then insert the newest
+                pushed += 1
+        latched = active
+    return np.array(F), np.array(Lch), np.array(act)
+
+
+OPTIONS = [dict(weights=w, guard=g, start=s, latch=lt, shift="fifo")
+           for w in ("uniform", "linear", "exponential") for g in (0, 3) for s in ("zero", "first", "count_aware")
+           for lt in (True, False)]
+OPTIONS += [dict(weights="linear", guard=2, start=s, latch=lt, shift="literal")
+            for s in ("zero", "first", "count_aware") for lt in (True, False)]
+
+
+# ------------------------------------------------------------------------------------------------ Algorithm 3
+@pytest.mark.parametrize("opts", OPTIONS, ids=lambda o: "-".join(str(v) for v in o.values()))
+def test_alg3_matches_plain_reimplementation(opts):
+    N, decay = 6, 0.7
+    block = ForceEstimator(N=N, decay=decay, statics=K_CONST, **opts)
+    contact, L, E, reset = random_inputs(T=1200, n=4, seed=hash(tuple(opts.values())) % 1000)
+    for m in range(contact.shape[0]):
+        F, Lch, act = run_scalar(block, contact[m], L[m], E[m], reset[m])
+        rF, rL, rA = reference_alg3(contact[m], L[m], E[m], reset[m], N=N, decay=decay, K=lambda e: K_CONST,
+                                    **opts)
+        assert np.array_equal(act, rA)
+        assert act.any() and (~act).any()
+        np.testing.assert_allclose(Lch, rL, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(F, rF, rtol=0, atol=1e-12)
+        assert np.all(F[~act] == 0.0)
+
+
+@pytest.mark.parametrize("opts", OPTIONS[::5] + [dict(weights="exponential", guard=4, start="first", latch=True,
+                                                     shift="literal")], ids=str)
+def test_alg3_scalar_and_ensemble_bit_identical(opts):
+    block = ForceEstimator(N=7, statics="nominal", **opts)
+    contact, L, E, reset = random_inputs(T=900, n=5, seed=3)
+    ens = run_ensemble(block, contact, L, E, reset)
+    for m in range(contact.shape[0]):
+        one = run_scalar(block, contact[m], L[m], E[m], reset[m])
+        for a, b in zip(one, ens):
+            assert np.array_equal(a, b[m])
+
+
+def test_alg3_long_run_sums_do_not_drift():
+    """The running sums are re-summed exactly every N + g pushes: after 200k ticks L_ch equals a fresh average."""
+    rng = np.random.default_rng(5)
+    T = 200_000
+    L = (rng.normal(0.0, 1.0, T).cumsum() * 0.05 + 7.0).tolist()
+    for weights in ("uniform", "linear", "exponential"):
+        b = ForceEstimator(N=10, guard=3, weights=weights, statics=1.0)
+        x = b.init(1, None)
+        for lv in L:
+            b.scalar_update(0.0, x, False, lv, 0.0, False)
+        _, lch, _ = b.scalar_output(0.0, x, True, 0.0, 0.0, False)
+        window = L[::-1][3:13]
+        w = {"uniform": [1.0] * 10, "linear": [10.0 - i for i in range(10)],
+             "exponential": [0.8 ** i for i in range(10)]}[weights]
+        ref = math.fsum(wi * v for wi, v in zip(w, window)) / math.fsum(w)
+        assert abs(lch - ref) < 1e-12 * max(1.0, abs(ref)), (weights, lch, ref)
+
+
+def test_literal_shift_fills_every_slot_with_the_newest_sample():
+    """The printed lines 9-12 (L_{T-1} := L first, then L_{T-2} := L_{T-1}, ...) leave an all-equal buffer, so the
+    'average' is the single newest (most contact-contaminated) sample; the FIFO keeps the history."""
+    seq = [0.10, 0.20, 0.35, 0.50, 0.80]
+    lit = ForceEstimator(N=4, guard=0, shift="literal", statics=1.0)
+    fifo = ForceEstimator(N=4, guard=0, shift="fifo", statics=1.0)
+    xl, xf = lit.init(1, None), fifo.init(1, None)
+    for v in seq:
+        lit.scalar_update(0.0, xl, False, v, 10.0, False)
+        fifo.scalar_update(0.0, xf, False, v, 10.0, False)
+        assert lit.buffer(xl) == [v] * 4
+    assert fifo.buffer(xf) == [0.80, 0.50, 0.35, 0.20]
+    _, lch_lit, _ = lit.scalar_output(0.0, xl, True, 1.0, 10.0, False)
+    _, lch_fifo, _ = fifo.scalar_output(0.0, xf, True, 1.0, 10.0, False)
+    assert lch_lit == pytest.approx(0.80, abs=1e-15)
+    assert lch_fifo == pytest.approx((0.80 + 0.50 + 0.35 + 0.20) / 4, abs=1e-15)
+    # the ensemble path holds the same all-equal rows
+    X = lit.init(3, None)
+    for v in seq:
+        X = lit.update(0.0, X, np.zeros(3, bool), np.full(3, v), np.full(3, 10.0), np.zeros(3, bool))
+    assert all(lit.buffer(X, m) == [0.80] * 4 for m in range(3))
+
+
+def test_guard_skips_the_newest_samples_and_latch_holds():
+    b = ForceEstimator(N=3, guard=2, statics=2.0)
+    x = b.init(1, None)
+    for v in (1.0, 2.0, 3.0, 4.0, 5.0, 6.0):
+        b.scalar_update(0.0, x, False, v, 0.0, False)
+    F, lch, act = b.scalar_output(0.0, x, True, 10.0, 0.0, False)
+    assert act and lch == pytest.approx((4.0 + 3.0 + 2.0) / 3) and F == pytest.approx((10.0 - 3.0) / 2.0)
+    b.scalar_update(0.0, x, True, 10.0, 0.0, False)
+    # contact drops: latched, still active with the same L_ch; reset releases it
+    assert b.scalar_output(0.0, x, False, 9.0, 0.0, False)[1:] == (lch, True)
+    b.scalar_update(0.0, x, False, 9.0, 0.0, False)
+    assert b.scalar_output(0.0, x, False, 9.0, 0.0, True) == (0.0, lch, False)
+
+
+# ------------------------------------------------------------------------------------------------ statics
+def test_nominal_statics_is_the_plants_contact_gain_with_nominal_parameters():
+    """K^(E) equals the plant's Lcontact/Ftip on finger 1 with the nominal lock (45.0 mm), k_pre 1.0, k_post 0.7
+    and no randomness: the plant computes it in its own code (virtual work, lock ramp)."""
+    text = """
+dt: 1.0e-3
+duration: 5.0
+blocks:
+  u: {type: Constant, value: 3.0}
+  hand:
+    type: HandPlant
+    object: null
+    deterministic: true
+    lock_mean: 45.0
+    k_pre: 1.0
+    k_post: 0.7
+    touches: [{finger: 1, at: 2.0, peak: 2.0, duration: 4.9}]
+wires: [u.y -> hand.u1]
+log: [hand.s1, hand.Ftip1, hand.Lcontact1]
+"""
+    r = sim.run(sim.loader.loads(text))
+    s, F, Lc = r["hand.s1"], r["hand.Ftip1"], r["hand.Lcontact1"]
+    use = F > 0.05
+    assert use.sum() > 2000 and s[use].min() < 40.0 and s[use].max() > 50.0     # both sides of the lock
+    np.testing.assert_allclose(nominal_contact_gain(s[use], 1), Lc[use] / F[use], rtol=1e-12)
+    b = ForceEstimator(statics="nominal", finger=1)
+    for e in (5.0, 25.0, 44.9, 45.0, 45.3, 52.0):
+        assert b.K.scalar(e) == nominal_contact_gain(np.array([e]), 1)[0]
+    # the figures the estimator relies on: ~1.5-1.6 before the lock, ~1.6 just after, falling towards the stop
+    k = nominal_contact_gain(np.array([10.0, 25.0, 46.0, 55.0]), 1)
+    assert 1.5 < k[0] < 1.65 and 1.5 < k[1] < 1.6 and 1.55 < k[2] < 1.7 and k[3] < 0.8
+
+
+# ------------------------------------------------------------------------------------------------ validation
+@pytest.mark.parametrize("cls, kw, msg", [
+    (ForceEstimator, {"N": 0}, "ForceEstimator: N must be >= 1, got 0"),
+    (ForceEstimator, {"N": 2.5}, "ForceEstimator: N must be an integer"),
+    (ForceEstimator, {"weights": "linar"}, "did you mean 'linear'"),
+    (ForceEstimator, {"decay": 1.5}, "decay must lie in (0, 1]"),
+    (ForceEstimator, {"decay": 0.0}, "decay must be > 0"),
+    (ForceEstimator, {"guard": -1}, "guard must be >= 0"),
+    (ForceEstimator, {"start": "count"}, "start must be one of"),
+    (ForceEstimator, {"latch": "yes"}, "latch must be true or false"),
+    (ForceEstimator, {"shift": "lifo"}, "shift must be one of"),
+    (ForceEstimator, {"statics": "nomimal"}, "did you mean 'nominal'"),
+    (ForceEstimator, {"statics": -1.5}, "statics must be > 0"),
+    (ForceEstimator, {"finger": 4}, "finger must be 1, 2 or 3"),
+    (KalmanForceEstimator, {"meas_sd": 0.0}, "meas_sd must be > 0"),
+    (KalmanForceEstimator, {"slope_q": float("nan")}, "slope_q must be finite"),
+    (KalmanForceEstimator, {"kernel": "numba"}, "kernel must be one of"),
+])
+def test_bad_parameters_one_line(cls, kw, msg):
+    with pytest.raises(ParameterError) as e:
+        cls(**kw)
+    assert msg in str(e.value) and "\n" not in str(e.value)
+
+
+def test_bad_parameter_in_a_file_is_located():
+    text = """dt: 1.0e-3
+duration: 0.01
+blocks:
+  c: {type: Constant, value: 0.0}
+  est: {type: ForceEstimator, weights: linar}
+wires: [c.y -> est.L, c.y -> est.E]
+"""
+    with pytest.raises(UserError) as e:
+        sim.loader.loads(text, name="f.yaml")
+    s = str(e.value)
+    assert s.startswith("f.yaml:5:") and "blocks.est" in s and "linear" in s and "\n" not in s
+
+
+# ------------------------------------------------------------------------------------------------ Kalman
+def _filter_steps(block, E, L):
+    """Feed (E, L) with no contact through the scalar kernel; returns the state after each tick (l, b, P)."""
+    x = block.init(1, None)
+    states = []
+    for e, l in zip(E, L):
+        block.scalar_update(0.0, x, False, float(l), float(e), False)
+        states.append(tuple(x[1:6]))
+    return x, np.array(states)
+
+
+def test_kalman_random_walk_level_gain_is_the_scalar_riccati_solution():
+    """Finger at rest (E constant): the trend's process noise is the drift alone, so the level is a scalar random
+    walk observed in white noise; its gain converges to K = P/(P + r), P = (q + sqrt(q^2 + 4 q r))/2, and the
+    slope decouples (no cross-covariance)."""
+    block = KalmanForceEstimator(guard=0, statics=1.0, drift_sd=2e-3, meas_sd=0.03)
+    q, r = 2e-3 ** 2, 0.03 ** 2
+    rng = np.random.default_rng(11)
+    T = 4000
+    level = np.cumsum(rng.normal(0.0, 2e-3, T))
+    L = level + rng.normal(0.0, 0.03, T)
+    E = np.zeros(T)                                      # at rest where the filter starts (E = 0)
+    x, st = _filter_steps(block, E, L)
+    P_prior = (q + math.sqrt(q * q + 4.0 * q * r)) / 2.0
+    K_ss = P_prior / (P_prior + r)
+    gain = st[:, 2] / r                                  # posterior P11 = k1 r
+    assert abs(gain[-1] - K_ss) < 1e-12 and abs(gain[200] - K_ss) < 1e-6, (gain[-1], K_ss)
+    assert np.all(st[:, 3] == 0.0)
+    # the level equals a scalar Kalman filter written out here (same prior)
+    m, P = 0.0, block.level_sd0 ** 2
+    ref = []
+    for z in L:
+        P = P + q
+        k = P / (P + r)
+        m = m + k * (z - m)
+        P = (1.0 - k) * P
+        ref.append(m)
+    np.testing.assert_allclose(st[:, 0], ref, rtol=0, atol=1e-12)
+
+
+def test_kalman_noise_free_linear_trend_is_predicted_exactly():
+    """L = a + b E, noise-free, while the finger bends; then contact with the finger still moving (both directions):
+    L_ch follows a + b E and F is exact."""
+    a, slope, K = 0.12, 0.031, 1.5
+    block = KalmanForceEstimator(guard=3, statics=K)
+    T = 6000
+    E = np.concatenate([np.linspace(0.0, 30.0, T), 30.0 + 4.0 * np.sin(np.linspace(0.0, 6.0, 2000))])
+    Ftrue = np.concatenate([np.zeros(T), 1.0 + 0.5 * np.sin(np.linspace(0.0, 9.0, 2000))])
+    L = a + slope * E + K * Ftrue
+    contact = Ftrue > 0
+    F, Lch, act, Fstd = run_scalar(block, contact, L, E, np.zeros_like(contact))
+    assert np.array_equal(act, contact)
+    np.testing.assert_allclose(Lch[contact], a + slope * E[contact], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(F[contact], Ftrue[contact], rtol=0, atol=1e-9)
+    # the uncertainty grows with the distance from the last learned posture
+    d = np.abs(E[contact] - E[T - 4])
+    assert np.all(Fstd[contact] > 0) and np.corrcoef(d, Fstd[contact])[0, 1] > 0.9
+
+
+def test_kalman_inline_kernel_equals_filterpy_step_by_step():
+    """The inlined update against filterpy's KalmanFilter.predict/update with F and Q built here from the
+    documented equations, at every tick of a bend with noise, pauses and encoder reversals."""
+    from filterpy.kalman import KalmanFilter
+    block = KalmanForceEstimator(guard=0, statics=1.0)
+    rng = np.random.default_rng(4)
+    T = 3000
+    E = np.round(np.cumsum(np.where(rng.random(T) < 0.3, 0.0, rng.normal(0.01, 0.01, T))), 2)
+    L = np.round(0.02 * E + 0.001 * E ** 2 + rng.normal(0.0, 0.03, T), 2)
+    _, st = _filter_steps(block, E, L)
+    kf = KalmanFilter(dim_x=2, dim_z=1)
+    kf.x = np.zeros((2, 1))
+    kf.P = np.diag([block.level_sd0 ** 2, block.slope_sd0 ** 2])
+    kf.H = np.array([[1.0, 0.0]])
+    kf.R = np.array([[block.meas_sd ** 2]])
+    q, qd, Ep = block.slope_q, block.drift_sd ** 2, 0.0
+    for k in range(T):
+        d = E[k] - Ep
+        a = abs(d)
+        F = np.array([[1.0, d], [0.0, 1.0]])
+        Q = np.array([[q * a ** 3 / 3 + qd, q * d * a / 2], [q * d * a / 2, q * a]])
+        kf.predict(F=F, Q=Q)
+        kf.update(L[k])
+        Ep = E[k]
+        got = st[k]
+        want = (kf.x[0, 0], kf.x[1, 0], kf.P[0, 0], kf.P[0, 1], kf.P[1, 1])
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-15, err_msg=f"tick {k}")
+        assert abs(kf.P[0, 1] - kf.P[1, 0]) < 1e-18
+
+
+@pytest.mark.parametrize("guard, latch", [(0, True), (4, True), (4, False)])
+def test_kalman_filterpy_kernel_equals_inline_kernel(guard, latch):
+    contact, L, E, reset = random_inputs(T=700, n=2, seed=8)
+    fast = KalmanForceEstimator(guard=guard, latch=latch, statics="nominal")
+    ref = KalmanForceEstimator(guard=guard, latch=latch, statics="nominal", kernel="filterpy")
+    for m in range(2):
+        a = run_scalar(fast, contact[m], L[m], E[m], reset[m])
+        b = run_scalar(ref, contact[m], L[m], E[m], reset[m])
+        assert np.array_equal(a[2], b[2])
+        for u, v in zip(a, b):
+            np.testing.assert_allclose(u, v, rtol=1e-9, atol=1e-12)
+    ens = run_ensemble(ref, contact, L, E, reset)
+    for u, v in zip(run_scalar(ref, contact[1], L[1], E[1], reset[1]), ens):
+        np.testing.assert_allclose(u, v[1], rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("guard, latch", [(0, True), (5, True), (3, False)])
+def test_kalman_scalar_and_ensemble_bit_identical(guard, latch):
+    block = KalmanForceEstimator(guard=guard, latch=latch)
+    contact, L, E, reset = random_inputs(T=900, n=5, seed=13)
+    ens = run_ensemble(block, contact, L, E, reset)
+    for m in range(contact.shape[0]):
+        for a, b in zip(run_scalar(block, contact[m], L[m], E[m], reset[m]), ens):
+            assert np.array_equal(a, b[m])
+
+
+def test_estimators_in_a_diagram_ensemble_equals_members_alone(tmp_path):
+    """Through the engine with a real detector: an ensemble of 4 equals each member run alone, bit for bit."""
+    from blocks.contact import ContactModel
+    e = np.arange(0.0, 8.0, 0.01)
+    band = np.column_stack([np.repeat(e, 5), np.repeat(0.02 * e, 5) + np.tile([-0.02, -0.01, 0, 0.01, 0.02], e.size)])
+    model = tmp_path / "band.npz"
+    ContactModel(max_pts=5, fos=1.5, resolution=(0.01, 0.01)).fit(band).save(model)
+    text = f"""
+dt: 1.0e-3
+duration: 0.6
+blocks:
+  ramp: {{type: Ramp, slope: 10.0}}
+  jitter: {{type: Noise, std: 0.002}}
+  E: {{type: Sum, signs: '++'}}
+  grav: {{type: Gain, k: 0.02}}
+  noise: {{type: Noise, std: 0.005}}
+  touch: {{type: Pulse, amplitude: 0.6, pulse_period: 0.25, width: 0.05, delay: 0.1}}
+  L: {{type: Sum, signs: '+++'}}
+  q: {{type: Quantizer, interval: 0.01}}
+  det: {{type: ContactDetector, model: {model}}}
+  a3: {{type: ForceEstimator, weights: linear, guard: 3, latch: false}}
+  kf: {{type: KalmanForceEstimator, guard: 3, latch: true}}
+wires:
+  - ramp.y -> E.u1
+  - jitter.y -> E.u2
+  - E.y -> grav.u
+  - grav.y -> L.u1
+  - noise.y -> L.u2
+  - touch.y -> L.u3
+  - L.y -> q.u
+  - E.y -> det.E
+  - q.y -> det.L
+  - det.contact -> a3.contact
+  - det.contact -> kf.contact
+  - q.y -> a3.L
+  - E.y -> a3.E
+  - q.y -> kf.L
+  - E.y -> kf.E
+"""
+    d = sim.loader.loads(text)
+    ens = sim.run(d, ensemble=4, seed=3)
+    for m in (0, 3):
+        one = sim.run(d, members=[m], seed=3)
+        for name in ("a3.F", "a3.L_ch", "a3.active", "kf.F", "kf.L_ch", "kf.F_std"):
+            assert np.array_equal(np.asarray(ens[name])[m], np.asarray(one[name]).reshape(-1)), name
+    act = np.asarray(ens["a3.active"])
+    assert act.any() and not act.all() and np.abs(np.asarray(ens["kf.F"])).max() > 0.2
