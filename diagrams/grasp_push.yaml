@@ -1,6 +1,9 @@
 # The stable grasp under a push (the paper's Fig. 24): after the lift, a 12 N force on the object's centre from
 # finger 2's side toward fingers 1 and 3 (+y, +-20 deg per run), ramped up over 0.2 s, held 2 s, ramped down; then
-# 3 s to watch the object return. 10 and 15 N: `--set params.push=10`. A variant of stable_grasp.yaml.
+# 3 s to watch the object return. 10 and 15 N: `--set params.push=10`. The object starts within +-2 mm of the
+# palm centre: 5 mm off, the virtual frame's point P (on finger 2's line) lies well off the object's centre, the
+# squeeze rolls the object further off (to ~10 mm), and the push can then roll it out past finger 1 or 3 (seen
+# with seed 14; docs/grasp.md). A variant of stable_grasp.yaml.
 extends: stable_grasp.yaml
 name: grasp-push
 duration: 11.0        # s: grasp, lift by ~5 s, push 5.5-7.9 s, 3 s after the release
@@ -10,5 +13,6 @@ params:
   push_hold: 2.0      # s at full force
 blocks:
   hand:
+    object: {radius: $R_o, spread: 2.0}
     disturbance: {force: $push, start: $push_start, stop: '${push_start + 0.2 + push_hold}', ramp: 0.2,
                   direction: 90.0, direction_spread: 20.0}

@@ -14,25 +14,30 @@ params:
   F2: 10.0            # N, the user-set force of finger 2 in Phase 3
   R_o: 30.0           # mm, object radius
   lift_after: 1.0     # s after Phase 3 begins, the support is removed
+  detect_ticks: 10    # checks: most samples from the first true contact force to detection (60 after the lock)
   kp_pos: 0.5         # V/mm       position loop (Eq. 11), Phases 1-2
   ki_pos: 0.05        # V/(mm s)
-  kp_F: 0.1           # V/N        force loop (Eq. 12), Phase 3
+  kp_F: 0.5           # V/N        force loop (Eq. 12), Phase 3 (docs/grasp.md: why not 0.1)
   ki_F: 0.3           # V/(N s)
-  kp_A: ${radians(10)}     # V/deg      angle loop (Eq. 13): 10 V/rad
-  ki_A: ${radians(5)}      # V/(deg s)  5 V/(rad s)
+  u_min_F: -0.3       # V, lower limit of the force loop: the fingers give way slowly (docs/grasp.md)
+  kp_A: ${radians(30)}     # V/deg      angle loop (Eq. 13): 30 V/rad (docs/grasp.md: why not 10)
+  ki_A: ${radians(15)}     # V/(deg s)  15 V/(rad s)
   kd_A: ${radians(0.2)}    # V s/deg    0.2 V s/rad
 blocks:
   hand: {type: HandPlant, object: {radius: $R_o}}
   phase: {type: PhaseLogic}
   fk: {type: ForwardKinematics}
-  vf: {type: VirtualFrame}
+  vf: {type: VirtualFrame, angles: desired}   # Eqs. 9-10 on the geometry's angles: the targets balance exactly
   F2: {type: Constant, value: $F2}
   finger1: {type: fingertip_controller, model: models/finger1.npz, finger: 1, P_approach: $P_approach,
-            kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F}
+            kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F,
+            u_min_F: $u_min_F}
   finger2: {type: fingertip_controller, model: models/finger2.npz, finger: 2, P_approach: $P_approach,
-            kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F}
+            kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F,
+            u_min_F: $u_min_F}
   finger3: {type: fingertip_controller, model: models/finger3.npz, finger: 3, P_approach: $P_approach,
-            kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F}
+            kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F,
+            u_min_F: $u_min_F}
   angle1: {type: angle_controller, A_approach: $A_approach, kp: $kp_A, ki: $ki_A, kd: $kd_A}
   angle3: {type: angle_controller, A_approach: $A_approach, kp: $kp_A, ki: $ki_A, kd: $kd_A}
   lift: {type: OnDelay, delay: $lift_after, threshold: 2.5}     # phase 3 held for lift_after s
@@ -97,3 +102,52 @@ wires:
   - lift.y -> hand.lift
 log: [hand.*, phase.phase*, phase.enter*, phase.E_stop*, finger*.contact, finger*.F_est, finger*.L_ch, finger*.u,
       vf.Fd*, vf.Ad*, vf.P, vf.valid, fk.X*, angle*.u, angle*.ref, lift.y]
+# Response checks (`graspsim check`, docs/checks.md), evaluated after every run on the plant's ground truth:
+# the parts of the paper's Fig. 22 a check can state per run, and that the object is held.
+checks:
+  - name: detect-1                 # finger 1 detected within detect_ticks samples of its first contact force
+    kind: latency
+    trigger: hand.fn1 > 0
+    response: finger1.contact
+    latency_ticks: {min: 0, max: $detect_ticks}
+  - name: detect-2                 # finger 2 detected within detect_ticks samples of its first contact force
+    kind: latency
+    trigger: hand.fn2 > 0
+    response: finger2.contact
+    latency_ticks: {min: 0, max: $detect_ticks}
+  - name: detect-3                 # finger 3 detected within detect_ticks samples of its first contact force
+    kind: latency
+    trigger: hand.fn3 > 0
+    response: finger3.contact
+    latency_ticks: {min: 0, max: $detect_ticks}
+  - name: tip-force-at-detection-1 # ... with at most 1 N of true tip force on that sample
+    kind: bounds
+    signal: hand.Ftip1
+    after: finger1.contact
+    stop: 0.0005
+    max: 1.0
+  - name: tip-force-at-detection-2 # ... with at most 1 N of true tip force on that sample
+    kind: bounds
+    signal: hand.Ftip2
+    after: finger2.contact
+    stop: 0.0005
+    max: 1.0
+  - name: tip-force-at-detection-3 # ... with at most 1 N of true tip force on that sample
+    kind: bounds
+    signal: hand.Ftip3
+    after: finger3.contact
+    stop: 0.0005
+    max: 1.0
+  - name: frame-valid               # the virtual frame's geometry stays valid through Phase 3
+    kind: bounds
+    signal: vf.valid
+    during: phase.phase1 >= 3
+    min: 1.0
+  - name: held                      # after the lift the object slips less than 5 mm ...
+    kind: bounds
+    signal: hand.slip
+    max: 5.0
+  - name: not-dropped               # ... and is never dropped
+    kind: bounds
+    signal: hand.dropped
+    max: 0.0

@@ -11,8 +11,8 @@
 # and clamp(180 - A_d, 0, 100) in Phase 3, where A_d is the virtual frame's desired force angle (deg, obtuse:
 # a finger at rotation phi pushes at the force angle 180 - phi).
 #
-# Units: E in mm, L and forces in N, angles in deg, commands in V. The angle gains are those of 10 V/rad,
-# 5 V/(rad s) and 0.2 V s/rad written per degree.
+# Units: E in mm, L and forces in N, angles in deg, commands in V. The angle gains are those of 30 V/rad,
+# 15 V/(rad s) and 0.2 V s/rad written per degree.
 
 subsystems:
   fingertip_controller:
@@ -24,9 +24,10 @@ subsystems:
       rest: 0.2                   # s at rest before the approach (as when the bends of the contact model were taken)
       kp_pos: 0.5                 # V/mm        (Eq. 11)
       ki_pos: 0.05                # V/(mm s)
-      kp_F: 0.1                   # V/N         (Eq. 12)
+      kp_F: 0.5                   # V/N         (Eq. 12; docs/grasp.md)
       ki_F: 0.3                   # V/(N s)
       u_max: 3.0                  # V
+      u_min_F: -0.3               # V, the force loop's lower limit: a slow retreat (docs/grasp.md)
       est_N: 10                   # samples averaged by Algorithm 3
       est_guard: 5                # newest samples skipped (detection lags contact)
       est_weights: uniform
@@ -56,7 +57,7 @@ subsystems:
       ref: {type: PhaseSelect, n_inputs: 3}             # position setpoint: P_approach, E_stop, E_stop
       pos: {type: PID, kp: $kp_pos, ki: $ki_pos, kd: 0.0, N: null, lower: -$u_max, upper: $u_max,
             anti_windup: clamping}
-      force: {type: PID, kp: $kp_F, ki: $ki_F, kd: 0.0, N: null, lower: -$u_max, upper: $u_max,
+      force: {type: PID, kp: $kp_F, ki: $ki_F, kd: 0.0, N: null, lower: $u_min_F, upper: $u_max,
               anti_windup: clamping}
       sel: {type: PhaseSelect, n_inputs: 3}             # command: position, position (hold), force
     wires:
@@ -71,8 +72,8 @@ subsystems:
   angle_controller:
     params:
       A_approach: 20.0            # deg, rotation during Phases 1-2
-      kp: 0.17453292519943295     # V/deg   (10 V/rad, Eq. 13)
-      ki: 0.08726646259971647     # V/(deg s)   (5 V/(rad s))
+      kp: 0.5235987755982988      # V/deg   (30 V/rad, Eq. 13; docs/grasp.md)
+      ki: 0.2617993877991494      # V/(deg s)   (15 V/(rad s))
       kd: 0.003490658503988659    # V s/deg (0.2 V s/rad)
       N: 200.0                    # 1/s, derivative low-pass (5 ms): the encoder is quantized to 0.1 deg
       u_max: 3.0                  # V
