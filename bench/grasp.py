@@ -71,16 +71,21 @@ def _wrap(fn, acc, key):
 
 
 def per_block():
-    """us per tick of every block's kernels in a single push run (timer cost subtracted)."""
-    d = sim.load(PUSH)
-    flat = d.flatten()
-    acc = {}
-    for path, block in flat.blocks.items():
-        out, upd = block.kernels(1)
-        acc[path] = 0.0
-        o = _wrap(out, acc, path)
-        u = None if upd is None else _wrap(upd, acc, path)
-        block.kernels = (lambda o=o, u=u: lambda n: (o, u))()
+    """us per tick of every block's kernels in a single push run (timer cost subtracted).
+
+    The engine runs copies of the blocks it compiles, so the timers go in at the class level: ``Block.kernels``
+    is wrapped for the duration of the run, keyed by each block's path (``Block.name``)."""
+    from sim.block import Block
+    acc: dict = {}
+    calls: dict = {}
+    original = Block.kernels
+
+    def kernels(self, n):
+        out, upd = original(self, n)
+        acc.setdefault(self.name, 0.0)
+        calls[self.name] = 1 if upd is None else 2
+        return _wrap(out, acc, self.name), (None if upd is None else _wrap(upd, acc, self.name))
+
     # the timer's own cost per wrapped call
     calib = {"empty": 0.0}
     empty = _wrap(lambda *a: None, calib, "empty")
@@ -89,11 +94,15 @@ def per_block():
         empty(1, 2)
     timer = calib["empty"] / 100000
     bare = (time.perf_counter() - t0) / 100000 - timer
-    t0 = time.perf_counter()
-    r = sim.run(d, duration=DURATION)
-    total = time.perf_counter() - t0
+    d = sim.load(PUSH)
+    Block.kernels = kernels
+    try:
+        t0 = time.perf_counter()
+        r = sim.run(d, duration=DURATION)
+        total = time.perf_counter() - t0
+    finally:
+        Block.kernels = original
     ticks = r.t.size
-    calls = {p: (1 if b.is_stateless() else 2) for p, b in flat.blocks.items()}
     rows = {p: max(0.0, acc[p] / ticks - calls[p] * timer) * 1e6 for p in acc}
     return total, ticks, rows, bare
 

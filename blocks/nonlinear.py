@@ -45,28 +45,29 @@ class Saturation(Block):
 
 
 class Quantizer(Block):
-    """Rounds its input to the nearest point of the grid ``offset + interval * j`` (j integer).
+    """Rounds its input to the nearest point of the grid ``origin + interval * j`` (j integer).
 
-    ``y_k = offset + interval * round((u_k - offset) / interval)``, ``round`` to nearest with ties away from
-    zero (as MATLAB/Simulink ``round``: 0.5 -> 1, -0.5 -> -1).
+    ``y_k = origin + interval * round((u_k - origin) / interval)``, ``round`` to nearest with ties away from
+    zero (as MATLAB/Simulink ``round``: 0.5 -> 1, -0.5 -> -1). (The grid's shift is called ``origin``, not
+    ``offset``: ``offset`` is every block's first tick.)
 
     Parameters
     ----------
     interval : float
         Quantization step, in the signal's unit (> 0).
-    offset : float
+    origin : float
         A grid point (the grid is shifted by it), in the signal's unit.
     """
 
     inputs = {"u": Port()}
     outputs = {"y": Port(feedthrough=("u",))}
 
-    def __init__(self, interval: float = 1.0, offset: float = 0.0):
+    def __init__(self, interval: float = 1.0, origin: float = 0.0):
         self.interval = check_positive(self, "interval", interval)
-        self.offset = check_finite(self, "offset", offset)
+        self.origin = check_finite(self, "origin", origin)
 
     def scalar_output(self, t, x, u):
-        v = (u - self.offset) / self.interval
+        v = (u - self.origin) / self.interval
         try:
             r = math.floor(v)        # v - floor(v) is exact, so the tie test is exact
         except (OverflowError, ValueError):
@@ -74,14 +75,14 @@ class Quantizer(Block):
         d = v - r
         if d > 0.5 or (d == 0.5 and v > 0.0):
             r += 1
-        return self.offset + self.interval * float(r)
+        return self.origin + self.interval * float(r)
 
     def output(self, t, x, u):
-        v = (u - self.offset) / self.interval
+        v = (u - self.origin) / self.interval
         r = np.floor(v)
         d = v - r
         r = r + ((d > 0.5) | ((d == 0.5) & (v > 0.0)))
-        return self.offset + self.interval * r
+        return self.origin + self.interval * r
 
 
 class DeadZone(Block):
