@@ -3,7 +3,8 @@
 # stable_grasp.yaml.
 extends: stable_grasp.yaml
 name: grasp-mixed
+duration: 8.0         # s
 params:
   R_o: 20.0
 blocks:
-  hand: {object: {radius: $R_o, position: [0.0, 0.0]}}
+  hand: {type: HandPlant, object: {radius: $R_o, position: [0.0, 0.0]}}

@@ -5,8 +5,9 @@
 # learned from (every E above them reads as contact). A variant of stable_grasp.yaml.
 extends: stable_grasp.yaml
 name: grasp-postlock
+duration: 8.0         # s
 params:
   R_o: 12.0
   detect_ticks: 60    # after the lock the contact gain is smaller and the model's band wider
 blocks:
-  hand: {object: {radius: $R_o, position: [0.0, 5.0], spread: 2.0}}
+  hand: {type: HandPlant, object: {radius: $R_o, position: [0.0, 5.0], spread: 2.0}}

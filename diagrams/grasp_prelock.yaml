@@ -3,7 +3,8 @@
 # contact force at full gain. A variant of stable_grasp.yaml: only what differs is written here.
 extends: stable_grasp.yaml
 name: grasp-prelock
+duration: 8.0         # s
 params:
   R_o: 30.0
 blocks:
-  hand: {object: {radius: $R_o, position: [0.0, 0.0]}}
+  hand: {type: HandPlant, object: {radius: $R_o, position: [0.0, 0.0]}}

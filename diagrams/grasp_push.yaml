@@ -13,6 +13,7 @@ params:
   push_hold: 2.0      # s at full force
 blocks:
   hand:
+    type: HandPlant
     object: {radius: $R_o, spread: 2.0}
     disturbance: {force: $push, start: $push_start, stop: '${push_start + 0.2 + push_hold}', ramp: 0.2,
                   direction: 90.0, direction_spread: 20.0}

@@ -9,7 +9,8 @@ file or a subsystem defined twice is one located line.
 A *variant* names one base diagram under ``extends`` (relative to the variant's folder) and states only what
 differs: its mapping is merged over the base's, key by key at every depth (a mapping merges into a mapping; any
 other value, a list included, replaces the base's). A variant sits in its base's folder, so every relative path
-means the same in both. Every key is located in the file that wrote it.
+means the same in both. Every key is located in the file that wrote it. (To pass the JSON Schema in an editor, a
+variant restates ``duration`` and the ``type`` of each block it changes.)
 """
 
 from __future__ import annotations
