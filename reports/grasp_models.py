@@ -59,10 +59,18 @@ def build_models(out=MODELS_DIR, bends=None, ensemble: int = SETTINGS["ensemble"
         model = learn(finger_points(result, i))
         path = model.save(Path(out) / f"finger{i}.npz")
         s = model.summary()
-        echo(f"{path}: {s['n_points']} points; Eps = {s['eps']:g}, MinPts = {s['min_pts']}; "
+        echo(f"{_shown(path)}: {s['n_points']} points; Eps = {s['eps']:g}, MinPts = {s['min_pts']}; "
              f"tEps = {s['t_eps']:g}, tMinPts = {s['t_min_pts']}")
         paths.append(path)
     return paths
+
+
+def _shown(path: Path) -> str:
+    """The path relative to the working folder when it lies below it (as the user typed it), else absolute."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 def cmd_models(args) -> int:
