@@ -17,6 +17,7 @@ params:
   detect_ticks: 10    # checks: most samples from the first true contact force to detection (60 after the lock)
   kp_pos: 0.5         # V/mm       position loop (Eq. 11), Phases 1-2
   ki_pos: 0.05        # V/(mm s)
+  hold_gain: 0.0      # Phase 2: 0 = the self-locking screw holds where the finger stopped (docs/grasp.md)
   kp_F: 0.5           # V/N        force loop (Eq. 12), Phase 3 (docs/grasp.md: why not 0.1)
   ki_F: 0.3           # V/(N s)
   u_min_F: -0.3       # V, lower limit of the force loop: the fingers give way slowly (docs/grasp.md)
@@ -31,13 +32,13 @@ blocks:
   F2: {type: Constant, value: $F2}
   finger1: {type: fingertip_controller, model: models/finger1.npz, finger: 1, P_approach: $P_approach,
             kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F,
-            u_min_F: $u_min_F}
+            u_min_F: $u_min_F, hold_gain: $hold_gain}
   finger2: {type: fingertip_controller, model: models/finger2.npz, finger: 2, P_approach: $P_approach,
             kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F,
-            u_min_F: $u_min_F}
+            u_min_F: $u_min_F, hold_gain: $hold_gain}
   finger3: {type: fingertip_controller, model: models/finger3.npz, finger: 3, P_approach: $P_approach,
             kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F,
-            u_min_F: $u_min_F}
+            u_min_F: $u_min_F, hold_gain: $hold_gain}
   angle1: {type: angle_controller, A_approach: $A_approach, kp: $kp_A, ki: $ki_A, kd: $kd_A}
   angle3: {type: angle_controller, A_approach: $A_approach, kp: $kp_A, ki: $ki_A, kd: $kd_A}
   lift: {type: OnDelay, delay: $lift_after, threshold: 2.5}     # phase 3 held for lift_after s

@@ -175,8 +175,9 @@ def test_fig22_detection(scenario, request):
              "false detections": sum(f["false"] for f in m["fingers"])} for m in ms[:8]])
     false = sum(f["false"] for m in ms for f in m["fingers"])
     print(f"  false flags: {false} of {3 * len(ms)} fingers")
-    # Phase 2 holds E_stop, so a finger that overshot it by its stopping distance (~0.4 mm) is pulled back once
-    # the hold loop's integrator crosses the screw's dead band: in a long Phase 2 that can exceed 0.05 mm
+    # with hold_gain 1 (Phase 2 holding E_stop) a finger that overshot it by its stopping distance (~0.4 mm) is
+    # pulled back once the hold loop crosses the screw's dead band (measured: 85 % within 0.05 mm); the default
+    # zero command leaves it where it stopped
     drifts = [f["drift"] for m in ms for f in m["fingers"] if not f["false"]]
     still = np.mean(np.array(drifts) <= 0.05)
     print(f"  fingers that stay within 0.05 mm through Phase 2: {100 * still:.1f} % (max {max(drifts):.2f} mm)")
@@ -259,13 +260,14 @@ def test_pid_outputs_at_a_switch_are_their_proportional_share(prelock):
     exactly its proportional term: the command changes by no more than that share."""
     params = prelock[0].config["params"]
     kp_pos, kp_F, kp_A, u_min_F = params["kp_pos"], params["kp_F"], params["kp_A"], params["u_min_F"]
+    hold = params["hold_gain"]
     for g in members(prelock)[:N_OTHER]:
         k3 = first(g("phase.enter3"))
         for i in (1, 2, 3):
             k2 = first(g(f"phase.enter2_{i}"))
             if k2 != k3:        # the last finger goes on to Phase 3 on the same tick: the force loop takes over
                 e = g(f"phase.E_stop{i}")[k2] - g(f"hand.E{i}")[k2]
-                assert g(f"finger{i}.u")[k2] == pytest.approx(np.clip(kp_pos * e, -3, 3), abs=1e-12)
+                assert g(f"finger{i}.u")[k2] == pytest.approx(hold * np.clip(kp_pos * e, -3, 3), abs=1e-12)
             e = g(f"vf.Fd{i}")[k3] - g(f"finger{i}.F_est")[k3]
             assert g(f"finger{i}.u")[k3] == pytest.approx(np.clip(kp_F * e, u_min_F, 3), abs=1e-12)
         for j in (1, 3):

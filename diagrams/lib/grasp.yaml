@@ -1,8 +1,9 @@
 # The stable grasp's controllers as subsystems (the paper's Figs. 18 and 19), for diagrams that `include` this file.
 #
 # fingertip_controller (Fig. 18), one per finger: its own contact detector (Algorithm 2) and force estimator
-# (Algorithm 3); a position PID (Eq. 11) that approaches P_approach in Phase 1 and holds E_stop in Phase 2; a force
-# PID (Eq. 12) on the estimated force in Phase 3. The phase itself comes from the hand's PhaseLogic (it needs all
+# (Algorithm 3); a position PID (Eq. 11) that approaches P_approach in Phase 1; in Phase 2 the command is zero and
+# the self-locking screw holds the finger where it stopped (or, with hold_gain 1, the position loop holds E_stop);
+# a force PID (Eq. 12) on the estimated force in Phase 3. The phase itself comes from the hand's PhaseLogic (it needs all
 # three contacts), so the controller exports `contact` and takes `phase`, `E_stop` and the one-tick entry pulses
 # back. Each PID restarts on the entry of the phase in which it takes over: the integrator from zero and the
 # derivative without a kick, so right after a switch the command is the new loop's proportional share.
@@ -28,6 +29,8 @@ subsystems:
       ki_F: 0.3                   # V/(N s)
       u_max: 3.0                  # V
       u_min_F: -0.3               # V, the force loop's lower limit: a slow retreat (docs/grasp.md)
+      hold_gain: 0.0              # Phase 2 command = hold_gain x the position loop's (0: the self-locking screw
+                                  # holds the finger where it stopped; 1: the loop pulls it back to E_stop)
       est_N: 10                   # samples averaged by Algorithm 3
       est_guard: 5                # newest samples skipped (detection lags contact)
       est_weights: uniform
@@ -59,14 +62,16 @@ subsystems:
             anti_windup: clamping}
       force: {type: PID, kp: $kp_F, ki: $ki_F, kd: 0.0, N: null, lower: $u_min_F, upper: $u_max,
               anti_windup: clamping}
-      sel: {type: PhaseSelect, n_inputs: 3}             # command: position, position (hold), force
+      hold: {type: Gain, k: $hold_gain}                 # Phase 2 "stop"
+      sel: {type: PhaseSelect, n_inputs: 3}             # command: position, hold, force
     wires:
       - det.contact -> est.contact
       - approach.y -> ref.u1
       - ref.y -> pos.r
       - est.F -> force.y
       - pos.u -> sel.u1
-      - pos.u -> sel.u2
+      - pos.u -> hold.u
+      - hold.y -> sel.u2
       - force.u -> sel.u3
 
   angle_controller:
