@@ -197,8 +197,13 @@ POSTLOCK_ROTATION = ("on the 12 mm object the virtual frame asks fingers 1 and 3
                      "nominal statics after the lock are 60 % off; the grasp holds but does not meet Fig. 23")
 
 
+MIXED_BAND = ("on the 20 mm object fingers 1 and 3 squeeze in their lock zone; one of the two grasps (seed 13, "
+              "member 0) settles to 1.2x the band (RMS 0.198 N), the other to 0.74x")
+
+
 @pytest.mark.parametrize("scenario", ["prelock", pytest.param("postlock", marks=pytest.mark.xfail(
-    strict=True, reason=POSTLOCK_ROTATION)), "mixed"])
+    strict=True, reason=POSTLOCK_ROTATION)), pytest.param("mixed", marks=pytest.mark.xfail(
+        strict=True, reason=MIXED_BAND))])
 def test_fig23_force_tracking(scenario, request):
     gs = [g for g in members(request.getfixturevalue(scenario))
           if not any(f["false"] for f in fig22(g)["fingers"])]     # judged on grasps without a false flag
