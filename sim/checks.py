@@ -67,6 +67,8 @@ class Limit(_Strict):
 
     @model_validator(mode="after")
     def _one_at_least(self):
+        if any(v is not None and math.isnan(v) for v in (self.min, self.max)):
+            raise ValueError("a limit must be a number, got NaN")
         if self.min is None and self.max is None:
             raise ValueError("a limit needs min or max, e.g. {max: 1.5}")
         if self.min is not None and self.max is not None and self.min > self.max:
@@ -175,6 +177,8 @@ class BoundsCheck(_CheckBase):
 
     @model_validator(mode="after")
     def _limits(self):
+        if any(v is not None and math.isnan(v) for v in (self.min, self.max)):
+            raise ValueError("min and max must be numbers, got NaN")
         if self.min is None and self.max is None:
             raise ValueError("bounds needs min or max")
         if self.min is not None and self.max is not None and self.min > self.max:

@@ -11,6 +11,7 @@ import math
 import control
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 import sim
 from sim.checks import METRICS, evaluate, parse_checks, step_metrics
@@ -289,6 +290,8 @@ checks:
     ("  - {name: a, kind: step, signal: g.y, rise: [90, 10]}", "checks.0", "rise must be"),
     ("  - {name: a, kind: step, signal: g.y, pass_rate: 1.5}", "checks.0.pass_rate", "less than or equal"),
     ("  - [1, 2]", "checks.0", "a check is a mapping"),
+    ("  - {name: a, kind: step, signal: g.y, overshoot: {max: .nan}}", "checks.0.overshoot", "NaN"),
+    ("  - {name: a, kind: bounds, signal: g.y, min: .nan}", "checks.0", "NaN"),
 ])
 def test_mistakes_are_located(entry, where, message):
     with pytest.raises(UserError) as e:
@@ -345,3 +348,22 @@ def test_the_examples_in_docs_are_valid_checks():
                 assert parse_checks(entries, lambda kp: doc), doc
                 n += 1
     assert n >= 4
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(zeta=st.floats(0.1, 3.0), wn=st.floats(0.5, 4.0), zero=st.floats(-2.0, 2.0),
+       offset=st.floats(-50.0, 50.0), scale=st.floats(0.1, 20.0), negative=st.booleans())
+def test_step_metrics_are_invariant_to_offset_and_scale(zeta, wn, zero, offset, scale, negative):
+    """A response a + b*y from a to a + b*yf has y's times and percentages and |b| times its peak."""
+    s = control.tf("s")
+    y = _response((zero * s + 1) * wn**2 / (s**2 + 2 * zeta * wn * s + wn**2))
+    b = -scale if negative else scale
+    ref = step_metrics(y[None], T, np.zeros(1), y[-1:])
+    got = step_metrics((offset + b * y)[None], T, np.array([offset]), np.array([offset + b * y[-1]]))
+    # the peak's time is ill-conditioned on a flat peak (no overshoot): compare it only where there is a peak
+    for m in ("rise_time", "settling_time") + (("peak_time",) if ref["overshoot"][0] > 1 else ()):
+        a, c = float(ref[m][0]), float(got[m][0])
+        assert (math.isnan(a) and math.isnan(c)) or a == pytest.approx(c, abs=DT + 1e-12), m   # a level may
+    for m in ("overshoot", "undershoot"):                                                    # move by a tick
+        assert float(got[m][0]) == pytest.approx(float(ref[m][0]), rel=1e-6, abs=1e-6), m
+    assert float(got["peak"][0]) == pytest.approx(abs(b) * float(ref["peak"][0]), rel=1e-9)
