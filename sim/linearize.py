@@ -167,7 +167,7 @@ def pid_state_space(kp: float, Ki: float, Kd: float, N: float | None, Ts: float,
     """The PID block's exact linear model (no limit reached, no reset, no tracking), as (A, B, C, D).
 
     Parallel gains (kp, Ki, Kd); N in 1/s or None (the plain difference (e_k - e_{k-1})/Ts); integrator and
-    filter methods as the block's. States [x_I, x_D] (x_D only when Kd != 0). ``inputs='ry'``: inputs (r, y),
+    filter methods as the block's. States [x_I, x_D] (x_I only when Ki != 0, x_D only when Kd != 0). ``inputs='ry'``: inputs (r, y),
     U = kp(bR - Y) + Ki F_I (R - Y) + Kd G_D (cR - Y); ``inputs='e'``: the single input e with b = c = 1.
 
     The equations (the block's, in the linear regime): e = r - y, e_D = c r - y,
@@ -181,17 +181,22 @@ def pid_state_space(kp: float, Ki: float, Kd: float, N: float | None, Ts: float,
         g, filt = 1.0 / Ts, False
     else:
         g, filt = N / (1.0 + N * _BETA[filter_method] * Ts), True
-    # columns: (r, y)
-    A = [[1.0]]
-    B = [[kiTs, -kiTs]]
-    C = [[1.0]]
-    D = [[kp * b + kff, -(kp + kff)]]
+    # states: x_I (when Ki != 0), x_D (when Kd != 0); input columns (r, y)
+    A, B, C = [], [], []
+    if Ki != 0.0:
+        A.append([1.0])
+        B.append([kiTs, -kiTs])
+        C.append(1.0)
     if has_d:
-        A = [[1.0, 0.0], [0.0, (1.0 - Ts * g) if filt else 0.0]]
         bd = Ts * g * Kd if filt else Kd
-        B = [[kiTs, -kiTs], [bd * c, -bd]]
-        C = [[1.0, -g]]
-        D = [[kp * b + kff + g * Kd * c, -(kp + kff + g * Kd)]]
+        A.append([(1.0 - Ts * g) if filt else 0.0])
+        B.append([bd * c, -bd])
+        C.append(-g)
+    n = len(A)
+    A = np.diag([a[0] for a in A]) if n else np.zeros((0, 0))
+    B = np.array(B, dtype=float).reshape(n, 2)
+    C = np.array(C, dtype=float).reshape(1, n)
+    D = [[kp * b + kff + (g * Kd * c if has_d else 0.0), -(kp + kff + (g * Kd if has_d else 0.0))]]
     A, B, C, D = (np.array(M, dtype=float) for M in (A, B, C, D))
     if inputs == "e":      # the feedback path: u responds to -y (b and c act on r only)
         B = -B[:, 1:2]

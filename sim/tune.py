@@ -325,7 +325,7 @@ def analyze(P, form: LoopForm, kp, Ki, Kd, horizon: float, with_step: bool = Tru
     w = _freq_grid(form.Ts)
     Lw = freqresp(L, w)
     mag = np.abs(Lw)
-    crossings = int(np.count_nonzero(np.diff(np.sign(mag - 1.0)) != 0))
+    crossings = int(np.count_nonzero(np.diff(mag > 1.0)))
     S = 1.0 / (1.0 + Lw)
     ms = float(np.max(np.abs(S)))
     w_ms = float(w[int(np.argmax(np.abs(S)))])
@@ -407,7 +407,7 @@ def _screen(P, form: LoopForm, kp, Ki, Kd, w, Pw):
     FI, GD = form.basis(np.exp(1j * w * form.Ts))
     Lw = (kp + Ki * FI + Kd * GD) * Pw
     ms = float(np.max(np.abs(1.0 / (1.0 + Lw))))
-    crossings = int(np.count_nonzero(np.diff(np.sign(np.abs(Lw) - 1.0)) != 0))
+    crossings = int(np.count_nonzero(np.diff(np.abs(Lw) > 1.0)))
     return ms, crossings
 
 

@@ -1,0 +1,245 @@
+"""sim.tune and sim.identify: the tuning rules against their published formulas and worked examples, the margin
+design against python-control, the analysis against REFERENCE numbers, the fits and the relay test."""
+
+import math
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+import sim
+from sim import identify, tune
+from sim.errors import UserError
+from sim.identify import discrete_model, ultimate_point
+from sim.tune import Infeasible, LoopForm, analyze, design_margin, step_metrics
+
+ROOT = Path(__file__).resolve().parent.parent
+TS = 1e-3
+
+
+# ---------------------------------------------------------------------- the rules
+def test_zn_ultimate_on_the_third_order_lag():
+    Ku, wu = ultimate_point(control.ss(control.tf([1], [1, 3, 3, 1])))     # continuous: the textbook point
+    assert Ku == pytest.approx(8.0, rel=1e-9) and wu == pytest.approx(math.sqrt(3.0), rel=1e-9)
+    Kud, wud = ultimate_point(discrete_model(control.tf([1], [1, 3, 3, 1]), 0.0, TS))
+    assert Kud == pytest.approx(8.0, rel=0.01) and wud == pytest.approx(math.sqrt(3.0), rel=0.01)
+    Tu = 2 * math.pi / wu
+    # Ziegler and Nichols (1942): P 0.5 Ku; PI 0.45 Ku, Tu/1.2; PID 0.6 Ku, Tu/2, Tu/8
+    assert tune.rule_zn_ultimate("P", Ku, Tu)[0] == pytest.approx(4.0)
+    assert tune.rule_zn_ultimate("PI", Ku, Tu)[:2] == pytest.approx((3.6, Tu / 1.2))
+    assert tune.rule_zn_ultimate("PID", Ku, Tu) == pytest.approx((4.8, math.pi / math.sqrt(3), Tu / 8))
+
+
+def test_zn_step_formulas():
+    K, T, L = 2.0, 10.0, 2.0                  # a = K L / T = 0.4
+    assert tune.rule_zn_step("P", K, T, L)[0] == pytest.approx(2.5)
+    assert tune.rule_zn_step("PI", K, T, L)[:2] == pytest.approx((2.25, 6.0))
+    assert tune.rule_zn_step("PID", K, T, L) == pytest.approx((3.0, 4.0, 1.0))
+    # integrating plant: a = Kv L
+    assert tune.rule_zn_step("PID", 0.5, math.inf, 2.0) == pytest.approx((1.2, 4.0, 1.0))
+    with pytest.raises(tune.NoRule):
+        tune.rule_zn_step("PD", K, T, L)
+
+
+def test_cohen_coon_formulas():
+    K, T, L = 2.0, 10.0, 2.0
+    r = L / T
+    # Cohen and Coon (1953), in the form of Seborg et al.'s table, re-derived here with tau = L, T
+    assert tune.rule_cohen_coon("P", K, T, L)[0] == pytest.approx((T / (K * L)) * (1 + L / (3 * T)))
+    kp, Ti, _ = tune.rule_cohen_coon("PI", K, T, L)
+    assert kp == pytest.approx(2.2916666666666665) and Ti == pytest.approx(61.2 / 13)    # by hand: 0.5*5*(0.9+1/60)
+    kp, _, Td = tune.rule_cohen_coon("PD", K, T, L)
+    assert kp == pytest.approx(2.5 * (1.25 + r / 6)) and Td == pytest.approx(2 * (6 - 0.4) / (22 + 0.6))
+    kp, Ti, Td = tune.rule_cohen_coon("PID", K, T, L)
+    assert (kp, Ti, Td) == pytest.approx((2.5 * (4 / 3 + 0.05), 2 * 33.2 / 14.6, 8 / 11.4))
+    with pytest.raises(tune.NoRule):
+        tune.rule_cohen_coon("PI", 1.0, math.inf, 1.0)
+
+
+def test_simc_worked_example_of_skogestads_paper():
+    """Skogestad (2003), Example E1: half-rule models of a sixth-order process, tau_c = theta."""
+    kp, Ti, _ = tune.rule_simc("PI", 1.0, 2.5, 1.47)
+    assert kp == pytest.approx(0.85, abs=0.005) and Ti == pytest.approx(2.5)
+    # SOPDT: tau1 = 2, tau2 = 1.2, theta = 0.77 -> series Kc = 1.30, tauI = 2, tauD = 1.2
+    kp_i, Ti_i, Td_i = tune.rule_simc("PID", 1.0, 2.0, 0.77, T2=1.2)
+    kc, ti, td = 2.0 / (2 * 0.77), 2.0, 1.2
+    assert kc == pytest.approx(1.30, abs=0.005)
+    assert (kp_i, Ti_i, Td_i) == pytest.approx((kc * (1 + td / ti), ti + td, ti * td / (ti + td)))
+    # integrating: Kc = 1/(k' (tau_c + theta)), tauI = 4 (tau_c + theta)
+    assert tune.rule_simc("PI", 0.5, math.inf, 1.0)[:2] == pytest.approx((1.0, 8.0))
+
+
+def test_amigo_formulas_and_their_integrating_limits():
+    K, T, L = 1.0, 1.0, 1.0
+    kp, Ti, _ = tune.rule_amigo("PI", K, T, L)
+    assert kp == pytest.approx(0.15 + (0.35 - 0.25)) and Ti == pytest.approx(0.35 + 13 / 20)
+    kp, Ti, Td = tune.rule_amigo("PID", K, T, L)
+    assert (kp, Ti, Td) == pytest.approx((0.65, 1.2 / 1.1, 0.5 / 1.3))
+    # Astrom and Hagglund's integrating rules are the T -> inf limits with K = Kv T
+    Kv, L = 0.2, 0.5
+    big = 1e7
+    for kind in ("PI", "PID"):
+        lim = tune.rule_amigo(kind, Kv, math.inf, L)
+        far = tune.rule_amigo(kind, Kv * big, big, L)
+        assert far[0] == pytest.approx(lim[0], rel=1e-5)
+        assert far[1] == pytest.approx(lim[1], rel=0.01)            # 13.35 L against the published 13.4 L
+
+
+def test_imc_and_tyreus_luyben_formulas():
+    K, T, L, lam = 2.0, 10.0, 2.0, 3.0
+    assert tune.rule_imc("PI", K, T, L, lam)[:2] == pytest.approx(((2 * T + L) / (2 * lam * K), T + L / 2))
+    assert tune.rule_imc("PID", K, T, L, lam) == pytest.approx(((2 * T + L) / (2 * (lam + L) * K), 11.0,
+                                                                 20.0 / 22.0))
+    assert tune.rule_imc("PI", 0.5, math.inf, 1.0, 2.0)[:2] == pytest.approx((5 / (0.5 * 9), 5.0))
+    assert tune.rule_tyreus_luyben("PI", 8.0, 4.0)[:2] == pytest.approx((2.5, 8.8))
+    assert tune.rule_tyreus_luyben("PID", 8.8, 6.3) == pytest.approx((4.0, 13.86, 1.0))
+
+
+# ---------------------------------------------------------------------- analysis against REFERENCE
+def reference_plant():
+    return control.c2d(control.ss(control.tf([1], [1, 2, 1])), TS, "zoh")
+
+
+def test_analysis_reproduces_the_reference_numbers():
+    form = LoopForm(TS, 100.0)
+    a = analyze(reference_plant(), form, 2.0, 1.0, 0.05, horizon=10.0)
+    assert a.gm_db == pytest.approx(86.6167, abs=1e-3)
+    assert a.pm_deg == pytest.approx(61.8191, abs=1e-3) and a.wc == pytest.approx(1.08612, rel=1e-4)
+    assert a.ms == pytest.approx(1.34976, rel=1e-4)
+    assert a.delay_margin == pytest.approx(0.993393, rel=1e-4)
+    assert a.step["rise_time"] == pytest.approx(1.313) and a.step["settling_time"] == pytest.approx(5.904)
+    assert a.step["overshoot"] == pytest.approx(5.40832, rel=1e-5)
+    assert a.stable
+    poles = np.sort_complex(a.poles)
+    ref = np.sort_complex(np.array([0.900048, 0.999192 + 0.00128182j, 0.999192 - 0.00128182j, 0.999565]))
+    assert np.max(np.abs(poles - ref)) < 2e-6
+
+
+def test_step_metrics_agree_with_python_control_step_info():
+    t = np.arange(4000) * 0.005
+    sys = control.tf([4.0], [1.0, 1.2, 4.0])
+    y = control.step_response(sys, T=t).outputs.ravel()
+    ours = step_metrics(t, y, 0.0, 1.0)
+    info = control.step_info(y, t, yfinal=1.0)
+    assert ours["overshoot"] == pytest.approx(info["Overshoot"], rel=1e-6)
+    assert ours["settling_time"] == pytest.approx(info["SettlingTime"], abs=0.006)
+    assert ours["rise_time"] == pytest.approx(info["RiseTime"], abs=0.011)
+
+
+# ---------------------------------------------------------------------- margin design
+PLANTS = {
+    "first order": control.tf([2.0], [0.5, 1.0]),
+    "second order": control.tf([1.0], [1.0, 2.0, 1.0]),
+    "third order": control.tf([1.0], [1.0, 3.0, 3.0, 1.0]),
+    "with delay": (control.tf([1.0], [1.0, 1.0]), 0.02),
+    "integrating": control.tf([4.0], [0.04, 1.0, 0.0]),
+}
+
+
+def independent_margin(P, kp, Ki, Kd, N):
+    """The block's documented C(z) = kp + Ki Ts/(z-1) + Kd N/(1 + N Ts/(z-1)) evaluated here, times python-control's
+    frequency response of P, margins by python-control on that dense frequency response; stability from the
+    poles of the closed loop built from C's polynomial coefficients."""
+    om = np.logspace(-3, math.log10(math.pi / TS), 3000)[:-1]
+    z = np.exp(1j * om * TS)
+    C = kp + Ki * TS / (z - 1) + Kd * N / (1 + N * TS / (z - 1))
+    Pr = control.frequency_response(P, om).frdata[0, 0]
+    gm, pm, *_ = control.stability_margins(control.frd(C * Pr, om))
+    a = N * TS - 1.0                                   # z - 1 + N Ts = z + a
+    num = np.polyadd(np.polyadd(kp * np.polymul([1, -1], [1, a]), Ki * TS * np.array([1, a])),
+                     Kd * N * np.polymul([1, -1], [1, -1]))
+    den = np.polymul([1, -1], [1, a])
+    cl = control.feedback(control.ss(control.tf(num, den, TS)) * P, 1)
+    return pm, bool(np.all(np.abs(cl.poles()) < 1))
+
+
+@pytest.mark.parametrize("name", list(PLANTS))
+@pytest.mark.parametrize("kind", ["PI", "PID"])
+def test_margin_design_meets_the_phase_margin(name, kind):
+    plant = PLANTS[name]
+    P = discrete_model(*plant, TS) if isinstance(plant, tuple) else discrete_model(plant, 0.0, TS)
+    form = LoopForm(TS, 100.0)
+    for pm in (45.0, 60.0):
+        kp, Ki, Kd, wc = design_margin(P, form, kind, pm)
+        pm_pc, stable = independent_margin(P, kp, Ki, Kd, 100.0)
+        assert stable
+        assert pm_pc == pytest.approx(pm, abs=0.5), (name, kind, kp, Ki, Kd)
+    # a given crossover is met too (half the automatic one)
+    wc_given = 0.5 * wc
+    kp, Ki, Kd, wc = design_margin(P, form, kind, 60.0, wc=wc_given)
+    assert wc == wc_given
+    pm_pc, _ = independent_margin(P, kp, Ki, Kd, 100.0)
+    assert pm_pc == pytest.approx(60.0, abs=0.5)
+
+
+def test_p_and_pd_designs_meet_the_phase_margin():
+    P = discrete_model(PLANTS["integrating"], 0.0, TS)
+    form = LoopForm(TS, 100.0)
+    kp, Ki, Kd, _ = design_margin(P, form, "P", 70.0)
+    assert Ki == 0 and Kd == 0
+    assert independent_margin(P, kp, 0, 0, 100.0)[0] == pytest.approx(70.0, abs=0.5)
+    kp, Ki, Kd, _ = design_margin(P, form, "PD", 60.0)
+    assert Ki == 0 and Kd > 0
+    assert independent_margin(P, kp, 0, Kd, 100.0)[0] == pytest.approx(60.0, abs=0.5)
+
+
+def test_unreachable_margin_reports_the_best_one():
+    P = discrete_model(PLANTS["integrating"], 0.0, TS)
+    form = LoopForm(TS, 100.0)
+    with pytest.raises(Infeasible, match=r"cannot meet PM 95 deg.*best is (\d+) deg") as e:
+        design_margin(P, form, "PI", 95.0)        # a PI on an integrator stays below 90 deg
+    best = float(e.value.message.rpartition("best is ")[2].split()[0])
+    assert 80 <= best < 90
+    design_margin(P, form, "PI", best)            # ... and the best one is reachable
+    assert e.value.exit_code == 1
+    with pytest.raises(UserError, match="cannot place both"):
+        design_margin(P, form, "P", 60.0, wc=1.0)
+
+
+# ---------------------------------------------------------------------- identification
+def synthetic(sysc, delay, amplitude=0.5, t_end=10.0, t0=1.0):
+    P = discrete_model(sysc, delay, TS)
+    t = np.arange(int(round(t_end / TS))) * TS
+    u = np.where(t >= t0 - 1e-9, amplitude, 0.0)
+    y = control.forced_response(P, T=t, U=u).outputs.ravel()
+    return identify.StepExperiment(t, u, y, t0, 0.0, amplitude, "y")
+
+
+def test_step_fits_recover_the_models_that_made_the_data():
+    m = identify.fit_step(synthetic(control.tf([2.0], [1.5, 1.0]), 0.3))
+    assert m.kind == "fopdt"
+    assert (m.params["K"], m.params["T"], m.params["L"]) == pytest.approx((2.0, 1.5, 0.3), rel=0.01)
+    m = identify.fit_step(synthetic(control.tf([1.0], np.polymul([2.0, 1.0], [0.5, 1.0])), 0.2))
+    assert m.kind == "sopdt"
+    assert (m.params["K"], m.params["T1"], m.params["T2"], m.params["L"]) == pytest.approx((1, 2, 0.5, 0.2),
+                                                                                            rel=0.01)
+    m = identify.fit_step(synthetic(control.tf([4.0], [0.04, 1.0, 0.0]), 0.0, t_end=2.0, t0=0.2))
+    assert m.kind == "integrating"
+    assert m.params["Kv"] == pytest.approx(4.0, rel=0.01) and m.params["T"] == pytest.approx(0.04, rel=0.02)
+
+
+def test_unstable_step_response_is_refused():
+    with pytest.raises(UserError, match="unstable"):
+        identify.fit_step(synthetic(control.tf([1.0], [1.0, -1.0]), 0.0, t_end=4.0))
+
+
+def test_relay_on_the_nonlinear_hand_finds_the_nominal_ultimate_point():
+    """The hand's position loop (finger 1) with a fine encoder: the relay's first harmonics against the
+    nominal model's ultimate point (its zero-order-hold discretization at the loop's step)."""
+    from sim.plant_models import hand_loop_model
+    d = sim.load(ROOT / "diagrams" / "finger_bend.yaml",
+                 overrides=["blocks.hand.res_E=0.0001", "blocks.hand.deterministic=true"])
+    r = identify.relay_test(d, "pid1")
+    Ku, wu = ultimate_point(discrete_model(hand_loop_model("position"), 0.0, TS))
+    assert r.Ku == pytest.approx(Ku, rel=0.10)
+    assert r.wu == pytest.approx(wu, rel=0.10)
+    assert abs(r.phase_deg + 180) < 5
+
+
+def test_relay_errors():
+    d = sim.load(ROOT / "diagrams" / "pid_step.yaml")
+    with pytest.raises(UserError, match="relay amplitude must be > 0"):
+        identify.relay_test(d, "pid", relay=-1.0)
+    with pytest.raises(UserError, match="does not oscillate"):
+        identify.relay_test(d, "pid", u0=0.0, duration=0.02)

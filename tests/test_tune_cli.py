@@ -1,0 +1,195 @@
+"""graspsim tune: JSON fields, the report in a real browser, --write keeping the file's layout, every bad input."""
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+import sim
+from sim.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+PID_STEP = str(ROOT / "diagrams" / "pid_step.yaml")
+FIELDS = {"pid", "method", "type", "kp", "ki", "kd", "N", "pm_deg", "gm_db", "wc_rad_s", "ms", "step"}
+
+
+def run_cli(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def all_methods(tmp_path_factory):
+    """One `--method all --out DIR --json` run shared by the tests below."""
+    out = tmp_path_factory.mktemp("tune") / "report"
+    import io
+    from contextlib import redirect_stdout
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        code = main(["tune", PID_STEP, "--pid", "pid", "--method", "all", "--out", str(out), "--json"])
+    return code, json.loads(buf.getvalue()), out
+
+
+def test_json_has_the_documented_fields(capsys):
+    code, out, err = run_cli(capsys, "tune", PID_STEP, "--pid", "pid", "--json")
+    assert code == 0, err
+    obj = json.loads(out)
+    assert FIELDS <= set(obj)
+    assert set(obj["step"]) == {"rise_time", "settling_time", "overshoot"}
+    assert obj["pid"] == "pid" and obj["method"] == "margin" and obj["type"] == "PID" and obj["N"] == 100.0
+    assert obj["pm_deg"] == pytest.approx(60.0, abs=0.5)
+
+
+def test_method_all_gives_a_list_and_a_report(all_methods):
+    code, objs, out = all_methods
+    assert code == 0
+    assert isinstance(objs, list) and [o["method"] for o in objs] == \
+        ["margin", "zn-step", "zn-ultimate", "cohen-coon", "simc", "amigo", "imc", "relay"]
+    for o in objs:
+        assert FIELDS <= set(o)
+    html = (out / "index.html").read_text()
+    md = (out / "report.md").read_text()
+    for name in ("plant_fit", "bode", "nyquist", "pzmap", "steps", "relay"):
+        assert (out / f"{name}.png").is_file()
+        assert f"({name}.png)" in md
+    assert html.count("data:image/png;base64,") == md.count("](") and "Recommendation:" in html
+    assert "<script" not in html and "src=\"http" not in html        # self-contained
+
+
+def test_report_renders_in_headless_chromium(all_methods, tmp_path):
+    """Every image decodes, the console stays quiet; the screenshot is kept as a test artefact."""
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("chromium is not installed (Debian's `chromium` package; .ci/run installs it)")
+    _, _, out = all_methods
+    flags = [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=5000"]
+    shot = tmp_path / "report.png"
+    subprocess.run(flags + [f"--screenshot={shot}", "--window-size=1100,6000", (out / "index.html").as_uri()],
+                   check=True, capture_output=True, timeout=120)
+    assert shot.stat().st_size > 50_000
+    # console: the page itself, with Chromium's logging on
+    log = subprocess.run(flags + ["--enable-logging=stderr", "--v=0", "--dump-dom", (out / "index.html").as_uri()],
+                         capture_output=True, text=True, timeout=120)
+    assert [line for line in log.stderr.splitlines() if ":CONSOLE" in line] == []
+    # images: a copy of the page with a check that writes its verdict into the DOM
+    page = (out / "index.html").read_text()
+    check = ("<script>window.addEventListener('load',function(){var i=[].slice.call(document.images);"
+             "var bad=i.filter(function(x){return !(x.complete&&x.naturalWidth>0)});var p=document.createElement"
+             "('pre');p.id='verdict';p.textContent='images='+i.length+' broken='+bad.length;"
+             "document.body.appendChild(p);});</script>")
+    probe = tmp_path / "probe.html"
+    probe.write_text(page.replace("</body>", check + "</body>"))
+    dom = subprocess.run(flags + ["--dump-dom", probe.as_uri()], capture_output=True, text=True, timeout=120).stdout
+    n_images = page.count("<img ")
+    assert n_images >= 6
+    assert f"images={n_images} broken=0" in dom
+
+
+def test_write_keeps_comments_and_puts_gains_in_params(tmp_path, capsys):
+    f = tmp_path / "pid_step.yaml"
+    shutil.copy(PID_STEP, f)
+    before = f.read_text()
+    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "margin", "--type", "PI",
+                             "--write")
+    assert code == 0, err
+    after = f.read_text()
+    assert "params.kp" in out and "params.ki" in out and "params.kd" in out
+    # only the three parameter lines change: comments, alignment, flow mappings are kept
+    changed = [(a, b) for a, b in zip(before.splitlines(), after.splitlines()) if a != b]
+    assert [a.split(":")[0].strip() for a, _ in changed] == ["kp", "ki", "kd"]
+    assert len(before.splitlines()) == len(after.splitlines())
+    d = sim.load(f)
+    obj = json.loads(run_cli(capsys, "tune", PID_STEP, "--pid", "pid", "--type", "PI", "--json")[1])
+    blk = sim.linearize.find_block(d, "pid")
+    assert blk.kp == pytest.approx(obj["kp"], rel=1e-5) and blk.ki == pytest.approx(obj["ki"], rel=1e-5)
+    assert blk.kd == 0.0
+
+
+def test_write_literal_gains_and_refuse_expressions(tmp_path, capsys):
+    text = Path(PID_STEP).read_text().replace("kp: $kp", "kp: 2.0").replace("blocks:", "blocks:   # literal gain")
+    f = tmp_path / "lit.yaml"
+    f.write_text(text)
+    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--write")
+    assert code == 0, err
+    after = f.read_text()
+    assert "blocks.pid.kp" in out and "blocks:   # literal gain" in after
+    changed = [(a, b) for a, b in zip(text.splitlines(), after.splitlines()) if a != b]
+    assert len(changed) == 3                         # the pid line (kp) and params ki, kd; nothing else moved
+    assert len(text.splitlines()) == len(after.splitlines())
+    g = tmp_path / "expr.yaml"
+    g.write_text(Path(PID_STEP).read_text().replace("kp: $kp", "kp: '${2*kp}'"))
+    code, out, err = run_cli(capsys, "tune", str(g), "--pid", "pid", "--write")
+    assert code == 2 and "expression" in err and len(err.strip().splitlines()) == 1
+
+
+UNSTABLE = """
+name: unstable
+dt: 1.0e-3
+duration: 3.0
+blocks:
+  pid:   {type: PID, kp: 2.0, ki: 0.5, kd: 0.0}
+  plant: {type: LTI, sys: {tf: [[1.0], [1.0, -1.0]]}}
+wires:
+  - plant.y -> pid.y
+  - pid.u -> plant.u
+"""
+
+OPEN = """
+name: open
+dt: 1.0e-3
+duration: 1.0
+blocks:
+  c:     {type: Constant, value: 0.5}
+  pid:   {type: PID, kp: 1.0, ki: 1.0, kd: 0.0}
+  plant: {type: LTI, sys: {tf: [[1.0], [1.0, 1.0]]}}
+wires:
+  - c.y -> pid.y
+  - pid.u -> plant.u
+"""
+
+
+@pytest.mark.parametrize("argv,expect", [
+    (["--pid", "pdi"], "--pid pdi: no block 'pdi' in the diagram; did you mean 'pid'?"),
+    (["--pid", "plant"], "--pid plant: block is a LTI, not a PID"),
+    (["--pid", "pid", "--pm", "-5"], "--pm must be a positive finite number"),
+    (["--pid", "pid", "--wc", "1e9"], "--wc must lie between 0 and the Nyquist frequency"),
+    (["--pid", "pid", "--ms", "0.5"], "--ms must be >= 1"),
+    (["--pid", "pid", "--type", "P", "--wc", "2"], "cannot place both the crossover and the phase margin"),
+    (["--pid", "pid", "--set", "blocks.pid.kq=1"], "unknown parameter"),
+])
+def test_bad_input_is_one_line_and_exit_2(capsys, argv, expect):
+    code, out, err = run_cli(capsys, "tune", PID_STEP, *argv)
+    assert code == 2
+    assert expect in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_loop_without_feedback_and_unstable_plant_are_exit_2(tmp_path, capsys):
+    f = tmp_path / "open.yaml"
+    f.write_text(OPEN)
+    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid")
+    assert code == 2 and "zero gain" in err and "--model step" in err and len(err.strip().splitlines()) == 1
+    g = tmp_path / "unstable.yaml"
+    g.write_text(UNSTABLE)
+    code, out, err = run_cli(capsys, "tune", str(g), "--pid", "pid", "--model", "step")
+    assert code == 2 and "unstable" in err and len(err.strip().splitlines()) == 1
+
+
+def test_unreachable_target_is_exit_1(capsys):
+    code, out, err = run_cli(capsys, "tune", PID_STEP, "--pid", "pid", "--type", "PI", "--pm", "89",
+                             "--ms", "1.01")
+    assert code == 1
+    assert "cannot meet PM 89 deg" in err and len(err.strip().splitlines()) == 1
+
+
+def test_identified_model_on_the_hand(capsys):
+    code, out, err = run_cli(capsys, "tune", str(ROOT / "diagrams" / "finger_bend.yaml"), "--pid", "pid1",
+                             "--model", "step", "--json")
+    assert code == 0, err
+    obj = json.loads(out)
+    assert obj["type"] == "PI" and obj["pm_deg"] == pytest.approx(60.0, abs=0.5) and obj["ms"] <= 2.0
+    # the hand's linearization at rest has zero gain: a clear message
+    code, out, err = run_cli(capsys, "tune", str(ROOT / "diagrams" / "finger_bend.yaml"), "--pid", "pid1")
+    assert code == 2 and "zero gain" in err
