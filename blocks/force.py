@@ -130,6 +130,35 @@ class _Statics:
         return out
 
 
+class _Drag:
+    """Linkage-drag compensation: L_ch is learned on L - b v^ and predicted as (that) + b v^_k, so the drag the
+    finger had while approaching does not stay in L_ch once it stops. v^_k = (E_k - E_{k-m}) / (m dt) from the
+    encoder (m = speed_window ticks; a ring of the last m encoder values, pushed every tick)."""
+
+    def __init__(self, block, drag, window):
+        if isinstance(drag, str):
+            check_choice(block, "drag", drag, ("nominal",))
+            drag = float(_plant_defaults()["b_L"])
+        self.b = check_nonnegative(block, "drag", drag)
+        self.m = check_int(block, "speed_window", window, minimum=1)
+        self.configure(1e-3)
+
+    def configure(self, dt):
+        self.inv = 1.0 / (self.m * dt)
+
+    def init(self, n):
+        return [[0.0] * self.m, 0] if n == 1 else [np.zeros((self.m, n)), 0]
+
+    def speed(self, st, E):
+        """v^ at this tick (E minus the encoder value m ticks ago, over m dt); floats or arrays."""
+        return (E - st[0][st[1]]) * self.inv
+
+    def push(self, st, E):
+        st[0][st[1]] = E
+        j = st[1] + 1
+        st[1] = 0 if j == self.m else j
+
+
 def _check_bool(block, name, value) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise block.error(f"{name} must be true or false, got {value!r}")
@@ -196,6 +225,7 @@ class ForceEstimator(Block):
         L_ch,k   = sum_{i=1..N} w_i b_{g+i} / sum_{i=1..n} w_i         (n = N, or the count-aware n below)
         F_k      = (L_k - L_ch,k) / K^(E_k)   if active_k,   0 otherwise
         update:  if not active_k: push L_k (b_1 := L_k, every other sample one older), else the buffer is frozen
+        with drag b > 0: push L_k - b v^_k instead, and add b v^_k to L_ch,k (v^_k = (E_k - E_{k-m})/(m dt))
 
     So at the first contact sample the average covers L_{T-g-1} .. L_{T-g-N} (the current sample is excluded, and
     the guard g skips the newest g samples, which already carry contact force because detection lags contact),
@@ -237,6 +267,13 @@ class ForceEstimator(Block):
         'nominal' (K^(E), the nominal contact-gain curve of ``finger``) or a positive constant K^, N per N.
     finger : int
         Which finger's nominal geometry K^(E) uses (1, 2, 3).
+    drag : float or str
+        Linkage-drag compensation b, N per mm/s (>= 0; 'nominal': the plant's nominal 0.02). 0 (default, the
+        paper): none. Otherwise the buffer holds L - b v^ and L_ch = (the average) + b v^_k, with the encoder
+        speed v^_k = (E_k - E_{k-m})/(m dt), so the drag of the approach does not stay in L_ch once the finger
+        stops (docs/force.md).
+    speed_window : int
+        m, ticks of the encoder-speed estimate used by ``drag``.
     """
 
     inputs = _INPUTS
@@ -244,7 +281,7 @@ class ForceEstimator(Block):
 
     def __init__(self, *, N: int = 10, weights: str = "uniform", decay: float = 0.8, guard: int = 20,
                  start: str = "zero", latch: bool = True, shift: str = "fifo", statics: str | float = "nominal",
-                 finger: int = 1):
+                 finger: int = 1, drag: float | str = 0.0, speed_window: int = 10):
         self.N = check_int(self, "N", N, minimum=1)
         self.weights = check_choice(self, "weights", weights, WEIGHTS)
         self.decay = check_positive(self, "decay", decay)
@@ -256,6 +293,8 @@ class ForceEstimator(Block):
         self.shift = check_choice(self, "shift", shift, SHIFTS)
         self.finger = _check_finger(self, finger)
         self.K = _Statics(self, statics, self.finger)
+        d = _Drag(self, drag, speed_window)
+        self.drag = d if d.b > 0.0 else None
         N_, g = self.N, self.guard
         self.M = N_ + g
         if self.weights == "uniform":
@@ -277,36 +316,52 @@ class ForceEstimator(Block):
         self.first = self.start == "first"
         self.literal = self.shift == "literal"
 
+    def configure(self, dt: float) -> None:
+        if self.drag is not None:
+            self.drag.configure(check_positive(self, "sample time", dt))
+
     # ------------------------------------------------------------------ state
     def init(self, n, rng=None):
-        """[latched, W (weighted window sum), S (window sum), write position, pushes (<= N+g), ring]."""
+        """[latched, W (weighted window sum), S (window sum), write position, pushes (<= N+g), ring, ...,
+        drag state (the encoder ring, or None)]."""
+        dr = None if self.drag is None else self.drag.init(n)
         if n == 1:
-            return [False, 0.0, 0.0, 0, 0, [0.0] * self.M]
+            return [False, 0.0, 0.0, 0, 0, [0.0] * self.M, dr]
         z = np.zeros(n)
         zi = np.zeros(n, dtype=np.int64)
-        ring = np.zeros((n, self.M))
-        # ensemble extras: K^ cache (last E, last K), member offsets into the flat ring, the entering slot
-        # (p - g) mod M, the ring as a flat view, and the stash of output's ``active``
+        ring = np.zeros((self.M, n))          # slot-major: ring[slot] is one row over the members
+        # ensemble extras: K^ cache (last E, last K), member indices, the entering slot (p - g) mod M per member,
+        # the ring as a flat view, the stash of output's ``active``, and the shared write slot while every member
+        # has pushed on every tick (None once members diverge: then x[3], x[9] hold per-member slots)
         return [np.zeros(n, dtype=bool), z, z.copy(), zi, zi.copy(), ring, np.full(n, np.nan), np.ones(n),
-                np.arange(n, dtype=np.int64) * self.M, (zi - self.guard) % self.M, ring.reshape(-1), None]
+                np.arange(n, dtype=np.int64), (zi - self.guard) % self.M, ring.reshape(-1), None, 0, dr]
 
     def buffer(self, x, member: int = 0) -> list:
         """The buffer in age order [L_{T-1}, L_{T-2}, ..., L_{T-N-g}] (for inspection and tests)."""
         if isinstance(x[5], list):
             R, p = x[5], x[3]
         else:
-            R, p = x[5][member].tolist(), int(x[3][member])
+            R, p = x[5][:, member].tolist(), int(x[3][member] if x[12] is None else x[12])
         return [R[(p - a) % self.M] for a in range(1, self.M + 1)]
 
     # ------------------------------------------------------------------ single run: Python floats
     def scalar_output(self, t, x, contact, L, E, reset):
         c = x[4]
-        lch = x[1] / self.den[c] if c or not self.first else L
+        if c or not self.first:
+            lch = x[1] / self.den[c]
+            if self.drag is not None:
+                lch = lch + self.drag.b * self.drag.speed(x[-1], E)
+        else:
+            lch = L
         if contact or (x[0] and not reset):
             return (L - lch) / self.K.scalar(E), lch, True
         return 0.0, lch, False
 
     def scalar_update(self, t, x, contact, L, E, reset):
+        if self.drag is not None:          # learn L - b v^; the encoder ring advances every tick
+            dr, st = self.drag, x[-1]
+            L = L - dr.b * dr.speed(st, E)
+            dr.push(st, E)
         active = contact or (x[0] and not reset)
         x[0] = active and self.latch
         R = x[5]
@@ -359,15 +414,24 @@ class ForceEstimator(Block):
         x[11] = (contact, reset, active)
         c = x[4]
         lch = x[1] / self.den_arr[c] if self.start == "count_aware" else x[1] / self.den[0]
+        if self.drag is not None:
+            lch = lch + self.drag.b * self.drag.speed(x[-1], E)
         if self.first:
             lch = np.where(c == 0, L, lch)
         if not active.any():
             return np.zeros(n), lch, active
         K = self.K.array(np.asarray(E, dtype=float), active, x[6], x[7])
-        return np.where(active, (L - lch) / K, 0.0), lch, active
+        F = (L - lch) / K
+        if active.all():
+            return F, lch, active
+        return np.where(active, F, 0.0), lch, active
 
     def update(self, t, x, contact, L, E, reset):
         n = x[1].shape[0]
+        if self.drag is not None:
+            dr, st = self.drag, x[-1]
+            L = L - dr.b * dr.speed(st, E)
+            dr.push(st, E)
         active = _stashed_active(x, 11, contact, reset, self.latch, n)
         x[11] = None
         if self.latch:
@@ -381,22 +445,48 @@ class ForceEstimator(Block):
         if self.literal:
             fill = push if fill is None else fill | push
         if fill is not None and fill.any():
-            L = np.broadcast_to(np.asarray(L, dtype=float), (n,))
+            L = _as_members(L, n)
             idx = np.flatnonzero(fill)
-            x[5][idx] = L[idx, None]
+            x[5][:, idx] = L[idx]
             x[4][idx] = M
-            self._resum_members(x, idx)
+            self._resum_members(x, idx, self._slots(x)[idx])
             push = push & ~fill
             some_active = True
         if some_active and not push.any():
             return x
-        L = np.broadcast_to(np.asarray(L, dtype=float), (n,))
-        Rf, base, p = x[10], x[8], x[3]
-        idx = base + p
-        leave = Rf.take(idx)
-        enter = Rf.take(base + x[9]) if g else L
+        L = _as_members(L, n)
         W, S = x[1], x[2]
         wts = self.weights
+        sp = x[12]
+        if sp is not None and not some_active:
+            # every member pushes at every tick so far: one shared slot, whole rows of the ring
+            R = x[5]
+            leave = R[sp]
+            enter = R[sp - g] if g else L              # a negative index wraps: the slot of age g
+            if wts == "uniform":
+                x[1] = W + enter - leave
+            elif wts == "linear":
+                x[1] = W + self.N * enter - S
+                x[2] = S + enter - leave
+            else:
+                x[1] = enter + self.decay * (W - self.decay_last * leave)
+            R[sp] = L
+            if self.start == "count_aware":
+                x[4] = np.minimum(x[4] + 1, M)
+            sp += 1
+            if sp == M:
+                sp = 0
+                self._resum_members(x, x[8], np.zeros(n, dtype=np.int64))
+            x[12] = sp
+            return x
+        if sp is not None:               # members diverge from here on: per-member slots
+            x[3] = np.full(n, sp, dtype=np.int64)
+            x[9] = (x[3] - g) % M
+            x[12] = None
+        Rf, p = x[10], x[3]
+        idx = p * n + x[8]
+        leave = Rf.take(idx)
+        enter = Rf.take(x[9] * n + x[8]) if g else L
         if wts == "uniform":
             Wn = W + enter - leave
         elif wts == "linear":
@@ -404,49 +494,48 @@ class ForceEstimator(Block):
             Sn = S + enter - leave
         else:
             Wn = enter + self.decay * (W - self.decay_last * leave)
-        if some_active:               # some members frozen: they keep their slot, sums and counters
-            Rf[idx] = np.where(push, L, leave)
-            x[1] = np.where(push, Wn, W)
-            if wts == "linear":
-                x[2] = np.where(push, Sn, S)
-            p = p + push
-            if g:
-                x[9] = x[9] + push
-            if self.start == "count_aware":
-                x[4] = np.minimum(x[4] + push, M)
-        else:
-            Rf[idx] = L
-            x[1] = Wn
-            if wts == "linear":
-                x[2] = Sn
-            p = p + 1
-            if g:
-                x[9] = x[9] + 1
-            if self.start == "count_aware":
-                x[4] = np.minimum(x[4] + 1, M)
+        Rf[idx] = np.where(push, L, leave)       # frozen members keep their slot, sums and counters
+        x[1] = np.where(push, Wn, W)
+        if wts == "linear":
+            x[2] = np.where(push, Sn, S)
+        p = p + push
         if g:
-            ew = x[9] == M
-            if ew.any():
-                x[9][ew] = 0
+            e = x[9] + push
+            e[e == M] = 0
+            x[9] = e
+        if self.start == "count_aware":
+            x[4] = np.minimum(x[4] + push, M)
         wrap = p == M
         x[3] = p
         if wrap.any():
             p[wrap] = 0
-            self._resum_members(x, np.flatnonzero(wrap))
+            w = np.flatnonzero(wrap)
+            self._resum_members(x, w, p[w])
         return x
 
-    def _resum_members(self, x, idx):
-        """:meth:`_resum` for the members ``idx``, in the same order of operations."""
+    def _slots(self, x):
+        """Per-member write slots (the shared one broadcast while the members are in step)."""
+        return x[3] if x[12] is None else np.full(x[1].shape[0], x[12], dtype=np.int64)
+
+    def _resum_members(self, x, idx, p):
+        """:meth:`_resum` for the members ``idx`` (write slots ``p``), in the same order of operations."""
         g, M, w = self.guard, self.M, self.w
-        R, p = x[5], x[3][idx]
+        R = x[5]
         S = np.zeros(idx.size)
         W = np.zeros(idx.size)
         for i in range(self.N, 0, -1):
-            b = R[idx, (p - g - i) % M]
+            b = R[(p - g - i) % M, idx]
             S = S + b
             W = W + w[i - 1] * b
         x[1][idx] = W
         x[2][idx] = S
+
+
+def _as_members(v, n):
+    """An input as a float array of shape (n,) (a constant input arrives as a Python float)."""
+    if isinstance(v, np.ndarray) and v.shape == (n,) and v.dtype == np.float64:
+        return v
+    return np.broadcast_to(np.asarray(v, dtype=float), (n,))
 
 
 # ---------------------------------------------------------------------- Kalman-filter estimator
@@ -514,6 +603,11 @@ class KalmanForceEstimator(Block):
     kernel : str
         'inline' (hand-inlined filter step, default) or 'filterpy' (filterpy's KalmanFilter.predict/update per
         member and tick; slow, for verification).
+    drag : float or str
+        Linkage-drag compensation b, N per mm/s, as in ForceEstimator: the filter learns L - b v^ and
+        L_ch = l + b D + b v^_k (0: none, the default; 'nominal': the plant's nominal 0.02).
+    speed_window : int
+        m, ticks of the encoder-speed estimate v^_k = (E_k - E_{k-m})/(m dt) used by ``drag``.
     """
 
     inputs = _INPUTS
@@ -521,7 +615,8 @@ class KalmanForceEstimator(Block):
 
     def __init__(self, *, guard: int = 20, meas_sd: float = _MEAS_SD, drift_sd: float = _DRIFT_SD,
                  slope_q: float = 3e-4, level_sd0: float = 1.0, slope_sd0: float = 0.1, latch: bool = True,
-                 statics: str | float = "nominal", finger: int = 1, kernel: str = "inline"):
+                 statics: str | float = "nominal", finger: int = 1, kernel: str = "inline",
+                 drag: float | str = 0.0, speed_window: int = 10):
         self.guard = check_int(self, "guard", guard, minimum=0)
         self.meas_sd = check_positive(self, "meas_sd", meas_sd)
         self.drift_sd = check_nonnegative(self, "drift_sd", drift_sd)
@@ -532,11 +627,14 @@ class KalmanForceEstimator(Block):
         self.finger = _check_finger(self, finger)
         self.K = _Statics(self, statics, self.finger)
         self.kernel = check_choice(self, "kernel", kernel, KERNELS)
+        d = _Drag(self, drag, speed_window)
+        self.drag = d if d.b > 0.0 else None
         self.r = self.meas_sd ** 2
         self.qd = self.drift_sd ** 2
         self.qs = self.slope_q
         self.q2 = self.slope_q / 2.0
         self.q3 = self.slope_q / 3.0
+        self._age = None
 
     # ------------------------------------------------------------------ the filter, as filterpy sees it
     def make_filter(self):
@@ -556,27 +654,36 @@ class KalmanForceEstimator(Block):
         Q = np.array([[self.q3 * (a * a * a) + self.qd, self.q2 * (d * a)], [self.q2 * (d * a), self.qs * a]])
         return F, Q
 
+    def configure(self, dt: float) -> None:
+        if self.drag is not None:
+            self.drag.configure(check_positive(self, "sample time", dt))
+
     # ------------------------------------------------------------------ state
     def init(self, n, rng=None):
-        """[latched, l, b, P11, P12, P22, E_f, age, delayed samples held, delay position, delay E, delay L, ...]."""
+        """[latched, l, b, P11, P12, P22, E_f, age, delayed samples held, delay position, delay E, delay L, ...,
+        drag state (the encoder ring, or None)]."""
+        dr = None if self.drag is None else self.drag.init(n)
         g = self.guard
         P11, P22 = self.level_sd0 ** 2, self.slope_sd0 ** 2
         kfs = [self.make_filter() for _ in range(n)] if self.kernel == "filterpy" else None
         if n == 1:
-            return [False, 0.0, 0.0, P11, 0.0, P22, 0.0, 0, 0, 0, [0.0] * g, [0.0] * g, kfs]
+            return [False, 0.0, 0.0, P11, 0.0, P22, 0.0, 0, 0, 0, [0.0] * g, [0.0] * g, kfs, dr]
         z = np.zeros(n)
         zi = np.zeros(n, dtype=np.int64)
-        DE, DL = np.zeros((n, g)), np.zeros((n, g))
-        # ensemble extras: K^ cache (last E, last K), member offsets into the flat delay rings and flat views of
-        # them, the stash of output's ``active``, and whether every member's delay ring is full
+        DE, DL = np.zeros((g, n)), np.zeros((g, n))      # slot-major delay rings
+        # ensemble extras: K^ cache (last E, last K), member indices, flat views of the delay rings, the stash of
+        # output's ``active``, whether every member's delay ring is full, and the shared delay slot while every
+        # member has pushed on every tick (None once they diverge: then x[9] holds per-member slots)
         return [np.zeros(n, dtype=bool), z, z.copy(), np.full(n, P11), z.copy(), np.full(n, P22), z.copy(),
                 zi, zi.copy(), zi.copy(), DE, DL, kfs, np.full(n, np.nan), np.ones(n),
-                np.arange(n, dtype=np.int64) * g, DE.reshape(-1), DL.reshape(-1), None, g == 0]
+                np.arange(n, dtype=np.int64), DE.reshape(-1), DL.reshape(-1), None, g == 0, 0, dr]
 
     # ------------------------------------------------------------------ single run: Python floats
     def scalar_output(self, t, x, contact, L, E, reset):
         d = E - x[6]
         lch = x[1] + x[2] * d
+        if self.drag is not None:
+            lch = lch + self.drag.b * self.drag.speed(x[-1], E)
         if contact or (x[0] and not reset):
             K = self.K.scalar(E)
             a = abs(d)
@@ -585,6 +692,10 @@ class KalmanForceEstimator(Block):
         return 0.0, lch, False, 0.0
 
     def scalar_update(self, t, x, contact, L, E, reset):
+        if self.drag is not None:          # learn L - b v^; the encoder ring advances every tick
+            dr, st = self.drag, x[-1]
+            L = L - dr.b * dr.speed(st, E)
+            dr.push(st, E)
         active = contact or (x[0] and not reset)
         x[0] = active and self.latch
         if active:
@@ -612,8 +723,9 @@ class KalmanForceEstimator(Block):
             a = abs(d)
             lev = x[1] + x[2] * d
             p22 = x[5]
-            p12 = x[4] + d * p22 + self.q2 * (d * a)
-            p11 = x[3] + d * (2.0 * x[4] + d * p22) + self.q3 * (a * a * a) + self.qd
+            dp = d * p22
+            p12 = x[4] + dp + self.q2 * (d * a)
+            p11 = x[3] + d * (2.0 * x[4] + dp) + self.q3 * (a * a * a) + self.qd
             p22 = p22 + self.qs * a
             r = self.r
             s = p11 + r
@@ -650,16 +762,25 @@ class KalmanForceEstimator(Block):
         x[18] = (contact, reset, active)
         d = E - x[6]
         lch = x[1] + x[2] * d
+        if self.drag is not None:
+            lch = lch + self.drag.b * self.drag.speed(x[-1], E)
         if not active.any():
             z = np.zeros(n)
             return z, lch, active, z
         K = self.K.array(np.asarray(E, dtype=float), active, x[13], x[14])
         a = np.abs(d)
         var = x[3] + d * (2.0 * x[4] + d * x[5]) + self.q3 * (a * a * a) + self.qd * x[7] + self.r
-        return (np.where(active, (L - lch) / K, 0.0), lch, active, np.where(active, np.sqrt(var) / K, 0.0))
+        F, Fs = (L - lch) / K, np.sqrt(var) / K
+        if active.all():
+            return F, lch, active, Fs
+        return np.where(active, F, 0.0), lch, active, np.where(active, Fs, 0.0)
 
     def update(self, t, x, contact, L, E, reset):
         n, g = x[1].shape[0], self.guard
+        if self.drag is not None:
+            dr, st = self.drag, x[-1]
+            L = L - dr.b * dr.speed(st, E)
+            dr.push(st, E)
         active = _stashed_active(x, 18, contact, reset, self.latch, n)
         x[18] = None
         if self.latch:
@@ -669,24 +790,28 @@ class KalmanForceEstimator(Block):
         if some_active and not push.any():
             x[7] = x[7] + 1
             return x
-        E = np.broadcast_to(np.asarray(E, dtype=float), (n,))
-        L = np.broadcast_to(np.asarray(L, dtype=float), (n,))
+        E = _as_members(E, n)
+        L = _as_members(L, n)
         if g:
-            j = x[9]
-            idx = x[15] + j
-            Ef, Lf = x[16].take(idx), x[17].take(idx)
-            if some_active:
+            sj = x[20]
+            if sj is not None and not some_active:      # members in step: one shared slot, whole rows
+                Ef, Lf = x[10][sj].copy(), x[11][sj].copy()
+                x[10][sj] = E
+                x[11][sj] = L
+                sj += 1
+                x[20] = 0 if sj == g else sj
+            else:
+                if sj is not None:
+                    x[9] = np.full(n, sj, dtype=np.int64)
+                    x[20] = None
+                j = x[9]
+                idx = j * n + x[15]
+                Ef, Lf = x[16].take(idx), x[17].take(idx)
                 x[16][idx] = np.where(push, E, Ef)
                 x[17][idx] = np.where(push, L, Lf)
                 j = j + push
-            else:
-                x[16][idx] = E
-                x[17][idx] = L
-                j = j + 1
-            jw = j == g
-            if jw.any():
-                j[jw] = 0
-            x[9] = j
+                j[j == g] = 0
+                x[9] = j
             if x[19]:
                 ready = push
             else:
@@ -705,8 +830,9 @@ class KalmanForceEstimator(Block):
             a = np.abs(d)
             lev = x[1] + x[2] * d
             p22 = x[5]
-            p12 = x[4] + d * p22 + self.q2 * (d * a)
-            p11 = x[3] + d * (2.0 * x[4] + d * p22) + self.q3 * (a * a * a) + self.qd
+            dp = d * p22
+            p12 = x[4] + dp + self.q2 * (d * a)
+            p11 = x[3] + d * (2.0 * x[4] + dp) + self.q3 * (a * a * a) + self.qd
             p22 = p22 + self.qs * a
             r = self.r
             s = p11 + r
@@ -724,5 +850,12 @@ class KalmanForceEstimator(Block):
             x[7] = np.where(ready, g + 1, x[7] + 1)
         else:
             x[6] = Ef
-            x[7] = np.full(n, g + 1, dtype=np.int64)
+            x[7] = self._age_after_update(n)
         return x
+
+    def _age_after_update(self, n):
+        """The age array g + 1 of members just updated (shared: every later change makes a new array)."""
+        a = self._age
+        if a is None or a.shape[0] != n:
+            a = self._age = np.full(n, self.guard + 1, dtype=np.int64)
+        return a
