@@ -107,8 +107,10 @@ def cmd_tune(args) -> int:
     report = None
     if args.out:
         from reports.tuning import tuning_report
+        from sim.tune import current_design
         form = LoopForm.of(block, diagram.dt)
-        report = tuning_report(results, loop, best, reason, args.out,
+        report = tuning_report([current_design(diagram, args.pid, loop, _default_kind(block))] + results, loop,
+                               best, reason, args.out,
                                title=f"Gain tuning: {diagram.title}, PID {args.pid} ({kind})", notes=skipped,
                                form=form, ms_max=args.ms, command="graspsim " + " ".join(sys.argv[1:]) if
                                Path(sys.argv[0]).name in ("graspsim", "cli.py", "__main__.py") else "",

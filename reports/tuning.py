@@ -175,8 +175,11 @@ def _pzmap_figure(results, loop, forms_ry):
         cl = forms_ry[r.method]
         p = r.analysis.poles
         ax.plot(p.real, p.imag, "x", color=c, ms=6, label=r.method)
+        import warnings
         try:
-            zr = control.zeros(cl[0, 0])
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")      # scipy warns on the tiny coefficients of fast poles
+                zr = control.zeros(cl)
         except Exception:
             zr = np.zeros(0)
         zr = zr[np.isfinite(zr)]
@@ -266,6 +269,7 @@ def tuning_report(results, loop, recommended, reason: str, out, title: str, note
         page.figure(_relay_figure(loop.relay), "relay", caption="the relay test's limit cycle (last periods)")
     header, rows = methods_table(results)
     page.table(header, rows)
+    page.text("The row 'current' is the diagram's own gains, analysed the same way.")
     for n in notes:
         page.text(f"Not computed: {n}")
     if recommended is not None:

@@ -358,9 +358,10 @@ def relay_test(diagram: Diagram, pid_path: str, relay: float | None = None, hyst
 
     Ku is 1/|Y1/U1|, the first Fourier harmonics of y and u over whole periods of the cycle: a point of the
     frequency response near -180 deg (``phase_deg`` says how near). The describing function's estimate
-    Ku_df = 4 d / (pi sqrt(a^2 - eps^2)) from the peak amplitude a is kept too; with only some 30 samples per
-    period (a fast loop at 1 kHz) the relay's switching at samples distorts the cycle and Ku_df reads low (25 %
-    low on the hand's position loop), while the harmonics stay within a few percent.
+    Ku_df = 4 d / (pi sqrt(a^2 - eps^2)) from the peak amplitude a is kept too; with some 20-30 samples per
+    period (a fast loop at 1 kHz) the cycle is far from a sine and Ku_df reads 25-30 % low on the hand's position
+    loop, while the harmonics match the model's |P| at the cycle's frequency within a few percent. A sampled relay
+    switches only at samples, so the cycle lasts whole samples and sits near, not exactly at, -180 deg.
 
     The relay amplitude d defaults to the PID's smaller output limit (1 without limits); its bias u0 to the
     PID's output at the end of the diagram's own run (the steady state it holds there), so that the relay

@@ -25,8 +25,8 @@ Conventions
   * a block that defines ``linearization(t, x, inputs)`` returning (A, B, C, D) over its own float state gives
     its Jacobians;
   * every other block by central finite differences of its ``output`` and ``update`` at the operating point,
-    over the float values of its state (float arrays of more than :data:`FD_MAX_LEAF` values, such as noise
-    buffers and tables, are held fixed). A block that quantizes, sticks (Coulomb friction at rest) or
+    over the float values of its state (dicts, lists, tuples, dataclasses and float arrays, walked in order;
+    arrays and lists of more than :data:`FD_MAX_LEAF` values, such as noise buffers and tables, are held fixed). A block that quantizes, sticks (Coulomb friction at rest) or
     saturates has zero small-signal gain there: that is a property of the operating point, not an error of
     the method; identify a model from an experiment instead (:mod:`sim.identify`).
 - Breaking a loop at a wire ``src -> dst`` removes that wire; the model's input is added at ``dst`` and its
@@ -38,6 +38,7 @@ Conventions
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -244,16 +245,25 @@ def _leaves(x, out: list):
     if isinstance(x, bool) or x is None:
         return
     if isinstance(x, float):
-        out.append(x)
+        if math.isfinite(x):              # NaN/inf mark "not in use" (a depth before a lift): held fixed
+            out.append(x)
     elif isinstance(x, np.ndarray):
-        if x.dtype.kind == "f" and x.size <= FD_MAX_LEAF:
+        if _varied_array(x):
             out.extend(x.ravel().tolist())
     elif isinstance(x, dict):
         for v in x.values():
             _leaves(v, out)
     elif isinstance(x, (list, tuple)):
-        for v in x:
-            _leaves(v, out)
+        if len(x) <= FD_MAX_LEAF:
+            for v in x:
+                _leaves(v, out)
+    elif dataclasses.is_dataclass(x) and not isinstance(x, type):
+        for f in dataclasses.fields(x):
+            _leaves(getattr(x, f.name), out)
+
+
+def _varied_array(x: np.ndarray) -> bool:
+    return x.dtype.kind == "f" and x.size <= FD_MAX_LEAF and bool(np.all(np.isfinite(x)))
 
 
 def _rebuild(x, values, memo):
@@ -261,17 +271,24 @@ def _rebuild(x, values, memo):
     if isinstance(x, bool) or x is None:
         return x
     if isinstance(x, float):
-        return float(next(values))
+        return float(next(values)) if math.isfinite(x) else x
     if isinstance(x, np.ndarray):
-        if x.dtype.kind == "f" and x.size <= FD_MAX_LEAF:
+        if _varied_array(x):
             return np.array([next(values) for _ in range(x.size)], dtype=x.dtype).reshape(x.shape)
         return copy.deepcopy(x, memo)
     if isinstance(x, dict):
         return {k: _rebuild(v, values, memo) for k, v in x.items()}
+    if isinstance(x, (list, tuple)) and len(x) > FD_MAX_LEAF:
+        return copy.deepcopy(x, memo)
     if isinstance(x, list):
         return [_rebuild(v, values, memo) for v in x]
     if isinstance(x, tuple):
         return tuple(_rebuild(v, values, memo) for v in x)
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        new = copy.copy(x)
+        for f in dataclasses.fields(x):
+            object.__setattr__(new, f.name, _rebuild(getattr(x, f.name), values, memo))
+        return new
     return copy.deepcopy(x, memo)
 
 

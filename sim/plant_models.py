@@ -37,11 +37,14 @@ def hand_parameters(block=None) -> dict:
     if block is None:
         from .registry import lookup
         block = lookup("HandPlant")()
+    p = block.params                       # the block's validated parameters (HandParams)
+    deg = math.pi / 180.0
+    rot = p.rotation
     return {
-        "G_F": block.G_F, "B_emf": block.B_emf, "m": block.m_eq * 1e-3, "mu_sl": block.mu_sl,
-        "k_c": block.kc, "L1": list(block.L1), "L2": list(block.L2), "k1": block.k1, "k2": block.k2,
-        "lock": list(block.lock_mean),
-        "J_r": block.J_r, "b_r": block.b_r, "k_r": block.k_r,     # N mm s^2, N mm s, N mm / V
+        "G_F": p.G_F, "B_emf": p.B_emf, "m": p.m_eq * 1e-3, "mu_sl": p.mu_sl, "k_c": p.contact.k,
+        "L1": [ll[0] for ll in p.link_lengths], "L2": [ll[1] for ll in p.link_lengths],
+        "k1": p.kappa1 * deg, "k2": p.kappa2 * deg, "lock": list(p.lock_mean),
+        "J_r": rot.J, "b_r": rot.b, "k_r": rot.k,     # SI: kg m^2, N m s/rad, N m/V (their ratios are unit-free)
     }
 
 

@@ -790,18 +790,39 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
     return results, lm, skipped
 
 
+def current_design(diagram, pid_path: str, lm: LoopModel, kind: str) -> TuneResult:
+    """The gains the diagram has now, analysed like a design (method 'current')."""
+    from .linearize import find_block, pid_model_parameters
+    block = find_block(diagram, pid_path)
+    form = LoopForm.of(block, diagram.dt)
+    p = pid_model_parameters(block)
+    an = analyze(lm.P, form, p["kp"], p["Ki"], p["Kd"], diagram.duration)
+    res = TuneResult(pid_path, "current", kind, block.kp, block.ki, block.kd, form.N, p["kp"], p["Ki"], p["Kd"], an,
+                     note="the gains in the diagram file")
+    res.nonlinear = nonlinear_step(diagram, pid_path, block.kp, block.ki, block.kd)
+    return res
+
+
 def recommend(results: list[TuneResult], ms_max: float = 2.0, overshoot_max: float = 10.0):
     """(result, reason): the fastest nonlinear settling among the stable designs within Ms and overshoot."""
+    results = [r for r in results if r.method != "current"]
     def nl(r, k):
         return (r.nonlinear.get("step") or r.analysis.step).get(k)
     ok = [r for r in results if r.analysis.stable and r.analysis.ms <= ms_max
           and (nl(r, "overshoot") is not None and nl(r, "overshoot") <= overshoot_max)
           and nl(r, "settling_time") is not None]
     if ok:
-        best = min(ok, key=lambda r: nl(r, "settling_time"))
-        return best, (f"{best.method}: the fastest settling on the nonlinear diagram "
-                      f"({nl(best, 'settling_time'):.3g} s) among the {len(ok)} stable designs with Ms <= "
-                      f"{ms_max:g} and overshoot <= {overshoot_max:g} %")
+        fastest = min(nl(r, "settling_time") for r in ok)
+        # designs that settle within 2 % of the fastest are a tie (a saturated approach sets the time for all):
+        # then the smaller overshoot, then the smaller Ms
+        tied = [r for r in ok if nl(r, "settling_time") <= 1.02 * fastest]
+        best = min(tied, key=lambda r: (round(nl(r, "overshoot"), 1), r.analysis.ms))
+        why = (f"{best.method}: the fastest settling on the nonlinear diagram ({nl(best, 'settling_time'):.3g} s) "
+               f"among the {len(ok)} stable designs with Ms <= {ms_max:g} and overshoot <= {overshoot_max:g} %")
+        if len(tied) > 1:
+            why += (f"; {len(tied)} of them settle within 2 % of each other, and this one has the smallest "
+                    f"overshoot there ({nl(best, 'overshoot'):.3g} %), then Ms ({best.analysis.ms:.3g})")
+        return best, why
     stable = [r for r in results if r.analysis.stable]
     if stable:
         best = min(stable, key=lambda r: r.analysis.ms)
