@@ -477,22 +477,10 @@ def design_margin(P, form: LoopForm, kind: str = "PI", pm_deg: float = 60.0, wc:
         else:
             wcs = np.logspace(-3, math.log10(0.5 * math.pi / form.Ts), 240)
         cands = _candidates(kind, P, form, pm_deg, wcs, ms_max, w, Pw)
-    if u_max is not None:       # the fastest candidate whose effort fits: bisection (the effort grows with wc)
-        cands = sorted(cands, key=lambda c: c[0])
-        ok = lambda c: _effort(P, form, c, step_size, min(horizon, 50.0 / c[0])) <= u_max  # noqa: E731
-        lo, hi = -1, len(cands)          # cands[lo] fits (or none), cands[hi] does not (or none)
-        if cands and ok(cands[-1]):
-            lo = len(cands) - 1
-        else:
-            while hi - lo > 1:
-                mid = (lo + hi) // 2
-                if ok(cands[mid]):
-                    lo = mid
-                else:
-                    hi = mid
-        cands = [cands[lo]] if lo >= 0 else []
+    if u_max is not None:
+        cands = _within_effort(P, form, cands, u_max, step_size, horizon)
     if not cands:
-        best = _best_pm(kind, P, form, pm_deg, wc, ms_max, w, Pw)
+        best = _best_pm(kind, P, form, pm_deg, wc, ms_max, w, Pw, u_max, step_size, horizon)
         where = f" at wc = {wc:g} rad/s" if wc is not None else ""
         limits = f" with Ms <= {ms_max:g}" + (f" and |u| <= {u_max:g}" if u_max is not None else "")
         if best is None:
@@ -521,18 +509,36 @@ def _effort(P, form, cand, step_size, horizon):
     return max(abs(cand[1] * form.b * step_size), float(np.max(np.abs(np.asarray(resp.outputs[1])[skip:]))))
 
 
-def _best_pm(kind, P, form, pm_deg, wc, ms_max, w, Pw):
-    """The reachable phase margin nearest to ``pm_deg`` (1 deg steps, the Ms limit kept, effort not), or None."""
+def _within_effort(P, form, cands, u_max, step_size, horizon):
+    """[the fastest candidate whose control effort fits], found by bisection (the effort grows with wc)."""
+    cands = sorted(cands, key=lambda c: c[0])
+    ok = lambda c: _effort(P, form, c, step_size, min(horizon, 50.0 / c[0])) <= u_max  # noqa: E731
+    lo, hi = -1, len(cands)          # cands[lo] fits (or none), cands[hi] does not (or none)
+    if cands and ok(cands[-1]):
+        lo = len(cands) - 1
+    else:
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if ok(cands[mid]):
+                lo = mid
+            else:
+                hi = mid
+    return [cands[lo]] if lo >= 0 else []
+
+
+def _best_pm(kind, P, form, pm_deg, wc, ms_max, w, Pw, u_max=None, step_size=1.0, horizon=10.0):
+    """The reachable phase margin nearest to ``pm_deg`` (1 deg steps, every constraint kept), or None."""
     wcs = np.array([wc]) if wc is not None else np.logspace(-3, math.log10(0.5 * math.pi / form.Ts), 60)
-    reach = []
-    for pm in range(1, 180):
+    for pm in sorted(range(1, 180), key=lambda p: (abs(p - pm_deg), p)):
+        if pm == pm_deg:
+            continue
         c = _p_design(P, form, pm, ms_max, w, Pw) if kind == "P" else \
             _candidates(kind, P, form, pm, wcs, ms_max, w, Pw)
+        if c and u_max is not None:
+            c = _within_effort(P, form, c, u_max, step_size, horizon)
         if c:
-            reach.append(pm)
-    if not reach:
-        return None
-    return min(reach, key=lambda p: abs(p - pm_deg))
+            return pm
+    return None
 
 
 # ---------------------------------------------------------------------- results
