@@ -325,7 +325,7 @@ def analyze(P, form: LoopForm, kp, Ki, Kd, horizon: float, with_step: bool = Tru
     w = _freq_grid(form.Ts)
     Lw = freqresp(L, w)
     mag = np.abs(Lw)
-    crossings = int(np.count_nonzero(np.diff(np.sign(mag - 1.0)) != 0))
+    crossings = int(np.count_nonzero(np.diff(mag > 1.0)))
     S = 1.0 / (1.0 + Lw)
     ms = float(np.max(np.abs(S)))
     w_ms = float(w[int(np.argmax(np.abs(S)))])
@@ -407,7 +407,7 @@ def _screen(P, form: LoopForm, kp, Ki, Kd, w, Pw):
     FI, GD = form.basis(np.exp(1j * w * form.Ts))
     Lw = (kp + Ki * FI + Kd * GD) * Pw
     ms = float(np.max(np.abs(1.0 / (1.0 + Lw))))
-    crossings = int(np.count_nonzero(np.diff(np.sign(np.abs(Lw) - 1.0)) != 0))
+    crossings = int(np.count_nonzero(np.diff(np.abs(Lw) > 1.0)))
     return ms, crossings
 
 
@@ -477,22 +477,10 @@ def design_margin(P, form: LoopForm, kind: str = "PI", pm_deg: float = 60.0, wc:
         else:
             wcs = np.logspace(-3, math.log10(0.5 * math.pi / form.Ts), 240)
         cands = _candidates(kind, P, form, pm_deg, wcs, ms_max, w, Pw)
-    if u_max is not None:       # the fastest candidate whose effort fits: bisection (the effort grows with wc)
-        cands = sorted(cands, key=lambda c: c[0])
-        ok = lambda c: _effort(P, form, c, step_size, min(horizon, 50.0 / c[0])) <= u_max  # noqa: E731
-        lo, hi = -1, len(cands)          # cands[lo] fits (or none), cands[hi] does not (or none)
-        if cands and ok(cands[-1]):
-            lo = len(cands) - 1
-        else:
-            while hi - lo > 1:
-                mid = (lo + hi) // 2
-                if ok(cands[mid]):
-                    lo = mid
-                else:
-                    hi = mid
-        cands = [cands[lo]] if lo >= 0 else []
+    if u_max is not None:
+        cands = _within_effort(P, form, cands, u_max, step_size, horizon)
     if not cands:
-        best = _best_pm(kind, P, form, pm_deg, wc, ms_max, w, Pw)
+        best = _best_pm(kind, P, form, pm_deg, wc, ms_max, w, Pw, u_max, step_size, horizon)
         where = f" at wc = {wc:g} rad/s" if wc is not None else ""
         limits = f" with Ms <= {ms_max:g}" + (f" and |u| <= {u_max:g}" if u_max is not None else "")
         if best is None:
@@ -521,18 +509,36 @@ def _effort(P, form, cand, step_size, horizon):
     return max(abs(cand[1] * form.b * step_size), float(np.max(np.abs(np.asarray(resp.outputs[1])[skip:]))))
 
 
-def _best_pm(kind, P, form, pm_deg, wc, ms_max, w, Pw):
-    """The reachable phase margin nearest to ``pm_deg`` (1 deg steps, the Ms limit kept, effort not), or None."""
+def _within_effort(P, form, cands, u_max, step_size, horizon):
+    """[the fastest candidate whose control effort fits], found by bisection (the effort grows with wc)."""
+    cands = sorted(cands, key=lambda c: c[0])
+    ok = lambda c: _effort(P, form, c, step_size, min(horizon, 50.0 / c[0])) <= u_max  # noqa: E731
+    lo, hi = -1, len(cands)          # cands[lo] fits (or none), cands[hi] does not (or none)
+    if cands and ok(cands[-1]):
+        lo = len(cands) - 1
+    else:
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if ok(cands[mid]):
+                lo = mid
+            else:
+                hi = mid
+    return [cands[lo]] if lo >= 0 else []
+
+
+def _best_pm(kind, P, form, pm_deg, wc, ms_max, w, Pw, u_max=None, step_size=1.0, horizon=10.0):
+    """The reachable phase margin nearest to ``pm_deg`` (1 deg steps, every constraint kept), or None."""
     wcs = np.array([wc]) if wc is not None else np.logspace(-3, math.log10(0.5 * math.pi / form.Ts), 60)
-    reach = []
-    for pm in range(1, 180):
+    for pm in sorted(range(1, 180), key=lambda p: (abs(p - pm_deg), p)):
+        if pm == pm_deg:
+            continue
         c = _p_design(P, form, pm, ms_max, w, Pw) if kind == "P" else \
             _candidates(kind, P, form, pm, wcs, ms_max, w, Pw)
+        if c and u_max is not None:
+            c = _within_effort(P, form, c, u_max, step_size, horizon)
         if c:
-            reach.append(pm)
-    if not reach:
-        return None
-    return min(reach, key=lambda p: abs(p - pm_deg))
+            return pm
+    return None
 
 
 # ---------------------------------------------------------------------- results
@@ -790,18 +796,39 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
     return results, lm, skipped
 
 
+def current_design(diagram, pid_path: str, lm: LoopModel, kind: str) -> TuneResult:
+    """The gains the diagram has now, analysed like a design (method 'current')."""
+    from .linearize import find_block, pid_model_parameters
+    block = find_block(diagram, pid_path)
+    form = LoopForm.of(block, diagram.dt)
+    p = pid_model_parameters(block)
+    an = analyze(lm.P, form, p["kp"], p["Ki"], p["Kd"], diagram.duration)
+    res = TuneResult(pid_path, "current", kind, block.kp, block.ki, block.kd, form.N, p["kp"], p["Ki"], p["Kd"], an,
+                     note="the gains in the diagram file")
+    res.nonlinear = nonlinear_step(diagram, pid_path, block.kp, block.ki, block.kd)
+    return res
+
+
 def recommend(results: list[TuneResult], ms_max: float = 2.0, overshoot_max: float = 10.0):
     """(result, reason): the fastest nonlinear settling among the stable designs within Ms and overshoot."""
+    results = [r for r in results if r.method != "current"]
     def nl(r, k):
         return (r.nonlinear.get("step") or r.analysis.step).get(k)
     ok = [r for r in results if r.analysis.stable and r.analysis.ms <= ms_max
           and (nl(r, "overshoot") is not None and nl(r, "overshoot") <= overshoot_max)
           and nl(r, "settling_time") is not None]
     if ok:
-        best = min(ok, key=lambda r: nl(r, "settling_time"))
-        return best, (f"{best.method}: the fastest settling on the nonlinear diagram "
-                      f"({nl(best, 'settling_time'):.3g} s) among the {len(ok)} stable designs with Ms <= "
-                      f"{ms_max:g} and overshoot <= {overshoot_max:g} %")
+        fastest = min(nl(r, "settling_time") for r in ok)
+        # designs that settle within 2 % of the fastest are a tie (a saturated approach sets the time for all):
+        # then the smaller overshoot, then the smaller Ms
+        tied = [r for r in ok if nl(r, "settling_time") <= 1.02 * fastest]
+        best = min(tied, key=lambda r: (round(nl(r, "overshoot"), 1), r.analysis.ms))
+        why = (f"{best.method}: the fastest settling on the nonlinear diagram ({nl(best, 'settling_time'):.3g} s) "
+               f"among the {len(ok)} stable designs with Ms <= {ms_max:g} and overshoot <= {overshoot_max:g} %")
+        if len(tied) > 1:
+            why += (f"; {len(tied)} of them settle within 2 % of each other, and this one has the smallest "
+                    f"overshoot there ({nl(best, 'overshoot'):.3g} %), then Ms ({best.analysis.ms:.3g})")
+        return best, why
     stable = [r for r in results if r.analysis.stable]
     if stable:
         best = min(stable, key=lambda r: r.analysis.ms)
