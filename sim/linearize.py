@@ -25,8 +25,8 @@ Conventions
   * a block that defines ``linearization(t, x, inputs)`` returning (A, B, C, D) over its own float state gives
     its Jacobians;
   * every other block by central finite differences of its ``output`` and ``update`` at the operating point,
-    over the float values of its state (float arrays of more than :data:`FD_MAX_LEAF` values, such as noise
-    buffers and tables, are held fixed). A block that quantizes, sticks (Coulomb friction at rest) or
+    over the float values of its state (dicts, lists, tuples, dataclasses and float arrays, walked in order;
+    arrays and lists of more than :data:`FD_MAX_LEAF` values, such as noise buffers and tables, are held fixed). A block that quantizes, sticks (Coulomb friction at rest) or
     saturates has zero small-signal gain there: that is a property of the operating point, not an error of
     the method; identify a model from an experiment instead (:mod:`sim.identify`).
 - Breaking a loop at a wire ``src -> dst`` removes that wire; the model's input is added at ``dst`` and its
@@ -38,6 +38,7 @@ Conventions
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -167,7 +168,7 @@ def pid_state_space(kp: float, Ki: float, Kd: float, N: float | None, Ts: float,
     """The PID block's exact linear model (no limit reached, no reset, no tracking), as (A, B, C, D).
 
     Parallel gains (kp, Ki, Kd); N in 1/s or None (the plain difference (e_k - e_{k-1})/Ts); integrator and
-    filter methods as the block's. States [x_I, x_D] (x_D only when Kd != 0). ``inputs='ry'``: inputs (r, y),
+    filter methods as the block's. States [x_I, x_D] (x_I only when Ki != 0, x_D only when Kd != 0). ``inputs='ry'``: inputs (r, y),
     U = kp(bR - Y) + Ki F_I (R - Y) + Kd G_D (cR - Y); ``inputs='e'``: the single input e with b = c = 1.
 
     The equations (the block's, in the linear regime): e = r - y, e_D = c r - y,
@@ -181,17 +182,22 @@ def pid_state_space(kp: float, Ki: float, Kd: float, N: float | None, Ts: float,
         g, filt = 1.0 / Ts, False
     else:
         g, filt = N / (1.0 + N * _BETA[filter_method] * Ts), True
-    # columns: (r, y)
-    A = [[1.0]]
-    B = [[kiTs, -kiTs]]
-    C = [[1.0]]
-    D = [[kp * b + kff, -(kp + kff)]]
+    # states: x_I (when Ki != 0), x_D (when Kd != 0); input columns (r, y)
+    A, B, C = [], [], []
+    if Ki != 0.0:
+        A.append([1.0])
+        B.append([kiTs, -kiTs])
+        C.append(1.0)
     if has_d:
-        A = [[1.0, 0.0], [0.0, (1.0 - Ts * g) if filt else 0.0]]
         bd = Ts * g * Kd if filt else Kd
-        B = [[kiTs, -kiTs], [bd * c, -bd]]
-        C = [[1.0, -g]]
-        D = [[kp * b + kff + g * Kd * c, -(kp + kff + g * Kd)]]
+        A.append([(1.0 - Ts * g) if filt else 0.0])
+        B.append([bd * c, -bd])
+        C.append(-g)
+    n = len(A)
+    A = np.diag([a[0] for a in A]) if n else np.zeros((0, 0))
+    B = np.array(B, dtype=float).reshape(n, 2)
+    C = np.array(C, dtype=float).reshape(1, n)
+    D = [[kp * b + kff + (g * Kd * c if has_d else 0.0), -(kp + kff + (g * Kd if has_d else 0.0))]]
     A, B, C, D = (np.array(M, dtype=float) for M in (A, B, C, D))
     if inputs == "e":      # the feedback path: u responds to -y (b and c act on r only)
         B = -B[:, 1:2]
@@ -239,16 +245,25 @@ def _leaves(x, out: list):
     if isinstance(x, bool) or x is None:
         return
     if isinstance(x, float):
-        out.append(x)
+        if math.isfinite(x):              # NaN/inf mark "not in use" (a depth before a lift): held fixed
+            out.append(x)
     elif isinstance(x, np.ndarray):
-        if x.dtype.kind == "f" and x.size <= FD_MAX_LEAF:
+        if _varied_array(x):
             out.extend(x.ravel().tolist())
     elif isinstance(x, dict):
         for v in x.values():
             _leaves(v, out)
     elif isinstance(x, (list, tuple)):
-        for v in x:
-            _leaves(v, out)
+        if len(x) <= FD_MAX_LEAF:
+            for v in x:
+                _leaves(v, out)
+    elif dataclasses.is_dataclass(x) and not isinstance(x, type):
+        for f in dataclasses.fields(x):
+            _leaves(getattr(x, f.name), out)
+
+
+def _varied_array(x: np.ndarray) -> bool:
+    return x.dtype.kind == "f" and x.size <= FD_MAX_LEAF and bool(np.all(np.isfinite(x)))
 
 
 def _rebuild(x, values, memo):
@@ -256,17 +271,24 @@ def _rebuild(x, values, memo):
     if isinstance(x, bool) or x is None:
         return x
     if isinstance(x, float):
-        return float(next(values))
+        return float(next(values)) if math.isfinite(x) else x
     if isinstance(x, np.ndarray):
-        if x.dtype.kind == "f" and x.size <= FD_MAX_LEAF:
+        if _varied_array(x):
             return np.array([next(values) for _ in range(x.size)], dtype=x.dtype).reshape(x.shape)
         return copy.deepcopy(x, memo)
     if isinstance(x, dict):
         return {k: _rebuild(v, values, memo) for k, v in x.items()}
+    if isinstance(x, (list, tuple)) and len(x) > FD_MAX_LEAF:
+        return copy.deepcopy(x, memo)
     if isinstance(x, list):
         return [_rebuild(v, values, memo) for v in x]
     if isinstance(x, tuple):
         return tuple(_rebuild(v, values, memo) for v in x)
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        new = copy.copy(x)
+        for f in dataclasses.fields(x):
+            object.__setattr__(new, f.name, _rebuild(getattr(x, f.name), values, memo))
+        return new
     return copy.deepcopy(x, memo)
 
 
