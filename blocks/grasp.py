@@ -21,7 +21,7 @@ import numpy as np
 
 from sim.block import Block, Port, check_choice, check_finite, check_nonnegative, check_positive, check_vector
 
-__all__ = ["ForwardKinematics", "VirtualFrame", "PhaseLogic", "PhaseSelect"]
+__all__ = ["ForwardKinematics", "VirtualFrame", "PhaseLogic", "PhaseSelect", "OnDelay"]
 
 DEG = math.pi / 180.0          # rad per deg
 RAD2DEG = 180.0 / math.pi      # deg per rad
@@ -202,8 +202,8 @@ def _edge_sides(x1, y1, x2, y2, x3, y3, px, py):
 class VirtualFrame(Block):
     """The virtual frame (Eqs. 7-10): one user force F2 -> three desired fingertip forces that balance on the object.
 
-    Inputs: ``X1, X2, X3`` (mm, planar fingertip centres), ``A1, A3`` (deg, rotation encoders phi_1, phi_3; only
-    with ``angles: measured``), ``F2`` (N, the user-set force of finger 2, a scalar > 0).
+    Inputs: ``X1, X2, X3`` (mm, planar fingertip centres), ``A1, A3`` (deg, rotation encoders phi_1, phi_3; read
+    only with ``angles: measured``, and then they must be wired), ``F2`` (N, the user-set force of finger 2).
     Outputs: ``Fd1, Fd2, Fd3`` (N, desired force magnitudes), ``Ad1, Ad3`` (deg, desired force angles, always in
     the obtuse convention below), ``P`` (mm, the point the three forces aim at), ``valid`` (bool). When the
     geometry is not valid every output but ``valid`` holds its last valid value (before the first valid sample:
@@ -266,8 +266,11 @@ class VirtualFrame(Block):
         self.convention = check_choice(self, "convention", convention, ("obtuse", "acute"))
         self.angle_tau = check_nonnegative(self, "angle_tau", angle_tau)
         ins = {f"X{i}": Port(shape=(2,), unit="mm", doc=f"fingertip {i} centre (x, y)") for i in (1, 2, 3)}
-        if self.angles == "measured":
-            ins.update({f"A{m}": Port(unit="deg", doc=f"finger {m} rotation encoder phi_{m}") for m in (1, 3)})
+        # the encoders are read only with measured angles; otherwise they may stay unwired (and are ignored)
+        measured = self.angles == "measured"
+        ins.update({f"A{m}": Port(unit="deg", default=None if measured else 0.0,
+                                  doc=f"finger {m} rotation encoder phi_{m}" + ("" if measured else " (not read)"))
+                    for m in (1, 3)})
         ins["F2"] = Port(unit="N", doc="user-set force of finger 2")
         self.inputs = ins
         self._measured = self.angles == "measured"
@@ -297,10 +300,7 @@ class VirtualFrame(Block):
 
     # ------------------------------------------------------------------ single run
     def _scalar_eval(self, x, u):
-        if self._measured:
-            X1, X2, X3, A1, A3, F2 = u
-        else:
-            (X1, X2, X3, F2), A1, A3 = u, None, None
+        X1, X2, X3, A1, A3, F2 = u
         x1, y1 = X1.tolist()
         x2, y2 = X2.tolist()
         x3, y3 = X3.tolist()
@@ -369,10 +369,7 @@ class VirtualFrame(Block):
 
     # ------------------------------------------------------------------ ensembles
     def _array_eval(self, x, u):
-        if self._measured:
-            X1, X2, X3, A1, A3, F2 = u
-        else:
-            (X1, X2, X3, F2), A1, A3 = u, None, None
+        X1, X2, X3, A1, A3, F2 = u
         x1, y1 = X1[:, 0], X1[:, 1]
         x2, y2 = X2[:, 0], X2[:, 1]
         x3, y3 = X3[:, 0], X3[:, 1]
@@ -587,3 +584,72 @@ class PhaseSelect(Block):
         for i in range(1, self.n_inputs):
             y = np.where(j == i, u[i], y)
         return y
+
+
+# ====================================================================== on-delay timer
+class OnDelay(Block):
+    """On-delay timer: true once its input has stayed at or above a threshold for a given time (a PLC's TON).
+
+    With T the sample time and c_k = (u_k >= threshold): n_k = n_{k-1} + 1 if c_k else 0 (n_{-1} = 0), the
+    samples of the current streak, and ``y_k = (n_k - 1)*T >= delay - T/2``: y turns on at the sample ``delay``
+    s after the first sample of the streak (delay rounded to samples), so delay 0 passes c_k through. With
+    ``latch: true`` y stays true once on. The grasp uses it to remove the object's support a set time after
+    Phase 3 begins.
+
+    Parameters
+    ----------
+    delay : float
+        Time the condition must hold, s (>= 0).
+    threshold : float
+        The condition is u >= threshold.
+    latch : bool
+        Stay on once on (default true).
+    """
+
+    inputs = {"u": Port(doc="the signal tested against the threshold")}
+    outputs = {"y": Port(dtype=bool, feedthrough=("u",), doc="condition held for delay s")}
+
+    def __init__(self, *, delay: float = 1.0, threshold: float = 0.5, latch: bool = True):
+        self.delay = check_nonnegative(self, "delay", delay)
+        self.threshold = check_finite(self, "threshold", threshold)
+        self.latch = _check_bool(self, "latch", latch)
+        self._need = None
+
+    def configure(self, dt: float) -> None:
+        T = check_positive(self, "sample time", dt)
+        # samples of the streak (counting the current one) needed: (n - 1)*T >= delay - T/2
+        self._need = int(math.floor(self.delay / T + 0.5)) + 1
+
+    # state: [count (the streak in samples, held at the need), on]
+    def init(self, n, rng):
+        if n == 1:
+            return [0, False]
+        return [np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)]
+
+    def _need_count(self):
+        if self._need is None:
+            raise self.error("configure(dt) must be called before the block runs")
+        return self._need
+
+    def scalar_output(self, t, x, u):
+        if x[1]:
+            return True
+        return u >= self.threshold and x[0] + 1 >= self._need_count()
+
+    def scalar_update(self, t, x, u):
+        if x[1]:
+            return x
+        c = x[0] + 1 if u >= self.threshold else 0
+        x[0] = min(c, self._need_count())
+        x[1] = self.latch and x[0] >= self._need
+        return x
+
+    def output(self, t, x, u):
+        need = self._need_count()
+        return x[1] | ((np.asarray(u) >= self.threshold) & (x[0] + 1 >= need))
+
+    def update(self, t, x, u):
+        need = self._need_count()
+        c = np.where(np.asarray(u) >= self.threshold, np.minimum(x[0] + 1, need), 0)
+        on = x[1] | ((c >= need) & self.latch)
+        return [np.where(x[1], x[0], c), on]

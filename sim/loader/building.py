@@ -17,6 +17,7 @@ from ..errors import UserError, did_you_mean
 from .expressions import resolve_params, substitute
 from .fileformat import (EMPTY_MEANS_NONE, EXTENSION_PREFIX, RESERVED_BLOCK_KEYS, UNSUBSTITUTED_SECTIONS,
                          validate_file)
+from .includes import collect, extend
 from .overrides import apply_overrides, overridden_paths
 from .yamlsource import Source
 
@@ -26,6 +27,7 @@ MAX_SUBSYSTEM_DEPTH = 32
 
 def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     """Apply ``overrides`` to ``src``, substitute ``$names``, validate, and build and check the diagram."""
+    src = extend(src, base_dir)
     data = apply_overrides(src.data, overrides)
     src.overridden += overridden_paths(overrides)
     data = {k: v for k, v in data.items() if not (v is None and k in EMPTY_MEANS_NONE)
@@ -43,15 +45,23 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     d = Diagram(spec.name, dt=spec.dt, duration=spec.duration, seed=spec.seed, ensemble=spec.ensemble,
                 log=spec.log)
     d.members = spec.members
+    file_dir = base_dir          # include paths are relative to the file that names them
     if spec.base_dir is not None:
         base_dir = base_dir / spec.base_dir
         if not base_dir.is_dir():
             raise UserError(f"no such folder {str(base_dir)!r}", src.where(("base_dir",)))
     # the saved configuration reads its files from the same folder, wherever it is saved
     resolved["base_dir"] = str(base_dir.resolve())
-    ctx = _Context(src, spec.subsystems, resolved.get("subsystems", {}), base_dir)
+    included = collect(resolved.get("include"), src, file_dir, spec.subsystems)
+    subsystems = {**{n: inc.spec for n, inc in included.items()}, **spec.subsystems}
+    raw_subsystems = {**{n: inc.raw for n, inc in included.items()}, **resolved.get("subsystems", {})}
+    ctx = _Context(src, subsystems, raw_subsystems, base_dir, {n: inc.src for n, inc in included.items()})
     ctx.check_size(resolved["blocks"], ("blocks",))
     ctx.fill(d, resolved["blocks"], resolved.get("wires", []), ("blocks",), ("wires",), names)
+    # the configuration as run stands alone: the included subsystems are written out, the include list dropped
+    resolved.pop("include", None)
+    if raw_subsystems:
+        resolved["subsystems"] = raw_subsystems
     d.source = resolved
     flat = _check(d, src)
     _load_checks(d, flat, resolved.get("checks"), src)
@@ -107,8 +117,10 @@ def _load_checks(d: Diagram, flat, raw, src: Source) -> None:
 class _Context:
     """What building one file needs while it walks blocks and subsystem instances."""
 
-    def __init__(self, src: Source, subsystems: dict, raw_subsystems: dict, base_dir: Path):
+    def __init__(self, src: Source, subsystems: dict, raw_subsystems: dict, base_dir: Path,
+                 sources: dict | None = None):
         self.src, self.subsystems, self.raw_subsystems, self.base_dir = src, subsystems, raw_subsystems, base_dir
+        self.sources = sources or {}      # subsystem name -> the included file it is defined in
         self.stack: list[str] = []
         self.n_leaves = 0
         self._signatures: dict = {}
@@ -226,6 +238,14 @@ class _Context:
             if key not in spec.params:
                 raise UserError(f"unknown parameter of subsystem {type_name}{did_you_mean(key, spec.params, 0.5)} "
                                 f"(parameters: {', '.join(spec.params) or 'none'})", self.src.where(kp + (key,)))
+        # inside the subsystem, errors are located in the file that defines it (an included library)
+        outer_src, self.src = self.src, self.sources.get(type_name, self.src)
+        try:
+            return self._fill_subsystem(type_name, spec, raw, spath, params, outer)
+        finally:
+            self.src = outer_src
+
+    def _fill_subsystem(self, type_name: str, spec, raw: dict, spath: tuple, params: dict, outer: dict) -> Diagram:
         names = resolve_params(spec.params, self.src, spath + ("params",), outer)
         names.update(params)
         blocks = substitute(raw.get("blocks", {}), names, self.src, spath + ("blocks",))

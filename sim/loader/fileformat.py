@@ -28,7 +28,7 @@ RESERVED_BLOCK_KEYS = ("type", "period", "offset")
 #: sections whose ``$name`` references are resolved later (per subsystem instance), not at the top level
 UNSUBSTITUTED_SECTIONS = ("params", "subsystems")
 #: sections where ``key:`` with nothing under it means an empty section, not an error
-EMPTY_MEANS_NONE = ("params", "subsystems", "wires")
+EMPTY_MEANS_NONE = ("params", "subsystems", "wires", "include")
 #: top-level keys with this prefix are ignored (anchors for merge keys live there)
 EXTENSION_PREFIX = "x-"
 #: the largest ensemble (the engine's limit, repeated here so that the file's error is located)
@@ -67,6 +67,11 @@ class DiagramFile(Strict):
     base_dir: Optional[str] = Field(None, description="folder that relative file paths in blocks are read from "
                                                       "(default: the file's folder; config.yaml records it)")
     params: dict[str, Any] = Field(default_factory=dict, description="named values, used as $name anywhere below")
+    extends: Optional[str] = Field(None, description="a base diagram file (relative to this file's folder) that this "
+                                                     "file is a variant of: its keys are merged over the base's")
+    include: list[str] = Field(default_factory=list,
+                               description="library files whose subsystems this file uses, each relative to this "
+                                           "file's folder; a library holds include and subsystems only")
     subsystems: dict[str, SubsystemSpec] = Field(default_factory=dict,
                                                  description="reusable diagrams, usable as block types")
     blocks: dict[str, dict[str, Any]] = Field(
