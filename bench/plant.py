@@ -6,8 +6,8 @@ Cases (best of ``--repeat``; the machine may be shared, so compare the ratios):
 - free bend: diagrams/finger_bend.yaml, a single 5 s run (plant + three PIDs + engine); target <= 0.2 s;
 - closing on a 30 mm object: the same diagram with ``object: {radius: 30, spread: 0}``, single 5 s; <= 0.25 s;
 - 200 free bends of 6 s (finger_bend.yaml as shipped, ``--ensemble 200``); no slower than about 3 s;
-- squeeze and lift: 100 members of 5 s, each closing its three fingers at 0.6 V on a 30 mm object (random offset),
-  the support removed at 2.5 s; <= 10 s;
+- squeeze and lift: diagrams/squeeze_lift.yaml, 100 members of 5 s, each closing its three fingers at 0.6 V on a
+  30 mm object (random offset), the support removed at 2.5 s; <= 10 s;
 - the reference: a hand-written pure-Python float loop of the three screws' implicit-friction sub-steps (no
   kinematics, no sensors), 5000 ticks of 10 sub-steps (the reference of the earlier benchmark: 0.68 us per sub-step,
   about 0.034 s, on a quiet machine), timed right before each case.
@@ -29,26 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 import sim  # noqa: E402
 from blocks.hand import HandPlant  # noqa: E402
-from sim.loader import loads  # noqa: E402
 
-SQUEEZE_LIFT = """
-name: squeeze-lift
-dt: 1.0e-3
-duration: 5.0
-seed: 3
-blocks:
-  u: {type: Constant, value: 0.6}
-  hand:
-    type: HandPlant
-    object: {radius: 30.0}
-    support: {remove_at: 2.5}
-    s0: [37.0, 28.0, 37.0]
-wires:
-  - u.y -> hand.u1
-  - u.y -> hand.u2
-  - u.y -> hand.u3
-log: [hand.E*, hand.L*, hand.fn*, hand.slip, hand.dropped]
-"""
 
 REF_QUIET = 5000 * 10 * 0.68e-6          # s: the reference loop on a quiet machine (earlier benchmark)
 TARGETS = {"free": 0.2, "grasp": 0.25, "bends": 2.94, "squeeze": 10.0}     # s on a quiet machine
@@ -103,7 +84,7 @@ def main(argv=None) -> int:
     grasp = sim.load(ROOT / "diagrams" / "finger_bend.yaml",
                      overrides=["blocks.hand.object={radius: 30, spread: 0}",
                                 "log=[hand.E*, hand.L*, hand.lock*, hand.lam*, hand.fn*]"])
-    squeeze = loads(SQUEEZE_LIFT)
+    squeeze = sim.load(ROOT / "diagrams" / "squeeze_lift.yaml")
     for d in (bend, grasp):                   # generate and compile the kernels once, outside the timings
         sim.run(d, duration=2.0)
     sim.run(squeeze, ensemble=2, duration=3.0)

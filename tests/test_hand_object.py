@@ -146,3 +146,19 @@ def test_lock_positions_are_a_true_truncated_normal():
     assert 0.028 < o_run.std() < 0.031                               # truncated at 3 sd: sd 0.986 * 0.03
     gg = per_finger(x, "d", "ggain") / np.array([1.00, 1.06, 0.95])
     assert np.all(np.abs(gg - 1.0) <= 3 * 0.03 + 1e-12)
+
+
+def test_squeeze_lift_diagram_holds_and_drops():
+    """diagrams/squeeze_lift.yaml: the 0.6 V squeeze holds the 30 mm cylinder after the lift (slip < 5 mm, the
+    acceptance limit); with fingertip friction 0.1 the same squeeze lets it slip out, drop and lie on the floor."""
+    from pathlib import Path
+
+    import sim
+    path = Path(__file__).resolve().parents[1] / "diagrams" / "squeeze_lift.yaml"
+    log = ["log=[hand.fn*, hand.slip, hand.dropped, hand.obj]"]
+    held = sim.run(sim.load(path, overrides=log))
+    fn = sum(held[f"hand.fn{i}"][2400] for i in (1, 2, 3))
+    assert 0.6 * fn > M * G and abs(held["hand.slip"][-1]) < 5.0 and not held["hand.dropped"].any()
+    slid = sim.run(sim.load(path, overrides=log + ["blocks.hand.contact={mu: 0.1}"]))
+    assert slid["hand.dropped"][-1] and slid["hand.slip"][-1] == 100.0 and slid["hand.obj"][-1, 2] == 100.0
+    assert not slid["hand.dropped"][:2500].any()                     # held by the support until the lift
