@@ -9,6 +9,7 @@ sliding forward or held by the self-lock, joints self-locked, friction sticking 
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -165,13 +166,18 @@ def scenario_approach(substeps, T=0.6):
     """One screw from rest at 43 mm under 2 V, across the lock ramp (free finger)."""
     ticks = int(round(T / 1e-3))
     out = _plant(substeps, [43.0, 0.0, 0.0], None, ticks, lambda k, t: {"u1": 2.0}, ("s1",))
+    return {"s (mm)": np.max(np.abs(out["s1"] - _ref_approach(T)[0]))}
+
+
+@lru_cache(maxsize=None)
+def _ref_approach(T):
+    ticks = int(round(T / 1e-3))
     t = np.arange(ticks + 1) * 1e-3
 
     def f(t, y):
         Fg = fgrav(y[0], LOCKS[0], 0)
         return [y[1], (GF * 2.0 - BEMF * y[1] - Fg - (MU * abs(Fg) + FC0)) / MEQ]
-    ref = solve_ivp(f, (0, T), [43.0, 0.0], method="DOP853", rtol=1e-11, atol=1e-12, t_eval=t)
-    return {"s (mm)": np.max(np.abs(out["s1"] - ref.y[0]))}
+    return solve_ivp(f, (0, T), [43.0, 0.0], method="DOP853", rtol=1e-11, atol=1e-12, t_eval=t).y
 
 
 def scenario_squeeze(substeps, T=0.3):
@@ -182,6 +188,15 @@ def scenario_squeeze(substeps, T=0.3):
     u = lambda k, t: {"u1": 0.6, "u2": 0.6, "u3": 0.6}  # noqa: E731
     out = _plant(substeps, s0, obj, ticks, u, ("s1", "s2", "s3", "fn1", "fn2", "obj"), support=None,
                  contact={"mu": 0.0})
+    ref = _ref_squeeze(T)
+    return {"s (mm)": max(np.max(np.abs(out[f"s{i + 1}"] - ref[i])) for i in range(3)),
+            "object (mm)": np.max(np.abs(out["obj"][:, :2] - ref[6:8].T))}
+
+
+@lru_cache(maxsize=None)
+def _ref_squeeze(T):
+    ticks = int(round(T / 1e-3))
+    s0 = [solve_s(i, 0.0) for i in range(3)]
     m = M_O * 1e-3
 
     def f(t, y):
@@ -192,11 +207,9 @@ def scenario_squeeze(substeps, T=0.3):
                for i in range(3)]
         return [*v, *acc, *vo, *(F.sum(axis=0) / m)]
     t = np.arange(ticks + 1) * 1e-3
-    ref = solve_ivp(f, (0, T), [*s0, 0, 0, 0, 0, 0, 0, 0], method="Radau", rtol=1e-9, atol=1e-11, t_eval=t,
-                    max_step=2e-4)
+    ref = solve_ivp(f, (0, T), [*s0, 0, 0, 0, 0, 0, 0, 0], method="DOP853", rtol=1e-10, atol=1e-12, t_eval=t)
     assert ref.success and ref.y[3:6, 5:].min() > 0                # the screws keep sliding forward
-    return {"s (mm)": max(np.max(np.abs(out[f"s{i + 1}"] - ref.y[i])) for i in range(3)),
-            "object (mm)": np.max(np.abs(out["obj"][:, :2] - ref.y[6:8].T))}
+    return ref.y
 
 
 def scenario_lift(substeps, T=0.3):
@@ -205,14 +218,19 @@ def scenario_lift(substeps, T=0.3):
     s0, _ = balanced_squeeze(0.5)
     obj = {"radius": R_O, "spread": 0.0}
     out = _plant(substeps, s0, obj, ticks, lambda k, t: {}, ("obj",), support=None, contact={"mu": 10.0})
+    return {"object z (mm)": np.max(np.abs(out["obj"][:, 2] - _ref_lift(T)[0]))}
+
+
+@lru_cache(maxsize=None)
+def _ref_lift(T):
+    ticks = int(round(T / 1e-3))
     m = M_O * 1e-3
 
     def f(t, y):                              # z down; three bristles k_t xi + c_t vz hold it up
         z, vz, xi = y
         return [vz, (M_O * G - 3 * (KT * xi + CT * vz)) / m, vz]
     t = np.arange(ticks + 1) * 1e-3
-    ref = solve_ivp(f, (0, T), [0.0, 0.0, 0.0], method="DOP853", rtol=1e-11, atol=1e-13, t_eval=t)
-    return {"object z (mm)": np.max(np.abs(out["obj"][:, 2] - ref.y[0]))}
+    return solve_ivp(f, (0, T), [0.0, 0.0, 0.0], method="DOP853", rtol=1e-11, atol=1e-13, t_eval=t).y
 
 
 def scenario_push(substeps, T=0.3):
@@ -223,15 +241,20 @@ def scenario_push(substeps, T=0.3):
     out = _plant(substeps, s0, obj, ticks, lambda k, t: {"Fx": 1.0}, ("obj", "s1", "s2", "s3"), support=None,
                  contact={"mu": 0.0})
     assert all(np.all(out[f"s{i + 1}"] == out[f"s{i + 1}"][0]) for i in range(3))   # the screws hold
+    return {"object (mm)": np.max(np.abs(out["obj"][:, :2] - _ref_push(T)[0:2].T))}
+
+
+@lru_cache(maxsize=None)
+def _ref_push(T):
+    ticks = int(round(T / 1e-3))
+    s0, _ = balanced_squeeze(0.5)
     m = M_O * 1e-3
 
     def f(t, y):
         F, _ = _normal_forces(s0, np.zeros(3), y[0:2], y[2:4])
         return [y[2], y[3], (1.0 + F[:, 0].sum()) / m, F[:, 1].sum() / m]
     t = np.arange(ticks + 1) * 1e-3
-    ref = solve_ivp(f, (0, T), [0.0, 0.0, 0.0, 0.0], method="Radau", rtol=1e-10, atol=1e-12, t_eval=t,
-                    max_step=2e-4)
-    return {"object (mm)": np.max(np.abs(out["obj"][:, :2] - ref.y[0:2].T))}
+    return solve_ivp(f, (0, T), [0.0, 0.0, 0.0, 0.0], method="DOP853", rtol=1e-11, atol=1e-13, t_eval=t).y
 
 
 SCENARIOS = {"approach": scenario_approach, "squeeze": scenario_squeeze, "lift": scenario_lift,

@@ -348,8 +348,9 @@ def test_default_substeps_are_accurate_against_solve_ivp():
     difference."""
     from hand_reference import SCENARIOS
     assert HandPlant.parameters()["substeps"].default == 2
-    errs = {name: f(2) for name, f in SCENARIOS.items()}
-    finer = {name: f(4) for name, f in SCENARIOS.items()}
+    short = {"squeeze": 0.05, "push": 0.15}          # s: their solve_ivp references are the costly ones
+    errs = {name: f(2, T=short[name]) if name in short else f(2) for name, f in SCENARIOS.items()}
+    finer = {name: f(4, T=short[name]) if name in short else f(4) for name, f in SCENARIOS.items()}
     for name in SCENARIOS:
         for key, e in errs[name].items():
             limit = 1e-3 if key.startswith("s ") else 0.05
