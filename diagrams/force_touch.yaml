@@ -5,20 +5,19 @@
 # With stop: 1 finger 1's motor command drops to 0 V at the (latched) detection, as in Phase 2 (the self-locking
 # screw holds the posture); stop: 0 keeps it bending through the touch, as in finger_touch.yaml.
 #
-# The contact model is not shipped; learn it once (about a minute), from the repository root:
-#   graspsim run diagrams/finger_bend.yaml --ensemble 100 --out runs/bends100
-#   graspsim export runs/bends100 --csv runs/bends100/csv --fingers 1
-#   graspsim learn-contact runs/bends100/csv/finger1.csv --out models/finger1.npz
-# then: graspsim run diagrams/force_touch.yaml --seed 7 --out runs/force
-#       graspsim report force runs/force --out reports/force/
-# (--set params.model=PATH uses another model; a relative path is relative to this file.)
+# The contact model is the shipped one of finger 1 (diagrams/models/finger1.npz, rebuilt by `graspsim models`
+# from 200 seed-1 bends). Run and report, from the repository root:
+#   graspsim run diagrams/force_touch.yaml --seed 7 --out runs/force
+#   graspsim report force runs/force --out runs/report-force
+# (--set params.model=PATH uses another model, e.g. one from `graspsim learn-contact`; a relative path is
+# relative to this file.)
 name: force-touch
 dt: 1.0e-3            # s
 duration: 5.0         # s
 seed: 7               # held out: the model's bends use seed 1
 ensemble: 1
 params:
-  model: ../models/finger1.npz    # contact model of finger 1 (graspsim learn-contact)
+  model: models/finger1.npz       # contact model of finger 1 (the shipped one)
   P_approach: 52.0    # mm
   rest: 0.2           # s
   kp: 0.5             # V/mm
