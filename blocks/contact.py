@@ -603,7 +603,8 @@ class ContactModel:
         self.box_ = (int(self.U_[:, 0].min()) - rE, int(self.U_[:, 0].max()) + rE,
                      int(self.U_[:, 1].min()) - rL, int(self.U_[:, 1].max()) + rL)
         # leave-one-out on D's own points: the others number self_count - 1
-        self.loo_contact_fraction_ = float(np.mean(self.table_.self_counts - 1 < self.T_))
+        self.loo_contact_count_ = int(np.sum(self.table_.self_counts - 1 < self.T_))
+        self.loo_contact_fraction_ = self.loo_contact_count_ / self.U_.shape[0]
         self._kernel = _make_scalar_kernel(self)
 
     def _need_fit(self):
@@ -687,6 +688,7 @@ class ContactModel:
                 "n_evals": self.n_evals_, "method": self.method, "count_rule": self.count_rule,
                 "max_pts": self.max_pts, "fos_eps": self.fos_eps, "fos_pts": self.fos_pts,
                 "resolution": list(self.resolution), "loo_contact_fraction": self.loo_contact_fraction_,
+                "loo_contact_count": self.loo_contact_count_,
                 "index_bytes": self.index_bytes_, "index_tiles": self.index_tiles_}
 
     # -------------------------------------------------------------- persistence (npz, never pickle)

@@ -162,8 +162,8 @@ def cmd_learn(args) -> int:
               f"after {s['n_checks']} checks ({s['n_evals']} evaluated, {s['fit_seconds']:.3g} s)")
         print(f"tEps = {s['t_eps']:g} (FoS_eps {s['fos_eps']:g}), tMinPts = {s['t_min_pts']} "
               f"(FoS_pts {s['fos_pts']:g})")
-        print(f"leave-one-out contact fraction on D: {s['loo_contact_fraction']:.4f}; index {s['index_bytes']:,} "
-              f"bytes")
+        print(f"leave-one-out: {s['loo_contact_count']:,} of {s['n_points']:,} points of D read as contact "
+              f"({100 * s['loo_contact_fraction']:.3g} %); index {s['index_bytes']:,} bytes")
         if args.out:
             print(f"saved {args.out}")
     return 0

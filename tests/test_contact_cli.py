@@ -50,6 +50,12 @@ def test_learn_json_detect_report(files, capsys):
     for k in ("eps", "min_pts", "t_eps", "t_min_pts", "n_points", "n_checks"):
         assert k in s
     assert s["t_eps"] >= s["eps"] and s["t_min_pts"] >= 1 and os.path.exists(model)
+    from blocks.contact import ContactModel
+    m = ContactModel.load(model)       # the leave-one-out diagnostic is a count, recomputed here from D itself
+    others = m.neighbour_counts(m.points()[:, 0], m.points()[:, 1]) - 1
+    assert s["loo_contact_count"] == int((others < m.T_).sum())
+    code, text, _ = run_cli(["learn-contact", bends, "--max-pts", "20", "--fos", "1.5"], capsys)
+    assert f"leave-one-out: {s['loo_contact_count']:,} of {s['n_points']:,} points of D read as contact" in text
     # the npz input gives the same model; literal gives the same numbers
     code, out2, _ = run_cli(["learn-contact", str(d / "bends.npz"), "--json"], capsys)
     s2 = json.loads(out2)
