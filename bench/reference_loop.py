@@ -1,4 +1,4 @@
-"""Benchmark: the REFERENCE.md PID loop (diagrams/pid_step.yaml, 10,000 steps) three ways, in one process.
+"""Benchmark: the reference PID loop (diagrams/pid_step.yaml, 10,000 steps) three ways, in one process.
 
     python bench/reference_loop.py [--repeat 5] [--skip-control]
 
@@ -105,7 +105,7 @@ def main():
         assert np.max(np.abs(y_ctl - y_hand)) < 1e-9, "python-control disagrees with the hand-written loop"
         rows.append(("python-control interconnect + input_output_response", t_ctl))
 
-    print(f"REFERENCE.md PID loop with saturation, {STEPS} steps (best of {args.repeat}; ratios vs the hand loop)")
+    print(f"reference PID loop with saturation, {STEPS} steps (best of {args.repeat}; ratios vs the hand loop)")
     print(f"{'method':<55} {'time [ms]':>10} {'ratio':>9} {'us/step':>9}")
     for name, t in rows:
         print(f"{name:<55} {1e3 * t:>10.2f} {t / t_hand:>8.2f}x {1e6 * t / STEPS:>9.3f}")

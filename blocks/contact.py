@@ -1,6 +1,6 @@
 """Fingertip contact detection: Algorithm 1 (DBSCAN parameter tuning) and Algorithm 2 (real-time detector).
 
-SPEC 1.3 and 1.4. Conventions (all selectable where SPEC says so):
+docs/method.md section 3 states these conventions and why. Conventions (the paper's variants selectable):
 
 - **Lattice.** Data are rounded to the resolution (dE, dL) and stored as integer lattice indices (iE, iL); duplicates
   are removed (the paper's cleaning). Distances are compared as exact integer squares in a base unit ``u`` with
@@ -517,11 +517,11 @@ class ContactModel:
     Parameters
     ----------
     max_pts : int
-        Upper end of the MinPts tuning range (>= 1). SPEC recommends 20-50.
+        Upper end of the MinPts tuning range (>= 1). 20-50 is a good range: MinPts often comes out equal to a smaller MaxPts.
     fos : float
         Safety factor for both outputs (paper-faithful, default 1.5).
     fos_eps, fos_pts : float or None
-        Separate safety factors for tEps and tMinPts (SPEC 1.3); default: ``fos``.
+        Separate safety factors for tEps and tMinPts (docs/method.md section 3); default: ``fos``.
     resolution : (float, float)
         Lattice steps (dE mm, dL N); DeltaEps = max of the two.
     count_rule : str
@@ -533,7 +533,7 @@ class ContactModel:
 
     Learned attributes: ``eps_``, ``min_pts_``, ``t_eps_``, ``t_min_pts_``, ``n_points_`` (distinct lattice points),
     ``n_raw_points_``, ``n_checks_`` (checks the paper's loop makes), ``n_evals_`` (checks actually run),
-    ``fit_seconds_``, ``loo_contact_fraction_`` (Algorithm 2 on D's own points, leave-one-out; SPEC 1.3 "criterion
+    ``fit_seconds_``, ``loo_contact_fraction_`` (Algorithm 2 on D's own points, leave-one-out; docs/method.md section 3, "criterion
     mismatch"), ``index_bytes_``.
     """
 
@@ -759,7 +759,7 @@ class ContactModel:
 
 # ---------------------------------------------------------------------- the block
 class ContactDetector(Block):
-    """Algorithm 2: fingertip contact from the lead-screw position E and the load cell L (SPEC 1.4).
+    """Algorithm 2: fingertip contact from the lead-screw position E and the load cell L (docs/method.md section 3).
 
     Contact is True when (E, L), rounded to the model's lattice, has fewer than tMinPts points of D within tEps
     (count rule as fitted). D is never modified.

@@ -1,4 +1,4 @@
-"""The discrete PID controller (SPEC 1.2, Eqs. 11-13), with Simulink's Discrete PID Controller conventions."""
+"""The discrete PID controller (Eqs. 11-13; docs/method.md section 2), with Simulink's Discrete PID Controller conventions."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ _UNSET = object()   # marks an empty stash (never ``is`` an input)
 class PID(Block):
     """Discrete PID controller: two-degree-of-freedom, filtered derivative, output limits, anti-windup, reset, tracking.
 
-    The block of Eqs. 11-13 (SPEC 1.2). It follows Simulink's Discrete PID Controller (2DOF) where the SPEC is silent.
+    The block of Eqs. 11-13 (docs/method.md section 2). It follows Simulink's Discrete PID Controller (2DOF) where the paper is silent.
     In the linear regime (no limits reached, no reset, no tracking) it is exactly the discrete transfer function
 
         U(z) = kp*(b R - Y) + Ki*F_I(z)*(R - Y) + Kd*G_D(z)*(c R - Y)
@@ -28,7 +28,7 @@ class PID(Block):
     (u = kp*(e_P + ki*integral(e) + kd*de_D/dt)), the integrator F_I(z) = Ts/(z-1) (forward_euler),
     Ts*z/(z-1) (backward_euler) or Ts/2*(z+1)/(z-1) (trapezoidal), and the derivative G_D(z) = N/(1 + N*F_D(z))
     with F_D the ``filter_method``'s integrator, or (z-1)/(Ts*z) (the plain difference (e_k - e_{k-1})/Ts of
-    SPEC 1.2) when ``N`` is None or inf.
+    the paper's loops) when ``N`` is None or inf.
 
     Inputs: ``r`` (setpoint, default 0.0), ``y`` (measurement, must be wired), ``reset`` (bool, default False),
     ``track`` (tracking signal, default 0.0; read only when ``tracking`` is True). Output: ``u``. The output has
@@ -45,7 +45,7 @@ class PID(Block):
         Derivative gain (s in the ideal form; output unit per error unit times s in the parallel form).
     N : float or None
         Derivative filter coefficient, 1/s (Tf = 1/N). None or inf: no filter, the plain difference
-        (e_D,k - e_D,k-1)/Ts of SPEC 1.2; then ``filter_method`` is not used. Default 100.0 (Simulink).
+        (e_D,k - e_D,k-1)/Ts of the paper's loops; then ``filter_method`` is not used. Default 100.0 (Simulink).
     form : str
         'parallel' (u = kp*e_P + ki*I + kd*D) or 'ideal' (u = kp*(e_P + ki*I + kd*D)).
     integrator : str
@@ -66,7 +66,7 @@ class PID(Block):
         Upper output limit, in output units; +inf for none. Must be >= lower.
     anti_windup : str
         'none', 'clamping' (stop integrating while the output is at or beyond a limit and the integrator input
-        pushes further into it: SPEC 1.2's rule) or 'back_calculation' (feed kb*(u - v) back to the integrator).
+        pushes further into it: the paper's loops' rule, docs/method.md section 2) or 'back_calculation' (feed kb*(u - v) back to the integrator).
     kb : float
         Back-calculation gain, 1/s (used with anti_windup='back_calculation'). Default 1.0.
     tracking : bool
@@ -80,7 +80,7 @@ class PID(Block):
         Kd*e_D,-1. The default 0 matches the transfer function from rest; a reset at the first tick avoids the
         derivative kick of a nonzero first error.
     reset_mode : str
-        What a True ``reset`` does to the integrator: 'zero' (x_I := 0, SPEC 1.7's "reset I on every phase
+        What a True ``reset`` does to the integrator: 'zero' (x_I := 0, the paper's loops' "reset I on every phase
         entry") or 'bumpless' (x_I chosen so that u_k = u_{k-1}). In both modes the derivative restarts without a
         kick (D_k = 0 on the reset sample).
 
@@ -99,7 +99,7 @@ class PID(Block):
         clamping:  the test uses the output without this tick's step, v0 = (P + x_I) + D (v0 := u_prev on a
                    bumpless reset): if (v0 >= upper and Ki*Ts*e > 0) or (v0 <= lower and Ki*Ts*e < 0), do not
                    integrate this tick (I := x_I, v := v0, and no (1 - beta_I) term below); otherwise I and v
-                   as above. With forward_euler, v0 = v: SPEC 1.2's rule.
+                   as above. With forward_euler, v0 = v: the clamping rule of docs/method.md section 2.
         u   = min(max(v, lower), upper)                                 (output)
         x_I+ = I + (1 - beta_I)*Ki*Ts*e  [+ kb*Ts*(u - v)]  [+ kt*Ts*(track - u)]
         x_D+ = x_D + Ts*D  (filter)   or   Kd*e_D  (no filter)
@@ -109,7 +109,7 @@ class PID(Block):
     and D = 0 on the first sample after a reset. The back-calculation and tracking corrections enter the state
     only (they act on the next sample, as with forward Euler), which keeps the block free of algebraic loops for
     every method. In the reference configuration (parallel, forward Euler for both, N = 100) this is
-    e = r - y; d = N*(Kd*e - xf); u = Kp*e + xi + d; xi+ = xi + Ki*Ts*e; xf+ = xf + Ts*d. SPEC 1.2's loop is
+    e = r - y; d = N*(Kd*e - xf); u = Kp*e + xi + d; xi+ = xi + Ki*Ts*e; xf+ = xf + Ts*d. The paper's loops (docs/method.md) are
     N = None, anti_windup='clamping', lower = -u_max, upper = u_max, reset_mode='zero'. The first output after a
     bumpless reset at tick 0 continues u_prev = min(max(initial_integrator, lower), upper).
     """

@@ -1,4 +1,4 @@
-# The reference PID loop of REFERENCE.md section 1, with an actuator saturation of +/-5 V:
+# The reference PID loop (PID + second-order plant, the tests' reference), with an actuator saturation of +/-5 V:
 #   r = 1 -> PID (parallel, Forward Euler integrator and derivative filter, N = 100) -> saturation -> plant
 #   plant P(s) = 1/(s^2 + 2s + 1), discretized at 1 ms by zero-order hold; unity negative feedback.
 name: pid-step

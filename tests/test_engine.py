@@ -1,4 +1,4 @@
-"""The engine against independent references: REFERENCE.md's numbers, hand-written loops, the documented tick
+"""The engine against independent references: the reference PID loop's published numbers, hand-written loops, the documented tick
 semantics, multi-rate holds, ensembles and the NaN guard."""
 
 from pathlib import Path
@@ -34,7 +34,7 @@ wires: [one.y -> add.u1, z.y -> add.u2, add.y -> z.u]
 
 
 def test_reference_loop_matches_python_control_numbers():
-    """REFERENCE.md section 1 (no saturation): y[k] to 1e-9."""
+    """The reference PID loop (no saturation): y[k] to 1e-9."""
     d = sim.load(PID_STEP, overrides=["params.u_max=.inf"])
     y = sim.run(d)["plant.y"]
     assert y.shape == (10000,)
@@ -46,7 +46,7 @@ def test_reference_loop_matches_python_control_numbers():
 
 
 def _hand_loop(u_max, steps=10000, Ts=1e-3):
-    """REFERENCE.md's difference equations written out, with the actuator saturation between PID and plant."""
+    """The reference loop's difference equations written out, with the actuator saturation between PID and plant."""
     import control
     P = control.c2d(control.ss(control.tf([1.0], [1.0, 2.0, 1.0])), Ts, "zoh")
     A, B, C = np.asarray(P.A), np.asarray(P.B).ravel(), np.asarray(P.C).ravel()

@@ -1,5 +1,5 @@
 """Linear blocks against independent references: python-control's own simulation of the discretized system,
-closed-form responses, hand-written difference equations and REFERENCE.md's numbers."""
+closed-form responses, hand-written difference equations and the published numbers of the reference PID loop."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ U = RNG.normal(size=400)
 
 
 # ---------------------------------------------------------------------- LTI: continuous systems, every method
-CONT = [([1.0], [1.0, 2.0, 1.0]),                    # REFERENCE.md's plant, strictly proper
+CONT = [([1.0], [1.0, 2.0, 1.0]),                    # the reference loop's plant, strictly proper
         ([2.0, 3.0], [1.0, 0.7, 4.0]),               # a zero, lightly damped
         ([0.5, 1.0, 2.0, 1.0], [1.0, 3.0, 3.5, 2.0])]  # biproper, third order
 
@@ -141,20 +141,21 @@ def test_discrete_dt_mismatch_is_a_clear_error():
     b.configure(0.002)   # equal: fine
 
 
-# ---------------------------------------------------------------------- REFERENCE.md
+# ---------------------------------------------------------------------- the reference loop
 def test_reference_plant_coefficients():
     b = LTI(sys={"tf": [[1], [1, 2, 1]]})
     b.configure(1e-3)
     tf = control.ss2tf(b.sysd)
     num, den = tf.num[0][0], tf.den[0][0]
     num, den = num / den[0], den / den[0]
+    # the numerator is b1 z + b2 (ss2tf may or may not carry the zero leading coefficient; if it does, it is 0)
+    assert len(num) in (2, 3) and (len(num) == 2 or abs(num[0]) < 1e-20), num
     np.testing.assert_allclose(num[-2:], [4.996667921641773e-07, 4.993337908709705e-07], rtol=1e-9)
     np.testing.assert_allclose(den, [1.0, -1.9980009996667505, 0.9980019986673335], rtol=1e-12)
-    assert abs(num[0]) < 1e-20 if len(num) == 3 else True
 
 
 def test_reference_pid_loop_through_the_block():
-    """REFERENCE.md section 1: the linear PID loop, with the plant as an LTI block and the PID by hand."""
+    """The reference loop: the linear PID loop, with the plant as an LTI block and the PID by hand."""
     Ts, Kp, Ki, Kd, N = 1e-3, 2.0, 1.0, 0.05, 100.0
     plant = LTI(sys={"tf": [[1], [1, 2, 1]]})
     plant.configure(Ts)

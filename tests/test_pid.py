@@ -92,9 +92,9 @@ LINEAR_CASES = [(form, integ, filt) for form in ("parallel", "ideal") for integ 
                 for filt in METHODS + (None,)]
 
 
-# ---------------------------------------------------------------------- REFERENCE.md
+# ---------------------------------------------------------------------- the reference loop
 def test_reference_loop_numbers():
-    """REFERENCE.md 1: the closed loop with a ZOH plant reproduces the published samples."""
+    """the reference loop 1: the closed loop with a ZOH plant reproduces the published samples."""
     pid = PID(kp=2, ki=1, kd=0.05, N=100)
     pid.configure(TS)
     x = pid.init(1, None)
@@ -116,7 +116,7 @@ def test_reference_loop_numbers():
 
 
 def test_reference_difference_equations_bit_exact():
-    """The block is exactly REFERENCE.md's difference equations in that configuration."""
+    """The block is exactly the reference loop's difference equations in that configuration."""
     rng = np.random.default_rng(1)
     r, y = rng.normal(size=K), rng.normal(size=K)
     u_blk, _ = run(PID(kp=2, ki=1, kd=0.05, N=100), r, y)
@@ -201,7 +201,7 @@ def first_order_plant_loop(pid, r, n, gain=4.0, reset0=True):
 
 
 def test_clamping_matches_spec_rule():
-    """SPEC 1.2's loop, written out here, against the block with N=None and clamping at +-u_max."""
+    """The paper's position loop (docs/method.md section 2), written out here, against the block with N=None and clamping at +-u_max."""
     Kp, Ki, Kd, umax, r, n = 0.5, 0.2, 0.02, 3.0, 52.0, 8000
     pid = PID(kp=Kp, ki=Ki, kd=Kd, N=None, lower=-umax, upper=umax, anti_windup="clamping")
     u_blk, y_blk = first_order_plant_loop(pid, r, n)
