@@ -1,6 +1,7 @@
-# Data collection for the contact model (SPEC 2.8): the Phase-1 position PID of Eq. 11 drives all three fingers
-# from straight (E and L zeroed, 0.2 s rest) to P_approach with no object. One ensemble member = one bend with its
-# own lock draw, so `graspsim run diagrams/finger_bend.yaml --ensemble 200` gives the paper's 200 runs per finger.
+# Data collection for the contact model (docs/method.md section 3): the Phase-1 position PID of Eq. 11 drives
+# all three fingers from straight (E and L zeroed, 0.2 s rest) to P_approach with no object. One ensemble member
+# = one bend with its own lock draw, so `graspsim run diagrams/finger_bend.yaml --ensemble 200` gives the paper's
+# 200 runs per finger.
 name: finger-bend
 dt: 1.0e-3            # s (1 kHz control and sensor rate)
 duration: 6.0         # s: rest 0.2 s, approach at ~11.8 mm/s (to ~4.3 s), deceleration, resting end at P_approach
@@ -9,7 +10,7 @@ ensemble: 1
 params:
   P_approach: 52.0    # mm
   rest: 0.2           # s
-  kp: 0.5             # V/mm      (SPEC 1.2 position loop)
+  kp: 0.5             # V/mm      (the position loop of Eq. 11, docs/method.md section 2)
   ki: 0.05            # V/(mm s)
   u_max: 3.0          # V
 blocks:

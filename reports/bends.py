@@ -1,4 +1,5 @@
-"""The finger-bend report: the paper's Figs. 7, 8 and 9 (load cell against lead-screw position) with SPEC 3's metrics.
+"""The finger-bend report: the paper's Figs. 7, 8 and 9 (load cell against lead-screw position) with the metrics the
+synthetic data must meet (the targets shown in each table's header are read off the paper's figures).
 
     from reports.bends import build_report
     build_report(sim.results.load("runs/bends"), "reports/bends/", touch=sim.results.load("runs/touch"))
@@ -75,7 +76,7 @@ def shift_metrics(E, L, lock):
 
 
 def bends_metrics(r) -> dict:
-    """SPEC 3's Fig. 8 and Fig. 9 metrics for an ensemble of bends."""
+    """The Fig. 8 and Fig. 9 metrics (lock span, band width, finger differences) for an ensemble of bends."""
     out = {"fingers": {}}
     curves = {}
     for i in (1, 2, 3):
@@ -141,7 +142,7 @@ def build_report(r, out, touch=None, finger: int = 1, title: str | None = None):
     m = bends_metrics(r)
     n = m["fingers"][1]["runs"]
     page = ReportPage(title or f"Finger bending: load cell against lead-screw position ({n} bends per finger)")
-    page.text("Synthetic data of the lumped Jinki-hand plant (SPEC 2) under the Phase-1 position PID (Eq. 11) "
+    page.text("Synthetic data of the lumped Jinki-hand plant (docs/model.md) under the Phase-1 position PID (Eq. 11) "
               "to P_approach with no object; one ensemble member is one bend with its own lock draw. The load "
               "cell rises with gravity and linkage drag, shifts by the lock step near 45 mm as the limiter "
               "engages, then follows the return spring.")
@@ -174,7 +175,7 @@ def build_report(r, out, touch=None, finger: int = 1, title: str | None = None):
     pre, shift, adv = shift_metrics(E, L, lock0)
     page.figure(fig, "fig7_single_bend", caption=f"Fig. 7: finger {finger}, one bend"
                 + (" without and with two touches" if touch is not None else ""))
-    page.table(["Fig. 7 metric (SPEC 3: L ~ 0.8 N, shift 1.0-2.5 N over < 1 mm inside [44, 46] mm)", "value"],
+    page.table(["Fig. 7 metric (target: L ~ 0.8 N, shift 1.0-2.5 N over < 1 mm inside [44, 46] mm)", "value"],
                [["L before the lock (N)", f"{pre:.2f}"], ["lock shift (N)", f"{shift:.2f}"],
                 ["E advance of the shift, 10-90 % (mm)", f"{adv:.2f}"], ["lock position (mm)", f"{lock0:.2f}"]]
                + rows)
@@ -198,7 +199,7 @@ def build_report(r, out, touch=None, finger: int = 1, title: str | None = None):
         axes[1, j].set_xlabel("lock position [mm]")
     fig.tight_layout()
     page.figure(fig, "fig8_bends", caption="Fig. 8: every bend per finger, and the lock positions")
-    page.table(["Fig. 8 metric (SPEC 3)", "finger 1", "finger 2", "finger 3"], [
+    page.table(["Fig. 8 metric (target)", "finger 1", "finger 2", "finger 3"], [
         ["runs", *(m["fingers"][i]["runs"] for i in (1, 2, 3))],
         ["lock span (mm, >= 1.0)", *(f"{m['fingers'][i]['lock_span']:.2f}" for i in (1, 2, 3))],
         ["lock positions from", *(m["fingers"][i]["lock_source"] for i in (1, 2, 3))],
@@ -229,7 +230,7 @@ def build_report(r, out, touch=None, finger: int = 1, title: str | None = None):
     axes[0].legend(fontsize=8, loc="upper left")
     fig.tight_layout()
     page.figure(fig, "fig9_fingers", caption="Fig. 9: the fingers differ by more than the within-finger band")
-    page.table(["Fig. 9 metric (SPEC 3)", "1-2", "1-3", "2-3"], [
+    page.table(["Fig. 9 metric (target)", "1-2", "1-3", "2-3"], [
         ["mean lock difference (mm, >= 0.3)", *(f"{m['lock_mean_diffs'][k]:.2f}" for k in ("1-2", "1-3", "2-3"))],
         ["max mean-curve difference on [5, 52] mm (N, >= 0.1)",
          *(f"{m['curve_max_diffs'][k]:.2f}" for k in ("1-2", "1-3", "2-3"))],

@@ -1,6 +1,6 @@
 """Commands ``graspsim export`` (run results -> per-finger E, L, run CSV) and ``graspsim report bends``.
 
-``export`` cleans the bends as the paper does (SPEC 2.8): every value rounded to its resolution (the plant's
+``export`` cleans the bends as the paper does: every value rounded to its resolution (the plant's
 sensors already are), the runs concatenated in member order, duplicate (E, L) lattice points removed (``--unique
 all``: over all runs, the first occurrence kept; ``run``: within each run; ``none``: keep every sample), and a
 ``run`` column holding the ensemble member. One file per finger: ``finger1.csv`` ... with header ``E,L,run``;
@@ -157,7 +157,7 @@ def register(commands, reports) -> None:
         "bends", help="finger-bend report (the paper's Figs. 7, 8, 9)",
         description="Load cell against lead-screw position: one bend (Fig. 7, with the contact-twice run if "
                     "--touch is given), every bend per finger (Fig. 8) and the three fingers (Fig. 9), with the "
-                    "SPEC section 3 metrics.")
+                    "metrics the paper's figures set as targets.")
     p.add_argument("results", help="results folder of an ensemble of finger_bend.yaml")
     p.add_argument("--touch", default=None, help="results folder of finger_touch.yaml (Fig. 7's contact-twice run)")
     p.add_argument("--finger", type=int, default=1, choices=(1, 2, 3), help="finger of Fig. 7 (default 1)")

@@ -1,7 +1,8 @@
 """A small synthetic generator of finger-bending data (E, L) for the contact tests and the benchmark.
 
-Until the hand plant exists this stands in for SPEC 2.3-2.4: each run bends the finger at a constant speed from
-straight (E = 0) to ``e_max`` and rests there; L is a smooth gravity curve, a smooth lock shift (tanh ramp of width
+It stands in for the hand plant's bends (docs/model.md) where a fast, plant-free source is wanted: each run
+bends the finger at a constant speed from straight (E = 0) to ``e_max`` and rests there; L is a smooth gravity curve,
+a smooth lock shift (tanh ramp of width
 ``w_lock``) at a per-run lock position drawn from a truncated normal around ``lock_mu`` (45 mm), a per-run zeroing
 offset, a random-walk drift, white noise and a hand vibration. E and L are quantised to ``res`` (0.01).
 ``touches`` adds half-sine fingertip forces (a "contact twice" run, Fig. 7).

@@ -20,14 +20,14 @@ from sim.block import MemberStreams
 G = 9.81
 DEG = math.pi / 180
 K1, K2, W = 35 / 45 * DEG, 50 / 15 * DEG, 0.1
-GF = 0.01 * (2 * math.pi * 4 / 1e-3) / 2            # N/V (SPEC 2.2)
+GF = 0.01 * (2 * math.pi * 4 / 1e-3) / 2            # N/V (G_F = k_t G/R, docs/model.md "Actuator")
 BEMF = 1e-4 * (2 * math.pi * 4 / 1e-3) ** 2 / 2 / 1000    # N/(mm/s)
 MEQ = 2e-6 * (2 * math.pi * 4 / 1e-3) ** 2 * 1e-3    # N s^2/mm
 MU, FC0 = 1.1, 5.0
 L12 = ((70.0, 50.0), (71.0, 49.0), (69.0, 51.0))
 
 
-# ---------------------------------------------------------------------- independent SPEC 2.1 model
+# -------------------------------- independent kinematics (docs/model.md "Geometry and kinematics")
 def smin(a, b, w=W):
     return b - w * np.log1p(np.exp((b - a) / w))
 

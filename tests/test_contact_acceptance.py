@@ -1,4 +1,4 @@
-"""SPEC section 3's acceptance scenarios for the contact detector (Figs. 9/13, 10, 11, 13, 14) on hand-plant data.
+"""The paper's acceptance scenarios for the contact detector (Figs. 9/13, 10, 11, 13, 14) on hand-plant data.
 
 D is made by the plant, not by tests/bands.py: ``diagrams/finger_bend.yaml`` run as an ensemble of 200 bends
 (seed 1, members 0..199), cleaned as ``graspsim export`` does, and Algorithm 1 fitted once per finger with the
@@ -10,7 +10,8 @@ held-out runs seed ``HELD_SEED``; a test checks that none of their lock draws oc
 
 References are independent of the code under test: the plant's ground truth (``hand.Ftip1``: the force on the
 fingertip opposing its motion, i.e. the touch; ``hand.fn1`` is the object contact force and stays 0 without an
-object; ``hand.lam1``: lock engagement), scikit-learn's DBSCAN, scipy's cKDTree, and SPEC's thresholds.
+object; ``hand.lam1``: lock engagement), scikit-learn's DBSCAN, scipy's cKDTree, and thresholds read off the
+paper's figures.
 
 Size: 200 bends, as the paper (with 40-60 bends the Fig. 14 criterion is a coin toss and Fig. 11's band median
 drops below 10: coverage effects of a small D). The plant's random draws are truncated by resampling (lock position
@@ -181,7 +182,8 @@ def _sk_dbscan(X, k, m):
 @pytest.mark.parametrize("finger", FINGERS)
 def test_fig13_tuned_pair_by_sklearn(models, lattice_D, finger):
     """DBSCAN(D, Eps, MinPts) gives 1 cluster and 0 outliers; no m <= MaxPts passes at Eps - DeltaEps (checked at
-    m = 1: by SPEC 1.3's monotonicity a larger m passing implies m = 1 passes); MinPts + 1 fails at Eps."""
+    m = 1: by monotonicity, docs/method.md section 3, a larger m passing implies m = 1 passes); MinPts + 1 fails
+    at Eps."""
     m = models[finger]
     D = lattice_D[finger]
     assert m.n_points_ == D.shape[0]
@@ -199,7 +201,8 @@ def test_fig13_tuned_pair_by_sklearn(models, lattice_D, finger):
     assert res["at"] == (1, 0), msg
     assert res["below"] is None or res["below"] != (1, 0), msg
     assert "more" not in res or res["more"] != (1, 0), msg
-    # SPEC's rounding of the thresholds, from the tuned pair (RoundUp on the DeltaEps grid, RoundDown, >= 1)
+    # the rounding of the thresholds (docs/method.md section 3), from the tuned pair (RoundUp on the DeltaEps
+    # grid, RoundDown, >= 1)
     f = Fraction(str(FOS))
     assert round(m.t_eps_ / RES) == math.ceil(k * f) and m.t_min_pts_ == max(1, math.floor(m.min_pts_ * f)), msg
 
@@ -245,7 +248,7 @@ def test_untouched_fingers_never_flagged_in_held_out_touch_runs(models, seed):
 
 
 def test_fig9_per_finger_models(models, lattice_D, held):
-    """Fig. 9 / SPEC 4.14: the per-finger (tEps, tMinPts) pairs or D's differ, and the per-finger D matters:
+    """Fig. 9 (one model per finger): the per-finger (tEps, tMinPts) pairs or D's differ, and the per-finger D matters:
     finger 1's model flags most of finger 2's held-out no-contact runs, finger 2's own model (nearly) none."""
     m1, m2 = models[1], models[2]
     pairs = {1: (m1.t_eps_, m1.t_min_pts_), 2: (m2.t_eps_, m2.t_min_pts_)}

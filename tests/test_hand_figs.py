@@ -1,7 +1,8 @@
-"""SPEC section 3's acceptance criteria for Figs. 7, 8 and 9, on the shipped diagrams with small ensembles.
+"""The acceptance criteria for Figs. 7, 8 and 9 (targets read off the paper's figures), on the shipped diagrams
+with small ensembles.
 
 Every metric is computed here from the logged E, L and lock signals (not with reports/bends.py) and compared
-with SPEC's thresholds.
+with those targets.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""HandPlant (SPEC 2) called directly: integrator against solve_ivp, energy and force balances, self-lock,
+"""HandPlant (docs/model.md) called directly: integrator against solve_ivp, energy and force balances, self-lock,
 determinism, lock draws, parameter errors.
 
 References are computed independently of blocks/hand (tests/hand_reference.py): the kinematics re-derived with

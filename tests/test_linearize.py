@@ -17,7 +17,8 @@ TS = 1e-3
 
 
 def reference_models():
-    """REFERENCE loop by hand: ZOH plant and the PID's parallel forward-Euler C(z) as a transfer function."""
+    """The reference loop (plant 1/(s+1)^2) by hand: ZOH plant and the PID's parallel forward-Euler C(z) as a
+    transfer function."""
     Pd = control.c2d(control.ss(control.tf([1], [1, 2, 1])), TS, "zoh")
     z = control.tf([1, 0], [1], TS)
     Kp, Ki, Kd, N = 2.0, 1.0, 0.05, 100.0

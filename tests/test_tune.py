@@ -1,5 +1,6 @@
 """sim.tune and sim.identify: the tuning rules against their published formulas and worked examples, the margin
-design against python-control, the analysis against REFERENCE numbers, the fits and the relay test."""
+design against python-control, the analysis against numbers computed independently with python-control 0.10.2,
+the fits and the relay test."""
 
 import math
 from pathlib import Path
@@ -96,7 +97,7 @@ def test_imc_and_tyreus_luyben_formulas():
     assert tune.rule_tyreus_luyben("PID", 8.8, 6.3) == pytest.approx((4.0, 13.86, 1.0))
 
 
-# ---------------------------------------------------------------------- analysis against REFERENCE
+# ------------------------------------ analysis against python-control 0.10.2 numbers, computed independently
 def reference_plant():
     return control.c2d(control.ss(control.tf([1], [1, 2, 1])), TS, "zoh")
 
