@@ -119,16 +119,14 @@ def _print_run_summary(diagram, result, out) -> None:
     tm = info["timings"]
     print(f"{diagram.title}: {info['ticks']} ticks of {info['dt']:g} s, {n} member{'s' if n > 1 else ''}, "
           f"seed {info['seed']}; ran in {tm['run_s']:.3f} s ({tm['us_per_tick']:.2f} us/tick)")
-    for name in result.names[:12]:
-        v = result[name]
-        last = v[..., -1]
-        if last.ndim == 0:
-            print(f"  {name:<24} final {float(last):.6g}")
+    final = result.final_values()           # per component: hand.obj[0], hand.obj[1], ...
+    for label, last in list(final.items())[:12]:
+        if isinstance(last, float):
+            print(f"  {label:<24} final {last:.6g}")
         else:
-            print(f"  {name:<24} final mean {float(last.mean()):.6g}  [{float(last.min()):.6g}, "
-                  f"{float(last.max()):.6g}]")
-    if len(result.names) > 12:
-        print(f"  ... and {len(result.names) - 12} more signals")
+            print(f"  {label:<24} final mean {last['mean']:.6g}  [{last['min']:.6g}, {last['max']:.6g}]")
+    if len(final) > 12:
+        print(f"  ... and {len(final) - 12} more signal components")
     for text in _domain_summaries(diagram, result):
         print(text)
     print(f"results in {out}/")

@@ -3,7 +3,8 @@
 A run folder holds:
 - ``signals.npz``: key ``t`` (s) plus one key per logged signal (``plant.y``), time on the last axis, the ensemble
   axis first when more than one member ran;
-- ``signals.csv``: the same for a single run, one column per signal (``t`` first);
+- ``signals.csv``: the same for a single run, one column per scalar signal or per component of a vector signal
+  (``hand.obj[0]``, ``hand.obj[1]``, ...: the syntax checks use to name a component), ``t`` first;
 - ``config.yaml``: the resolved configuration (every ``$name`` and ``--set`` applied), enough to rerun it;
 - ``summary.json``: seed, ensemble, timings, versions, final values, and why the run stopped if it did;
 - ``*.png`` with ``--plot``.
@@ -59,13 +60,23 @@ class RunResult:
     def select(self, pattern: str) -> dict[str, np.ndarray]:
         return {k: v for k, v in self.signals.items() if fnmatch.fnmatchcase(k, pattern)}
 
-    def summary(self) -> dict:
+    def components(self):
+        """(label, series) per scalar component of every signal, in order; see :func:`components`."""
+        for name, value in self.signals.items():
+            yield from components(name, value, self.n_members)
+
+    def final_values(self) -> dict:
+        """Last sample per component label: a float for a single run, else mean/min/max over the members."""
         final = {}
-        for k, v in self.signals.items() if len(self.t) else ():     # a run stopped at tick 0 has no final value
+        for label, v in self.components() if len(self.t) else ():   # a run stopped at tick 0 has no final value
             last = np.asarray(v)[..., -1]
-            final[k] = float(last) if last.ndim == 0 else {"mean": float(np.mean(last)), "min": float(np.min(last)),
-                                                            "max": float(np.max(last))}
-        return {**self.info, "signals": list(self.signals), "final": final, "versions": versions()}
+            final[label] = float(last) if last.ndim == 0 else {"mean": float(np.mean(last)),
+                                                               "min": float(np.min(last)),
+                                                               "max": float(np.max(last))}
+        return final
+
+    def summary(self) -> dict:
+        return {**self.info, "signals": list(self.signals), "final": self.final_values(), "versions": versions()}
 
     # ------------------------------------------------------------------ files
     def save(self, folder, plot: bool = False) -> Path:
@@ -73,7 +84,7 @@ class RunResult:
         folder.mkdir(parents=True, exist_ok=True)
         arrays = {"t": self.t, **self.signals}
         atomic_writer(folder / "signals.npz", lambda tmp: np.savez_compressed(tmp, **arrays))
-        if self.n_members == 1 and all(np.asarray(v).ndim == 1 for v in self.signals.values()):
+        if self.n_members == 1:
             atomic_write_text(folder / "signals.csv", self.to_csv())
         if self.config is not None:
             import yaml
@@ -86,8 +97,11 @@ class RunResult:
     def to_csv(self) -> str:
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["t"] + self.names)
-        cols = [self.t] + [np.asarray(v, dtype=float) for v in self.signals.values()]
+        labels, cols = ["t"], [self.t]
+        for label, v in self.components():
+            labels.append(label)
+            cols.append(np.asarray(v, dtype=float))
+        w.writerow(labels)
         for row in zip(*cols):
             w.writerow([repr(float(x)) for x in row])
         return buf.getvalue()
@@ -122,6 +136,24 @@ class RunResult:
             plt.close(fig)
             paths.append(path)
         return paths
+
+
+def components(name: str, value, n_members: int = 1):
+    """Yield (label, series) per scalar component of one logged signal, time last in each series.
+
+    A scalar signal yields itself under its name. A vector signal of shape ``(n, ticks)`` (``(members, n, ticks)``
+    for an ensemble) yields ``name[0]`` ... ``name[n-1]``, the labels checks accept (:class:`sim.checks.Ref`);
+    a higher-rank signal yields ``name[i,j]`` per element in C order.
+    """
+    from .checks import Ref
+    v = np.asarray(value)
+    shape = v.shape[(1 if n_members > 1 else 0):-1]
+    if not shape:
+        yield name, v
+        return
+    for idx in np.ndindex(shape):
+        label = str(Ref(name, idx[0])) if len(idx) == 1 else f"{name}[{','.join(map(str, idx))}]"
+        yield label, v[(Ellipsis,) + idx + (slice(None),)]
 
 
 def load(folder) -> RunResult:

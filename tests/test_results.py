@@ -62,3 +62,42 @@ def test_missing_signal_name_suggests():
     r = sim.run(loads(NOISY))
     with pytest.raises(KeyError, match="did you mean 'w.y'"):
         r["w.yy"]
+
+
+def test_vector_signal_writes_one_csv_column_per_component(tmp_path):
+    import csv
+    import json
+    r = sim.run(loads(NOISY))
+    r.save(tmp_path / "run")
+    with open(tmp_path / "run" / "signals.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["t", "w.y", "v.y[0]", "v.y[1]", "v.y[2]"]
+    assert len(rows) == 1 + 200
+    table = np.array(rows[1:], dtype=float)
+    np.testing.assert_array_equal(table[:, 0], r.t)
+    np.testing.assert_array_equal(table[:, 1], r["w.y"])           # repr() round-trips floats exactly
+    np.testing.assert_array_equal(table[:, 2:], np.tile([1.0, -2.0, 3.0], (200, 1)))
+    final = json.loads((tmp_path / "run" / "summary.json").read_text())["final"]
+    assert final == {"w.y": float(r["w.y"][-1]), "v.y[0]": 1.0, "v.y[1]": -2.0, "v.y[2]": 3.0}
+
+
+def test_component_labels_are_the_ones_checks_accept():
+    from sim.checks import _parse_ref
+    r = sim.run(loads(NOISY), ensemble=3)
+    labels = [label for label, _ in r.components()]
+    assert labels == ["w.y", "v.y[0]", "v.y[1]", "v.y[2]"]
+    final = r.summary()["final"]
+    assert final["v.y[1]"] == {"mean": -2.0, "min": -2.0, "max": -2.0}
+    last = r["w.y"][:, -1]
+    assert final["w.y"] == {"mean": float(last.mean()), "min": float(last.min()), "max": float(last.max())}
+    for label, series in r.components():      # the checks module reads the same series under each label
+        np.testing.assert_array_equal(_parse_ref(label).series(r), series)
+
+
+def test_run_prints_final_value_per_component(tmp_path, capsys):
+    from sim.cli import main
+    path = tmp_path / "noisy.yaml"
+    path.write_text(NOISY)
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 0
+    text = capsys.readouterr().out
+    assert "v.y[0]" in text and "v.y[2]" in text and "final -2" in text
