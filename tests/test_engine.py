@@ -349,3 +349,58 @@ def test_blocks_get_their_path_as_name_in_errors():
     d.connect("c.y", "loop.u")
     with pytest.raises(UserError, match=r"LTI: block loop\.plant: the discrete system has dt = 0\.01 s"):
         sim.run(d)
+
+
+CHUNKY = """
+dt: 1.0e-3
+duration: 1.237
+seed: 5
+blocks:
+  w:     {type: Noise, std: 0.5}
+  r:     {type: Step, final: 1.0}
+  pid:   {type: PID, kp: 2.0, ki: 1.0, kd: 0.01, period: 3, offset: 1}
+  hold:  {type: ZeroOrderHold, period: 7, offset: 2}
+  u:     {type: Sum, signs: "++"}
+  plant: {type: LTI, sys: {tf: [[1.0], [0.05, 1.0]]}}
+wires: [r.y -> pid.r, plant.y -> pid.y, pid.u -> hold.u, hold.y -> u.u1, w.y -> u.u2, u.y -> plant.u]
+log: [plant.y, w.y, pid.u, hold.y]
+"""
+
+
+def test_chunked_run_with_progress_bar_is_bit_identical_to_one_chunk(monkeypatch, capsys):
+    """The engine returns to Python between chunks (Ctrl-C, progress bar): held outputs of slower blocks, their
+    offsets and the noise streams carry across chunk ends. Many 64-tick chunks with the progress bar on give the
+    same bits as the whole run in one call of the generated loop."""
+    from sim import engine
+    d = loads(CHUNKY)
+    calls = []
+    real = engine._run_chunks
+
+    def one_chunk(compiled, loop, K, states, held, bar):
+        calls.append(("one", bar))
+        k, bad = loop(0, K, compiled.dt, states, held)
+        return k, bad, None
+
+    def counted(compiled, loop, K, states, held, bar):
+        calls.append(("chunked", bar))
+        sizes = []
+
+        def counting(k0, k1, *rest):
+            sizes.append(k1 - k0)
+            return loop(k0, k1, *rest)
+        out = real(compiled, counting, K, states, held, bar)
+        calls.append(sizes)
+        return out
+
+    monkeypatch.setattr(engine, "_run_chunks", one_chunk)
+    whole = sim.run(d, ensemble=3)
+    monkeypatch.setattr(engine, "CHUNK_SECONDS", 0.0)      # never doubles: chunks of 64 ticks, the last partial
+    monkeypatch.setattr(engine, "_run_chunks", counted)
+    chunked = sim.run(d, ensemble=3, progress=True)
+    assert calls[0] == ("one", None) and calls[1][0] == "chunked" and calls[1][1] is not None
+    assert calls[2] == [64] * (1237 // 64) + [1237 % 64]
+    assert "tick" in capsys.readouterr().err                 # the tqdm bar was drawn on stderr
+    for name in ("plant.y", "w.y", "pid.u", "hold.y"):
+        assert whole[name].shape == (3, 1237)
+        assert np.array_equal(whole[name], chunked[name]), name
+    assert np.std(whole["w.y"]) > 0.1 and np.ptp(whole["hold.y"]) > 0.1       # the signals are not trivial

@@ -362,3 +362,37 @@ def test_docstrings_document_parameters_and_modules_export_blocks():
         assert issubclass(cls, Block)
         docs = cls.parameter_docs()
         assert set(docs) == set(cls.parameters()) and all(docs.values()), name
+
+
+# ---------------------------------------------------------------------- foh and backward_diff in closed form
+def filter_by_hand(b0, b1, a1, u):
+    """y_k = a1 y_{k-1} + b0 u_k + b1 u_{k-1} from rest: a first-order discrete filter written out here."""
+    yp, up, out = 0.0, 0.0, []
+    for uk in u:
+        yp = a1 * yp + b0 * uk + b1 * up
+        up = uk
+        out.append(yp)
+    return out
+
+
+def test_backward_diff_of_a_lag_and_an_integrator_in_closed_form():
+    # s -> (z - 1)/(z Ts): 1/(s+a) gives y_k = (y_{k-1} + Ts u_k)/(1 + a Ts); 1/s gives y_k = y_{k-1} + Ts u_k
+    a, dt = 3.0, 0.02
+    y = simulate(LTI(sys={"tf": [[1], [1, a]]}, method="backward_diff"), dt, [U])
+    np.testing.assert_allclose(y, filter_by_hand(dt / (1 + a * dt), 0.0, 1 / (1 + a * dt), U), rtol=0, atol=1e-12)
+    y = simulate(LTI(sys={"tf": [[1], [1, 0]]}, method="backward_diff"), dt, [U])
+    np.testing.assert_allclose(y, np.cumsum(dt * U), rtol=0, atol=1e-12)
+
+
+def test_foh_of_a_lag_and_an_integrator_in_closed_form():
+    # triangle hold H(z) = (z - 1)^2/(z Ts) Z{G(s)/s^2}. For G = 1/(s+a), with e = exp(-a Ts):
+    # H(z) = (b0 z + b1)/(z - e), b0 = (a Ts + e - 1)/(a^2 Ts), b1 = (1 - e - a Ts e)/(a^2 Ts); for G = 1/s the
+    # trapezoid, y_k = y_{k-1} + Ts/2 (u_k + u_{k-1})
+    a, dt = 3.0, 0.02
+    e = math.exp(-a * dt)
+    b0, b1 = (a * dt + e - 1) / (a * a * dt), (1 - e - a * dt * e) / (a * a * dt)
+    y = simulate(LTI(sys={"tf": [[1], [1, a]]}, method="foh"), dt, [U])
+    np.testing.assert_allclose(y, filter_by_hand(b0, b1, e, U), rtol=0, atol=1e-12)
+    assert (b0 + b1) / (1 - e) == pytest.approx(1 / a)          # the formula's own DC gain, 1/a as G(0)
+    y = simulate(LTI(sys={"tf": [[1], [1, 0]]}, method="foh"), dt, [U])
+    np.testing.assert_allclose(y, filter_by_hand(dt / 2, dt / 2, 1.0, U), rtol=0, atol=1e-12)
