@@ -404,3 +404,37 @@ def test_chunked_run_with_progress_bar_is_bit_identical_to_one_chunk(monkeypatch
         assert whole[name].shape == (3, 1237)
         assert np.array_equal(whole[name], chunked[name]), name
     assert np.std(whole["w.y"]) > 0.1 and np.ptp(whole["hold.y"]) > 0.1       # the signals are not trivial
+
+
+def test_exported_input_fans_out_to_two_inner_ports_and_through_a_nested_subsystem():
+    """One exported input driving two inner ports: both see the outer signal every tick; an outer subsystem whose
+    exported input drives an inner subsystem's fan-out input and one of its own blocks reaches all three."""
+    d = loads("""
+dt: 0.5
+duration: 3.0
+subsystems:
+  pair:
+    blocks: {g1: {type: Gain, k: 2.0}, g2: {type: Gain, k: -3.0}, add: {type: Sum, signs: "++"}}
+    wires: [g1.y -> add.u1, g2.y -> add.u2]
+    inputs: {u: [g1.u, g2.u]}
+    outputs: {y1: g1.y, y2: g2.y, sum: add.y}
+  outer:
+    blocks: {p: {type: pair}, g3: {type: Gain, k: 10.0}}
+    inputs: {v: [p.u, g3.u]}
+    outputs: {y1: p.y1, y2: p.y2, y3: g3.y}
+blocks:
+  r: {type: Ramp, slope: 1.0}
+  s: {type: pair}
+  o: {type: outer}
+wires: [r.y -> s.u, r.y -> o.v]
+log: [r.y, s.y1, s.y2, s.sum, o.y1, o.y2, o.y3]
+""")
+    flat = d.flatten()
+    assert sorted(flat.resolve_inputs("o.v")) == ["o.g3.u", "o.p.g1.u", "o.p.g2.u"]
+    r = sim.run(d)
+    ramp = 0.5 * np.arange(6)
+    assert np.array_equal(r["r.y"], ramp)
+    assert np.array_equal(r["s.y1"], 2.0 * ramp) and np.array_equal(r["s.y2"], -3.0 * ramp)
+    assert np.array_equal(r["s.sum"], 2.0 * ramp - 3.0 * ramp)
+    assert np.array_equal(r["o.y1"], 2.0 * ramp) and np.array_equal(r["o.y2"], -3.0 * ramp)
+    assert np.array_equal(r["o.y3"], 10.0 * ramp)
