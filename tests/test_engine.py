@@ -438,3 +438,30 @@ log: [r.y, s.y1, s.y2, s.sum, o.y1, o.y2, o.y3]
     assert np.array_equal(r["s.sum"], 2.0 * ramp - 3.0 * ramp)
     assert np.array_equal(r["o.y1"], 2.0 * ramp) and np.array_equal(r["o.y2"], -3.0 * ramp)
     assert np.array_equal(r["o.y3"], 10.0 * ramp)
+
+
+def test_leaf_blocks_with_an_offset_in_a_run():
+    """period p, offset o: due at k mod p = o (docs/method.md section 1), outputs computed at k = 0 as well, held
+    otherwise; a stateful block updates only when due."""
+    d = loads("""
+dt: 1.0
+duration: 10.0
+blocks:
+  r: {type: Ramp, slope: 1.0, initial: 1.0}
+  z: {type: ZeroOrderHold, period: 3, offset: 2}
+  d: {type: UnitDelay, initial: -1.0, period: 4, offset: 1}
+wires: [r.y -> z.u, r.y -> d.u]
+log: [r.y, z.y, d.y]
+""")
+    r = sim.run(d)
+    ramp = [1.0 + k for k in range(10)]
+    assert r["r.y"].tolist() == ramp
+    held, delayed, x = [], [], -1.0
+    for k in range(10):            # the tick semantics written out: outputs when due (and at k = 0), then update
+        due3, due4 = k % 3 == 2, k % 4 == 1
+        held.append(ramp[k] if due3 or k == 0 else held[-1])
+        delayed.append(x if due4 or k == 0 else delayed[-1])
+        if due4:
+            x = ramp[k]
+    assert r["z.y"].tolist() == held == [1, 1, 3, 3, 3, 6, 6, 6, 9, 9]
+    assert r["d.y"].tolist() == delayed == [-1, -1, -1, -1, -1, 2, 2, 2, 2, 6]
