@@ -33,6 +33,8 @@ def register(commands) -> None:
     p.add_argument("--seed", type=int, help="seed of the run")
     p.add_argument("--duration", type=float, help="simulated time, s")
     p.add_argument("--plot", action="store_true", help="also write one PNG per block")
+    p.add_argument("--compress", action="store_true",
+                   help="deflate signals.npz (about 4x smaller, about 17x slower to write and 4-8x to read)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--workers", type=int, help="split the ensemble across this many local processes")
     p.add_argument("--scheduler", metavar="ADDRESS", help="split the ensemble over a Dask cluster at ADDRESS")
@@ -89,10 +91,10 @@ def cmd_run(args) -> int:
     except SimulationError as e:
         if e.result is None:
             raise
-        e.result.save(out)           # never lose what was computed
+        e.result.save(out, compress=args.compress)           # never lose what was computed
         raise type(e)(f"{e.message} (partial results in {out}/)", e.where, e.result) from e.__cause__
     checks = _evaluate_checks(diagram, result, path, args.set)
-    result.save(out, plot=args.plot)
+    result.save(out, plot=args.plot, compress=args.compress, log=None if args.quiet else sys.stderr)
     if not args.quiet:
         _print_run_summary(diagram, result, out)
         if checks:
@@ -129,7 +131,8 @@ def _print_run_summary(diagram, result, out) -> None:
         print(f"  ... and {len(final) - 12} more signal components")
     for text in _domain_summaries(diagram, result):
         print(text)
-    print(f"results in {out}/")
+    save_s = tm.get("save_s")
+    print(f"results in {out}/" + ("" if save_s is None else f" (saved in {save_s:.2f} s)"))
 
 
 def _domain_summaries(diagram, result) -> list[str]:

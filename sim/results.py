@@ -2,7 +2,9 @@
 
 A run folder holds:
 - ``signals.npz``: key ``t`` (s) plus one key per logged signal (``plant.y``), time on the last axis, the ensemble
-  axis first when more than one member ran;
+  axis first when more than one member ran; stored uncompressed by default (``compress=True``, ``graspsim run
+  --compress``, deflates it: on a 200-member finger bend, 374 MB, uncompressed wrote 17-18x and read 4-8x
+  faster than compressed, for 3.9x the size; docs/readme/harden2.md has the figures). :func:`load` reads both;
 - ``signals.csv``: the same for a single run, one column per scalar signal or per component of a vector signal
   (``hand.obj[0]``, ``hand.obj[1]``, ...: the syntax checks use to name a component), ``t`` first;
 - ``config.yaml``: the resolved configuration (every ``$name`` and ``--set`` applied), enough to rerun it;
@@ -19,6 +21,7 @@ import fnmatch
 import io
 import json
 import platform
+import time
 from pathlib import Path
 
 import numpy as np
@@ -79,17 +82,36 @@ class RunResult:
         return {**self.info, "signals": list(self.signals), "final": self.final_values(), "versions": versions()}
 
     # ------------------------------------------------------------------ files
-    def save(self, folder, plot: bool = False) -> Path:
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the time vector and every signal in memory (about the size of an uncompressed signals.npz)."""
+        return int(self.t.nbytes + sum(np.asarray(v).nbytes for v in self.signals.values()))
+
+    def save(self, folder, plot: bool = False, compress: bool = False, log=None) -> Path:
+        """Write the run folder; ``info["timings"]["save_s"]`` (recorded in summary.json) is the time taken by
+        signals.npz, signals.csv and config.yaml. ``log``: a text stream that gets one line, "saving N MB to
+        folder/ ... saved in X s", so a long save is not a silent wait."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
+        if log is not None:
+            mb = self.nbytes / 1e6
+            print(f"saving {mb:.{0 if mb >= 10 else 1}f} MB{' (compressing)' if compress else ''} to {folder}/ ...",
+                  end="", file=log, flush=True)
+        t0 = time.perf_counter()
         arrays = {"t": self.t, **self.signals}
-        atomic_writer(folder / "signals.npz", lambda tmp: np.savez_compressed(tmp, **arrays))
+        savez = np.savez_compressed if compress else np.savez
+        atomic_writer(folder / "signals.npz", lambda tmp: savez(tmp, **arrays))
         if self.n_members == 1:
             atomic_write_text(folder / "signals.csv", self.to_csv())
         if self.config is not None:
             import yaml
             atomic_write_text(folder / "config.yaml", yaml.safe_dump(self.config, sort_keys=False))
+        save_s = time.perf_counter() - t0
+        self.info["timings"] = {**self.info.get("timings", {}), "save_s": save_s}
+        self.info["compressed"] = bool(compress)
         atomic_write_text(folder / "summary.json", json.dumps(_jsonable(self.summary()), indent=2))
+        if log is not None:
+            print(f" saved in {save_s:.2f} s", file=log, flush=True)
         if plot:
             self.plot(folder)
         return folder
@@ -157,7 +179,7 @@ def components(name: str, value, n_members: int = 1):
 
 
 def load(folder) -> RunResult:
-    """Read a run folder written by :meth:`RunResult.save` (or a ``signals.npz`` path)."""
+    """Read a run folder written by :meth:`RunResult.save` (or a ``signals.npz`` path), compressed or not."""
     folder = Path(folder)
     path = folder if folder.suffix == ".npz" else folder / "signals.npz"
     if not path.exists():

@@ -101,3 +101,43 @@ def test_run_prints_final_value_per_component(tmp_path, capsys):
     assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 0
     text = capsys.readouterr().out
     assert "v.y[0]" in text and "v.y[2]" in text and "final -2" in text
+
+
+@pytest.mark.parametrize("compress", [False, True])
+def test_save_round_trip_either_form_and_records_save_time(tmp_path, compress):
+    import io
+    import json
+    import zipfile
+    r = sim.run(loads(NOISY), ensemble=3)
+    log = io.StringIO()
+    r.save(tmp_path / "run", compress=compress, log=log)
+    with zipfile.ZipFile(tmp_path / "run" / "signals.npz") as z:     # the form asked for is the form written
+        kinds = {i.compress_type for i in z.infolist()}
+    assert kinds == ({zipfile.ZIP_DEFLATED} if compress else {zipfile.ZIP_STORED})
+    back = sim.results.load(tmp_path / "run")
+    assert back.names == r.names and np.array_equal(back.t, r.t)
+    for name in r.names:
+        assert np.array_equal(back[name], r[name]) and back[name].dtype == r[name].dtype
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["compressed"] is compress
+    assert 0 < summary["timings"]["save_s"] < 60 and summary["timings"]["run_s"] > 0
+    mb = (r.t.nbytes + sum(v.nbytes for v in r.signals.values())) / 1e6       # 21 kB: "saving 0.0 MB"
+    line = log.getvalue()
+    assert line.count("\n") == 1 and line.startswith(f"saving {mb:.1f} MB") and "saved in" in line
+
+
+def test_run_cli_announces_the_save_and_compress_flag(tmp_path, capsys):
+    import json
+    import zipfile
+    from sim.cli import main
+    path = tmp_path / "noisy.yaml"
+    path.write_text(NOISY)
+    assert main(["run", str(path), "--out", str(tmp_path / "a"), "--compress"]) == 0
+    out, err = capsys.readouterr()
+    assert "saving" in err and "saved in" in err and "(saved in" in out
+    with zipfile.ZipFile(tmp_path / "a" / "signals.npz") as z:
+        assert {i.compress_type for i in z.infolist()} == {zipfile.ZIP_DEFLATED}
+    assert json.loads((tmp_path / "a" / "summary.json").read_text())["timings"]["save_s"] > 0
+    assert main(["run", str(path), "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    out, err = capsys.readouterr()
+    assert out == "" and err == ""
