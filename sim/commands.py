@@ -33,6 +33,8 @@ def register(commands) -> None:
     p.add_argument("--seed", type=int, help="seed of the run")
     p.add_argument("--duration", type=float, help="simulated time, s")
     p.add_argument("--plot", action="store_true", help="also write one PNG per block")
+    p.add_argument("--compress", action="store_true",
+                   help="deflate signals.npz (about 4x smaller, about 17x slower to write and 4-8x to read)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--workers", type=int, help="split the ensemble across this many local processes")
     p.add_argument("--scheduler", metavar="ADDRESS", help="split the ensemble over a Dask cluster at ADDRESS")
@@ -89,10 +91,10 @@ def cmd_run(args) -> int:
     except SimulationError as e:
         if e.result is None:
             raise
-        e.result.save(out)           # never lose what was computed
+        e.result.save(out, compress=args.compress)           # never lose what was computed
         raise type(e)(f"{e.message} (partial results in {out}/)", e.where, e.result) from e.__cause__
     checks = _evaluate_checks(diagram, result, path, args.set)
-    result.save(out, plot=args.plot)
+    result.save(out, plot=args.plot, compress=args.compress, log=None if args.quiet else sys.stderr)
     if not args.quiet:
         _print_run_summary(diagram, result, out)
         if checks:
@@ -119,19 +121,18 @@ def _print_run_summary(diagram, result, out) -> None:
     tm = info["timings"]
     print(f"{diagram.title}: {info['ticks']} ticks of {info['dt']:g} s, {n} member{'s' if n > 1 else ''}, "
           f"seed {info['seed']}; ran in {tm['run_s']:.3f} s ({tm['us_per_tick']:.2f} us/tick)")
-    for name in result.names[:12]:
-        v = result[name]
-        last = v[..., -1]
-        if last.ndim == 0:
-            print(f"  {name:<24} final {float(last):.6g}")
+    final = result.final_values()           # per component: hand.obj[0], hand.obj[1], ...
+    for label, last in list(final.items())[:12]:
+        if isinstance(last, float):
+            print(f"  {label:<24} final {last:.6g}")
         else:
-            print(f"  {name:<24} final mean {float(last.mean()):.6g}  [{float(last.min()):.6g}, "
-                  f"{float(last.max()):.6g}]")
-    if len(result.names) > 12:
-        print(f"  ... and {len(result.names) - 12} more signals")
+            print(f"  {label:<24} final mean {last['mean']:.6g}  [{last['min']:.6g}, {last['max']:.6g}]")
+    if len(final) > 12:
+        print(f"  ... and {len(final) - 12} more signal components")
     for text in _domain_summaries(diagram, result):
         print(text)
-    print(f"results in {out}/")
+    save_s = tm.get("save_s")
+    print(f"results in {out}/" + ("" if save_s is None else f" (saved in {save_s:.2f} s)"))
 
 
 def _domain_summaries(diagram, result) -> list[str]:
