@@ -16,7 +16,7 @@ def yaml_blocks():
 
 
 def test_readme_reference_diagram_runs_like_the_shipped_one():
-    text = yaml_blocks()[0]
+    text = next(b for b in yaml_blocks() if b.startswith("name: pid-step"))    # the YAML reference's example
     readme = sim.run(loads(text, name="README.md"))
     shipped = sim.run(sim.load(ROOT / "diagrams" / "pid_step.yaml"))
     assert readme.names == shipped.names
