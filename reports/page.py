@@ -34,7 +34,11 @@ class ReportPage:
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
         plt.close(fig)
-        self._items.append(("figure", name, buf.getvalue(), caption))
+        self._items.append(("figure", name, buf.getvalue(), caption, "png"))
+
+    def image(self, data: bytes, name: str, ext: str = "gif", caption: str = "") -> None:
+        """Add an encoded image (e.g. an animated GIF): written as ``name.ext`` and embedded like a figure."""
+        self._items.append(("figure", name, data, caption, ext))
 
     def write(self, folder) -> Path:
         """Write index.html, report.md and one PNG per figure into ``folder``; returns the HTML path."""
@@ -56,11 +60,11 @@ class ReportPage:
                               for r in rows)
                 body.append(f"<table><tr>{th}</tr>{trs}</table>")
             else:
-                _, name, png, caption = item
-                atomic_write_bytes(folder / f"{name}.png", png)
-                md += [f"![{caption or name}]({name}.png)", "", f"*{caption}*" if caption else "", ""]
-                b64 = base64.b64encode(png).decode()
-                body.append(f'<figure><img src="data:image/png;base64,{b64}" alt="{html.escape(name)}">'
+                _, name, data, caption, ext = item
+                atomic_write_bytes(folder / f"{name}.{ext}", data)
+                md += [f"![{caption or name}]({name}.{ext})", "", f"*{caption}*" if caption else "", ""]
+                b64 = base64.b64encode(data).decode()
+                body.append(f'<figure><img src="data:image/{ext};base64,{b64}" alt="{html.escape(name)}">'
                             f"<figcaption>{html.escape(caption)}</figcaption></figure>")
         style = ("body{font-family:sans-serif;max-width:1000px;margin:2em auto;padding:0 1em}"
                  "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}"

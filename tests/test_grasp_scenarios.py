@@ -1,13 +1,14 @@
 """The stable grasp on the shipped diagrams: the acceptance criteria of the paper's Figs. 22, 23 and 24, computed here
-from the plant's ground truth (true contact forces, fingertip and object positions), plus an ensemble's success
+from the plant's ground truth (true contact forces, fingertip and object positions; the metric code is
+reports/grasp_criteria.py, shared with ``graspsim report grasp``), plus an ensemble's success
 rate, the phase logic's monotonicity and the PID switches.
 
 Every scenario runs once per session (one ensemble each, cached) and every metric is printed (``-rP`` or ``-s``
 shows them). Thresholds are the project's (docs/grasp.md):
 
 - Fig. 22, detection: each finger detected <= 10 samples after its first true contact force before the lock zone
-  (<= 60 in it and after it: see LOCK_ZONE), with a true tip force <= 1 N at detection; E moves <= 0.5 mm after detection and, once the
-  finger has stopped, stays within +-0.05 mm through Phase 2 (for >= 98 % of the fingers: see the test); Phase 3
+  (<= 60 in it and after it: LOCK_ZONE), with a true tip force <= 1 N at detection; E moves <= 0.5 mm after
+  detection and, once the finger has stopped, stays within +-0.05 mm through Phase 2 (for >= 98 % of the fingers: see the test); Phase 3
   begins on the last finger's detection.
 - Fig. 23, force tracking, from 2 s after Phase 3 begins: |F_est - F_d| <= max(5 % F_d, 0.25 N) throughout, RMS
   <= 0.2 N, the true force within 20 % of the target on average (gated on the pre-lock object; printed for the
@@ -27,16 +28,13 @@ import numpy as np
 import pytest
 
 import sim
+# the metrics themselves are shared with `graspsim report grasp`
+from reports.grasp_criteria import fig22, fig23, fig24, first
 
 ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
-DT = 1e-3
 N_PRELOCK = 50                # the success-rate ensemble: random object pose, lock draws and noise
 N_OTHER = 2                   # the other objects: members run alone
-#: E (mm) from which some bends of a finger's contact model have locked: the lock mean - 0.8 mm (the draw's
-#: truncation) - 2 lock-ramp widths (0.25 mm), per finger. Below it the model's band is single and narrow ("pre-lock",
-#: <= 10 samples); from it on both branches are in the data, as after the lock (<= 60 samples).
-LOCK_ZONE = (44.6 - 1.3, 45.4 - 1.3, 45.0 - 1.3)
 
 
 def run(name, ensemble, seed=0, duration=None, sets=()):
@@ -77,36 +75,6 @@ def members(runs):
     return [getter(r, k) for r in runs for k in range(r.n_members)]
 
 
-def first(mask):
-    idx = np.flatnonzero(mask)
-    return int(idx[0]) if idx.size else None
-
-
-# ---------------------------------------------------------------------- the criteria, from ground truth
-def fig22(g):
-    """Detection metrics of one member, per finger."""
-    k3 = first(g("phase.phase1") >= 3)
-    out = {"k3": k3, "fingers": []}
-    for i in (1, 2, 3):
-        kd = first(g(f"finger{i}.contact"))
-        kt = first(g(f"hand.fn{i}") > 0)
-        E = g(f"hand.E{i}")
-        if kd is None or kt is None or kd < kt:        # never detected, never touched, or detected untouched
-            out["fingers"].append({"lag": None, "post": None, "F_tip": None, "moved": None, "drift": None,
-                                   "kd": kd, "false": kd is not None and (kt is None or kd < kt)})
-            continue
-        v = g(f"hand.v{i}")
-        post = bool(E[kd] >= LOCK_ZONE[i - 1])
-        end = max(k3 if k3 is not None else E.size, kd + 1)     # the last finger: its detection tick only
-        after = E[kd:end]
-        stop = kd + first(v[kd:end] == 0.0) if first(v[kd:end] == 0.0) is not None else end
-        out["fingers"].append({"lag": kd - kt, "post": post, "F_tip": float(g(f"hand.Ftip{i}")[kd]),
-                               "moved": float(np.abs(after - E[kd]).max()),
-                               "drift": float(np.abs(E[stop:end] - E[end - 1]).max()) if stop < end else 0.0,
-                               "kd": kd, "false": False})
-    return out
-
-
 def check_fig22(m):
     """The criteria on every finger of a member; a false flag (the detector firing before any contact force, at the
     low rate the contact model's own acceptance tests allow: in the lock zone) is reported, not judged here."""
@@ -117,37 +85,6 @@ def check_fig22(m):
     for f in m["fingers"]:
         assert f["lag"] <= (60 if f["post"] else 10), f
         assert f["F_tip"] <= 1.0 and f["moved"] <= 0.5, f
-
-
-def balance_residual(g, k0, k1):
-    """max_k |sum_i F_d,i u_i| with u_i = (P - X_i)/|P - X_i| on the controller's own (nominal) geometry."""
-    P = g("vf.P")[:, k0:k1]
-    tot = np.zeros_like(P)
-    for i in (1, 2, 3):
-        X = g(f"fk.X{i}")[:, k0:k1]
-        u = (P - X) / np.linalg.norm(P - X, axis=0)
-        tot += g(f"vf.Fd{i}")[k0:k1] * u
-    return float(np.linalg.norm(tot, axis=0).max())
-
-
-def fig23(g, k_end=None):
-    k3 = first(g("phase.phase1") >= 3)
-    ks = k3 + int(2.0 / DT)
-    k_end = k_end or g("phase.phase1").size
-    m = {"band": 0.0, "rms": 0.0, "true_mean": 0.0, "true_max": 0.0}
-    for i in (1, 2, 3):
-        Fd, Fe, Ft = g(f"vf.Fd{i}")[ks:k_end], g(f"finger{i}.F_est")[ks:k_end], g(f"hand.Ftip{i}")[ks:k_end]
-        m["band"] = max(m["band"], float(np.max(np.abs(Fe - Fd) / np.maximum(0.05 * Fd, 0.25))))
-        m["rms"] = max(m["rms"], float(np.sqrt(np.mean((Fe - Fd) ** 2))))
-        rel = np.abs(Ft - Fd) / Fd
-        m["true_mean"] = max(m["true_mean"], float(rel.mean()))
-        m["true_max"] = max(m["true_max"], float(rel.max()))
-    m["balance"] = balance_residual(g, k3, k_end)
-    xy = g("hand.obj")[:2, k3 + int(3.0 / DT):k_end]
-    m["speed"] = float((np.hypot(*(xy[:, 10:] - xy[:, :-10])) / (10 * DT)).max()) if xy.shape[1] > 10 else np.inf
-    m["angle"] = max(float(np.abs(g(f"hand.A{j}")[ks:k_end] - np.clip(180.0 - g(f"vf.Ad{j}")[ks:k_end], 0, 100)).max())
-                     for j in (1, 3))
-    return m
 
 
 def check_fig23(m, true_force=True):
@@ -222,23 +159,7 @@ def test_ensemble_success_rate(prelock):
 def test_fig24_push(push):
     force, runs = push
     cfg = runs[0].config["blocks"]["hand"]["disturbance"]
-    k0, k_on = int(round(cfg["start"] / DT)), int(round((cfg["start"] + cfg["ramp"]) / DT))
-    k_off = int(round(cfg["stop"] / DT))
-    k_rel = int(round((cfg["stop"] + cfg["ramp"]) / DT))
-    rows = []
-    for g in members(runs):
-        fn = np.stack([g(f"hand.fn{i}")[k_on:k_off] for i in (1, 2, 3)])
-        slip = g("hand.slip")
-        xy = g("hand.obj")[:2]
-        disp = np.hypot(xy[0] - xy[0, k0], xy[1] - xy[1, k0])
-        peak = float(disp[k0:k_rel].max())
-        back = float(disp[min(disp.size - 1, k_rel + int(3.0 / DT))])
-        row = {"fn_min": float(fn.min()), "slip": float(slip[k_rel] - slip[k0]),
-               "dropped": bool(g("hand.dropped").any()),
-               "dphi": min(float(np.ptp(g(f"hand.A{j}")[k0:k_rel])) for j in (1, 3)),
-               "dFd": min(float(np.ptp(g(f"vf.Fd{j}")[k0:k_rel])) for j in (1, 3)),
-               "peak": peak, "after 3 s": back, "returned (soft)": back <= max(0.3 * peak, 3.0)}
-        rows.append(row)
+    rows = [fig24(g, cfg) for g in members(runs)]
     report(f"Fig. 24, {force:g} N push", rows)
     for row in rows:
         assert row["fn_min"] > 0.2 and row["slip"] <= 2.0 and not row["dropped"], row
