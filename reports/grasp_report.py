@@ -60,10 +60,12 @@ def _model_path(result, finger: int, models: Path | None) -> Path | None:
         rel = result.config["blocks"][f"finger{finger}"]["model"]
     except (KeyError, TypeError):
         rel = f"models/finger{finger}.npz"
-    candidates = []
     if models is not None:
-        candidates.append(Path(models) / Path(rel).name)
-    candidates += [Path.cwd() / "diagrams" / rel, Path(__file__).resolve().parents[1] / "diagrams" / rel]
+        p = Path(models) / Path(rel).name
+        if not p.is_file():
+            raise DataError(f"--models {models}: no contact model {p.name} there")
+        return p
+    candidates = [Path.cwd() / "diagrams" / rel, Path(__file__).resolve().parents[1] / "diagrams" / rel]
     return next((p for p in candidates if p.is_file()), None)
 
 
@@ -222,7 +224,8 @@ def animation_bytes(g, t, config, max_frames=MAX_FRAMES, fps=20):
     import matplotlib.pyplot as plt
     from matplotlib import animation
     ks = np.unique(np.linspace(0, t.size - 1, min(max_frames, t.size)).round().astype(int))
-    fig, ax = plt.subplots(figsize=(3.6, 4.4), dpi=72)
+    fig, ax = plt.subplots(figsize=(3.4, 4.0), dpi=80)
+    fig.subplots_adjust(left=0.14, right=0.97, bottom=0.07, top=0.93)
 
     def frame(j):
         draw_palm(ax, g, int(ks[j]), t, config)
@@ -256,7 +259,9 @@ def _events(ax, t, config, k_lift):
         ax.axvline(t[k_lift], color="0.3", ls=":", lw=1)
     w = push_window(config)
     if w is not None:
-        ax.axvspan(w[0], w[1] + w[2], color="purple", alpha=0.08, lw=0)
+        ax.axvspan(w[0], w[1] + w[2], facecolor="none", edgecolor="purple", hatch="//", alpha=0.35, lw=0)
+        for x in (w[0], w[1] + w[2]):
+            ax.axvline(x, color="purple", lw=1)
 
 
 def fig_el(g, result, models):
@@ -314,7 +319,7 @@ def fig_forces(g, t, config, k_lift):
         ax.grid(alpha=0.3)
         ax.set_xlim(t0, t[-1])
     axes[0].legend(fontsize=8, ncol=3, loc="upper left")
-    axes[-1].set_xlabel("time, s (yellow: Phase 2, green: Phase 3; dotted: lift; purple: push)")
+    axes[-1].set_xlabel("time, s (yellow: Phase 2, green: Phase 3; dotted: lift; purple hatching: the push)")
     fig.tight_layout()
     return fig
 
@@ -403,6 +408,15 @@ def criteria(result, member=None) -> dict:
     return out
 
 
+def _why_no_fig23(m, t, window) -> str:
+    if m["phase3"] is None:
+        return "Fig. 23: not judged: Phase 3 never began."
+    ks = m["phase3"] + crit.SETTLE
+    end, what = (window[0], "the push starts") if window is not None and window[0] < t[-1] else (t[-1], "the run ends")
+    return (f"Fig. 23: not judged: Phase 3 began at {m['phase3']:.3f} s, so {crit.SETTLE:g} s into it ({ks:.3f} s) "
+            f"is not before {what} ({end:.2f} s); run longer, or push later (--set params.push_start=...).")
+
+
 def _rows(rows):
     return [[name, _val(v), lim, "pass" if ok else "FAIL"] for name, v, lim, ok in rows]
 
@@ -452,7 +466,7 @@ def build_report(result, out, animate=False, member=0, models=None, title=None, 
                   f"{' until the push' if c['fig24'] else ''} (true tip forces and object from the plant):")
         page.table(header, _rows(c["rows23"]))
     else:
-        page.text("Fig. 23: not judged (no Phase 3, or it lasted less than 2 s before the push or the end).")
+        page.text(_why_no_fig23(m, t, push_window(config)))
     if c["fig24"]:
         page.text(f"Fig. 24, the push (peak planar displacement {c['fig24']['peak']:.2f} mm; the return is soft: "
                   "reported, not a failure):")
