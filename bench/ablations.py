@@ -48,6 +48,8 @@ def per_finger(key, value):
 VARIANTS = {
     "recommended": ("as shipped: latched, FIFO, checked projection, obtuse, nominal statics, Algorithm 3", []),
     "unlatched": ("contact and L_ch not latched (the paper's stateless Algorithms 2-3)", per_finger("latch", "false")),
+    "unlatched-hold": ("un-latched, with Phase 2 holding E_stop by the position loop (the finger pulls back)",
+                       per_finger("latch", "false") + ["params.hold_gain=1"]),
     "literal-shift": ("Algorithm 3's shift as printed (every slot = the newest L)", per_finger("est_shift", "literal")),
     "abs-projection": ("Eq. 7 with abs(), no validity guard", ["blocks.vf.projection=abs"]),
     "acute-angles": ("Eqs. 9-10 fed acute (deviation) angles", ["blocks.vf.convention=acute"]),
@@ -55,6 +57,7 @@ VARIANTS = {
                         ["blocks.vf.angles=measured"]),
     "constant-statics": (f"K^ = {K_CONSTANT:g} N/N at every E instead of the nominal curve",
                          per_finger("est_statics", K_CONSTANT)),
+    "phase2-hold": ("Phase 2 holds E_stop with the position loop instead of a zero command", ["params.hold_gain=1"]),
     "no-guard": ("Algorithm 3 averages up to the detection (guard 0)", per_finger("est_guard", 0)),
     "kalman": ("KalmanForceEstimator instead of Algorithm 3", None),
     "paper-literal": ("unlatched + literal shift + abs + acute + measured angles",

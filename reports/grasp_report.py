@@ -113,24 +113,22 @@ def key_moments(g, t, config, has_lift=False) -> list[tuple[str, int]]:
         out.append((f"finger {i} contact" + (" = Phase 3 entry" if k == k3 else ""), k))
     if k3 is not None and all(k != k3 for k, _ in seen):
         out.append(("Phase 3 entry", k3))
+    dt = t[1] - t[0]
+    window = push_window(config)
     k_lift = crit.first(np.asarray(g("lift.y")) > 0.5) if has_lift else None
-    if k_lift is None and k3 is not None:
-        k_lift = k3 + int(round(float(config.get("params", {}).get("lift_after", 1.0)) / (t[1] - t[0])))
+    if k_lift is None and k3 is not None:        # lift.y not logged: the diagram's lift_after
+        k_lift = k3 + int(round(float(config.get("params", {}).get("lift_after", 1.0)) / dt))
     if k_lift is not None and k_lift < t.size:
         out.append(("lift (support removed)", k_lift))
-        k_hold = k_lift + int(round(1.0 / (t[1] - t[0])))
-        window = push_window(config)
+        k_hold = k_lift + int(round(1.0 / dt))
         if window is None and k_hold < t.size:
             out.append(("held, 1 s after the lift", k_hold))
-    window = push_window(config)
     if window is not None:
-        dt = t[1] - t[0]
         k0, _, _, k_rel = crit.push_ticks(config["blocks"]["hand"]["disturbance"], dt)
         if k0 < t.size:
             xy = g("hand.obj")[:2]
             disp = np.hypot(xy[0] - xy[0, k0], xy[1] - xy[1, k0])
-            k_peak = k0 + int(np.argmax(disp[k0:min(k_rel, t.size - 1) + 1]))
-            out.append(("push, peak displacement", k_peak))
+            out.append(("push, peak displacement", k0 + int(np.argmax(disp[k0:min(k_rel, t.size - 1) + 1]))))
             k_back = min(t.size - 1, k_rel + int(round(3.0 / dt)))
             if k_back > k_rel:
                 out.append(("3 s after the push", k_back))

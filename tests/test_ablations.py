@@ -1,5 +1,6 @@
 """bench/ablations.py: three variants run and differ the way the README's ablation table says (the recommended
-grasp holds with no contact toggles and valid targets; the un-latched detector toggles in Phase 3 yet holds; the
+grasp holds with no contact toggles and valid targets; the un-latched detector chatters when Phase 2 holds E_stop by the position loop (the finger pulls back off
+the object), yet the grasp holds; the
 acute-angle convention gives invalid (negative) targets in every Phase 3 sample and the object is dropped). The
 outcomes are re-derived here from the logged signals, not taken from the bench's own functions."""
 
@@ -28,7 +29,7 @@ def _bench():
 def ablation_runs():
     bench = _bench()
     return {name: sim.run(bench.load_variant(name), duration=DURATION)
-            for name in ("recommended", "unlatched", "acute-angles")}
+            for name in ("recommended", "unlatched-hold", "acute-angles")}
 
 
 def toggles(r):
@@ -52,7 +53,7 @@ def held(r):
 
 
 def test_variants_differ_as_the_table_says(ablation_runs):
-    rec, unl, acu = (ablation_runs[n] for n in ("recommended", "unlatched", "acute-angles"))
+    rec, unl, acu = (ablation_runs[n] for n in ("recommended", "unlatched-hold", "acute-angles"))
     print(f"\nrecommended: held {held(rec)}, toggles {toggles(rec)}, bad {bad_targets(rec)}; unlatched: held "
           f"{held(unl)}, toggles {toggles(unl)}; acute: held {held(acu)}, bad {bad_targets(acu)}")
     assert held(rec) and toggles(rec) == 0 and bad_targets(rec)[0] == 0
