@@ -94,6 +94,8 @@ def cmd_run(args) -> int:
         e.result.save(out, compress=args.compress)           # never lose what was computed
         raise type(e)(f"{e.message} (partial results in {out}/)", e.where, e.result) from e.__cause__
     checks = _evaluate_checks(diagram, result, path, args.set)
+    from .results import signal_units
+    result.info["units"] = signal_units(diagram, result.names)      # y labels of --plot; kept in summary.json
     result.save(out, plot=args.plot, compress=args.compress, log=None if args.quiet else sys.stderr)
     if not args.quiet:
         _print_run_summary(diagram, result, out)

@@ -129,35 +129,49 @@ class RunResult:
         return buf.getvalue()
 
     def plot(self, folder) -> list[Path]:
-        """One PNG per block (its logged signals against time; an ensemble as thin lines plus the mean)."""
-        import matplotlib
-        matplotlib.use("Agg")
+        """One PNG per block (see :meth:`figures`), ``folder/<block>.png``."""
         import matplotlib.pyplot as plt
-        groups: dict[str, list[str]] = {}
-        for name in self.signals:
-            groups.setdefault(name.rpartition(".")[0], []).append(name)
         paths = []
-        for block, names in groups.items():
-            fig, ax = plt.subplots(figsize=(7, 3.5))
-            for name in names:
-                v = np.asarray(self.signals[name], dtype=float)
-                if v.ndim == 1:
-                    ax.plot(self.t, v, label=name)
-                elif self.n_members > 1 and v.ndim == 2:
-                    lines = ax.plot(self.t, v[: min(len(v), 50)].T, lw=0.5, alpha=0.4)
-                    ax.plot(self.t, v.mean(axis=0), color=lines[0].get_color(), lw=1.5, label=f"{name} (mean)")
-                else:
-                    ax.plot(self.t, v.reshape(-1, v.shape[-1]).T, lw=0.8)
-                    ax.plot([], [], label=name)
-            ax.set_xlabel("t [s]")
-            ax.set_title(block)
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8)
-            path = folder / f"{block}.png"
+        for block, fig in self.figures():
+            path = Path(folder) / f"{block}.png"
             atomic_writer(path, lambda tmp: fig.savefig(tmp, dpi=100, bbox_inches="tight"))
             plt.close(fig)
             paths.append(path)
         return paths
+
+    def figures(self):
+        """Yield (block, figure): its logged signals against time, one axis per unit (``info["units"]``, from the
+        ports' declared units; the y label names the unit), one line per component; an ensemble as its mean with
+        the 5-95 % band of the members around it."""
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        units = self.info.get("units", {})
+        blocks: dict[str, dict[str, list[str]]] = {}          # block -> unit -> signal names
+        for name in self.signals:
+            blocks.setdefault(name.rpartition(".")[0], {}).setdefault(units.get(name, ""), []).append(name)
+        for block, by_unit in blocks.items():
+            fig, axes = plt.subplots(len(by_unit), 1, figsize=(7, 1.2 + 2.3 * len(by_unit)), sharex=True,
+                                     squeeze=False)
+            for ax, (unit, names) in zip(axes[:, 0], by_unit.items()):
+                for name in names:
+                    for label, v in components(name, self.signals[name], self.n_members):
+                        self._plot_series(ax, label, np.asarray(v, dtype=float))
+                ax.set_ylabel(f"[{unit}]" if unit else "value")
+                ax.grid(alpha=0.3)
+                ax.legend(fontsize=7, ncol=1 + len(ax.get_lines()) // 8)
+            axes[0, 0].set_title(block + (f" (mean and 5-95 % of {self.n_members} members)"
+                                          if self.n_members > 1 else ""))
+            axes[-1, 0].set_xlabel("t [s]")
+            yield block, fig
+
+    def _plot_series(self, ax, label: str, v: np.ndarray) -> None:
+        if v.ndim == 1:
+            ax.plot(self.t, v, lw=1.0, label=label)
+            return
+        lo, hi = np.percentile(v, [5.0, 95.0], axis=0)       # v: (members, ticks)
+        line, = ax.plot(self.t, v.mean(axis=0), lw=1.2, label=label)
+        ax.fill_between(self.t, lo, hi, color=line.get_color(), alpha=0.25, lw=0)
 
 
 def components(name: str, value, n_members: int = 1):
@@ -176,6 +190,17 @@ def components(name: str, value, n_members: int = 1):
     for idx in np.ndindex(shape):
         label = str(Ref(name, idx[0])) if len(idx) == 1 else f"{name}[{','.join(map(str, idx))}]"
         yield label, v[(Ellipsis,) + idx + (slice(None),)]
+
+
+def signal_units(diagram, names) -> dict[str, str]:
+    """Unit declared by the output port behind each logged signal name (``""`` when none is declared)."""
+    flat = diagram.flatten()
+    units = {}
+    for name in names:
+        block, _, port = flat.resolve_output(name).rpartition(".")
+        out = getattr(flat.blocks.get(block), "outputs", {}).get(port)
+        units[name] = getattr(out, "unit", "") or ""
+    return units
 
 
 def load(folder) -> RunResult:

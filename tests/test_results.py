@@ -141,3 +141,44 @@ def test_run_cli_announces_the_save_and_compress_flag(tmp_path, capsys):
     assert main(["run", str(path), "--out", str(tmp_path / "b"), "--quiet"]) == 0
     out, err = capsys.readouterr()
     assert out == "" and err == ""
+
+
+
+def test_plot_groups_by_unit_labels_units_and_draws_5_95_bands():
+    import matplotlib.pyplot as plt
+    r = sim.run(loads(NOISY), ensemble=40)
+    r.info["units"] = {"w.y": "N", "v.y": "mm"}
+    r.signals["v2.y"] = r.signals["v.y"]               # a second block: one figure per block
+    r.signals["w.z"] = 3.0 * r.signals["w.y"]
+    r.info["units"]["w.z"] = "N"
+    r.signals["w.q"] = r.signals["w.y"] + 1.0           # no unit declared
+    figs = dict(r.figures())
+    assert set(figs) == {"w", "v", "v2"}
+    w_axes = figs["w"].axes
+    assert [ax.get_ylabel() for ax in w_axes] == ["[N]", "value"]       # w.y and w.z share the N axis
+    assert [line.get_label() for line in w_axes[0].get_lines()] == ["w.y", "w.z"]
+    assert [line.get_label() for line in figs["v"].axes[0].get_lines()] == ["v.y[0]", "v.y[1]", "v.y[2]"]
+    # the mean line and the 5-95 % band, against numpy on the members directly
+    line = w_axes[0].get_lines()[0]
+    np.testing.assert_allclose(line.get_ydata(), r["w.y"].mean(axis=0))
+    band = w_axes[0].collections[0].get_paths()[0].vertices
+    lo, hi = np.percentile(r["w.y"], [5, 95], axis=0)
+    assert np.isclose(band[:, 1].min(), lo.min()) and np.isclose(band[:, 1].max(), hi.max())
+    assert len(w_axes[0].collections) == 2
+    for fig in figs.values():
+        plt.close(fig)
+
+
+def test_run_records_port_units_and_plots(tmp_path):
+    import json
+    from pathlib import Path
+    from sim.cli import main
+    bend = Path(__file__).resolve().parent.parent / "diagrams" / "finger_bend.yaml"
+    out = tmp_path / "o"
+    assert main(["run", str(bend), "--out", str(out), "--plot", "--quiet", "--duration", "0.05"]) == 0
+    units = json.loads((out / "summary.json").read_text())["units"]
+    assert (units["hand.E1"], units["hand.L1"], units["hand.v1"]) == ("mm", "N", "mm/s")   # HandPlant's ports
+    assert (out / "hand.png").stat().st_size > 0
+    r = sim.results.load(out)                        # units come back with the folder: a replot has its labels
+    fig = dict(r.figures())["hand"]
+    assert {"[mm]", "[N]", "[mm/s]"} <= {ax.get_ylabel() for ax in fig.axes}
