@@ -2,7 +2,9 @@
 
 A run folder holds:
 - ``signals.npz``: key ``t`` (s) plus one key per logged signal (``plant.y``), time on the last axis, the ensemble
-  axis first when more than one member ran;
+  axis first when more than one member ran; stored uncompressed by default (``compress=True``, ``graspsim run
+  --compress``, deflates it: on a 200-member finger bend, 374 MB, uncompressed wrote 17-18x and read 4-8x
+  faster than compressed, for 3.9x the size; docs/readme/harden2.md has the figures). :func:`load` reads both;
 - ``signals.csv``: the same for a single run, one column per scalar signal or per component of a vector signal
   (``hand.obj[0]``, ``hand.obj[1]``, ...: the syntax checks use to name a component), ``t`` first;
 - ``config.yaml``: the resolved configuration (every ``$name`` and ``--set`` applied), enough to rerun it;
@@ -19,6 +21,7 @@ import fnmatch
 import io
 import json
 import platform
+import time
 from pathlib import Path
 
 import numpy as np
@@ -79,17 +82,36 @@ class RunResult:
         return {**self.info, "signals": list(self.signals), "final": self.final_values(), "versions": versions()}
 
     # ------------------------------------------------------------------ files
-    def save(self, folder, plot: bool = False) -> Path:
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the time vector and every signal in memory (about the size of an uncompressed signals.npz)."""
+        return int(self.t.nbytes + sum(np.asarray(v).nbytes for v in self.signals.values()))
+
+    def save(self, folder, plot: bool = False, compress: bool = False, log=None) -> Path:
+        """Write the run folder; ``info["timings"]["save_s"]`` (recorded in summary.json) is the time taken by
+        signals.npz, signals.csv and config.yaml. ``log``: a text stream that gets one line, "saving N MB to
+        folder/ ... saved in X s", so a long save is not a silent wait."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
+        if log is not None:
+            mb = self.nbytes / 1e6
+            print(f"saving {mb:.{0 if mb >= 10 else 1}f} MB{' (compressing)' if compress else ''} to {folder}/ ...",
+                  end="", file=log, flush=True)
+        t0 = time.perf_counter()
         arrays = {"t": self.t, **self.signals}
-        atomic_writer(folder / "signals.npz", lambda tmp: np.savez_compressed(tmp, **arrays))
+        savez = np.savez_compressed if compress else np.savez
+        atomic_writer(folder / "signals.npz", lambda tmp: savez(tmp, **arrays))
         if self.n_members == 1:
             atomic_write_text(folder / "signals.csv", self.to_csv())
         if self.config is not None:
             import yaml
             atomic_write_text(folder / "config.yaml", yaml.safe_dump(self.config, sort_keys=False))
+        save_s = time.perf_counter() - t0
+        self.info["timings"] = {**self.info.get("timings", {}), "save_s": save_s}
+        self.info["compressed"] = bool(compress)
         atomic_write_text(folder / "summary.json", json.dumps(_jsonable(self.summary()), indent=2))
+        if log is not None:
+            print(f" saved in {save_s:.2f} s", file=log, flush=True)
         if plot:
             self.plot(folder)
         return folder
@@ -107,35 +129,49 @@ class RunResult:
         return buf.getvalue()
 
     def plot(self, folder) -> list[Path]:
-        """One PNG per block (its logged signals against time; an ensemble as thin lines plus the mean)."""
-        import matplotlib
-        matplotlib.use("Agg")
+        """One PNG per block (see :meth:`figures`), ``folder/<block>.png``."""
         import matplotlib.pyplot as plt
-        groups: dict[str, list[str]] = {}
-        for name in self.signals:
-            groups.setdefault(name.rpartition(".")[0], []).append(name)
         paths = []
-        for block, names in groups.items():
-            fig, ax = plt.subplots(figsize=(7, 3.5))
-            for name in names:
-                v = np.asarray(self.signals[name], dtype=float)
-                if v.ndim == 1:
-                    ax.plot(self.t, v, label=name)
-                elif self.n_members > 1 and v.ndim == 2:
-                    lines = ax.plot(self.t, v[: min(len(v), 50)].T, lw=0.5, alpha=0.4)
-                    ax.plot(self.t, v.mean(axis=0), color=lines[0].get_color(), lw=1.5, label=f"{name} (mean)")
-                else:
-                    ax.plot(self.t, v.reshape(-1, v.shape[-1]).T, lw=0.8)
-                    ax.plot([], [], label=name)
-            ax.set_xlabel("t [s]")
-            ax.set_title(block)
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8)
-            path = folder / f"{block}.png"
+        for block, fig in self.figures():
+            path = Path(folder) / f"{block}.png"
             atomic_writer(path, lambda tmp: fig.savefig(tmp, dpi=100, bbox_inches="tight"))
             plt.close(fig)
             paths.append(path)
         return paths
+
+    def figures(self):
+        """Yield (block, figure): its logged signals against time, one axis per unit (``info["units"]``, from the
+        ports' declared units; the y label names the unit), one line per component; an ensemble as its mean with
+        the 5-95 % band of the members around it."""
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        units = self.info.get("units", {})
+        blocks: dict[str, dict[str, list[str]]] = {}          # block -> unit -> signal names
+        for name in self.signals:
+            blocks.setdefault(name.rpartition(".")[0], {}).setdefault(units.get(name, ""), []).append(name)
+        for block, by_unit in blocks.items():
+            fig, axes = plt.subplots(len(by_unit), 1, figsize=(7, 1.2 + 2.3 * len(by_unit)), sharex=True,
+                                     squeeze=False)
+            for ax, (unit, names) in zip(axes[:, 0], by_unit.items()):
+                for name in names:
+                    for label, v in components(name, self.signals[name], self.n_members):
+                        self._plot_series(ax, label, np.asarray(v, dtype=float))
+                ax.set_ylabel(f"[{unit}]" if unit else "value")
+                ax.grid(alpha=0.3)
+                ax.legend(fontsize=7, ncol=1 + len(ax.get_lines()) // 8)
+            axes[0, 0].set_title(block + (f" (mean and 5-95 % of {self.n_members} members)"
+                                          if self.n_members > 1 else ""))
+            axes[-1, 0].set_xlabel("t [s]")
+            yield block, fig
+
+    def _plot_series(self, ax, label: str, v: np.ndarray) -> None:
+        if v.ndim == 1:
+            ax.plot(self.t, v, lw=1.0, label=label)
+            return
+        lo, hi = np.percentile(v, [5.0, 95.0], axis=0)       # v: (members, ticks)
+        line, = ax.plot(self.t, v.mean(axis=0), lw=1.2, label=label)
+        ax.fill_between(self.t, lo, hi, color=line.get_color(), alpha=0.25, lw=0)
 
 
 def components(name: str, value, n_members: int = 1):
@@ -156,8 +192,19 @@ def components(name: str, value, n_members: int = 1):
         yield label, v[(Ellipsis,) + idx + (slice(None),)]
 
 
+def signal_units(diagram, names) -> dict[str, str]:
+    """Unit declared by the output port behind each logged signal name (``""`` when none is declared)."""
+    flat = diagram.flatten()
+    units = {}
+    for name in names:
+        block, _, port = flat.resolve_output(name).rpartition(".")
+        out = getattr(flat.blocks.get(block), "outputs", {}).get(port)
+        units[name] = getattr(out, "unit", "") or ""
+    return units
+
+
 def load(folder) -> RunResult:
-    """Read a run folder written by :meth:`RunResult.save` (or a ``signals.npz`` path)."""
+    """Read a run folder written by :meth:`RunResult.save` (or a ``signals.npz`` path), compressed or not."""
     folder = Path(folder)
     path = folder if folder.suffix == ".npz" else folder / "signals.npz"
     if not path.exists():
