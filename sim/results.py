@@ -4,7 +4,7 @@ A run folder holds:
 - ``signals.npz``: key ``t`` (s) plus one key per logged signal (``plant.y``), time on the last axis, the ensemble
   axis first when more than one member ran; stored uncompressed by default (``compress=True``, ``graspsim run
   --compress``, deflates it: on a 200-member finger bend, 374 MB, uncompressed wrote 17-18x and read 4-8x
-  faster than compressed, for 3.9x the size; docs/readme/harden2.md has the figures). :func:`load` reads both;
+  faster than compressed, for 3.9x the size; docs/guide/results.md has the figures). :func:`load` reads both;
 - ``signals.csv``: the same for a single run, one column per scalar signal or per component of a vector signal
   (``hand.obj[0]``, ``hand.obj[1]``, ...: the syntax checks use to name a component), ``t`` first;
 - ``config.yaml``: the resolved configuration (every ``$name`` and ``--set`` applied), enough to rerun it;

@@ -339,7 +339,7 @@ def test_the_examples_in_docs_are_valid_checks():
     import yaml
     root = Path(__file__).resolve().parent.parent
     n = 0
-    for doc in ("docs/checks.md", "docs/readme/checks.md"):
+    for doc in ("docs/checks.md", "docs/guide/checks.md"):
         for block in re.findall(r"```yaml\n(.*?)```", (root / doc).read_text(), flags=re.S):
             count = itertools.count(1)
             data = yaml.safe_load(re.sub(r"\$\w+", lambda m: f"{next(count)}.0", block))
