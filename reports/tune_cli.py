@@ -41,7 +41,11 @@ def register(commands, reports) -> None:
                    help="plant model: linearize the diagram (default), identify it from a step test, or a "
                         "step test plus a relay test for the ultimate point")
     p.add_argument("--at", type=float, default=None, metavar="T",
-                   help="operating point of the linearization, s (default: the end of the diagram's run)")
+                   help="operating point, s: of the linearization (default: the end of the diagram's run), or "
+                        "where the step test starts from the run's own state (default: from rest at a tenth "
+                        "of the run)")
+    p.add_argument("--amplitude", type=float, default=None, metavar="U",
+                   help="step test amplitude, in the PID's output unit (default: a third of its output limit)")
     p.add_argument("--ms", type=float, default=2.0, metavar="MS",
                    help="largest sensitivity peak Ms the margin design accepts (default 2.0)")
     p.add_argument("--u-max", type=float, default=None, metavar="U",
@@ -84,6 +88,8 @@ def cmd_tune(args) -> int:
         raise UserError(f"--u-max must be >= 0 (0: no limit), got {args.u_max:g}")
     if args.ms is not None and args.ms < 1:
         raise UserError(f"--ms must be >= 1 (Ms is at least 1 for any loop), got {args.ms:g}")
+    if args.amplitude is not None and not (math.isfinite(args.amplitude) and args.amplitude != 0):
+        raise UserError(f"--amplitude must be a non-zero finite number, got {args.amplitude:g}")
     if args.at is not None and not (math.isfinite(args.at) and args.at >= 0):
         raise UserError(f"--at must be a time >= 0 s, got {args.at:g}")
     path = Path(args.diagram)
@@ -98,7 +104,7 @@ def cmd_tune(args) -> int:
     methods = list(METHODS) if args.method == "all" else [args.method]
     results, loop, skipped = tune(diagram, args.pid, methods=methods, kind=kind, pm_deg=args.pm, wc=args.wc,
                                   source=args.model, ms_max=args.ms, u_max=args.u_max, step_size=args.step,
-                                  at=args.at)
+                                  at=args.at, amplitude=args.amplitude)
     if not results:
         raise UserError(f"no method gave a {kind} design: " + "; ".join(skipped))
     best, reason = recommend(results, args.ms)
@@ -106,7 +112,7 @@ def cmd_tune(args) -> int:
     t_tuned = time.perf_counter()
     report = None
     if args.out:
-        from reports.tuning import tuning_report
+        from reports.tuning_report import tuning_report
         from sim.tune import current_design
         form = LoopForm.of(block, diagram.dt)
         report = tuning_report([current_design(diagram, args.pid, loop, _default_kind(block))] + results, loop,
@@ -133,7 +139,7 @@ def cmd_tune(args) -> int:
 
 
 def _print_text(results, loop, skipped, best, reason, all_methods) -> None:
-    from reports.tuning import _model_text, methods_table
+    from reports.tuning_report import _model_text, methods_table
     print(_model_text(loop))
     header, rows = methods_table(results)
     keep = [0, 2, 3, 4, 5, 6, 7, 8, 11, 12, 13, 14]

@@ -116,11 +116,14 @@ class _Probe(Block):
 
     outputs = {"u": Port(feedthrough=("r", "y"))}
 
-    def __init__(self, pid, mode: str, u0: float, amplitude: float, t0: float = 0.0, hysteresis: float = 0.0):
+    def __init__(self, pid, mode: str, u0: float, amplitude: float, t0: float = 0.0, hysteresis: float = 0.0,
+                 before=None):
         self.inputs = dict(pid.inputs)
         self.name = pid.name
         self.mode, self.u0, self.amp, self.t0, self.eps = mode, float(u0), float(amplitude), float(t0), \
             float(hysteresis)
+        # the PID's own output, tick by tick, replayed before the step (the loop reaches its operating point)
+        self.before = None if before is None else np.asarray(before, float)
 
     def configure(self, dt):
         self.dt = dt
@@ -130,7 +133,11 @@ class _Probe(Block):
 
     def scalar_output(self, t, x, r, y, *rest):
         if self.mode == "step":
-            return self.u0 + (self.amp if t >= self.t0 - 1e-6 * self.dt else 0.0)
+            if t >= self.t0 - 1e-6 * self.dt:
+                return self.u0 + self.amp
+            if self.before is not None:
+                return float(self.before[min(int(round(t / self.dt)), self.before.size - 1)])
+            return self.u0
         e = r - y
         side = 1.0 if e > self.eps else (-1.0 if e < -self.eps else x[0])
         return self.u0 + self.amp * side
@@ -197,11 +204,13 @@ class StepExperiment:
 
 
 def step_test(diagram: Diagram, pid_path: str, amplitude: float | None = None, u0: float = 0.0,
-              t0: float | None = None, duration: float | None = None) -> StepExperiment:
+              t0: float | None = None, duration: float | None = None, at: float | None = None) -> StepExperiment:
     """Open the loop at PID ``pid_path`` and apply a step of its output; record what arrives at its ``y``.
 
     Defaults: amplitude a third of the PID's smaller output limit (1 without limits), u0 = 0, duration the
-    diagram's, step time t0 = a tenth of it.
+    diagram's, step time t0 = a tenth of it. With ``at`` (s) the step starts from the operating point there: the
+    diagram's own run gives the PID's output u(t), the probe replays it until ``at`` (so phases, contacts and
+    states are those of the run) and then holds u0 = u(at) + amplitude; t0 = ``at``.
     """
     from .engine import run
     pid, src, _ = _pid_and_measurement(diagram, pid_path)
@@ -209,8 +218,16 @@ def step_test(diagram: Diagram, pid_path: str, amplitude: float | None = None, u
     amplitude = _default_amplitude(pid, 1.0 / 3.0) if amplitude is None else float(amplitude)
     if not (math.isfinite(amplitude) and amplitude != 0.0):
         raise UserError(f"step amplitude must be a non-zero number, got {amplitude}")
+    before = None
+    if at is not None:
+        if not 0.0 < at < duration:
+            raise UserError(f"--at {at:g}: the step test's operating point must lie inside the run (0, {duration:g}) s")
+        own = run(diagram, duration=duration, log=[f"{pid_path}.u"])
+        before = np.asarray(own[f"{pid_path}.u"], float)
+        t0 = float(at)
+        u0 = float(before[min(int(round(t0 / diagram.dt)), before.size - 1)])
     t0 = 0.1 * duration if t0 is None else float(t0)
-    probe = _Probe(pid, "step", u0, amplitude, t0)
+    probe = _Probe(pid, "step", u0, amplitude, t0, before=before)
     res = run(replace_block(diagram, pid_path, probe), duration=duration, log=[src, f"{pid_path}.u"])
     return StepExperiment(res.t, np.asarray(res[f"{pid_path}.u"], float), np.asarray(res[src], float), t0, u0,
                           amplitude, src)

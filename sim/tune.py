@@ -25,7 +25,9 @@ Methods (``kind`` P, PI, PD or PID; a method without a rule for that kind is ski
 - ``cohen-coon`` (Cohen and Coon 1953), r = L/T: P kp K = (1/r)(1 + r/3); PI kp K = (1/r)(0.9 + r/12),
   Ti = L (30 + 3r)/(9 + 20r); PD kp K = (1/r)(1.25 + r/6), Td = L (6 - 2r)/(22 + 3r); PID kp K = (1/r)(4/3 + r/4),
   Ti = L (32 + 6r)/(13 + 8r), Td = 4L/(11 + 2r).
-- ``simc`` (Skogestad 2003), tau_c = L by default: FOPDT PI kp = T/(K (tau_c + L)), Ti = min(T, 4 (tau_c + L));
+- ``simc`` (Skogestad 2003), tau_c = L, raised where needed so that the first move Kc * ``step_size`` stays
+  within the actuator limit (:func:`simc_tau_c`; a plant with almost no delay otherwise gets absurd gains):
+  FOPDT PI kp = T/(K (tau_c + L)), Ti = min(T, 4 (tau_c + L));
   SOPDT PID (series) kp = T1/(K (tau_c + L)), Ti = min(T1, 4 (tau_c + L)), Td = T2; integrating
   Kv e^{-Ls}/s: kp = 1/(Kv (tau_c + L)), Ti = 4 (tau_c + L) (with a lag T as Td for PID, or half of it added to
   L for PI).
@@ -68,7 +70,7 @@ from .errors import UserError
 
 __all__ = ["METHODS", "KINDS", "TuneResult", "Infeasible", "LoopForm", "tune", "design_margin", "analyze",
            "step_metrics", "rule_zn_step", "rule_zn_ultimate", "rule_cohen_coon", "rule_simc", "rule_amigo",
-           "rule_imc", "rule_tyreus_luyben", "with_gains", "plant_model"]
+           "rule_imc", "rule_tyreus_luyben", "simc_tau_c", "with_gains", "plant_model"]
 
 METHODS = ("margin", "zn-step", "zn-ultimate", "cohen-coon", "simc", "amigo", "imc", "relay")
 KINDS = ("P", "PI", "PD", "PID")
@@ -296,6 +298,47 @@ def closed_loop(P, form: LoopForm, kp, Ki, Kd):
     return control.ss(A, B, C, D, form.Ts)
 
 
+def simulate(sys, u) -> np.ndarray:
+    """Outputs (n_outputs, n) of the discrete single-input StateSpace ``sys`` from rest under the input ``u``.
+
+    The same numbers as python-control's ``forced_response`` (x_{k+1} = A x_k + B u_k, y_k = C x_k + D u_k), but
+    for an input that is piecewise constant (steps: what the tuner simulates) without a Python step per sample:
+    over a run where u = v the augmented state z = [x; 1] obeys z_{k+1} = M z_k with M = [[A, B v], [0, 1]], so
+    a block of m samples is M^i z_{k0} (i < m) from precomputed powers. An input with many changes falls back to
+    ``forced_response``.
+    """
+    A, B, C, D = (np.asarray(M, float) for M in (sys.A, sys.B, sys.C, sys.D))
+    u = np.asarray(u, float).ravel()
+    n, nx = u.size, A.shape[0]
+    change = np.flatnonzero(np.diff(u)) + 1
+    if change.size > 50 or nx == 0:
+        import control
+        with np.errstate(all="ignore"):
+            return np.atleast_2d(np.asarray(control.forced_response(sys, T=np.arange(n) * sys.dt, U=u).outputs))
+    X = np.empty((n, nx))
+    x = np.zeros(nx)
+    bounds = np.concatenate([[0], change, [n]])
+    with np.errstate(all="ignore"):
+        for s, e in zip(bounds[:-1], bounds[1:]):
+            M = np.zeros((nx + 1, nx + 1))
+            M[:nx, :nx] = A
+            M[:nx, nx] = B[:, 0] * u[s]
+            M[nx, nx] = 1.0
+            m = int(min(e - s, 256))
+            pows = np.empty((m, nx + 1, nx + 1))
+            pows[0] = np.eye(nx + 1)
+            for i in range(1, m):
+                pows[i] = M @ pows[i - 1]
+            step = M @ pows[m - 1]                         # M^m
+            z = np.append(x, 1.0)
+            for k in range(s, e, m):
+                j = min(m, e - k)
+                X[k:k + j] = (pows[:j] @ z)[:, :nx]
+                z = step @ z if j == m else M @ (pows[j - 1] @ z)     # the state at k + j
+            x = z[:nx]
+        return C @ X.T + D[:, :1] * u
+
+
 @dataclass
 class Analysis:
     gm_db: float
@@ -349,8 +392,7 @@ def analyze(P, form: LoopForm, kp, Ki, Kd, horizon: float, with_step: bool = Tru
         n = max(int(round(horizon / form.Ts)), 10)
         t = np.arange(n) * form.Ts
         if stable:
-            resp = control.forced_response(cl, T=t, U=np.ones(n))
-            y, u = np.asarray(resp.outputs[0]), np.asarray(resp.outputs[1])
+            y, u = simulate(cl, np.ones(n))
             dc = float(np.ravel(control.dcgain(cl))[0])
             an.step = step_metrics(t, y, 0.0, dc)
         else:
@@ -499,14 +541,13 @@ def _effort(P, form, cand, step_size, horizon):
     saturating it costs nothing, so the first 5/N s (2 samples without a filter) are not counted; the
     proportional step kp b r is.
     """
-    import control
     cl = closed_loop(P, form, cand[1], cand[2], cand[3])
     n = max(int(round(horizon / form.Ts)), 10)
-    resp = control.forced_response(cl, T=np.arange(n) * form.Ts, U=np.full(n, step_size))
+    u_resp = simulate(cl, np.full(n, step_size))[1]
     skip = 0
     if cand[3] != 0:
         skip = 2 if form.N is None else max(2, int(math.ceil(5.0 / (form.N * form.Ts))))
-    return max(abs(cand[1] * form.b * step_size), float(np.max(np.abs(np.asarray(resp.outputs[1])[skip:]))))
+    return max(abs(cand[1] * form.b * step_size), float(np.max(np.abs(u_resp[skip:]))))
 
 
 def _within_effort(P, form, cands, u_max, step_size, horizon):
@@ -640,8 +681,10 @@ class LoopModel:
     op_time: float = None
 
 
-def plant_model(diagram, pid_path: str, source: str = "linearize", at: float | None = None) -> LoopModel:
-    """The loop's plant for tuning: linearized at ``at`` (None: the end of the run) or identified."""
+def plant_model(diagram, pid_path: str, source: str = "linearize", at: float | None = None,
+                amplitude: float | None = None) -> LoopModel:
+    """The loop's plant for tuning: linearized at ``at`` (None: the end of the run) or identified (a step test of
+    ``amplitude`` from the operating point at ``at``, or from rest at a tenth of the run when ``at`` is None)."""
     from . import identify
     from .linearize import find_block, freqresp, operating_point, plant_seen_by
     block = find_block(diagram, pid_path)
@@ -659,7 +702,7 @@ def plant_model(diagram, pid_path: str, source: str = "linearize", at: float | N
         lm.fopdt = _fit_linear_step(P, diagram.dt, diagram.duration)
         return lm
     if source in ("step", "relay"):
-        exp = identify.step_test(diagram, pid_path)
+        exp = identify.step_test(diagram, pid_path, amplitude=amplitude, at=at)
         model = identify.fit_step(exp)
         lm = LoopModel(model.sysd, source, model=model, fopdt=model)
         if source == "relay":
@@ -678,8 +721,7 @@ def _fit_linear_step(P, dt, duration):
     t = np.arange(n) * dt
     t0 = 0.1 * horizon
     u = (t >= t0 - 1e-9).astype(float)
-    with np.errstate(all="ignore"):
-        y = np.asarray(control.forced_response(P, T=t, U=u).outputs).ravel()
+    y = simulate(P, u)[0]
     exp = identify.StepExperiment(t, u, y, t0, 0.0, 1.0, "linear model")
     return identify.fit_step(exp)
 
@@ -702,17 +744,36 @@ def _fopdt_view(m):
     return K, math.inf, L + T2
 
 
-def _ideal_for(method, kind, lm: LoopModel, pm_deg, diagram, pid_path):
+def simc_tau_c(K: float, T1: float, L: float, u_max: float | None, step_size: float = 1.0) -> float:
+    """SIMC's closed-loop time constant: tau_c = L (tight control), raised so that the controller's first move on
+    a reference step of ``step_size``, Kc step_size (series Kc), stays within the actuator limit ``u_max``.
+
+    Skogestad (2003) picks tau_c = theta for tight control and, where theta is near zero, leaves tau_c to the
+    other limits of the loop, the input's range first; with Kc = T1/(K (tau_c + theta)) (Kc = 1/(Kv (tau_c +
+    theta)) integrating) the bound Kc step <= u_max gives tau_c >= T1 step/(|K| u_max) - theta. Without an
+    actuator limit tau_c = theta, as published.
+    """
+    if u_max is None or not math.isfinite(u_max) or u_max <= 0:
+        return L
+    lag = T1 if math.isfinite(T1) else 1.0
+    return max(L, lag * abs(step_size) / (abs(K) * u_max) - L)
+
+
+def _ideal_for(method, kind, lm: LoopModel, pm_deg, diagram, pid_path, u_max=None, step_size=1.0):
     K, T, L, T2 = _rule_inputs(lm.fopdt)
     K1, T1, L1 = _fopdt_view(lm.fopdt)
-    half = 0.5 * diagram.dt                       # the zero-order hold's delay
+    half = 0.5 * diagram.dt                       # the zero-order hold's delay (docs/tuning.md section 4)
     L, Lpos = L + half, L1 + half
     if method == "zn-step":
         return rule_zn_step(kind, K1, T1, Lpos)
     if method == "cohen-coon":
         return rule_cohen_coon(kind, K1, T1, Lpos)
     if method == "simc":
-        return rule_simc(kind, K, T, L, T2)
+        if kind == "PI" and T2 > 0:           # the half rule, as rule_simc applies it, before the input bound
+            Ts_, Ls_ = (T + T2 / 2 if math.isfinite(T) else T), L + T2 / 2
+        else:
+            Ts_, Ls_ = T, L
+        return rule_simc(kind, K, T, L, T2, tau_c=simc_tau_c(K, Ts_, Ls_, u_max, step_size))
     if method == "amigo":
         return rule_amigo(kind, K1, T1, Lpos)
     if method == "imc":
@@ -739,6 +800,7 @@ def _ultimate(lm: LoopModel):
 def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: float = 60.0,
          wc: float | None = None, source: str = "linearize", ms_max: float = 2.0, u_max: float | None = None,
          step_size: float = 1.0, at: float | None = None, loop: LoopModel | None = None,
+         amplitude: float | None = None,
          run_nonlinear: bool = True) -> tuple[list[TuneResult], LoopModel, list[str]]:
     """Tune PID ``pid_path`` of ``diagram`` by each method; returns (results, the loop model, skipped notes)."""
     from .linearize import find_block
@@ -760,7 +822,7 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
     if kind in ("PD", "PID") and form.N is not None and form.filter_method == "forward_euler" \
             and form.N * form.Ts >= 2:
         raise UserError(f"PID {pid_path}: N*Ts >= 2 makes the forward-Euler derivative filter unstable")
-    lm = loop or plant_model(diagram, pid_path, source, at)
+    lm = loop or plant_model(diagram, pid_path, source, at, amplitude)
     if u_max is None:
         u_max = actuator_limit(diagram, pid_path)
     elif u_max <= 0 or not math.isfinite(u_max):
@@ -773,16 +835,16 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
                                               diagram.duration)
                 note = f"PM {pm_deg:g} deg placed at the crossover"
             else:
-                kp_i, Ti, Td = _ideal_for(method, kind, lm, pm_deg, diagram, pid_path)
+                kp_i, Ti, Td = _ideal_for(method, kind, lm, pm_deg, diagram, pid_path, u_max, step_size)
                 kp, Ki, Kd = _parallel(kp_i, Ti, Td)
                 note = ""
         except NoRule as e:
             skipped.append(f"{method}: {e}")
             continue
-        except Infeasible as e:
+        except UserError as e:          # Infeasible, or a model this method cannot use (no ultimate point)
             if len(methods) == 1:
                 raise
-            skipped.append(f"{method}: {e}")
+            skipped.append(f"{method}: {e.message}")
             continue
         if not all(math.isfinite(v) for v in (kp, Ki, Kd)):
             skipped.append(f"{method}: the rule gives non-finite gains for this model")

@@ -250,3 +250,41 @@ def test_relay_errors():
         identify.relay_test(d, "pid", relay=-1.0)
     with pytest.raises(UserError, match="does not oscillate"):
         identify.relay_test(d, "pid", u0=0.0, duration=0.02)
+
+
+def test_simc_tau_c_keeps_the_first_move_within_the_actuator_limit():
+    """tau_c = theta as published when that keeps Kc * step <= u_max; else the smallest tau_c that does, so the
+    series Kc = T1/(K (tau_c + theta)) of Skogestad's formula equals u_max/step exactly."""
+    assert tune.simc_tau_c(1.0, 2.5, 1.47, u_max=None) == 1.47
+    assert tune.simc_tau_c(1.0, 2.5, 1.47, u_max=10.0) == 1.47          # 2.5/(2*1.47) = 0.85 < 10
+    K, T1, theta, u_max = 2.0, 1.0, 5e-4, 5.0
+    tc = tune.simc_tau_c(K, T1, theta, u_max, step_size=2.0)
+    assert T1 / (K * (tc + theta)) * 2.0 == pytest.approx(u_max)
+    kv = 4.0                                                             # integrating: Kc = 1/(Kv (tau_c + theta))
+    tc = tune.simc_tau_c(kv, math.inf, theta, u_max)
+    assert 1.0 / (kv * (tc + theta)) == pytest.approx(u_max)
+
+
+def test_simc_on_the_almost_delay_free_pid_step_plant_gives_sane_gains():
+    """pid_step: 1/(s+1)^2 behind a +-5 V saturation, theta = Ts/2. The published tau_c = theta gave kp 2.5e5;
+    with the input bound the series SIMC PID is Kc = 5, tauI = min(T1, 4 (tau_c + theta)), tauD = T2."""
+    d = sim.load(ROOT / "diagrams" / "pid_step.yaml")
+    (res,), loop, _ = tune.tune(d, "pid", methods=["simc"], kind="PID", run_nonlinear=False)
+    p = loop.fopdt.params
+    theta = p["L"] + 0.5 * TS
+    tc = p["T1"] / (p["K"] * 5.0) - theta
+    kc, ti, td = 5.0, min(p["T1"], 4 * (tc + theta)), p["T2"]
+    assert (res.Kp, res.Ki, res.Kd) == pytest.approx((kc * (1 + td / ti), kc * (1 + td / ti) / (ti + td),
+                                                      kc * (1 + td / ti) * ti * td / (ti + td)), rel=1e-9)
+    assert res.analysis.stable and res.analysis.ms < 1.5
+
+
+def test_simulate_equals_python_controls_forced_response():
+    """The tuner's fast simulation of piecewise-constant inputs against python-control, sample by sample."""
+    sys = control.feedback(control.c2d(control.ss(control.tf([1, 0.5], [1, 2, 3, 1])), TS) * 5, 1)
+    u = np.r_[np.zeros(100), np.full(5000, 2.0), np.full(4900, -1.0)]
+    ref = control.forced_response(sys, T=np.arange(u.size) * TS, U=u).outputs
+    assert np.max(np.abs(tune.simulate(sys, u)[0] - ref)) < 1e-10
+    noisy = np.random.default_rng(0).normal(size=300)        # many changes: the fallback
+    ref = control.forced_response(sys, T=np.arange(300) * TS, U=noisy).outputs
+    assert np.max(np.abs(tune.simulate(sys, noisy)[0] - ref)) < 1e-12

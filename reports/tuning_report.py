@@ -1,6 +1,6 @@
 """The gain-tuning report: plant model and fit, methods side by side, Bode, Nyquist, poles and zeros, steps.
 
-    from reports.tuning import tuning_report
+    from reports.tuning_report import tuning_report
     tuning_report(results, loop, recommended, reason, out="reports/tuning/position", title=..., notes=[...])
 
 One page (``reports.page.ReportPage``): self-contained HTML with the figures embedded, plus Markdown and PNGs.
@@ -217,12 +217,10 @@ def linear_prediction(cl, nl) -> np.ndarray:
     Before the step tick k0 nothing moves; from it on the input is r(t) - y(k0), so a reference already on at
     t = 0 (a Constant) counts as a step from the initial measurement.
     """
-    import control
+    from sim.tune import simulate
     t, y, ref, k0 = nl["t"], nl["y"], nl["r"], nl["k0"]
     u = np.where(np.arange(t.size) >= k0, ref - y[k0], 0.0)
-    with np.errstate(all="ignore"):
-        lin = np.ravel(control.forced_response(cl, T=t, U=u).outputs)
-    return y[k0] + lin
+    return y[k0] + simulate(cl, u)[0]
 
 
 def _steps_figure(results, loop, closed):
