@@ -654,15 +654,19 @@ def nonlinear_step(diagram, pid_path: str, kp, ki, kd) -> dict:
     flat = diagram.flatten()
     ysrc = flat.drivers[f"{pid_path}.y"]
     rsrc = flat.drivers.get(f"{pid_path}.r")
-    log = [ysrc] + ([rsrc] if rsrc else [])
+    reset = flat.drivers.get(f"{pid_path}.reset")
+    log = [ysrc] + ([rsrc] if rsrc else []) + ([reset] if reset else [])
     try:
         res = run(with_gains(diagram, pid_path, kp, ki, kd), log=log)
     except SimulationError as e:
         res = e.result
     t, y = res.t, np.asarray(res[ysrc], float)
     r = np.asarray(res[rsrc], float) if rsrc else np.zeros_like(y)
+    # a PID that restarts on a pulse (a phase's entry) takes over there: the step is measured from its first
+    # restart; otherwise from the first change of the reference
+    pulses = np.flatnonzero(np.asarray(res[reset], float) != 0) if reset else np.zeros(0, int)
     moves = np.flatnonzero(r != r[0])
-    k0 = int(moves[0]) if moves.size else 0
+    k0 = int(pulses[0]) if pulses.size else (int(moves[0]) if moves.size else 0)
     step = step_metrics(t[k0:], y[k0:], float(y[k0]), float(r[-1]))
     return {"t": t, "y": y, "r": r, "k0": k0, "step": step, "signal": ysrc}
 
