@@ -288,3 +288,14 @@ def test_simulate_equals_python_controls_forced_response():
     noisy = np.random.default_rng(0).normal(size=300)        # many changes: the fallback
     ref = control.forced_response(sys, T=np.arange(300) * TS, U=noisy).outputs
     assert np.max(np.abs(tune.simulate(sys, noisy)[0] - ref)) < 1e-12
+
+
+def test_step_test_from_an_operating_point_replays_the_run_then_steps():
+    """--at T: until T the loop is the diagram's own (same u, same y, sample by sample); then u(T) + amplitude."""
+    d = sim.load(ROOT / "diagrams" / "pid_step.yaml")
+    own = sim.run(d)
+    exp = identify.step_test(d, "pid", amplitude=0.5, at=2.0)
+    k = 2000
+    assert np.array_equal(exp.u[:k], np.asarray(own["pid.u"])[:k])
+    assert np.array_equal(exp.y[:k + 1], np.asarray(own["plant.y"])[:k + 1])
+    assert np.all(exp.u[k:] == np.asarray(own["pid.u"])[k] + 0.5) and exp.t0 == 2.0

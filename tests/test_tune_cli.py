@@ -159,6 +159,8 @@ wires:
     (["--pid", "pid", "--ms", "0.5"], "--ms must be >= 1"),
     (["--pid", "pid", "--type", "P", "--wc", "2"], "cannot place both the crossover and the phase margin"),
     (["--pid", "pid", "--set", "blocks.pid.kq=1"], "unknown parameter"),
+    (["--pid", "pid", "--model", "step", "--amplitude", "0"], "--amplitude must be a non-zero finite number"),
+    (["--pid", "pid", "--model", "step", "--at", "12"], "--at 12: the step test's operating point must lie inside"),
 ])
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, expect):
     code, out, err = run_cli(capsys, "tune", PID_STEP, *argv)
