@@ -1,4 +1,4 @@
-"""The engine against independent references: REFERENCE.md's numbers, hand-written loops, the documented tick
+"""The engine against independent references: the reference PID loop's published numbers, hand-written loops, the documented tick
 semantics, multi-rate holds, ensembles and the NaN guard."""
 
 from pathlib import Path
@@ -34,7 +34,7 @@ wires: [one.y -> add.u1, z.y -> add.u2, add.y -> z.u]
 
 
 def test_reference_loop_matches_python_control_numbers():
-    """REFERENCE.md section 1 (no saturation): y[k] to 1e-9."""
+    """The reference PID loop (no saturation): y[k] to 1e-9."""
     d = sim.load(PID_STEP, overrides=["params.u_max=.inf"])
     y = sim.run(d)["plant.y"]
     assert y.shape == (10000,)
@@ -46,7 +46,7 @@ def test_reference_loop_matches_python_control_numbers():
 
 
 def _hand_loop(u_max, steps=10000, Ts=1e-3):
-    """REFERENCE.md's difference equations written out, with the actuator saturation between PID and plant."""
+    """The reference loop's difference equations written out, with the actuator saturation between PID and plant."""
     import control
     P = control.c2d(control.ss(control.tf([1.0], [1.0, 2.0, 1.0])), Ts, "zoh")
     A, B, C = np.asarray(P.A), np.asarray(P.B).ravel(), np.asarray(P.C).ravel()
@@ -349,3 +349,119 @@ def test_blocks_get_their_path_as_name_in_errors():
     d.connect("c.y", "loop.u")
     with pytest.raises(UserError, match=r"LTI: block loop\.plant: the discrete system has dt = 0\.01 s"):
         sim.run(d)
+
+
+CHUNKY = """
+dt: 1.0e-3
+duration: 1.237
+seed: 5
+blocks:
+  w:     {type: Noise, std: 0.5}
+  r:     {type: Step, final: 1.0}
+  pid:   {type: PID, kp: 2.0, ki: 1.0, kd: 0.01, period: 3, offset: 1}
+  hold:  {type: ZeroOrderHold, period: 7, offset: 2}
+  u:     {type: Sum, signs: "++"}
+  plant: {type: LTI, sys: {tf: [[1.0], [0.05, 1.0]]}}
+wires: [r.y -> pid.r, plant.y -> pid.y, pid.u -> hold.u, hold.y -> u.u1, w.y -> u.u2, u.y -> plant.u]
+log: [plant.y, w.y, pid.u, hold.y]
+"""
+
+
+def test_chunked_run_with_progress_bar_is_bit_identical_to_one_chunk(monkeypatch, capsys):
+    """The engine returns to Python between chunks (Ctrl-C, progress bar): held outputs of slower blocks, their
+    offsets and the noise streams carry across chunk ends. Many 64-tick chunks with the progress bar on give the
+    same bits as the whole run in one call of the generated loop."""
+    from sim import engine
+    d = loads(CHUNKY)
+    calls = []
+    real = engine._run_chunks
+
+    def one_chunk(compiled, loop, K, states, held, bar):
+        calls.append(("one", bar))
+        k, bad = loop(0, K, compiled.dt, states, held)
+        return k, bad, None
+
+    def counted(compiled, loop, K, states, held, bar):
+        calls.append(("chunked", bar))
+        sizes = []
+
+        def counting(k0, k1, *rest):
+            sizes.append(k1 - k0)
+            return loop(k0, k1, *rest)
+        out = real(compiled, counting, K, states, held, bar)
+        calls.append(sizes)
+        return out
+
+    monkeypatch.setattr(engine, "_run_chunks", one_chunk)
+    whole = sim.run(d, ensemble=3)
+    monkeypatch.setattr(engine, "CHUNK_SECONDS", 0.0)      # never doubles: chunks of 64 ticks, the last partial
+    monkeypatch.setattr(engine, "_run_chunks", counted)
+    chunked = sim.run(d, ensemble=3, progress=True)
+    assert calls[0] == ("one", None) and calls[1][0] == "chunked" and calls[1][1] is not None
+    assert calls[2] == [64] * (1237 // 64) + [1237 % 64]
+    assert "tick" in capsys.readouterr().err                 # the tqdm bar was drawn on stderr
+    for name in ("plant.y", "w.y", "pid.u", "hold.y"):
+        assert whole[name].shape == (3, 1237)
+        assert np.array_equal(whole[name], chunked[name]), name
+    assert np.std(whole["w.y"]) > 0.1 and np.ptp(whole["hold.y"]) > 0.1       # the signals are not trivial
+
+
+def test_exported_input_fans_out_to_two_inner_ports_and_through_a_nested_subsystem():
+    """One exported input driving two inner ports: both see the outer signal every tick; an outer subsystem whose
+    exported input drives an inner subsystem's fan-out input and one of its own blocks reaches all three."""
+    d = loads("""
+dt: 0.5
+duration: 3.0
+subsystems:
+  pair:
+    blocks: {g1: {type: Gain, k: 2.0}, g2: {type: Gain, k: -3.0}, add: {type: Sum, signs: "++"}}
+    wires: [g1.y -> add.u1, g2.y -> add.u2]
+    inputs: {u: [g1.u, g2.u]}
+    outputs: {y1: g1.y, y2: g2.y, sum: add.y}
+  outer:
+    blocks: {p: {type: pair}, g3: {type: Gain, k: 10.0}}
+    inputs: {v: [p.u, g3.u]}
+    outputs: {y1: p.y1, y2: p.y2, y3: g3.y}
+blocks:
+  r: {type: Ramp, slope: 1.0}
+  s: {type: pair}
+  o: {type: outer}
+wires: [r.y -> s.u, r.y -> o.v]
+log: [r.y, s.y1, s.y2, s.sum, o.y1, o.y2, o.y3]
+""")
+    flat = d.flatten()
+    assert sorted(flat.resolve_inputs("o.v")) == ["o.g3.u", "o.p.g1.u", "o.p.g2.u"]
+    r = sim.run(d)
+    ramp = 0.5 * np.arange(6)
+    assert np.array_equal(r["r.y"], ramp)
+    assert np.array_equal(r["s.y1"], 2.0 * ramp) and np.array_equal(r["s.y2"], -3.0 * ramp)
+    assert np.array_equal(r["s.sum"], 2.0 * ramp - 3.0 * ramp)
+    assert np.array_equal(r["o.y1"], 2.0 * ramp) and np.array_equal(r["o.y2"], -3.0 * ramp)
+    assert np.array_equal(r["o.y3"], 10.0 * ramp)
+
+
+def test_leaf_blocks_with_an_offset_in_a_run():
+    """period p, offset o: due at k mod p = o (docs/method.md section 1), outputs computed at k = 0 as well, held
+    otherwise; a stateful block updates only when due."""
+    d = loads("""
+dt: 1.0
+duration: 10.0
+blocks:
+  r: {type: Ramp, slope: 1.0, initial: 1.0}
+  z: {type: ZeroOrderHold, period: 3, offset: 2}
+  d: {type: UnitDelay, initial: -1.0, period: 4, offset: 1}
+wires: [r.y -> z.u, r.y -> d.u]
+log: [r.y, z.y, d.y]
+""")
+    r = sim.run(d)
+    ramp = [1.0 + k for k in range(10)]
+    assert r["r.y"].tolist() == ramp
+    held, delayed, x = [], [], -1.0
+    for k in range(10):            # the tick semantics written out: outputs when due (and at k = 0), then update
+        due3, due4 = k % 3 == 2, k % 4 == 1
+        held.append(ramp[k] if due3 or k == 0 else held[-1])
+        delayed.append(x if due4 or k == 0 else delayed[-1])
+        if due4:
+            x = ramp[k]
+    assert r["z.y"].tolist() == held == [1, 1, 3, 3, 3, 6, 6, 6, 9, 9]
+    assert r["d.y"].tolist() == delayed == [-1, -1, -1, -1, -1, 2, 2, 2, 2, 6]

@@ -1,5 +1,5 @@
 """Linear blocks against independent references: python-control's own simulation of the discretized system,
-closed-form responses, hand-written difference equations and REFERENCE.md's numbers."""
+closed-form responses, hand-written difference equations and the published numbers of the reference PID loop."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ U = RNG.normal(size=400)
 
 
 # ---------------------------------------------------------------------- LTI: continuous systems, every method
-CONT = [([1.0], [1.0, 2.0, 1.0]),                    # REFERENCE.md's plant, strictly proper
+CONT = [([1.0], [1.0, 2.0, 1.0]),                    # the reference loop's plant, strictly proper
         ([2.0, 3.0], [1.0, 0.7, 4.0]),               # a zero, lightly damped
         ([0.5, 1.0, 2.0, 1.0], [1.0, 3.0, 3.5, 2.0])]  # biproper, third order
 
@@ -141,20 +141,21 @@ def test_discrete_dt_mismatch_is_a_clear_error():
     b.configure(0.002)   # equal: fine
 
 
-# ---------------------------------------------------------------------- REFERENCE.md
+# ---------------------------------------------------------------------- the reference loop
 def test_reference_plant_coefficients():
     b = LTI(sys={"tf": [[1], [1, 2, 1]]})
     b.configure(1e-3)
     tf = control.ss2tf(b.sysd)
     num, den = tf.num[0][0], tf.den[0][0]
     num, den = num / den[0], den / den[0]
+    # the numerator is b1 z + b2 (ss2tf may or may not carry the zero leading coefficient; if it does, it is 0)
+    assert len(num) in (2, 3) and (len(num) == 2 or abs(num[0]) < 1e-20), num
     np.testing.assert_allclose(num[-2:], [4.996667921641773e-07, 4.993337908709705e-07], rtol=1e-9)
     np.testing.assert_allclose(den, [1.0, -1.9980009996667505, 0.9980019986673335], rtol=1e-12)
-    assert abs(num[0]) < 1e-20 if len(num) == 3 else True
 
 
 def test_reference_pid_loop_through_the_block():
-    """REFERENCE.md section 1: the linear PID loop, with the plant as an LTI block and the PID by hand."""
+    """The reference loop: the linear PID loop, with the plant as an LTI block and the PID by hand."""
     Ts, Kp, Ki, Kd, N = 1e-3, 2.0, 1.0, 0.05, 100.0
     plant = LTI(sys={"tf": [[1], [1, 2, 1]]})
     plant.configure(Ts)
@@ -361,3 +362,37 @@ def test_docstrings_document_parameters_and_modules_export_blocks():
         assert issubclass(cls, Block)
         docs = cls.parameter_docs()
         assert set(docs) == set(cls.parameters()) and all(docs.values()), name
+
+
+# ---------------------------------------------------------------------- foh and backward_diff in closed form
+def filter_by_hand(b0, b1, a1, u):
+    """y_k = a1 y_{k-1} + b0 u_k + b1 u_{k-1} from rest: a first-order discrete filter written out here."""
+    yp, up, out = 0.0, 0.0, []
+    for uk in u:
+        yp = a1 * yp + b0 * uk + b1 * up
+        up = uk
+        out.append(yp)
+    return out
+
+
+def test_backward_diff_of_a_lag_and_an_integrator_in_closed_form():
+    # s -> (z - 1)/(z Ts): 1/(s+a) gives y_k = (y_{k-1} + Ts u_k)/(1 + a Ts); 1/s gives y_k = y_{k-1} + Ts u_k
+    a, dt = 3.0, 0.02
+    y = simulate(LTI(sys={"tf": [[1], [1, a]]}, method="backward_diff"), dt, [U])
+    np.testing.assert_allclose(y, filter_by_hand(dt / (1 + a * dt), 0.0, 1 / (1 + a * dt), U), rtol=0, atol=1e-12)
+    y = simulate(LTI(sys={"tf": [[1], [1, 0]]}, method="backward_diff"), dt, [U])
+    np.testing.assert_allclose(y, np.cumsum(dt * U), rtol=0, atol=1e-12)
+
+
+def test_foh_of_a_lag_and_an_integrator_in_closed_form():
+    # triangle hold H(z) = (z - 1)^2/(z Ts) Z{G(s)/s^2}. For G = 1/(s+a), with e = exp(-a Ts):
+    # H(z) = (b0 z + b1)/(z - e), b0 = (a Ts + e - 1)/(a^2 Ts), b1 = (1 - e - a Ts e)/(a^2 Ts); for G = 1/s the
+    # trapezoid, y_k = y_{k-1} + Ts/2 (u_k + u_{k-1})
+    a, dt = 3.0, 0.02
+    e = math.exp(-a * dt)
+    b0, b1 = (a * dt + e - 1) / (a * a * dt), (1 - e - a * dt * e) / (a * a * dt)
+    y = simulate(LTI(sys={"tf": [[1], [1, a]]}, method="foh"), dt, [U])
+    np.testing.assert_allclose(y, filter_by_hand(b0, b1, e, U), rtol=0, atol=1e-12)
+    assert (b0 + b1) / (1 - e) == pytest.approx(1 / a)          # the formula's own DC gain, 1/a as G(0)
+    y = simulate(LTI(sys={"tf": [[1], [1, 0]]}, method="foh"), dt, [U])
+    np.testing.assert_allclose(y, filter_by_hand(dt / 2, dt / 2, 1.0, U), rtol=0, atol=1e-12)
