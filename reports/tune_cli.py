@@ -168,10 +168,12 @@ def write_gains(path: Path, pid_path: str, kp: float, ki: float, kd: float) -> s
     """
     from ruamel.yaml import YAML
     from sim.fileio import atomic_write_text
-    yaml = YAML()           # round-trip
+    # ruamel's round-trip loader builds plain mappings, lists and scalars only (no Python objects), and the file
+    # has already been read and validated by the project's own safe reader (tags refused) before tuning.
+    round_trip = YAML(typ="rt")
     text = path.read_text(encoding="utf-8")
-    data = yaml.load(text)
-    expected = yaml.load(text)
+    data = round_trip.load(text)
+    expected = round_trip.load(text)
     values = {"kp": _round(kp), "ki": _round(ki), "kd": _round(kd)}
     edits, where, missing = [], [], False
     for key, value in values.items():
@@ -186,11 +188,11 @@ def write_gains(path: Path, pid_path: str, kp: float, ki: float, kd: float) -> s
             missing = True
     if missing:
         import io
-        yaml.width = 4096
-        yaml.indent(mapping=2, sequence=4, offset=2)
+        round_trip.width = 4096
+        round_trip.indent(mapping=2, sequence=4, offset=2)
         buf = io.StringIO()
         _apply_tree(data, expected)
-        yaml.dump(data, buf)
+        round_trip.dump(data, buf)
         new_text = buf.getvalue()
     else:
         new_text = _splice(text, edits)
