@@ -719,27 +719,32 @@ class KalmanForceEstimator(Block):
         if x[12] is not None:
             self._filterpy_step(x[12][0], x, 0, Ef, Lf)
         else:
-            d = Ef - x[6]
-            a = abs(d)
-            lev = x[1] + x[2] * d
-            p22 = x[5]
-            dp = d * p22
-            p12 = x[4] + dp + self.q2 * (d * a)
-            p11 = x[3] + d * (2.0 * x[4] + dp) + self.q3 * (a * a * a) + self.qd
-            p22 = p22 + self.qs * a
-            r = self.r
-            s = p11 + r
-            k1 = p11 / s
-            k2 = p12 / s
-            y = Lf - lev
-            x[1] = lev + k1 * y
-            x[2] = x[2] + k2 * y
-            x[3] = k1 * r
-            x[4] = k2 * r
-            x[5] = p22 - k2 * p12
+            x[1:6] = self._trend_step(x, Ef, Lf)
         x[6] = Ef
         x[7] = g + 1
         return x
+
+    def _trend_step(self, x, Ef, Lf):
+        """The inlined Kalman predict + update of the (level, slope) trend, for floats and member arrays alike.
+
+        Returns the new (level, slope, P11, P12, P22) from the state slots x[1..6] (x[6]: the E of the last
+        update), the encoder reading Ef (mm) and the load cell Lf (N). ``abs`` serves both float and array
+        inputs, so one expression gives the single run and every ensemble member the same bits.
+        """
+        d = Ef - x[6]
+        a = abs(d)
+        lev = x[1] + x[2] * d
+        p22 = x[5]
+        dp = d * p22
+        p12 = x[4] + dp + self.q2 * (d * a)
+        p11 = x[3] + d * (2.0 * x[4] + dp) + self.q3 * (a * a * a) + self.qd
+        p22 = p22 + self.qs * a
+        r = self.r
+        s = p11 + r
+        k1 = p11 / s
+        k2 = p12 / s
+        y = Lf - lev
+        return lev + k1 * y, x[2] + k2 * y, k1 * r, k2 * r, p22 - k2 * p12
 
     def _filterpy_step(self, kf, x, i, Ef, Lf):
         """One filterpy predict/update of member i; its state is copied into the block's state slots."""
@@ -826,20 +831,7 @@ class KalmanForceEstimator(Block):
             for i in np.flatnonzero(ready):
                 self._filterpy_step(x[12][i], x, i, float(Ef[i]), float(Lf[i]))
         else:
-            d = Ef - x[6]
-            a = np.abs(d)
-            lev = x[1] + x[2] * d
-            p22 = x[5]
-            dp = d * p22
-            p12 = x[4] + dp + self.q2 * (d * a)
-            p11 = x[3] + d * (2.0 * x[4] + dp) + self.q3 * (a * a * a) + self.qd
-            p22 = p22 + self.qs * a
-            r = self.r
-            s = p11 + r
-            k1 = p11 / s
-            k2 = p12 / s
-            y = Lf - lev
-            new = (lev + k1 * y, x[2] + k2 * y, k1 * r, k2 * r, p22 - k2 * p12)
+            new = self._trend_step(x, Ef, Lf)
             if masked:
                 for slot, v in zip(range(1, 6), new):
                     x[slot] = np.where(ready, v, x[slot])
