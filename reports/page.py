@@ -28,11 +28,15 @@ class ReportPage:
     def table(self, header: list, rows: list[list]) -> None:
         self._items.append(("table", header, rows))
 
-    def figure(self, fig, name: str, caption: str = "") -> None:
-        """Add a matplotlib figure (rendered to PNG at once, then closed)."""
+    def figure(self, fig, name: str, caption: str = "", tight: bool = True) -> None:
+        """Add a matplotlib figure (rendered to PNG at once, then closed).
+
+        ``tight``: crop to the drawn content (``bbox_inches="tight"``, which draws the figure twice); a figure
+        whose layout is already fixed (``fig.subplots_adjust``) passes False and is drawn once.
+        """
         import matplotlib.pyplot as plt
         buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+        fig.savefig(buf, format="png", dpi=110, bbox_inches="tight" if tight else None)
         plt.close(fig)
         self._items.append(("figure", name, buf.getvalue(), caption, "png"))
 

@@ -15,7 +15,7 @@ import numpy as np
 from reports.page import ReportPage
 from sim.linearize import freqresp
 
-_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
+_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#7f7f7f")
 
 
 def _plt():
@@ -23,6 +23,18 @@ def _plt():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
+
+
+def _layout(fig, left=0.85, right=0.15, bottom=0.5, top=0.3, hspace=0.12):
+    """Fixed margins in inches (the figure is then drawn once: no tight bounding box to measure)."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h, hspace=hspace)
+    return fig
+
+
+def _thin(n: int, most: int = 2000) -> slice:
+    """Every k-th sample so that at most about ``most`` are drawn (a figure 880 pixels wide shows no more)."""
+    return slice(None, None, max(1, -(-n // most)))
 
 
 def _fmt(v, spec=".4g"):
@@ -79,7 +91,7 @@ def _fit_figure(loop):
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(f"step test: u {fit['amplitude']:+g} at t = {fit['t0']:g} s")
-    return fig
+    return _layout(fig)
 
 
 def _relay_figure(relay):
@@ -95,7 +107,7 @@ def _relay_figure(relay):
     for a in (a1, a2):
         a.grid(alpha=0.3)
     a1.set_title(f"relay test: Tu = {relay.Tu:.4g} s, Ku = {relay.Ku:.4g}")
-    return fig
+    return _layout(fig)
 
 
 def _bode_figure(results, loop, forms):
@@ -129,8 +141,9 @@ def _bode_figure(results, loop, forms):
     for a in (am, ap):
         a.grid(alpha=0.3, which="both")
     am.legend(fontsize=7, ncol=4)
-    am.set_title("open loop L = C P (circles: phase margin at wc; squares: gain margin at the phase crossover)")
-    return fig
+    am.set_title("open loop L = C P (circles: phase margin at wc; squares: gain margin at the phase crossover)",
+                 fontsize=10)
+    return _layout(fig)
 
 
 def _nyquist_figure(results, loop, forms, ms_max, recommended):
@@ -160,8 +173,8 @@ def _nyquist_figure(results, loop, forms, ms_max, recommended):
     ax.set_xlabel("Re L")
     ax.set_ylabel("Im L")
     ax.legend(fontsize=7, loc="lower right")
-    ax.set_title("Nyquist (close to -1): a curve must stay outside the circle of radius 1/Ms")
-    return fig
+    ax.set_title("Nyquist (close to -1): a curve must stay outside the circle of radius 1/Ms", fontsize=10)
+    return _layout(fig)
 
 
 def _pzmap_figure(results, loop, forms_ry):
@@ -189,8 +202,8 @@ def _pzmap_figure(results, loop, forms_ry):
     ax.set_xlabel("Re z")
     ax.set_ylabel("Im z")
     ax.legend(fontsize=7)
-    ax.set_title("closed-loop poles (x) and zeros (o), r -> y; the unit circle")
-    return fig
+    ax.set_title("closed-loop poles (x) and zeros (o), r -> y; the unit circle", fontsize=10)
+    return _layout(fig)
 
 
 def _pzmap_zoom(results):
@@ -208,7 +221,7 @@ def _pzmap_zoom(results):
     ax.set_ylabel("Im z")
     ax.set_title("closed-loop poles near z = 1")
     ax.legend(fontsize=7)
-    return fig
+    return _layout(fig)
 
 
 def linear_prediction(cl, nl) -> np.ndarray:
@@ -232,16 +245,19 @@ def _steps_figure(results, loop, closed):
         if not nl:
             continue
         t, y, ref = nl["t"], nl["y"], nl["r"]
-        ax.plot(t, y, color=c, lw=1.2, label=f"{r.method} nonlinear")
+        k = _thin(t.size)
+        ax.plot(t[k], y[k], color=c, lw=1.2, label=f"{r.method} nonlinear")
         if r.analysis.stable:
-            ax.plot(t, linear_prediction(closed[r.method], nl), color=c, lw=0.9, ls="--")
+            ax.plot(t[k], linear_prediction(closed[r.method], nl)[k], color=c, lw=0.9, ls="--")
     if results and results[0].nonlinear:
-        ax.plot(results[0].nonlinear["t"], results[0].nonlinear["r"], color="k", lw=0.8, label="reference")
+        k = _thin(results[0].nonlinear["t"].size)
+        ax.plot(results[0].nonlinear["t"][k], results[0].nonlinear["r"][k], color="k", lw=0.8, label="reference")
     ax.set_xlabel("t [s]")
     ax.set_ylabel(results[0].nonlinear.get("signal", "y") if results and results[0].nonlinear else "y")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
-    ax.set_title("the diagram's own step: nonlinear run (solid) against the linear loop's prediction (dashed)")
+    ax.set_title("the diagram's own step: nonlinear run (solid) against the linear loop's prediction (dashed)",
+                 fontsize=10)
     refs = [r.nonlinear["r"] for r in results if r.nonlinear]
     ys = [r.nonlinear["y"][r.nonlinear["k0"]] for r in results if r.nonlinear]
     if refs:                 # frame the reference and the start; unstable designs leave the frame
@@ -249,7 +265,7 @@ def _steps_figure(results, loop, closed):
         hi = max(max(float(np.max(x)) for x in refs), max(ys))
         span = max(hi - lo, 1e-9)
         ax.set_ylim(lo - 0.3 * span, hi + 0.8 * span)
-    return fig
+    return _layout(fig)
 
 
 def tuning_report(results, loop, recommended, reason: str, out, title: str, notes=(), form=None,
@@ -262,9 +278,9 @@ def tuning_report(results, loop, recommended, reason: str, out, title: str, note
     page.text(_model_text(loop))
     if loop.model is not None or (loop.fopdt is not None and loop.fopdt.fit):
         page.figure(_fit_figure(loop), "plant_fit",
-                    caption="the plant's step response and the model fitted to it (least squares)")
+                    caption="the plant's step response and the model fitted to it (least squares)", tight=False)
     if loop.relay is not None:
-        page.figure(_relay_figure(loop.relay), "relay", caption="the relay test's limit cycle (last periods)")
+        page.figure(_relay_figure(loop.relay), "relay", caption="the relay test's limit cycle (last periods)", tight=False)
     header, rows = methods_table(results)
     page.table(header, rows)
     page.text("The row 'current' is the diagram's own gains, analysed the same way.")
@@ -280,14 +296,14 @@ def tuning_report(results, loop, recommended, reason: str, out, title: str, note
     for r in results:
         cl = closed_loop(loop.P, form, r.Kp, r.Ki, r.Kd)
         closed[r.method] = cl[0, 0]
-    page.figure(_bode_figure(results, loop, forms), "bode", caption="Bode diagram of each design's loop, margins marked")
+    page.figure(_bode_figure(results, loop, forms), "bode", caption="Bode diagram of each design's loop, margins marked", tight=False)
     page.figure(_nyquist_figure(results, loop, forms, ms_max, recommended), "nyquist",
-                caption="Nyquist diagram near -1 with the Ms circles")
-    page.figure(_pzmap_figure(results, loop, closed), "pzmap", caption="closed-loop pole-zero map")
-    page.figure(_pzmap_zoom(results), "pzmap_zoom", caption="closed-loop poles near z = 1")
+                caption="Nyquist diagram near -1 with the Ms circles", tight=False)
+    page.figure(_pzmap_figure(results, loop, closed), "pzmap", caption="closed-loop pole-zero map", tight=False)
+    page.figure(_pzmap_zoom(results), "pzmap_zoom", caption="closed-loop poles near z = 1", tight=False)
     if any(r.nonlinear for r in results):
         page.figure(_steps_figure(results, loop, closed), "steps",
-                    caption="linear prediction against the nonlinear diagram, same reference")
+                    caption="linear prediction against the nonlinear diagram, same reference", tight=False)
     if timing:
         page.text(timing)
     return page.write(out)

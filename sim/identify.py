@@ -39,8 +39,10 @@ class PlantModel:
     """A plant model: ``kind`` (fopdt, sopdt, integrating, linearized, nominal), its parameters, its systems.
 
     ``params`` holds K (gain, output unit per input unit), T or T1/T2 (time constants, s), Kv (integrating gain,
-    output unit per input unit per s) and L (dead time, s) as they apply. ``sysd`` is the discrete StateSpace at
-    the loop's step ``dt``; ``sysc`` the continuous rational part (None for a linearized model) and ``delay`` L.
+    output unit per input unit per s) and L (dead time, s) as they apply. ``sysd`` is the discrete model at the
+    loop's step ``dt``: a StateSpace, or a :class:`sim.linearize.Delayed` when the dead time is longer than
+    :data:`DELAY_STATES_MAX` samples; ``sysc`` the continuous rational part (None for a linearized model) and
+    ``delay`` L.
     """
 
     kind: str
@@ -81,19 +83,21 @@ def _tf_text(sys) -> str:
     return f"({poly(num)}) / ({poly(den)})"
 
 
-def discrete_model(sysc, delay: float, dt: float):
-    """Zero-order-hold discretization of ``sysc`` at ``dt`` in series with round(delay/dt) sample delays."""
+#: dead times up to this many samples are realized as states; a longer one stays the exact factor z^-d
+#: (:class:`sim.linearize.Delayed`), so the tuner's frequency responses cost nothing extra per sample of delay
+DELAY_STATES_MAX = 16
+
+
+def discrete_model(sysc, delay: float, dt: float, realize_up_to: float = math.inf):
+    """Zero-order-hold discretization of ``sysc`` at ``dt`` in series with d = round(delay/dt) sample delays.
+
+    A StateSpace with the d delays as shift states when d <= ``realize_up_to`` (default: always), else a
+    :class:`sim.linearize.Delayed` (the rational part and d): the same transfer function.
+    """
     import control
-    sysd = control.c2d(control.ss(sysc), dt, "zoh")
-    d = int(round(max(delay, 0.0) / dt))
-    if d:
-        A = np.eye(d, k=-1)
-        B = np.zeros((d, 1))
-        B[0, 0] = 1.0
-        C = np.zeros((1, d))
-        C[0, -1] = 1.0
-        sysd = control.series(control.ss(A, B, C, 0.0, dt), sysd)
-    return sysd
+    from .linearize import Delayed
+    P = Delayed(control.c2d(control.ss(sysc), dt, "zoh"), int(round(max(delay, 0.0) / dt)))
+    return P.realization() if P.d <= realize_up_to else P
 
 
 def model_from_params(kind: str, params: dict, dt: float, source: str = "", fit=None) -> PlantModel:
@@ -107,7 +111,8 @@ def model_from_params(kind: str, params: dict, dt: float, source: str = "", fit=
     else:
         raise ValueError(kind)
     L = params.get("L", 0.0)
-    return PlantModel(kind, dict(params), dt, discrete_model(sysc, L, dt), sysc, L, source, fit or {})
+    return PlantModel(kind, dict(params), dt, discrete_model(sysc, L, dt, DELAY_STATES_MAX), sysc, L, source,
+                      fit or {})
 
 
 # ---------------------------------------------------------------------- the probe
@@ -280,6 +285,9 @@ def fit_step(exp: StepExperiment, structure: str = "auto") -> PlantModel:
     if not span > 0:
         raise UserError(f"the step test shows no response on {exp.signal} (the loop has zero gain there: a stuck "
                         f"actuator, a dead zone, or the wrong signal)")
+    stop = _hard_stop(dy, dt)
+    if stop is not None:                 # the response ran into a limit: what follows says nothing of the plant
+        tau, dy = tau[:stop], dy[:stop]
     t_end = float(tau[-1])
     final = float(np.mean(dy[-max(3, dy.size // 20):]))
     # initial guesses from the curve
@@ -341,9 +349,32 @@ def fit_step(exp: StepExperiment, structure: str = "auto") -> PlantModel:
         yfit = _shape_integrating(tau, *p)
     fit = {"t": exp.t, "y": exp.y, "u": exp.u, "t0": exp.t0, "y0": y0, "amplitude": exp.amplitude,
            "tau": tau, "y_fit": y0 + exp.amplitude * yfit, "fits": fits, "signal": exp.signal,
-           "rel_rms": fits[structure]["rel_rms"]}
+           "rel_rms": fits[structure]["rel_rms"], "stop": None if stop is None else exp.t0 + float(tau[-1])}
+    cut = "" if stop is None else (f"; fitted until t = {exp.t0 + float(tau[-1]):.4g} s, where {exp.signal} stops "
+                                   f"dead at {exp.y[i0 + stop]:.4g} (a limit)")
     return model_from_params(structure, params, dt, f"step test on {exp.signal} "
-                             f"(u {exp.u0:g} -> {exp.u0 + exp.amplitude:g} at t = {exp.t0:g} s)", fit)
+                             f"(u {exp.u0:g} -> {exp.u0 + exp.amplitude:g} at t = {exp.t0:g} s{cut})", fit)
+
+
+def _hard_stop(dy: np.ndarray, dt: float) -> int | None:
+    """Where a step response runs into a limit (a joint's stop, a saturated sensor), or None.
+
+    A limit stops the response dead: from some sample on the value never changes again, and just before it the
+    response was still moving fast (over the 5 % of the window before, at least a quarter of its mean speed
+    over the window). A response that settles, even quantized by an encoder, approaches its final value
+    slowly and is not cut.
+    """
+    n = dy.size
+    moving = np.flatnonzero(np.diff(dy) != 0)
+    if not moving.size:
+        return None
+    k = int(moving[-1]) + 1                      # dy[k:] is constant
+    if n - k < max(10, n // 20) or k < 20:
+        return None
+    w = max(5, n // 20)
+    speed_before = abs(dy[k] - dy[max(0, k - w)]) / (min(w, k) * dt)
+    mean_speed = np.max(np.abs(dy[:k + 1])) / (k * dt)
+    return k + 1 if speed_before >= 0.25 * mean_speed else None
 
 
 # ---------------------------------------------------------------------- relay test
@@ -440,9 +471,10 @@ def ultimate_point(sys, w_max: float | None = None) -> tuple[float, float]:
     if dt:
         w = w[w < math.pi / dt * (1 - 1e-9)]
 
-    from .linearize import freqresp
+    from .linearize import Delayed, freqresp
     import control
-    sys = control.ss(sys)
+    if not isinstance(sys, Delayed):
+        sys = control.ss(sys)
 
     def resp(x):
         return complex(freqresp(sys, [x])[0])

@@ -48,7 +48,7 @@ from .block import MemberStreams
 from .diagram import Diagram, split_ref
 from .errors import DiagramError, UserError
 
-__all__ = ["freqresp", "OperatingPoint", "operating_point", "linearize", "plant_seen_by", "pid_state_space", "find_block",
+__all__ = ["freqresp", "Delayed", "as_delayed", "OperatingPoint", "operating_point", "linearize", "plant_seen_by", "pid_state_space", "find_block",
            "pid_model_parameters", "FD_MAX_LEAF"]
 
 #: float arrays in a block's state with more values than this are held fixed by finite differences
@@ -59,12 +59,68 @@ FD_STEP = 2.0 ** -20
 _BETA = {"forward_euler": 0.0, "backward_euler": 1.0, "trapezoidal": 0.5}
 
 
+@dataclass
+class Delayed:
+    """A discrete SISO system with a long dead time: P(z) = R(z) z^-d, R a python-control StateSpace, d samples.
+
+    A dead time of d samples realized as states is a shift register of d states; with the 0.157 s delay of the
+    grasp's angle loop at 1 kHz that is 157 states, and every frequency response, product and conversion of the
+    158-state model costs O(d^3) per frequency. Here the delay stays the exact factor e^{-j w Ts d}:
+    :func:`freqresp` multiplies R's response by it, and :meth:`realization` gives the full StateSpace where one
+    is needed (closed-loop poles; the tuner's simulation of a closed loop). Both are exact: the same transfer
+    function.
+    """
+
+    sys: object              # the rational part R(z), a discrete StateSpace
+    d: int                   # whole-sample delay
+
+    @property
+    def dt(self) -> float:
+        return self.sys.dt
+
+    @property
+    def nstates(self) -> int:
+        return self.sys.nstates + self.d
+
+    def isdtime(self, strict: bool = False) -> bool:
+        return True
+
+    def realization(self):
+        """The StateSpace of R(z) z^-d: d shift states before R (input -> x_1 -> ... -> x_d -> R)."""
+        import control
+        if not self.d:
+            return self.sys
+        d = self.d
+        A = np.eye(d, k=-1)
+        B = np.zeros((d, 1))
+        B[0, 0] = 1.0
+        C = np.zeros((1, d))
+        C[0, -1] = 1.0
+        return control.series(control.ss(A, B, C, 0.0, self.dt), self.sys)
+
+    def series(self, other) -> "Delayed":
+        """R(z) z^-d in series with the (small) StateSpace ``other``: the delay stays a factor."""
+        import control
+        return Delayed(control.series(other, self.sys), self.d)
+
+    def __str__(self) -> str:
+        return f"{self.sys.nstates}-state rational part times z^-{self.d}"
+
+
+def as_delayed(sys) -> Delayed:
+    """``sys`` as a :class:`Delayed` (a plain StateSpace is R(z) with d = 0)."""
+    return sys if isinstance(sys, Delayed) else Delayed(sys, 0)
+
+
 def freqresp(sys, w) -> np.ndarray:
     """H(e^{j w dt}) (discrete) or H(j w) (continuous) of a SISO StateSpace at the frequencies ``w`` (rad/s).
 
-    One batched linear solve per frequency, C (zI - A)^{-1} B + D: much faster than evaluating point by point.
+    One batched linear solve per frequency, C (zI - A)^{-1} B + D: much faster than evaluating point by point. A
+    :class:`Delayed` system is its rational part's response times the exact delay factor e^{-j w dt d}.
     """
     w = np.atleast_1d(np.asarray(w, dtype=float))
+    if isinstance(sys, Delayed):
+        return freqresp(sys.sys, w) * np.exp(-1j * w * sys.dt * sys.d)
     A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
     z = np.exp(1j * w * sys.dt) if sys.isdtime() else 1j * w
     if A.shape[0] == 0:

@@ -274,9 +274,32 @@ def _freq_grid(Ts: float, n: int = 3000) -> np.ndarray:
     return np.logspace(-4, math.log10(math.pi / Ts), n)[:-1]
 
 
+#: largest phase step of a delay's factor e^{-j w Ts d} between neighbouring analysis frequencies, rad
+DELAY_PHASE_STEP = 0.05
+
+
+def _analysis_grid(Ts: float, d: int = 0) -> np.ndarray:
+    """The frequencies (rad/s) of the margins, Ms and the bandwidth: 3000 log-spaced ones up to Nyquist, plus, for a
+    loop with a dead time of d samples, a linear grid fine enough that the delay turns the phase by at most
+    :data:`DELAY_PHASE_STEP` between neighbours (its response circles the origin d/2 times up to Nyquist)."""
+    w = _freq_grid(Ts)
+    if d > 0:
+        step = DELAY_PHASE_STEP / (d * Ts)
+        w = np.union1d(w, np.arange(step, math.pi / Ts, step))
+    return w
+
+
+def _delay_of(P) -> int:
+    from .linearize import Delayed
+    return P.d if isinstance(P, Delayed) else 0
+
+
 def closed_loop(P, form: LoopForm, kp, Ki, Kd):
     """The discrete closed loop r -> (y, u) with the block's setpoint weights; state [plant, controller]."""
     import control
+    from .linearize import Delayed
+    if isinstance(P, Delayed):
+        P = P.realization()          # the delay inside the loop: its shift states are closed-loop states
     Ac, Bc, Cc, Dc = form.matrices(kp, Ki, Kd, inputs="ry")
     Ap, Bp, Cp, Dp = (np.asarray(M, float) for M in (P.A, P.B, P.C, P.D))
     dr, dy = Dc[0, 0], Dc[0, 1]
@@ -303,9 +326,11 @@ def simulate(sys, u) -> np.ndarray:
 
     The same numbers as python-control's ``forced_response`` (x_{k+1} = A x_k + B u_k, y_k = C x_k + D u_k), but
     for an input that is piecewise constant (steps: what the tuner simulates) without a Python step per sample:
-    over a run where u = v the augmented state z = [x; 1] obeys z_{k+1} = M z_k with M = [[A, B v], [0, 1]], so
-    a block of m samples is M^i z_{k0} (i < m) from precomputed powers. An input with many changes falls back to
-    ``forced_response``.
+    over a run where u = v the augmented state z = [x; 1] obeys z_{k+1} = M z_k with M = [[A, B v], [0, 1]]. The
+    first m = 256 states of a run are stepped one by one; every later block of m is the block before it times
+    M^m (by repeated squaring), one matrix product per block. A loop with a long dead time has a state per
+    sample of delay (157 on the grasp's angle loop), which this costs only as matrix products. An input with
+    many changes falls back to ``forced_response``.
     """
     A, B, C, D = (np.asarray(M, float) for M in (sys.A, sys.B, sys.C, sys.D))
     u = np.asarray(u, float).ravel()
@@ -325,17 +350,17 @@ def simulate(sys, u) -> np.ndarray:
             M[:nx, nx] = B[:, 0] * u[s]
             M[nx, nx] = 1.0
             m = int(min(e - s, 256))
-            pows = np.empty((m, nx + 1, nx + 1))
-            pows[0] = np.eye(nx + 1)
+            Z = np.empty((m, nx + 1))                      # z_s ... z_{s+m-1}
+            Z[0, :nx], Z[0, nx] = x, 1.0
             for i in range(1, m):
-                pows[i] = M @ pows[i - 1]
-            step = M @ pows[m - 1]                         # M^m
-            z = np.append(x, 1.0)
+                Z[i] = M @ Z[i - 1]
+            Mm_T = np.linalg.matrix_power(M, m).T if e - s > m else None
             for k in range(s, e, m):
                 j = min(m, e - k)
-                X[k:k + j] = (pows[:j] @ z)[:, :nx]
-                z = step @ z if j == m else M @ (pows[j - 1] @ z)     # the state at k + j
-            x = z[:nx]
+                X[k:k + j] = Z[:j, :nx]
+                if k + m < e:
+                    Z = Z @ Mm_T                           # the next block: z_{k+m+i} = M^m z_{k+i}
+            x = (M @ Z[j - 1])[:nx]                        # the state at e
         return C @ X.T + D[:, :1] * u
 
 
@@ -362,11 +387,19 @@ def analyze(P, form: LoopForm, kp, Ki, Kd, horizon: float, with_step: bool = Tru
     import control
     from .linearize import freqresp
     C = form.controller(kp, Ki, Kd)
-    L = C * P
-    with np.errstate(all="ignore"):
-        gm, pm, sm, wpc, wgc, wms = control.stability_margins(L, method="frd")
-    w = _freq_grid(form.Ts)
-    Lw = freqresp(L, w)
+    d = _delay_of(P)
+    w = _analysis_grid(form.Ts, d)
+    if d:
+        # R(z) z^-d: the loop's frequency response with the exact delay factor; python-control's margins of it
+        L = P.series(C)
+        Lw = freqresp(L, w)
+        with np.errstate(all="ignore"):
+            gm, pm, sm, wpc, wgc, wms = control.stability_margins(control.frd(Lw, w), method="frd")
+    else:
+        L = C * P
+        with np.errstate(all="ignore"):
+            gm, pm, sm, wpc, wgc, wms = control.stability_margins(L, method="frd")
+        Lw = freqresp(L, w)
     mag = np.abs(Lw)
     crossings = int(np.count_nonzero(np.diff(mag > 1.0)))
     S = 1.0 / (1.0 + Lw)
@@ -504,7 +537,7 @@ def design_margin(P, form: LoopForm, kind: str = "PI", pm_deg: float = 60.0, wc:
     from .linearize import freqresp
     if not 0 < pm_deg < 180:
         raise UserError(f"--pm must lie between 0 and 180 deg, got {pm_deg:g}")
-    w = _freq_grid(form.Ts)
+    w = _analysis_grid(form.Ts, _delay_of(P))
     Pw = freqresp(P, w)
     if kind == "P":
         if wc is not None:

@@ -300,3 +300,74 @@ def test_step_test_from_an_operating_point_replays_the_run_then_steps():
     assert np.array_equal(exp.u[:k], np.asarray(own["pid.u"])[:k])
     assert np.array_equal(exp.y[:k + 1], np.asarray(own["plant.y"])[:k + 1])
     assert np.all(exp.u[k:] == np.asarray(own["pid.u"])[k] + 0.5) and exp.t0 == 2.0
+
+
+# ---------------------------------------------------------------------- a long dead time as the factor z^-d
+def _realized_and_delayed(sysc, delay):
+    from sim.linearize import Delayed
+    Pr = discrete_model(sysc, delay, TS)                      # the delay as shift states
+    Pd = discrete_model(sysc, delay, TS, realize_up_to=0)     # the delay as the factor z^-d
+    assert isinstance(Pd, Delayed) and Pd.d == round(delay / TS) and Pr.nstates == Pd.nstates
+    return Pr, Pd
+
+
+@pytest.mark.parametrize("kind", ["PI", "PID"])
+def test_a_dead_time_as_an_exact_factor_gives_python_controls_numbers_of_its_realization(kind):
+    """P(z) = R(z) z^-d analysed without its shift states against python-control on the realized loop: the
+    frequency response, GM/PM and their frequencies (stability_margins 'frd' on the realization), the closed
+    loop's poles (feedback of the realization), the step (forced_response), and the same margin design."""
+    from sim.linearize import freqresp
+    Pr, Pd = _realized_and_delayed(control.tf([2.0], [0.5, 1.0]), 0.012)
+    w = np.logspace(-2, math.log10(0.99 * math.pi / TS), 200)
+    ref = control.frequency_response(Pr, w).frdata[0, 0]
+    assert np.max(np.abs(freqresp(Pd, w) - ref)) < 1e-10
+    form = LoopForm(TS, 100.0)
+    kp, Ki, Kd, wc = design_margin(Pd, form, kind, 55.0)
+    assert (kp, Ki, Kd, wc) == pytest.approx(design_margin(Pr, form, kind, 55.0), rel=1e-9)
+    a = analyze(Pd, form, kp, Ki, Kd, horizon=2.0)
+    L = form.controller(kp, Ki, Kd) * Pr
+    gm, pm, _, wpc, wgc, _ = control.stability_margins(L, method="frd")
+    assert a.pm_deg == pytest.approx(pm, abs=1e-3) and a.wc == pytest.approx(wgc, rel=1e-4)
+    assert a.gm_db == pytest.approx(20 * math.log10(gm), abs=1e-3) and a.w_gm == pytest.approx(wpc, rel=1e-4)
+    assert a.pm_deg == pytest.approx(55.0, abs=0.5)
+    cl = control.feedback(L, 1)
+    assert np.max(np.abs(np.sort_complex(a.poles) - np.sort_complex(cl.poles()))) < 1e-6
+    y = control.forced_response(cl, T=np.arange(2000) * TS, U=np.ones(2000)).outputs
+    assert np.max(np.abs(a.y - y)) < 1e-10
+
+
+def test_a_157_sample_dead_time_is_designed_and_analysed_exactly():
+    """The size of the angle loop's first identified model (133.7 e^(-0.1571 s)/(2.752 s + 1) deg/V): the margin
+    design's PM checked independently (C(z) written out, python-control's response of the rational part times
+    e^{-j w Ts d}, python-control's margins of that), stability from python-control's closed loop of the
+    158-state realization, the step against forced_response."""
+    sysc = control.tf([133.7], [2.752, 1.0])
+    P = discrete_model(sysc, 0.1571, TS, identify.DELAY_STATES_MAX)
+    assert P.d == 157
+    form = LoopForm(TS, 100.0)
+    kp, Ki, Kd, wc = design_margin(P, form, "PI", 60.0)
+    om = np.logspace(-3, math.log10(math.pi / TS), 4000)[:-1]
+    om = np.union1d(om, np.arange(0.1, math.pi / TS, 0.1))
+    z = np.exp(1j * om * TS)
+    Lw = (kp + Ki * TS / (z - 1)) * control.frequency_response(P.sys, om).frdata[0, 0] * z ** -157
+    _, pm, *_ = control.stability_margins(control.frd(Lw, om))
+    assert pm == pytest.approx(60.0, abs=0.5)
+    a = analyze(P, form, kp, Ki, Kd, horizon=8.0)
+    cl = control.feedback(form.controller(kp, Ki, Kd) * P.realization(), 1)
+    assert a.stable and np.all(np.abs(cl.poles()) < 1)
+    y = control.forced_response(cl, T=np.arange(8000) * TS, U=np.ones(8000)).outputs
+    assert np.max(np.abs(a.y - y)) < 1e-9
+
+
+def test_a_step_response_that_runs_into_a_stop_is_fitted_until_the_stop():
+    """An integrating plant ramping into a limit (a joint's stop at 70 % of the ramp): fitted up to the stop, it is
+    the integrator it is; a settled first-order response quantized like an encoder is not cut."""
+    exp = synthetic(control.tf([4.0], [0.05, 1.0, 0.0]), 0.02, amplitude=1.0, t_end=3.0, t0=0.5)
+    exp.y = np.minimum(exp.y, 7.0)
+    m = identify.fit_step(exp)
+    assert m.kind == "integrating" and m.params["Kv"] == pytest.approx(4.0, rel=0.01)
+    assert m.fit["stop"] == pytest.approx(0.5 + 0.02 + 0.05 + 7.0 / 4.0, abs=0.01)
+    exp = synthetic(control.tf([2.0], [0.3, 1.0]), 0.05, amplitude=1.0, t_end=4.0, t0=0.5)
+    exp.y = np.round(exp.y, 2)
+    m = identify.fit_step(exp)
+    assert m.kind == "fopdt" and m.fit["stop"] is None and m.params["K"] == pytest.approx(2.0, rel=0.01)
