@@ -125,6 +125,7 @@ def cmd_tune(args) -> int:
     if args.write:
         if chosen is None:
             raise UserError("--write: no design to write (none is stable)")
+        from reports.tune_write import write_gains
         written = write_gains(path, args.pid, chosen.kp, chosen.ki, chosen.kd)
     if args.json:
         objs = [r.as_json() for r in results]
@@ -139,7 +140,7 @@ def cmd_tune(args) -> int:
 
 
 def _print_text(results, loop, skipped, best, reason, all_methods) -> None:
-    from reports.tuning_report import _model_text, methods_table
+    from reports.tuning_report import _model_text, invalid_notes, methods_table
     print(_model_text(loop))
     header, rows = methods_table(results)
     keep = [0, 2, 3, 4, 5, 6, 7, 8, 11, 12, 13, 14]
@@ -148,159 +149,9 @@ def _print_text(results, loop, skipped, best, reason, all_methods) -> None:
     print("  ".join(h.rjust(w) if j else h.ljust(w) for j, (h, w) in enumerate(zip(short, widths))))
     for r in rows:
         print("  ".join(str(r[i]).rjust(w) if j else str(r[i]).ljust(w) for j, (i, w) in enumerate(zip(keep, widths))))
+    for line in invalid_notes(results):
+        print(line)
     for s in skipped:
         print(f"not computed: {s}")
     if all_methods:
         print(f"recommended: {reason}" if best is not None else f"no recommendation: {reason}")
-
-
-# ---------------------------------------------------------------------- --write
-def write_gains(path: Path, pid_path: str, kp: float, ki: float, kd: float) -> str:
-    """Put the gains into the diagram file, keeping its comments and layout.
-
-    ruamel.yaml's round-trip loader finds each value's node and its exact line and column; the value's token is
-    replaced there, and nothing else of the text changes (a round-trip dump would also re-flow long lines and
-    drop the alignment of flow mappings). A gain the file does not set yet is added through ruamel's round-trip
-    dump. Either way the new text is loaded again and must equal the old tree with the new values, or nothing
-    is written. A gain written as ``$name`` goes to ``params.name`` (every block using it changes; the message
-    says which); an expression (``${...}``, ``2*$k``) is refused. Inside a subsystem the instance's own
-    parameter is written when the inner gain is ``$name`` and the instance sets it, else the subsystem's default.
-    """
-    from ruamel.yaml import YAML
-    from sim.fileio import atomic_write_text
-    # ruamel's round-trip loader builds plain mappings, lists and scalars only (no Python objects), and the file
-    # has already been read and validated by the project's own safe reader (tags refused) before tuning.
-    round_trip = YAML(typ="rt")
-    text = path.read_text(encoding="utf-8")
-    data = round_trip.load(text)
-    expected = round_trip.load(text)
-    values = {"kp": _round(kp), "ki": _round(ki), "kd": _round(kd)}
-    edits, where, missing = [], [], False
-    for key, value in values.items():
-        node, nkey, msg = _target(data, pid_path, key, value)
-        _target(expected, pid_path, key, value)[0][nkey] = value
-        where.append(msg)
-        if nkey in node:
-            line, col = node.lc.value(nkey)
-            edits.append((line, col, value))
-        else:
-            node[nkey] = value
-            missing = True
-    if missing:
-        import io
-        round_trip.width = 4096
-        round_trip.indent(mapping=2, sequence=4, offset=2)
-        buf = io.StringIO()
-        _apply_tree(data, expected)
-        round_trip.dump(data, buf)
-        new_text = buf.getvalue()
-    else:
-        new_text = _splice(text, edits)
-    if _plain(YAML(typ="safe").load(new_text)) != _plain(expected):
-        raise UserError(f"--write: could not edit {path} safely (its layout defeats the editor); set the gains "
-                        f"by hand: kp = {values['kp']:g}, ki = {values['ki']:g}, kd = {values['kd']:g}")
-    atomic_write_text(path, new_text)
-    return f"wrote {', '.join(f'{k} = {v:g}' for k, v in values.items())} to {path} ({'; '.join(where)})"
-
-
-def _apply_tree(data, expected):
-    """Copy the new values (already in ``expected``) into ``data`` (both round-trip trees of the same file)."""
-    if isinstance(data, dict):
-        for k in expected:
-            if k in data and isinstance(data[k], (dict, list)):
-                _apply_tree(data[k], expected[k])
-            else:
-                data[k] = expected[k]
-    elif isinstance(data, list):
-        for i, v in enumerate(expected):
-            if isinstance(data[i], (dict, list)):
-                _apply_tree(data[i], v)
-            else:
-                data[i] = v
-
-
-def _plain(x):
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_plain(v) for v in x]
-    return x
-
-
-def _splice(text: str, edits) -> str:
-    """Replace the scalar token starting at each (line, col) by the value, from the last edit to the first."""
-    lines = text.splitlines(keepends=True)
-    for line, col, value in sorted(edits, reverse=True):
-        s = lines[line]
-        end = _token_end(s, col)
-        lines[line] = s[:col] + repr(float(value)) + s[end:]
-    return "".join(lines)
-
-
-def _token_end(s: str, col: int) -> int:
-    if s[col] in "'\"":
-        q = s[col]
-        j = col + 1
-        while j < len(s):
-            if s[j] == q and not (q == "'" and j + 1 < len(s) and s[j + 1] == "'"):
-                return j + 1
-            j += 2 if (q == "'" and s[j] == "'") else 1
-        return len(s)
-    j = col
-    while j < len(s) and s[j] not in ",}]\r\n" and not (s[j] == "#" and s[j - 1] in " \t"):
-        j += 1
-    while j > col and s[j - 1] in " \t":
-        j -= 1
-    return j
-
-
-def _round(v: float) -> float:
-    return float(f"{v:.6g}")
-
-
-def _target(data, pid_path: str, key: str, value: float):
-    """(mapping, key, message): where gain ``key`` of PID ``pid_path`` lives in the round-trip tree."""
-    parts = pid_path.split(".")
-    scope = data                # the mapping whose "blocks" and "params" apply
-    scope_name = ""
-    instance = None
-    for i, name in enumerate(parts):
-        blocks = scope.get("blocks") or {}
-        if name not in blocks:
-            raise UserError(f"--write: {pid_path}: no block {name!r} in {scope_name or 'the file'}")
-        node = blocks[name]
-        if i == len(parts) - 1:
-            return _gain_node(scope, scope_name, node, instance, key, value, pid_path)
-        sub_type = node.get("type")
-        subs = data.get("subsystems") or {}
-        if sub_type not in subs:
-            raise UserError(f"--write: {'.'.join(parts[:i + 1])} is a {sub_type} whose definition is not in this "
-                            f"file (an included library?); edit the gains there")
-        instance = node
-        scope = subs[sub_type]
-        scope_name = f"subsystems.{sub_type}"
-    raise UserError(f"--write: cannot find {pid_path}")
-
-
-def _gain_node(scope, scope_name, node, instance, key, value, pid_path):
-    import re
-    cur = node.get(key)
-    prefix = f"{scope_name}.blocks" if scope_name else "blocks"
-    leaf = pid_path.split(".")[-1]
-    if isinstance(cur, str):
-        m = re.fullmatch(r"\$([A-Za-z_]\w*)", cur.strip())
-        if not m:
-            raise UserError(f"--write: {prefix}.{leaf}.{key} is the expression {cur!r}; edit it by hand "
-                            f"(the tuned value is {value:g})")
-        pname = m.group(1)
-        if instance is not None and pname in instance:
-            return instance, pname, f"{key} -> the instance's {pname}"
-        params = scope.get("params")
-        if params is None or pname not in params:
-            raise UserError(f"--write: {prefix}.{leaf}.{key} refers to ${pname}, which is not in "
-                            f"{scope_name + '.' if scope_name else ''}params")
-        users = [b for b, spec in (scope.get("blocks") or {}).items()
-                 if any(isinstance(v, str) and v.strip() == f"${pname}" for v in spec.values())]
-        shared = f", shared by {', '.join(users)}" if len(users) > 1 else ""
-        return params, pname, f"{key} -> {scope_name + '.' if scope_name else ''}params.{pname}{shared}"
-    return node, key, f"{key} -> {prefix}.{leaf}.{key}"

@@ -50,11 +50,20 @@ def methods_table(results) -> tuple[list, list]:
     rows = []
     for r in results:
         a, nl = r.analysis, r.nonlinear.get("step", {})
-        rows.append([r.method, r.type, _fmt(r.kp), _fmt(r.ki), _fmt(r.kd), _fmt(a.gm_db, ".3g"),
+        rows.append([r.method + ("" if r.valid else "*"), r.type, _fmt(r.kp), _fmt(r.ki), _fmt(r.kd), _fmt(a.gm_db, ".3g"),
                      _fmt(a.pm_deg, ".3g"), _fmt(a.wc), _fmt(a.ms, ".3g"), _fmt(a.delay_margin),
                      _fmt(a.bandwidth), _fmt(a.step.get("overshoot"), ".3g"), _fmt(a.step.get("settling_time")),
                      _fmt(nl.get("overshoot"), ".3g"), _fmt(nl.get("settling_time"))])
     return header, rows
+
+
+def invalid_notes(results) -> list[str]:
+    """One line per reason a starred method of the table is outside its rule's validity (not recommended)."""
+    notes = {}
+    for r in results:
+        if not r.valid:
+            notes.setdefault(r.note, []).append(r.method)
+    return [f"* {', '.join(m)}: not recommended, {why}" for why, m in notes.items()]
 
 
 def _model_text(loop) -> str:
@@ -75,7 +84,19 @@ def _model_text(loop) -> str:
         r = loop.relay
         ult += (f" Relay test: d = {r.relay:g}, {r.periods} periods, Tu = {r.Tu:.4g} s, Ku = {r.Ku:.4g} (first "
                 f"harmonics, phase {r.phase_deg:.1f} deg), describing function {r.Ku_df:.4g}.")
+        ult += _relay_samples_text(r, loop.P.dt)
     return head + rules + ult
+
+
+def _relay_samples_text(relay, dt: float) -> str:
+    """Why a sampled relay's cycle sits near, not at, the -180 deg point: it lasts a whole number of samples."""
+    n = relay.Tu / dt
+    if abs(n - round(n)) > 0.05:
+        return ""
+    return (f" The cycle lasts {round(n)} samples: a sampled relay switches on samples only, so its period is a "
+            f"whole number of them and it measures the loop at 2 pi/({round(n)} dt) = {relay.wu:.4g} rad/s, the "
+            f"whole-sample cycle nearest the -180 deg crossing (phase {relay.phase_deg:.1f} deg there), not the "
+            f"crossing itself.")
 
 
 def _fit_figure(loop):
@@ -284,6 +305,8 @@ def tuning_report(results, loop, recommended, reason: str, out, title: str, note
     header, rows = methods_table(results)
     page.table(header, rows)
     page.text("The row 'current' is the diagram's own gains, analysed the same way.")
+    for line in invalid_notes(results):
+        page.text(line)
     for n in notes:
         page.text(f"Not computed: {n}")
     if recommended is not None:

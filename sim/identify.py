@@ -30,7 +30,7 @@ from .diagram import Diagram
 from .errors import UserError
 
 __all__ = ["PlantModel", "step_test", "fit_step", "relay_test", "RelayResult", "StepExperiment",
-           "replace_block", "ultimate_point", "discrete_model"]
+           "replace_block", "ultimate_point", "sampling_made_ultimate_point", "discrete_model", "DELAY_STATES_MAX"]
 
 
 # ---------------------------------------------------------------------- models
@@ -457,11 +457,12 @@ def relay_test(diagram: Diagram, pid_path: str, relay: float | None = None, hyst
 
 
 # ---------------------------------------------------------------------- ultimate point of a model
-def ultimate_point(sys, w_max: float | None = None) -> tuple[float, float]:
+def ultimate_point(sys, w_max: float | None = None, extra_delay: float = 0.0) -> tuple[float, float]:
     """(Ku, wu): the gain that puts the loop at the stability limit and the frequency where the phase is -180 deg.
 
-    Found on the frequency response (continuous or discrete ``sys``): the first crossing of -180 deg with the
-    unwrapped phase, refined by bisection. Raises UserError if the phase never reaches -180 deg.
+    Found on the frequency response (continuous or discrete ``sys``, times e^{-j w extra_delay} when
+    ``extra_delay`` s is given): the first crossing of -180 deg with the unwrapped phase, refined by bisection.
+    Raises UserError if the phase never reaches -180 deg.
     """
     from scipy.optimize import brentq
     dt = sys.dt if sys.isdtime() else 0.0
@@ -476,10 +477,13 @@ def ultimate_point(sys, w_max: float | None = None) -> tuple[float, float]:
     if not isinstance(sys, Delayed):
         sys = control.ss(sys)
 
-    def resp(x):
-        return complex(freqresp(sys, [x])[0])
+    def response(x):
+        return freqresp(sys, x) * np.exp(-1j * np.asarray(x) * extra_delay)
 
-    h = freqresp(sys, w)
+    def resp(x):
+        return complex(response([x])[0])
+
+    h = response(w)
     ph = np.unwrap(np.angle(h))
     # the phase relative to -180 deg, allowing for an initial offset of whole turns
     k = np.flatnonzero((ph[:-1] > -math.pi) & (ph[1:] <= -math.pi))
@@ -497,3 +501,32 @@ def ultimate_point(sys, w_max: float | None = None) -> tuple[float, float]:
 
     wu = brentq(f, w[i], w[i + 1], xtol=1e-12 * w[i])
     return 1.0 / abs(resp(wu)), wu
+
+
+#: an extra half sample of delay moving the ultimate frequency by more than this share marks an ultimate point
+#: that the sampling makes (see :func:`sampling_made_ultimate_point`)
+ULTIMATE_SAMPLING_SHIFT = 0.25
+
+
+def sampling_made_ultimate_point(sys) -> str | None:
+    """Why the discrete model's ultimate point is the sampling's rather than the plant's, or None.
+
+    Ziegler-Nichols' ultimate-cycle rule and the relay rules were derived for processes whose own lags and dead
+    time bring the phase to -180 deg. A plant that gets there only through the zero-order hold's half-sample delay
+    (1/(s + 1)^2 sampled at 1 ms: the continuous phase tends to -180 deg and never reaches it) has an ultimate
+    point that moves with the sample time: one more half sample of delay moves wu by a large share (on that plant
+    from 63.2 to 44.7 rad/s, as wu ~ 1/sqrt(delay)), where a process's own ultimate point barely moves
+    (1/(s + 1)^3: 1.732 rad/s either way). Such an ultimate point gives gains set by the sampling (Ku = 4001
+    there), outside the rules' validity.
+    """
+    try:
+        Ku, wu = ultimate_point(sys)
+        _, wu2 = ultimate_point(sys, extra_delay=0.5 * sys.dt)
+    except UserError:
+        return None
+    shift = abs(wu2 - wu) / wu
+    if shift <= ULTIMATE_SAMPLING_SHIFT:
+        return None
+    return (f"the model's ultimate point (Ku = {Ku:.4g}, wu = {wu:.4g} rad/s) is made by the sampling: half a "
+            f"sample more delay moves wu to {wu2:.4g} rad/s ({100 * shift:.0f} %), so the ultimate-point rules "
+            f"(Ziegler-Nichols ultimate cycle, relay) are outside their validity here")

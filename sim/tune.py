@@ -73,6 +73,8 @@ __all__ = ["METHODS", "KINDS", "TuneResult", "Infeasible", "LoopForm", "tune", "
            "rule_imc", "rule_tyreus_luyben", "simc_tau_c", "with_gains", "plant_model"]
 
 METHODS = ("margin", "zn-step", "zn-ultimate", "cohen-coon", "simc", "amigo", "imc", "relay")
+#: the rules built on an ultimate point (flagged when the sampling makes that point)
+ULTIMATE_RULES = ("zn-ultimate", "relay")
 KINDS = ("P", "PI", "PD", "PID")
 
 
@@ -631,6 +633,7 @@ class TuneResult:
     analysis: Analysis
     nonlinear: dict = field(default_factory=dict)   # {"t", "y", "r", "step"}
     note: str = ""
+    valid: bool = True         # False: the rule is applied outside its validity (``note`` says why)
 
     def as_json(self) -> dict:
         a = self.analysis
@@ -641,7 +644,7 @@ class TuneResult:
                 "delay_margin_s": _num(a.delay_margin), "bandwidth_rad_s": _num(a.bandwidth),
                 "stable": a.stable,
                 "nonlinear_step": {k: _num(v) for k, v in self.nonlinear.get("step", {}).items()},
-                "note": self.note}
+                "valid": self.valid, "note": self.note}
 
 
 def _num(v):
@@ -865,6 +868,7 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
     elif u_max <= 0 or not math.isfinite(u_max):
         u_max = None                       # no actuator constraint
     results, skipped = [], []
+    invalid_ultimate = None
     for method in methods:
         try:
             if method == "margin":
@@ -889,6 +893,12 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
         bk = form.block_gains(kp, Ki, Kd)
         an = analyze(lm.P, form, kp, Ki, Kd, diagram.duration)
         res = TuneResult(pid_path, method, kind, *bk, form.N, kp, Ki, Kd, an, note=note)
+        if method in ULTIMATE_RULES:
+            if invalid_ultimate is None:
+                from .identify import sampling_made_ultimate_point
+                invalid_ultimate = sampling_made_ultimate_point(lm.P) or ""
+            if invalid_ultimate:
+                res.valid, res.note = False, invalid_ultimate
         if run_nonlinear:
             res.nonlinear = nonlinear_step(diagram, pid_path, *bk)
         results.append(res)
@@ -910,7 +920,7 @@ def current_design(diagram, pid_path: str, lm: LoopModel, kind: str) -> TuneResu
 
 def recommend(results: list[TuneResult], ms_max: float = 2.0, overshoot_max: float = 10.0):
     """(result, reason): the fastest nonlinear settling among the stable designs within Ms and overshoot."""
-    results = [r for r in results if r.method != "current"]
+    results = [r for r in results if r.method != "current" and r.valid]
     def nl(r, k):
         return (r.nonlinear.get("step") or r.analysis.step).get(k)
     ok = [r for r in results if r.analysis.stable and r.analysis.ms <= ms_max

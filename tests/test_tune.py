@@ -371,3 +371,14 @@ def test_a_step_response_that_runs_into_a_stop_is_fitted_until_the_stop():
     exp.y = np.round(exp.y, 2)
     m = identify.fit_step(exp)
     assert m.kind == "fopdt" and m.fit["stop"] is None and m.params["K"] == pytest.approx(2.0, rel=0.01)
+
+
+def test_an_ultimate_point_made_by_the_sampling_is_flagged():
+    """1/(s+1)^2 never reaches -180 deg; sampled at 1 ms the zero-order hold's half sample puts its ultimate point
+    at 63.2 rad/s, where half a sample more moves it to 44.7 rad/s (wu ~ 1/sqrt(delay): 63.2/sqrt(2) = 44.7).
+    1/(s+1)^3 reaches -180 deg by itself (sqrt(3) rad/s either way) and is not flagged."""
+    why = identify.sampling_made_ultimate_point(discrete_model(control.tf([1], [1, 2, 1]), 0.0, TS))
+    assert why and "wu = 63.24 rad/s" in why and "44.72 rad/s" in why
+    assert 63.24 / math.sqrt(2) == pytest.approx(44.72, abs=0.01)
+    assert identify.sampling_made_ultimate_point(discrete_model(control.tf([1], [1, 3, 3, 1]), 0.0, TS)) is None
+    assert identify.sampling_made_ultimate_point(discrete_model(control.tf([1], [1, 1]), 0.0, TS)) is None

@@ -57,6 +57,11 @@ def test_method_all_gives_a_list_and_a_report(all_methods):
         assert f"({name}.png)" in md
     assert html.count("data:image/png;base64,") == md.count("](") and "Recommendation:" in html
     assert "<script" not in html and "src=\"http" not in html        # self-contained
+    # pid_step's sampled ultimate point is the zero-order hold's: the ultimate-point rules are flagged, starred in
+    # the table and never recommended
+    assert [o["method"] for o in objs if not o["valid"]] == ["zn-ultimate", "relay"]
+    assert "| zn-ultimate* |" in md and "| relay* |" in md and "made by the sampling" in md
+    assert "(imc, PID)" in md
 
 
 def test_report_renders_in_headless_chromium(all_methods, tmp_path):
@@ -195,3 +200,63 @@ def test_identified_model_on_the_hand(capsys):
     # the hand's linearization at rest has zero gain: a clear message
     code, out, err = run_cli(capsys, "tune", str(ROOT / "diagrams" / "finger_bend.yaml"), "--pid", "pid1")
     assert code == 2 and "zero gain" in err
+
+
+LIB = """# controller library
+subsystems:
+  ctl:
+    params:
+      kp: 1.5        # V per unit (default)
+      ki: 0.5        # V per unit s
+    inputs: {r: pid.r, y: pid.y}
+    outputs: {u: pid.u}
+    blocks:
+      pid: {type: PID, kp: $kp, ki: $ki, kd: 0.0}
+"""
+
+TOP = """name: inc
+dt: 1.0e-3
+duration: 5.0
+include: [lib/ctl.yaml]
+params:
+  k: 2.0     # the instance's gain
+blocks:
+  ref: {type: Constant, value: 1.0}
+  c: {type: ctl, kp: $k}
+  plant: {type: LTI, sys: {tf: [[1.0], [1.0, 2.0, 1.0]]}}
+wires: [ref.y -> c.r, plant.y -> c.y, c.u -> plant.u]
+"""
+
+
+def _library_case(tmp_path, top=TOP):
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "ctl.yaml").write_text(LIB)
+    (tmp_path / "top.yaml").write_text(top)
+    return tmp_path / "top.yaml", tmp_path / "lib" / "ctl.yaml"
+
+
+def test_write_follows_params_through_an_included_library(tmp_path, capsys):
+    """kp is the instance's $k -> params.k of the diagram; ki is the library's default (the instance does not set
+    it) -> written in the library; kd = 0 stays untouched. Comments and every other line stay."""
+    top, lib = _library_case(tmp_path)
+    code, out, err = run_cli(capsys, "tune", str(top), "--pid", "c.pid", "--method", "margin", "--write")
+    assert code == 0, err
+    new_top, new_lib = top.read_text(), lib.read_text()
+    changed_top = [b for a, b in zip(TOP.splitlines(), new_top.splitlines()) if a != b]
+    changed_lib = [b for a, b in zip(LIB.splitlines(), new_lib.splitlines()) if a != b]
+    assert len(changed_top) == 1 and changed_top[0].startswith("  k: ") and "# the instance's gain" in changed_top[0]
+    assert len(changed_lib) == 1 and changed_lib[0].lstrip().startswith("ki: ") and "# V per unit s" in changed_lib[0]
+    assert "params.k" in out and "subsystems.ctl.params.ki" in out and str(lib) in out
+    blk = sim.linearize.find_block(sim.load(top), "c.pid")
+    kp = float(changed_top[0].split(":")[1].split("#")[0])
+    ki = float(changed_lib[0].split(":")[1].split("#")[0])
+    assert (blk.kp, blk.ki, blk.kd) == (kp, ki, 0.0) and kp != 2.0 and ki != 0.5
+
+
+def test_write_refuses_an_expression_behind_a_parameter_with_its_location(tmp_path, capsys):
+    top, lib = _library_case(tmp_path, TOP.replace("  k: 2.0", "  k: ${2*1.5}"))
+    before = (top.read_text(), lib.read_text())
+    code, out, err = run_cli(capsys, "tune", str(top), "--pid", "c.pid", "--method", "margin", "--write")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert f"{top}:6:3: params.k: --write: kp of c.pid is the expression '${{2*1.5}}'" in err
+    assert (top.read_text(), lib.read_text()) == before               # nothing written

@@ -1,0 +1,251 @@
+"""``graspsim tune --write``: put tuned gains back into the YAML file(s) that define them, keeping comments.
+
+    from reports.tune_write import write_gains
+    write_gains(Path("diagrams/stable_grasp.yaml"), "finger2.force", 0.29, 0.68, 0.0)
+
+Each gain of the PID block is followed to the value that defines it, across the files the loader composes
+(``sim.loader``: ``include:`` libraries and ``extends:`` bases, each key located in the file that wrote it):
+
+- a number written at the block (``kp: 0.5``) is replaced there;
+- ``$name`` inside a subsystem is the instance's parameter when the instance sets it (``angle1: {kp: $kp_A}``),
+  else the subsystem's default (``subsystems.angle_controller.params.kp`` in the library), else a name of the
+  scope around it; ``$name`` at the top is ``params.name``, in whichever file (the diagram or its base) wrote it.
+  The chain is followed until it ends at a number, which is replaced;
+- a gain the block does not set yet is added to the block;
+- an expression (``${radians(30)}``, ``2*$k``) has no single number to replace: refused, with the file, line and
+  column of the expression (exit 2).
+
+ruamel.yaml's round-trip loader gives each value's line and column; only that token of the text changes, so
+comments, alignment and flow mappings stay. Each edited file is read back with the safe loader and must equal the
+old tree with the new values, or nothing is written. A value shared (the parameter of several blocks, a library
+default used by other diagrams, a base extended by variants) changes for every user; the message says which file
+and key were written.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from sim.errors import UserError
+
+_NAME = re.compile(r"\s*\$([A-Za-z_]\w*)\s*")
+
+
+@dataclass
+class _Scope:
+    """Where names resolve: the top of the diagram, or a subsystem definition with the instance that uses it."""
+
+    src: object                     # the loader's Source of the file holding this scope's keys
+    prefix: tuple                   # () at the top, ("subsystems", type) for a subsystem
+    instance: tuple | None = None   # (Source, key path) of the instance block in the scope around it
+
+
+@dataclass
+class Target:
+    """A gain's defining value: the file and key path of the number to replace (or of the key to add)."""
+
+    path: str
+    keypath: tuple
+    exists: bool
+    chain: list
+
+
+def _get(data, keypath):
+    for k in keypath:
+        if not isinstance(data, dict) or k not in data:
+            return None
+        data = data[k]
+    return data
+
+
+def _file_of(src, keypath) -> str:
+    files = getattr(src, "files", None)     # a variant merged over its base: each key's own file
+    kp = tuple(keypath)
+    while files is not None and kp:
+        if kp in files:
+            return files[kp]
+        kp = kp[:-1]
+    return src.path
+
+
+def _dotted(keypath) -> str:
+    return ".".join(str(k) for k in keypath)
+
+
+def _sources(path: Path):
+    """The diagram as the loader composes it: (merged top Source, {subsystem name: (Source, key path)})."""
+    from sim.loader.includes import collect, extend
+    from sim.loader.yamlsource import read_yaml
+    top = extend(read_yaml(path), path.parent)
+    local = top.data.get("subsystems") or {}
+    subs = {name: (top, ("subsystems", name)) for name in local}
+    for name, inc in collect(top.data.get("include"), top, path.parent, local).items():
+        subs[name] = (inc.src, ("subsystems", name))
+    return top, subs
+
+
+def find_target(path: Path, pid_path: str, key: str) -> Target:
+    """Follow gain ``key`` of the PID block at ``pid_path`` to the number that defines it."""
+    top, subs = _sources(path)
+    scopes = [_Scope(top, ())]
+    parts = pid_path.split(".")
+    for i, name in enumerate(parts):
+        scope = scopes[-1]
+        bkp = scope.prefix + ("blocks", name)
+        node = _get(scope.src.data, bkp)
+        if not isinstance(node, dict):
+            where = "the file" if not scope.prefix else _dotted(scope.prefix)
+            raise UserError(f"--write: {pid_path}: no block {name!r} in {where}", scope.src.where(scope.prefix))
+        if i == len(parts) - 1:
+            return _follow(scope.src, bkp + (key,), scopes, [f"{key} -> {_dotted(bkp + (key,))}"], key, pid_path)
+        sub_type = node.get("type")
+        if sub_type not in subs:
+            raise UserError(f"--write: {'.'.join(parts[:i + 1])} is a {sub_type}, not a subsystem",
+                            scope.src.where(bkp))
+        ssrc, sprefix = subs[sub_type]
+        scopes.append(_Scope(ssrc, sprefix, (scope.src, bkp)))
+    raise UserError(f"--write: cannot find {pid_path}")
+
+
+def _follow(src, keypath, scopes, chain, key, pid_path) -> Target:
+    """The value at ``keypath`` of ``src``: a number (the target), ``$name`` (followed), or an expression (refused)."""
+    value = _get(src.data, keypath)
+    where = _file_of(src, keypath)
+    if value is None:
+        return Target(where, keypath, False, chain)
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise UserError(f"--write: {key} of {pid_path} is {value!r}, not a number", src.where(keypath))
+    if not isinstance(value, str):
+        return Target(where, keypath, True, chain)
+    m = _NAME.fullmatch(value)
+    if not m:
+        raise UserError(f"--write: {key} of {pid_path} is the expression {value!r}, which has no single number to "
+                        f"replace; edit it by hand", src.where(keypath))
+    return _resolve(m.group(1), len(scopes) - 1, scopes, chain, key, pid_path, src.where(keypath))
+
+
+def _resolve(name, i, scopes, chain, key, pid_path, where_used) -> Target:
+    """Where ``$name`` used in scope ``i`` gets its value (the loader's order: instance, default, outer scope)."""
+    scope = scopes[i]
+    if scope.instance is not None:
+        isrc, ikp = scope.instance
+        if name in (_get(isrc.data, ikp) or {}):
+            kp = ikp + (name,)
+            return _follow(isrc, kp, scopes[:i], chain + [_dotted(kp)], key, pid_path)
+    pkp = scope.prefix + ("params", name)
+    if _get(scope.src.data, scope.prefix + ("params",)) is not None and name in _get(scope.src.data,
+                                                                                      scope.prefix + ("params",)):
+        return _follow(scope.src, pkp, scopes[:i + 1], chain + [_dotted(pkp)], key, pid_path)
+    if i == 0:
+        raise UserError(f"--write: {key} of {pid_path} refers to ${name}, which is not in params", where_used)
+    return _resolve(name, i - 1, scopes, chain, key, pid_path, where_used)
+
+
+def write_gains(path: Path, pid_path: str, kp: float, ki: float, kd: float) -> str:
+    """Write the gains where they are defined (see the module's docstring); returns what was written where."""
+    from ruamel.yaml import YAML
+    from sim.fileio import atomic_write_text
+    values = {"kp": _round(kp), "ki": _round(ki), "kd": _round(kd)}
+    targets = {k: find_target(Path(path), pid_path, k) for k in values}
+    files = {}
+    for k, t in targets.items():
+        if t.exists and _current(t) == values[k]:
+            continue                   # already that value (a PI's kd = 0): its file is not touched
+        files.setdefault(t.path, []).append((t, values[k]))
+    # ruamel's round-trip loader builds plain mappings, lists and scalars only (no Python objects), and every file
+    # has already been read and validated by the project's own safe reader (tags refused) before tuning.
+    round_trip = YAML(typ="rt")
+    new_texts = {}
+    for fpath, edits in files.items():
+        text = Path(fpath).read_text(encoding="utf-8")
+        data, expected = round_trip.load(text), YAML(typ="safe").load(text)
+        splices, missing = [], False
+        for t, value in edits:
+            parent, leaf = _get(data, t.keypath[:-1]), t.keypath[-1]
+            _get(expected, t.keypath[:-1])[leaf] = value
+            if leaf in parent and t.exists:
+                splices.append((*parent.lc.value(leaf), value))
+            else:
+                parent[leaf] = value
+                missing = True
+        if missing:                   # a gain the block does not set yet: ruamel writes the whole file
+            round_trip.width = 4096
+            round_trip.indent(mapping=2, sequence=4, offset=2)
+            buf = io.StringIO()
+            round_trip.dump(data, buf)
+            new_text = buf.getvalue()
+        else:
+            new_text = _splice(text, splices)
+        if _plain(YAML(typ="safe").load(new_text)) != _plain(expected):
+            raise UserError(f"--write: could not edit {fpath} safely (its layout defeats the editor); set the gains "
+                            f"by hand: kp = {values['kp']:g}, ki = {values['ki']:g}, kd = {values['kd']:g}")
+        new_texts[fpath] = new_text
+    for fpath, new_text in new_texts.items():
+        atomic_write_text(Path(fpath), new_text)
+    where = [f"{' -> '.join(t.chain)} ({t.path})" if t.path != str(path) or len(t.chain) > 1 else t.chain[0]
+             for t in targets.values()]
+    return (f"wrote {', '.join(f'{k} = {v:g}' for k, v in values.items())} to "
+            f"{', '.join(sorted(new_texts)) or 'no file (unchanged)'} ({'; '.join(where)}{_shared(path, targets)})")
+
+
+def _current(t: Target):
+    from ruamel.yaml import YAML
+    v = _get(YAML(typ="safe").load(Path(t.path).read_text(encoding="utf-8")), t.keypath)
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
+def _shared(path: Path, targets) -> str:
+    """Which other blocks of the top file use a top-level parameter that was written."""
+    top, _ = _sources(Path(path))
+    notes = []
+    for t in targets.values():
+        if t.keypath[:1] != ("params",) or len(t.keypath) != 2:
+            continue
+        ref = f"${t.keypath[1]}"
+        users = [b for b, spec in (top.data.get("blocks") or {}).items()
+                 if isinstance(spec, dict) and any(isinstance(v, str) and v.strip() == ref for v in spec.values())]
+        if len(users) > 1:
+            notes.append(f"params.{t.keypath[1]} is shared by {', '.join(users)}")
+    return "; " + "; ".join(notes) if notes else ""
+
+
+def _plain(x):
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_plain(v) for v in x]
+    return x
+
+
+def _splice(text: str, edits) -> str:
+    """Replace the scalar token starting at each (line, col) by the value, from the last edit to the first."""
+    lines = text.splitlines(keepends=True)
+    for line, col, value in sorted(edits, reverse=True):
+        s = lines[line]
+        end = _token_end(s, col)
+        lines[line] = s[:col] + repr(float(value)) + s[end:]
+    return "".join(lines)
+
+
+def _token_end(s: str, col: int) -> int:
+    if s[col] in "'\"":
+        q = s[col]
+        j = col + 1
+        while j < len(s):
+            if s[j] == q and not (q == "'" and j + 1 < len(s) and s[j + 1] == "'"):
+                return j + 1
+            j += 2 if (q == "'" and s[j] == "'") else 1
+        return len(s)
+    j = col
+    while j < len(s) and s[j] not in ",}]\r\n" and not (s[j] == "#" and s[j - 1] in " \t"):
+        j += 1
+    while j > col and s[j - 1] in " \t":
+        j -= 1
+    return j
+
+
+def _round(v: float) -> float:
+    return float(f"{v:.6g}")
