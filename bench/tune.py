@@ -6,6 +6,10 @@
    fresh process (imports included), against a fresh process that only runs ``graspsim run`` on the same file.
 2. A relay identification on the hand (finger_bend.yaml, PID pid1; budget 10 s), against one plain run of the
    same diagram (the relay test runs it twice: once for the operating point's output, once with the relay).
+3. The margin design and the analysis of a PI loop with a 157-sample dead time (133.7 e^(-0.1571 s)/(2.752 s + 1),
+   the size of the angle loop's first identified model), against the same on its delay-free rational part. With
+   the delay realized as 157 states this took minutes; as the exact factor z^-d it costs a few times the
+   delay-free loop.
 """
 
 from __future__ import annotations
@@ -43,6 +47,19 @@ def main() -> None:
     t = time.perf_counter()
     r = identify.relay_test(d, "pid1")
     relay = time.perf_counter() - t
+    import control
+    from sim.identify import DELAY_STATES_MAX, discrete_model
+    from sim.tune import LoopForm, analyze, design_margin
+    form = LoopForm(1e-3, 100.0)
+    plant = control.tf([133.7], [2.752, 1.0])
+
+    def design_and_analyse(P):
+        t0 = time.perf_counter()
+        kp, ki, kd, _ = design_margin(P, form, "PI", 60.0, horizon=8.0)
+        a = analyze(P, form, kp, ki, kd, horizon=8.0)
+        return time.perf_counter() - t0, a
+    free, _ = design_and_analyse(discrete_model(plant, 0.0, 1e-3))
+    delayed, a = design_and_analyse(discrete_model(plant, 0.1571, 1e-3, DELAY_STATES_MAX))
     print("graspsim tune benchmark (best of 2 for the commands; ratios against references of the same run)")
     print(f"{'what':64s} {'time [s]':>9s} {'budget':>7s} {'ratio':>8s}")
     print(f"{'graspsim run diagrams/pid_step.yaml (fresh process, reference)':64s} {ref:9.2f} {'':>7s} {1:8.2f}x")
@@ -51,7 +68,10 @@ def main() -> None:
     print(f"{'sim.run(finger_bend.yaml), 6 s of the hand (reference)':64s} {plain:9.2f} {'':>7s} {1:8.2f}x")
     print(f"{'relay identification on the hand, pid1 (2 runs of 6 s)':64s} {relay:9.2f} {10:7.0f} "
           f"{relay / plain:8.2f}x")
+    print(f"{'PI margin design + analysis, no dead time (reference)':64s} {free:9.2f} {'':>7s} {1:8.2f}x")
+    print(f"{'the same with a 157-sample dead time (z^-157)':64s} {delayed:9.2f} {'':>7s} {delayed / free:8.2f}x")
     print(f"relay result: Ku = {r.Ku:.4g} V/mm, Tu = {r.Tu:.4g} s ({r.periods} periods)")
+    print(f"dead-time loop: PM {a.pm_deg:.2f} deg at wc = {a.wc:.4g} rad/s, Ms {a.ms:.3g}, GM {a.gm_db:.3g} dB")
 
 
 if __name__ == "__main__":
