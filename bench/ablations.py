@@ -3,10 +3,9 @@
     python bench/ablations.py [--members N] [--seed S] [--duration T] [--only NAME,NAME] [--markdown]
 
 Each variant is diagrams/stable_grasp.yaml with ``--set`` overrides (printed in the table, so any row can be rerun
-with ``graspsim run diagrams/stable_grasp.yaml --set ...``), except the Kalman row: ``--set`` cannot reach a block
-inside an included subsystem, so that variant is the same diagram with the fingertip controller's estimator block
-replaced by ``KalmanForceEstimator`` in Python (see ``kalman_diagram``). Per variant and member, measured on the
-plant's ground truth:
+with ``graspsim run diagrams/stable_grasp.yaml --set ...``; the Kalman row replaces the estimator block inside the
+fingertip controller of lib/grasp.yaml through ``--set subsystems.fingertip_controller.blocks.est=...``). Per
+variant and member, measured on the plant's ground truth:
 
 - held: Phase 3 reached, the object not dropped and its slip after the lift <= 5 mm;
 - slip: mm the object slid down after the support went away (max over the members);
@@ -44,7 +43,11 @@ def per_finger(key, value):
     return [f"blocks.finger{i}.{key}={value}" for i in FINGERS]
 
 
-#: name -> (what it changes, --set overrides; None: the Kalman diagram)
+#: the fingertip controller's estimator replaced by the Kalman one, with the same latch, guard and statics
+KALMAN = ("subsystems.fingertip_controller.blocks.est={type: KalmanForceEstimator, finger: $finger, latch: $latch, "
+          "guard: $est_guard, statics: $est_statics}")
+
+#: name -> (what it changes, --set overrides)
 VARIANTS = {
     "recommended": ("as shipped: latched, FIFO, checked projection, obtuse, nominal statics, Algorithm 3", []),
     "unlatched": ("contact and L_ch not latched (the paper's stateless Algorithms 2-3)", per_finger("latch", "false")),
@@ -59,34 +62,15 @@ VARIANTS = {
                          per_finger("est_statics", K_CONSTANT)),
     "phase2-hold": ("Phase 2 holds E_stop with the position loop instead of a zero command", ["params.hold_gain=1"]),
     "no-guard": ("Algorithm 3 averages up to the detection (guard 0)", per_finger("est_guard", 0)),
-    "kalman": ("KalmanForceEstimator instead of Algorithm 3", None),
+    "kalman": ("KalmanForceEstimator instead of Algorithm 3", [KALMAN]),
     "paper-literal": ("unlatched + literal shift + abs + acute + measured angles",
                       per_finger("latch", "false") + per_finger("est_shift", "literal")
                       + ["blocks.vf.projection=abs", "blocks.vf.convention=acute", "blocks.vf.angles=measured"]),
 }
 
 
-def kalman_diagram(overrides=()):
-    """stable_grasp.yaml with the subsystems of lib/grasp.yaml written in, the estimator swapped for the Kalman one."""
-    import yaml
-    main = yaml.safe_load(GRASP.read_text())
-    includes = main.pop("include", [])
-    subsystems = {}
-    for inc in includes:
-        subsystems.update(yaml.safe_load((GRASP.parent / inc).read_text())["subsystems"])
-    ftc = subsystems["fingertip_controller"]
-    ftc["blocks"]["est"] = {"type": "KalmanForceEstimator", "finger": "$finger", "latch": "$latch",
-                            "guard": "$est_guard", "statics": "$est_statics"}
-    main["subsystems"] = subsystems
-    return sim.loader.loads(yaml.safe_dump(main, sort_keys=False), overrides=list(overrides), name="kalman",
-                            base_dir=GRASP.parent)
-
-
 def load_variant(name, extra=()):
-    sets = VARIANTS[name][1]
-    if sets is None:
-        return kalman_diagram(extra)
-    return sim.load(GRASP, overrides=list(sets) + list(extra))
+    return sim.load(GRASP, overrides=list(VARIANTS[name][1]) + list(extra))
 
 
 def outcome(result, k=None) -> dict:
@@ -134,8 +118,7 @@ def table(rows: dict, times: dict) -> list[str]:
             "| bad targets | time ratio | overrides |")
     out = [head, "|" + "---|" * (head.count("|") - 1)]
     for name, s in rows.items():
-        sets = VARIANTS[name][1]
-        sets = "(Python: see kalman_diagram)" if sets is None else (" ".join(f"`{x}`" for x in sets) or "-")
+        sets = " ".join(f"`{x}`" for x in VARIANTS[name][1]) or "-"
         fmt = lambda v: "-" if np.isnan(v) else f"{v:.2f}"  # noqa: E731
         ratio = f"{times[name] / ref:.2f}" if ref else "-"
         out.append(f"| {name} | {s['held']}/{s['n']} | {fmt(s['slip'])} | {fmt(s['err_est'])} | "

@@ -77,3 +77,16 @@ def test_unknown_variant_exits_2(capsys):
         _bench().main(["--only", "nope"])
     assert e.value.code == 2
     assert "unknown variant(s) nope" in capsys.readouterr().err
+
+
+def test_the_kalman_variant_swaps_every_fingertip_estimator_through_set():
+    """The Kalman row is a ``--set`` into the included fingertip controller: every finger's estimator is replaced,
+    with the subsystem's own latch, guard and statics, and nothing else changes."""
+    bench = _bench()
+    flat = bench.load_variant("kalman").flatten()
+    base = bench.load_variant("recommended").flatten()
+    for i in (1, 2, 3):
+        est = flat.blocks[f"finger{i}.est"]
+        assert type(est).__name__ == "KalmanForceEstimator"
+        assert type(base.blocks[f"finger{i}.est"]).__name__ == "ForceEstimator"
+    assert set(flat.blocks) == set(base.blocks)

@@ -152,6 +152,43 @@ def test_schema_and_cli(tmp_path):
     assert len(p.stderr.strip().splitlines()) == 1 and "scaled.yaml:7:" in p.stderr
 
 
+def test_set_reaches_an_included_subsystem_like_an_inline_one(tmp_path):
+    """``--set subsystems.NAME...`` changes the run's copy of a library's subsystem, exactly as it changes an
+    inline one (the reference: the same override on the inline file, a path the loader had before)."""
+    write(tmp_path, {"lib/scaled.yaml": LIB, "main.yaml": MAIN})
+    sets = ["subsystems.scaled.blocks.g.k=5.0"]
+    d = sim.load(tmp_path / "main.yaml", overrides=sets)
+    r = sim.run(d)
+    ref = sim.run(sim.loader.loads(INLINE, overrides=sets))
+    np.testing.assert_array_equal(r["a.y"], ref["a.y"])
+    assert r["a.y"][-1] == pytest.approx(5.0 * 10.0 * 0.009)
+    assert (tmp_path / "lib/scaled.yaml").read_text() == LIB           # the library file is not touched
+    assert sim.run(sim.load(tmp_path / "main.yaml"))["a.y"][-1] == pytest.approx(3.0 * 10.0 * 0.009)
+    # the saved configuration carries the changed definition
+    again = sim.loader.loads(yaml.safe_dump(d.source), base_dir=tmp_path)
+    np.testing.assert_array_equal(sim.run(again)["a.y"], r["a.y"])
+    # a whole inner block replaced (here by another type), with $names of the subsystem
+    swap = ["subsystems.scaled.blocks.g={type: Gain, k: '${2*gain}'}"]
+    assert sim.run(sim.load(tmp_path / "main.yaml", overrides=swap))["a.y"][-1] == pytest.approx(0.54)
+
+
+@pytest.mark.parametrize("item, message", [
+    ("subsystems.scaledd.blocks.g.k=1", "--set subsystems.scaledd.blocks.g.k: no subsystem 'scaledd' in the file "
+                                        "or its included libraries; did you mean scaled?"),
+    ("subsystems.scaled.blocks.h.k=1", "--set subsystems.scaled.blocks.h.k: no key 'h' under "
+                                       "subsystems.scaled.blocks"),
+    ("subsystems.scaled.blockz=1", "--set subsystems.scaled.blockz: unknown key; did you mean blocks?"),
+    ("subsystems.scaled.blocks.g.kk=1", "--set subsystems.scaled.blocks.g.kk: unknown parameter of Gain"),
+    ("subsystems.scaled.blocks.g.k=abc", "--set subsystems.scaled.blocks.g.k"),
+    ("subsystems..x=1", "has an empty part"),
+])
+def test_set_errors_in_an_included_subsystem_name_the_option(tmp_path, item, message):
+    write(tmp_path, {"lib/scaled.yaml": LIB, "main.yaml": MAIN})
+    with pytest.raises(UserError) as e:
+        sim.run(sim.load(tmp_path / "main.yaml", overrides=[item]))
+    assert message in str(e.value) and "\n" not in str(e.value)
+
+
 # ---------------------------------------------------------------------- extends: variants of a diagram
 def test_a_variant_states_only_what_differs(tmp_path):
     write(tmp_path, {"lib/scaled.yaml": LIB, "main.yaml": MAIN,

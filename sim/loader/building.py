@@ -16,9 +16,9 @@ from ..diagram import Diagram, split_ref
 from ..errors import UserError, did_you_mean
 from .expressions import resolve_params, substitute
 from .fileformat import (EMPTY_MEANS_NONE, EXTENSION_PREFIX, RESERVED_BLOCK_KEYS, UNSUBSTITUTED_SECTIONS,
-                         validate_file)
+                         validate_file, validate_subsystem)
 from .includes import collect, extend
-from .overrides import apply_overrides, overridden_paths
+from .overrides import apply_overrides, apply_to_included, overridden_paths, split_overrides
 from .yamlsource import Source
 
 MAX_BLOCKS = 200_000
@@ -28,8 +28,9 @@ MAX_SUBSYSTEM_DEPTH = 32
 def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     """Apply ``overrides`` to ``src``, substitute ``$names``, validate, and build and check the diagram."""
     src = extend(src, base_dir)
-    data = apply_overrides(src.data, overrides)
-    src.overridden += overridden_paths(overrides)
+    own, of_libraries = split_overrides(src.data, overrides)
+    data = apply_overrides(src.data, own)
+    src.overridden += overridden_paths(own)
     data = {k: v for k, v in data.items() if not (v is None and k in EMPTY_MEANS_NONE)
             and not (isinstance(k, str) and k.startswith(EXTENSION_PREFIX))}
     raw_params = data.get("params", {})
@@ -53,6 +54,8 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     # the saved configuration reads its files from the same folder, wherever it is saved
     resolved["base_dir"] = str(base_dir.resolve())
     included = collect(resolved.get("include"), src, file_dir, spec.subsystems)
+    for name in apply_to_included(included, of_libraries):
+        included[name].spec = validate_subsystem(included[name].raw, included[name].src, name)
     subsystems = {**{n: inc.spec for n, inc in included.items()}, **spec.subsystems}
     raw_subsystems = {**{n: inc.raw for n, inc in included.items()}, **resolved.get("subsystems", {})}
     ctx = _Context(src, subsystems, raw_subsystems, base_dir, {n: inc.src for n, inc in included.items()})

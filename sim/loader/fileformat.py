@@ -93,11 +93,20 @@ def validate_file(resolved: dict, src) -> DiagramFile:
         raise pydantic_error(e, src) from None
 
 
-def pydantic_error(e: ValidationError, src) -> UserError:
+def validate_subsystem(raw: dict, src, name: str) -> SubsystemSpec:
+    """The validated subsystem ``name`` (as written under ``subsystems.name`` of ``src``), or one located error."""
+    try:
+        return SubsystemSpec.model_validate(raw)
+    except ValidationError as e:
+        raise pydantic_error(e, src, prefix=("subsystems", name)) from None
+
+
+def pydantic_error(e: ValidationError, src, prefix: tuple = ()) -> UserError:
+    """The first problem pydantic found, located in ``src`` (``prefix``: the key path of the validated part)."""
     errors = e.errors()
     # An unknown key explains a "missing" one (a typo), so report it first.
     err = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
-    loc = tuple(err["loc"])
+    loc = prefix + tuple(err["loc"])
     kind = err["type"]
     if kind == "extra_forbidden":
         fields = fields_at(loc[:-1])

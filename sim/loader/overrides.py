@@ -1,4 +1,10 @@
-"""``--set KEY.PATH=VALUE`` overrides, applied to a file's data before it is checked."""
+"""``--set KEY.PATH=VALUE`` overrides, applied to a file's data before it is checked.
+
+A key path follows the file's own layout: ``blocks.pid.kp=3``, ``params.F2=8``, ``duration=5``. A subsystem is
+reached under ``subsystems.NAME...`` whether the file defines it or an included library does
+(``subsystems.fingertip_controller.blocks.est.N=20`` changes the estimator of every fingertip controller); the
+override then applies to the run's copy of the library's definition, never to the library file.
+"""
 
 from __future__ import annotations
 
@@ -6,25 +12,66 @@ from ..errors import UserError, did_you_mean
 from .yamlsource import parse_value
 
 
+def parse_override(item: str) -> tuple[str, list[str], object]:
+    """``"blocks.pid.kp=3"`` -> ``("blocks.pid.kp", ["blocks", "pid", "kp"], 3)``; the value read as YAML."""
+    if "=" not in item:
+        raise UserError(f"--set {item!r}: expected KEY.PATH=VALUE, e.g. blocks.pid.kp=3")
+    key, _, raw = item.partition("=")
+    key = key.strip()
+    parts = key.split(".")
+    if not all(parts):
+        raise UserError(f"--set {item!r}: the key path {key!r} has an empty part (KEY.PATH=VALUE, e.g. blocks.pid.kp=3)")
+    return key, parts, parse_value(raw, f"--set {key}")
+
+
+def set_path(data: dict, key: str, parts: list[str], value, prefix: tuple = ()) -> None:
+    """``data[parts[0]]...[parts[-1]] = value``; every mapping on the way must exist (``prefix``: for messages)."""
+    node = data
+    for i, part in enumerate(parts[:-1]):
+        if not isinstance(node, dict) or part not in node:
+            opts = list(node) if isinstance(node, dict) else []
+            where = ".".join(list(prefix) + parts[:i]) or "the file"
+            raise UserError(f"--set {key}: no key {part!r} under {where}{did_you_mean(part, opts, cutoff=0.5)}")
+        node = node[part]
+    if not isinstance(node, dict):
+        raise UserError(f"--set {key}: {'.'.join(list(prefix) + parts[:-1])} is not a mapping")
+    node[parts[-1]] = value
+
+
 def apply_overrides(data: dict, overrides) -> dict:
     """``["blocks.pid.kp=3", "params.F2=8"]`` applied in order; values are read as YAML by the files' reader."""
     for item in overrides or ():
-        if "=" not in item:
-            raise UserError(f"--set {item!r}: expected KEY.PATH=VALUE, e.g. blocks.pid.kp=3")
-        key, _, raw = item.partition("=")
-        value = parse_value(raw, f"--set {key.strip()}")
-        parts = key.strip().split(".")
-        node = data
-        for i, part in enumerate(parts[:-1]):
-            if not isinstance(node, dict) or part not in node:
-                opts = list(node) if isinstance(node, dict) else []
-                raise UserError(f"--set {key}: no key {part!r} under {'.'.join(parts[:i]) or 'the file'}"
-                                f"{did_you_mean(part, opts, cutoff=0.5)}")
-            node = node[part]
-        if not isinstance(node, dict):
-            raise UserError(f"--set {key}: {'.'.join(parts[:-1])} is not a mapping")
-        node[parts[-1]] = value
+        set_path(data, *parse_override(item))
     return data
+
+
+def split_overrides(data: dict, overrides) -> tuple[list[str], list[str]]:
+    """(overrides of the file itself, overrides of subsystems it does not define: those of an included library)."""
+    own, included = [], []
+    local = data.get("subsystems") if isinstance(data.get("subsystems"), dict) else {}
+    for item in overrides or ():
+        parts = item.partition("=")[0].strip().split(".")
+        is_library = len(parts) > 2 and parts[0] == "subsystems" and parts[1] not in local
+        (included if is_library else own).append(item)
+    return own, included
+
+
+def apply_to_included(included: dict, overrides) -> set[str]:
+    """Apply ``subsystems.NAME...`` overrides to the included definitions (``Included.raw``); the names changed.
+
+    ``included`` maps a subsystem name to its :class:`sim.loader.includes.Included`.
+    """
+    changed = set()
+    for item in overrides or ():
+        key, parts, value = parse_override(item)
+        name = parts[1]
+        if name not in included:
+            raise UserError(f"--set {key}: no subsystem {name!r} in the file or its included libraries"
+                            f"{did_you_mean(name, list(included), cutoff=0.5)}")
+        set_path(included[name].raw, key, parts[2:], value, prefix=("subsystems", name))
+        included[name].src.overridden.append(tuple(parts))
+        changed.add(name)
+    return changed
 
 
 def overridden_paths(overrides) -> list[tuple]:
