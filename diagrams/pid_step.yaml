@@ -20,7 +20,10 @@ wires:
   - plant.y -> pid.y
   - pid.u -> sat.u
   - sat.y -> plant.u
-log: [plant.y, pid.u]
+log: [plant.y, pid.u, ref.y, sat.y]
+plot:                               # --plot draws these scopes into plot.png, one axis each
+  response: [ref.y, plant.y]        # the reference against the output
+  command: [pid.u, sat.y]           # the PID's command before and after the saturation
 checks:                             # graspsim check diagrams/pid_step.yaml (docs/checks.md)
   - name: step-response             # 10-90 % rise, 2 % settling to the target 1.0, overshoot, final error
     kind: step

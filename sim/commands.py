@@ -32,7 +32,7 @@ def register(commands) -> None:
     p.add_argument("--member", type=int, action="append", help="run only this member (repeatable)")
     p.add_argument("--seed", type=int, help="seed of the run")
     p.add_argument("--duration", type=float, help="simulated time, s")
-    p.add_argument("--plot", action="store_true", help="also write one PNG per block")
+    p.add_argument("--plot", action="store_true", help="also write PNGs: the file's plot: scopes (plot.png), or one per block")
     p.add_argument("--compress", action="store_true",
                    help="deflate signals.npz (about 4x smaller, about 17x slower to write and 4-8x to read)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
@@ -96,6 +96,8 @@ def cmd_run(args) -> int:
     checks = _evaluate_checks(diagram, result, path, args.set)
     from .results import signal_units
     result.info["units"] = signal_units(diagram, result.names)      # y labels of --plot; kept in summary.json
+    if diagram.plot:
+        result.info["scopes"] = diagram.plot                         # the file's plot: section, for --plot
     result.save(out, plot=args.plot, compress=args.compress, log=None if args.quiet else sys.stderr)
     if not args.quiet:
         _print_run_summary(diagram, result, out)

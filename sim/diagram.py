@@ -64,6 +64,7 @@ class Diagram(Block):
         self.where: dict[str, str] = {}        # block name -> file:line, for messages
         self.source: dict | None = None       # resolved configuration (set by the loader)
         self.checks: list = []                 # sim.checks.Check entries of the file's checks: section
+        self.plot: dict[str, list[str]] = {}   # the file's plot: section, scope -> logged signal names
 
     # ------------------------------------------------------------------ building
     def add(self, name: str, block: Block, where: str = "") -> Block:

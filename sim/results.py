@@ -129,41 +129,65 @@ class RunResult:
         return buf.getvalue()
 
     def plot(self, folder) -> list[Path]:
-        """One PNG per block (see :meth:`figures`), ``folder/<block>.png``."""
+        """The run's PNGs (see :meth:`figures`): ``folder/plot.png`` for a file with a ``plot:`` section, else
+        ``folder/<block>.png`` per block."""
         import matplotlib.pyplot as plt
         paths = []
-        for block, fig in self.figures():
-            path = Path(folder) / f"{block}.png"
+        for name, fig in self.figures():
+            path = Path(folder) / f"{name}.png"
             atomic_writer(path, lambda tmp: fig.savefig(tmp, dpi=100, bbox_inches="tight"))
             plt.close(fig)
             paths.append(path)
         return paths
 
     def figures(self):
-        """Yield (block, figure): its logged signals against time, one axis per unit (``info["units"]``, from the
-        ports' declared units; the y label names the unit), one line per component; an ensemble as its mean with
-        the 5-95 % band of the members around it."""
+        """Yield (name, figure). With scopes (``info["scopes"]``, the file's ``plot:`` section) one figure
+        ``plot``, one axis per scope with its signals overlaid; otherwise one figure per block, its logged signals
+        against time on one axis per unit. The y label names the units (``info["units"]``, from the ports'
+        declared units); every component of a vector signal is a line; an ensemble is drawn as its mean with the
+        5-95 % band of the members around it."""
         import matplotlib
         matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        scopes = self.info.get("scopes")
+        if scopes:
+            yield "plot", self._figure("", {name: [s for s in names if s in self.signals]
+                                            for name, names in scopes.items()})
+            return
         units = self.info.get("units", {})
         blocks: dict[str, dict[str, list[str]]] = {}          # block -> unit -> signal names
         for name in self.signals:
             blocks.setdefault(name.rpartition(".")[0], {}).setdefault(units.get(name, ""), []).append(name)
         for block, by_unit in blocks.items():
-            fig, axes = plt.subplots(len(by_unit), 1, figsize=(7, 1.2 + 2.3 * len(by_unit)), sharex=True,
-                                     squeeze=False)
-            for ax, (unit, names) in zip(axes[:, 0], by_unit.items()):
-                for name in names:
-                    for label, v in components(name, self.signals[name], self.n_members):
-                        self._plot_series(ax, label, np.asarray(v, dtype=float))
-                ax.set_ylabel(f"[{unit}]" if unit else "value")
-                ax.grid(alpha=0.3)
+            yield block, self._figure(block, {f"[{u}]" if u else "value": names for u, names in by_unit.items()},
+                                      titles=False)
+
+    def _figure(self, title: str, axes_signals: dict[str, list[str]], titles: bool = True):
+        """One figure, an axis per entry of ``axes_signals`` (label -> signals), the time axis shared.
+
+        ``titles``: the labels title the axes (scopes; the y label then names the units), else they are the y
+        labels themselves (one axis per unit)."""
+        import matplotlib.pyplot as plt
+        units = self.info.get("units", {})
+        fig, axes = plt.subplots(len(axes_signals), 1, figsize=(7, 1.2 + 2.3 * len(axes_signals)), sharex=True,
+                                 squeeze=False)
+        for ax, (label, names) in zip(axes[:, 0], axes_signals.items()):
+            for name in names:
+                for comp, v in components(name, self.signals[name], self.n_members):
+                    self._plot_series(ax, comp, np.asarray(v, dtype=float))
+            if titles:
+                ax.set_title(label, fontsize=9, loc="left")
+                used = list(dict.fromkeys(units.get(n, "") for n in names if units.get(n, "")))
+                ax.set_ylabel(f"[{', '.join(used)}]" if used else "value")
+            else:
+                ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+            if ax.get_lines():
                 ax.legend(fontsize=7, ncol=1 + len(ax.get_lines()) // 8)
-            axes[0, 0].set_title(block + (f" (mean and 5-95 % of {self.n_members} members)"
-                                          if self.n_members > 1 else ""))
-            axes[-1, 0].set_xlabel("t [s]")
-            yield block, fig
+        band = f" (mean and 5-95 % of {self.n_members} members)" if self.n_members > 1 else ""
+        if title or band:
+            fig.suptitle(title + band, fontsize=10) if titles else axes[0, 0].set_title(title + band)
+        axes[-1, 0].set_xlabel("t [s]")
+        return fig
 
     def _plot_series(self, ax, label: str, v: np.ndarray) -> None:
         if v.ndim == 1:

@@ -36,7 +36,7 @@ def test_run_saves_results_that_load_back(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["seed"] == 0 and "versions" in summary and summary["timings"]["run_s"] > 0
     header = (out / "signals.csv").read_text().splitlines()[0]
-    assert header == "t,plant.y,pid.u"
+    assert header == "t,plant.y,pid.u,ref.y,sat.y"        # the log: order
 
 
 def test_run_ensemble_with_plot(tmp_path, capsys):
@@ -46,7 +46,9 @@ def test_run_ensemble_with_plot(tmp_path, capsys):
     assert code == 0, err
     r = sim.results.load(out)
     assert r["plant.y"].shape == (3, 1000)
-    assert (out / "plant.png").exists() and not (out / "signals.csv").exists()
+    # pid_step.yaml has a plot: section: one figure of its scopes instead of one per block
+    assert (out / "plot.png").exists() and not (out / "plant.png").exists()
+    assert not (out / "signals.csv").exists()
 
 
 def test_validate_blocks_schema(capsys, tmp_path):

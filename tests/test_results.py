@@ -169,6 +169,67 @@ def test_plot_groups_by_unit_labels_units_and_draws_5_95_bands():
         plt.close(fig)
 
 
+SCOPED = """\
+name: scoped
+duration: 0.05
+blocks:
+  r: {type: Constant, value: 1.0}
+  g: {type: Gain, k: 2.0}
+  h: {type: Gain, k: 3.0}
+wires: [r.y -> g.u, g.y -> h.u]
+log: [r.y, g.y, h.y]
+plot:
+  first: [h.y, r.y]     # in this order, on one axis
+  gains: 'g.*'
+"""
+
+
+def test_plot_section_draws_one_axis_per_scope_in_order(tmp_path):
+    import matplotlib.pyplot as plt
+    from sim.cli import main
+    path = tmp_path / "scoped.yaml"
+    path.write_text(SCOPED)
+    assert sim.load(path).plot == {"first": ["h.y", "r.y"], "gains": ["g.y"]}
+    out = tmp_path / "o"
+    assert main(["run", str(path), "--out", str(out), "--plot", "--quiet"]) == 0
+    assert sorted(p.name for p in out.glob("*.png")) == ["plot.png"]
+    r = sim.results.load(out)                          # the scopes come back with the folder
+    figs = dict(r.figures())
+    assert list(figs) == ["plot"]
+    axes = figs["plot"].axes
+    assert [ax.get_title(loc="left") for ax in axes] == ["first", "gains"]
+    assert [line.get_label() for line in axes[0].get_lines()] == ["h.y", "r.y"]
+    np.testing.assert_array_equal(axes[0].get_lines()[0].get_ydata(), np.full(50, 6.0))
+    assert [line.get_label() for line in axes[1].get_lines()] == ["g.y"]
+    plt.close(figs["plot"])
+    # an ensemble: each scope's lines are the members' mean with a 5-95 % band
+    ens = sim.run(sim.load(path), ensemble=3)
+    ens.info["scopes"] = sim.load(path).plot
+    fig = dict(ens.figures())["plot"]
+    assert len(fig.axes[0].collections) == 2 and "3 members" in fig._suptitle.get_text()
+    plt.close(fig)
+
+
+LOG = "log: [r.y, g.y, h.y]\n"
+
+
+@pytest.mark.parametrize("section, message", [
+    (LOG + "plot:\n  first: [h.y, q.y]\n", "scoped.yaml:10:16: plot.first.1: 'q.y' matches no logged signal"),
+    ("log: [r.y, g.y]\nplot:\n  first: [h.y]\n", "scoped.yaml:10:11: plot.first.0: signal h.y is not logged "
+                                                  "(add it to log:)"),
+    (LOG + "plot:\n  first: []\n", "scoped.yaml:10:3: plot.first: a scope lists at least one signal"),
+    (LOG + "plot:\n  first: 3\n", "scoped.yaml:10:3: plot.first"),
+    (LOG + "plot: [h.y]\n", "scoped.yaml:9:1: plot: input should be a valid dictionary"),
+])
+def test_plot_section_errors_are_located(tmp_path, section, message):
+    from sim.errors import UserError
+    path = tmp_path / "scoped.yaml"
+    path.write_text(SCOPED.split("log:")[0] + section)
+    with pytest.raises(UserError) as e:
+        sim.load(path)
+    assert message in str(e.value), str(e.value)
+
+
 def test_run_records_port_units_and_plots(tmp_path):
     import json
     from pathlib import Path

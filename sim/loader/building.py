@@ -68,6 +68,7 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     d.source = resolved
     flat = _check(d, src)
     _load_checks(d, flat, resolved.get("checks"), src)
+    d.plot = _load_plot(flat, d.log, resolved.get("plot"), src)
     return d
 
 
@@ -115,6 +116,34 @@ def _load_checks(d: Diagram, flat, raw, src: Source) -> None:
         b = flat.blocks.get(block)
         return None if b is None or port not in b.outputs else b.outputs[port].shape
     validate_signals(d.checks, select_signals(flat, d.log), shape, src.where)
+
+
+def _load_plot(flat, log, raw, src: Source) -> dict[str, list[str]]:
+    """``plot:`` -> scope -> the logged signal names it draws (its patterns matched against what ``log:`` keeps)."""
+    if not raw:
+        return {}
+    from fnmatch import fnmatchcase
+
+    from ..engine import select_signals
+    logged = select_signals(flat, log)
+    scopes = {}
+    for scope, patterns in raw.items():
+        single = isinstance(patterns, str)
+        if not single and not patterns:
+            raise UserError("a scope lists at least one signal, e.g. [vf.Fd1, finger1.F_est]",
+                            src.where(("plot", scope)))
+        names: list[str] = []
+        for i, pat in enumerate([patterns] if single else patterns):
+            hits = [n for n in logged if fnmatchcase(n, pat)]
+            if not hits:
+                where = src.where(("plot", scope) if single else ("plot", scope, i))
+                unlogged = [n for n in flat.signal_names() if fnmatchcase(n, pat)]
+                if unlogged:
+                    raise UserError(f"signal {unlogged[0]} is not logged (add it to log:)", where)
+                raise UserError(f"{pat!r} matches no logged signal{did_you_mean(pat, logged, cutoff=0.5)}", where)
+            names += [h for h in hits if h not in names]
+        scopes[str(scope)] = names
+    return scopes
 
 
 class _Context:

@@ -79,6 +79,10 @@ class DiagramFile(Strict):
     wires: list[str] = Field(default_factory=list, description="'src.port -> dst.port', one per line")
     log: Optional[list[str]] = Field(None, description="glob patterns of signals to record, e.g. 'hand.E*'; "
                                                        "default: every top-level signal")
+    plot: Optional[dict[str, Union[str, list[str]]]] = Field(
+        None, description="scopes for --plot: scope name -> the logged signals (names or glob patterns, as in log) "
+                          "drawn on one axis, e.g. {force-1: [vf.Fd1, finger1.F_est, hand.fn1]}; with it, --plot "
+                          "writes plot.png, one axis per scope in this order, instead of one figure per block")
     checks: Optional[list[Any]] = Field(
         None, description="response checks evaluated after the run: kind step, disturbance, bounds or latency "
                           "(docs/checks.md); each entry is checked by sim.checks")
