@@ -233,6 +233,12 @@ def _lti_kernels(A, B, C, D, scalar_in: bool, scalar_out: bool) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: discretizations shared by every LTI block (key: :meth:`LTI._discretization_key`): a sweep reloads its diagram
+#: per point, and discretizing and compiling the same system again cost ~10 ms each time
+_DISCRETIZED: dict = {}
+_DISCRETIZED_MAX = 256
+
+
 class LTI(Block):
     """A linear time-invariant system, from python-control or from YAML.
 
@@ -414,8 +420,11 @@ class LTI(Block):
 
     def configure(self, dt):
         cached = self._by_dt.get(dt)
+        if cached is None:               # the same system discretized by another LTI block (a sweep's reloads)
+            cached = _DISCRETIZED.get(self._discretization_key(dt))
         if cached is not None:           # compiled at this sample time before: the kernels are still valid
             self.__dict__.update(cached)
+            self._by_dt[dt] = cached
             return
         import control
         if self.sys_dt == 0:
@@ -438,8 +447,18 @@ class LTI(Block):
         self.generated_source = _lti_kernels(A, B, C, D, self.n_inputs == 1, self.n_outputs == 1)
         self._build()
         self._by_dt[dt] = {k: self.__dict__[k] for k in self._COMPILED}
+        _DISCRETIZED[self._discretization_key(dt)] = self._by_dt[dt]
+        while len(_DISCRETIZED) > _DISCRETIZED_MAX:
+            _DISCRETIZED.pop(next(iter(_DISCRETIZED)))
+
+    def _discretization_key(self, dt) -> tuple:
+        """What the discretized matrices and kernels depend on: the system's exact bits, its dt, the method."""
+        mats = tuple((M.shape, M.tobytes()) for M in
+                     (np.asarray(X, dtype=float) for X in (self.sys.A, self.sys.B, self.sys.C, self.sys.D)))
+        return (mats, self.sys_dt, self.method, dt)
 
     def _build(self):
+        # the kernels are pure functions of the matrices (no block state), so blocks with one system share them
         ns = _compile(self.generated_source, f"<LTI {self.name or ''} kernels>")
         # instance attributes shadow the class's placeholders; kernels() picks them up
         self.scalar_output, self.scalar_update = ns["scalar_output"], ns["scalar_update"]

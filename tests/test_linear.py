@@ -396,3 +396,21 @@ def test_foh_of_a_lag_and_an_integrator_in_closed_form():
     assert (b0 + b1) / (1 - e) == pytest.approx(1 / a)          # the formula's own DC gain, 1/a as G(0)
     y = simulate(LTI(sys={"tf": [[1], [1, 0]]}, method="foh"), dt, [U])
     np.testing.assert_allclose(y, filter_by_hand(dt / 2, dt / 2, 1.0, U), rtol=0, atol=1e-12)
+
+
+def test_lti_blocks_with_one_system_share_its_discretization_and_others_do_not():
+    """A sweep reloads its diagram per point: the second block with the same system reuses the first one's
+    discretization; a system differing in one bit, another method or another step gets its own."""
+    from blocks.linear import LTI
+    a = LTI(sys={"tf": [[1.0], [1.0, 2.0, 1.0]]})
+    a.configure(1e-3)
+    b = LTI(sys={"tf": [[1.0], [1.0, 2.0, 1.0]]})
+    b.configure(1e-3)
+    assert b.update is a.update and np.array_equal(b.Ad, a.Ad)
+    for other, dt in ((LTI(sys={"tf": [[1.0], [1.0, 2.0, np.nextafter(1.0, 2.0)]]}), 1e-3),
+                      (LTI(sys={"tf": [[1.0], [1.0, 2.0, 1.0]]}, method="tustin"), 1e-3),
+                      (LTI(sys={"tf": [[1.0], [1.0, 2.0, 1.0]]}), 2e-3)):
+        other.configure(dt)
+        assert other.update is not a.update
+        ref = control.sample_system(other.sys, dt, method="bilinear" if other.method == "tustin" else "zoh")
+        np.testing.assert_array_equal(other.Ad, np.asarray(ref.A))
