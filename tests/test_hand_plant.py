@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy import stats
 from scipy.integrate import solve_ivp
 
 from blocks.hand import HandPlant
@@ -261,7 +262,7 @@ def test_member_alone_equals_member_in_ensemble_while_grasping_and_pushed():
     fingers squeezing, the object pushed off its support and rotating, rotation motors driven."""
     kw = dict(object={"radius": 30.0, "spread": 2.0}, s0=[40.8, 32.5, 40.8],
               disturbance={"force": 12.0, "start": 0.3, "stop": 0.5})
-    ports = ("E1", "E2", "E3", "L1", "L2", "L3", "fn1", "fn2", "fn3", "obj", "A1", "A3", "X1")
+    ports = ("E1", "E2", "E3", "L1", "L2", "L3", "fn1", "fn2", "fn3", "obj", "A1", "A3", "X1", "push_angle")
     drive = lambda k, t: {"u1": 1.5, "u2": 1.5, "u3": 1.5, "ur1": -0.5, "ur3": 0.4}  # noqa: E731
     p, x = make(n=3, seed=4, **kw)
     ens, _ = simulate(p, x, 600, inputs=drive, outs=ports)
@@ -274,6 +275,28 @@ def test_member_alone_equals_member_in_ensemble_while_grasping_and_pushed():
         for o in ports:
             a, b = alone[o], ens[o][:, k]
             assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b)), (k, o)
+
+
+def test_push_angle_is_the_direction_the_object_is_pushed():
+    """``push_angle`` (deg from +y, positive toward -x) is the direction the object really moves under the push on a
+    frictionless support, fingers away; constant over the run, uniform within +-direction_spread, and 0 without
+    a disturbance."""
+    kw = dict(object={"radius": 30.0, "spread": 0.0}, support={"mu": 0.0}, s0=[0.0, 0.0, 0.0],
+              disturbance={"force": 12.0, "start": 0.0, "stop": 1.0, "ramp": 0.0, "direction_spread": 20.0})
+    p, x = make(n=200, seed=5, **kw)
+    out, _ = simulate(p, x, 50, outs=("push_angle", "obj"))
+    ang = out["push_angle"]
+    assert np.all(ang == ang[0])                                   # constant over the run
+    assert ang[0].min() >= -20.0 and ang[0].max() <= 20.0 and np.ptp(ang[0]) > 30.0
+    assert stats.kstest(ang[0], stats.uniform(-20.0, 40.0).cdf).pvalue > 0.01
+    dx, dy = (out["obj"][-1, :, j] - out["obj"][0, :, j] for j in (0, 1))
+    moved = np.degrees(np.arctan2(-dx, dy))                        # the direction it went, from +y toward -x
+    assert np.hypot(dx, dy).min() > 1.0
+    assert np.abs(moved - ang[0]).max() < 1e-6
+    p, x = make(n=1, seed=5, **{**kw, "disturbance": {**kw["disturbance"], "direction": 100.0, "direction_spread": 0}})
+    assert simulate(p, x, 2, outs=("push_angle",))[0]["push_angle"].tolist() == [10.0, 10.0]
+    p, x = make(n=1, **{k: v for k, v in kw.items() if k != "disturbance"})
+    assert simulate(p, x, 2, outs=("push_angle",))[0]["push_angle"].tolist() == [0.0, 0.0]
 
 
 def test_lock_draws_truncated_and_redrawn_per_bend():

@@ -79,10 +79,13 @@ def per_run_draws(p, gens: list) -> dict:
     dist = p.disturbance
     if dist is not None:
         ds = 0.0 if det else dist.direction_spread
-        ang = (dist.direction + ds * (2.0 * unif[:, 6] - 1.0)) * (math.pi / 180.0)
+        deg = dist.direction + ds * (2.0 * unif[:, 6] - 1.0)
+        ang = deg * (math.pi / 180.0)
         out["dirx"], out["diry"] = np.cos(ang), np.sin(ang)
+        out["push_angle"] = deg - 90.0              # deg from +y, positive toward -x
     else:
         out["dirx"], out["diry"] = np.zeros(n), np.zeros(n)
+        out["push_angle"] = np.zeros(n)
     return out
 
 

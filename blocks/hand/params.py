@@ -104,7 +104,7 @@ class DisturbanceParams(_Model):
     direction: Num = 90.0
     """direction in the palm plane, deg (90 = +y: from finger 2's side toward fingers 1 and 3)"""
     direction_spread: NonNeg = 20.0
-    """+- deg uniform per-run spread of the direction"""
+    """+- deg uniform per-run spread of the direction (the drawn direction is the output ``push_angle``, deg from +y)"""
 
     @model_validator(mode="after")
     def _order(self):

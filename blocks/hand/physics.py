@@ -16,7 +16,7 @@ from .codegen import Section
 
 Q = ["s[*]", "v[*]", "phi[r]", "w[r]", "xo", "yo", "vxo", "vyo", "th", "om", "zo", "vz", "xit[*]", "xiz[*]",
      "sup", "dropped", "zlift"]
-D = ["sL[*]", "lockf[*]", "ggain[*]", "o_run[*]", "s_home[*]", "vib_w", "vib_ph[*]", "dirx", "diry", "zc0"]
+D = ["sL[*]", "lockf[*]", "ggain[*]", "o_run[*]", "s_home[*]", "vib_w", "vib_ph[*]", "dirx", "diry", "zc0", "pang"]
 KIN = ["r[*]", "z[*]", "drds[*]", "dzds[*]", "Fgrav[*]", "lam[*]", "smax[*]", "hx[*]", "hy[*]", "dhx[*]",
        "dhy[*]", "X[*]", "Y[*]"]
 INP = ["u[*]", "ur[r]", "tch[*]", "fex", "fey"]
@@ -259,7 +259,8 @@ pos = (near[0] or near[1]) or near[2]
 # ---------------------------------------------------------------------------------------------- sensors
 # L_true = g_i F_grav + lam (dL_lock + k_sp smax) + b_L v + split (dr/ds F_tip + dz/ds Fz), split = k_pre (1 - lam)
 # + k_post lam; L = Q_resL(sat(L_true + o_run + drift + white + vibration, +-L_range)); E = Q_resE(s - s_home);
-# A = Q_resA(phi in deg). F_tip = Fp.h + the touch force.
+# A = Q_resA(phi in deg). F_tip = Fp.h + the touch force. The push's drawn direction (pang, deg from +y) is passed
+# through as ground truth.
 OUTPUTS = Section("outputs", {"q": Q, "d": D, "kin": KIN, "sense": SENSE, "noise": NOISE, "tch": ["tch[*]"]}, """
 for i in FINGERS:
     eq[i] = (s[i] - s_home[i]) * INV_RES_E
@@ -282,6 +283,6 @@ thd = th * INV_DEG
 slip = WHERE(zlift != zlift, 0.0, zo - zlift)
 """, ["E[*]", "L[*]", "A[r]", "s[*]", "v[*]", "sL[*]", "lam[*]", "fn[*]", "Ftip[*]", "Lgrav[*]", "Llock[*]",
       "Ldrag[*]", "Lcontact[*]", "Lnoise[*]", "phid[r]", "X[*]", "Y[*]", "z[*]", "xo", "yo", "zo", "thd", "slip",
-      "dropped", "tc[*]", "lockf[*]"])
+      "dropped", "tc[*]", "lockf[*]", "pang"])
 
 SECTIONS = {sec.name: sec for sec in (KINEMATICS, STEP, SENSE_FORCES, POSSIBLE, OUTPUTS)}

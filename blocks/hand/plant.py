@@ -62,6 +62,9 @@ def _outputs() -> dict:
     for i in (1, 2, 3):
         out[f"lockstep{i}"] = Port(feedthrough=(), unit="N",
                                    doc=f"truth: finger {i} load-cell lock step dL_lock (1 + eps) of the current bend")
+    out["push_angle"] = Port(feedthrough=(), unit="deg",
+                             doc="truth: direction of the disturbance's push, drawn per run: deg from +y, positive "
+                                 "toward -x (0 without a disturbance)")
     return out
 
 
@@ -158,7 +161,8 @@ class HandPlant(Block):
         for name in ("sL", "lockf", "ggain", "o_run", "s_home", "vib_ph"):
             for i in range(3):
                 el[f"{name}_{i}"] = run[name][:, i]
-        el.update({"vib_w": run["vib_w"], "dirx": run["dirx"], "diry": run["diry"], "zc0": np.zeros(n)})
+        el.update({"vib_w": run["vib_w"], "dirx": run["dirx"], "diry": run["diry"], "zc0": np.zeros(n),
+                   "pang": run["push_angle"]})
         x.d = x.layout("d").pack(el, n)
         obj = p.object
         sup = obj is not None and p.support is not None
@@ -473,8 +477,9 @@ the load-cell decomposition ``Lgrav1..3 + Llock1..3 + Ldrag1..3 + Lcontact1..3 +
 quantization and saturation), ``phi1, phi3`` (deg), fingertip centres ``X1..3`` = (x, y, z) mm (z: depth below
 the palm), the object pose ``obj`` = (x, y, z mm, theta deg; z down, 0 = on the support), ``slip`` (mm the object
 slid down since the support was removed), ``dropped`` (true once the object is unsupported and no fingertip touches
-it; latched), ``touching1..3`` and ``lockstep1..3`` (the lock step of the current bend, N). No output reads an input
-at the same tick.
+it; latched), ``touching1..3``, ``lockstep1..3`` (the lock step of the current bend, N) and ``push_angle`` (the
+direction of the ``disturbance`` push drawn for this run, deg from +y, positive toward -x; constant over the run, 0
+without a disturbance). No output reads an input at the same tick.
 
 Equations (docs/model.md has them in full, with the parameters): per finger a DC motor drives a self-locking lead
 screw (Karnopp friction mu_sl |F_load| + F_c0, solved implicitly per sub-step, so the load alone never moves it);
