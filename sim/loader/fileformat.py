@@ -79,6 +79,10 @@ class DiagramFile(Strict):
     wires: list[str] = Field(default_factory=list, description="'src.port -> dst.port', one per line")
     log: Optional[list[str]] = Field(None, description="glob patterns of signals to record, e.g. 'hand.E*'; "
                                                        "default: every top-level signal")
+    plot: Optional[dict[str, Union[str, list[str]]]] = Field(
+        None, description="scopes for --plot: scope name -> the logged signals (names or glob patterns, as in log) "
+                          "drawn on one axis, e.g. {force-1: [vf.Fd1, finger1.F_est, hand.fn1]}; with it, --plot "
+                          "writes plot.png, one axis per scope in this order, instead of one figure per block")
     checks: Optional[list[Any]] = Field(
         None, description="response checks evaluated after the run: kind step, disturbance, bounds or latency "
                           "(docs/checks.md); each entry is checked by sim.checks")
@@ -93,11 +97,20 @@ def validate_file(resolved: dict, src) -> DiagramFile:
         raise pydantic_error(e, src) from None
 
 
-def pydantic_error(e: ValidationError, src) -> UserError:
+def validate_subsystem(raw: dict, src, name: str) -> SubsystemSpec:
+    """The validated subsystem ``name`` (as written under ``subsystems.name`` of ``src``), or one located error."""
+    try:
+        return SubsystemSpec.model_validate(raw)
+    except ValidationError as e:
+        raise pydantic_error(e, src, prefix=("subsystems", name)) from None
+
+
+def pydantic_error(e: ValidationError, src, prefix: tuple = ()) -> UserError:
+    """The first problem pydantic found, located in ``src`` (``prefix``: the key path of the validated part)."""
     errors = e.errors()
     # An unknown key explains a "missing" one (a typo), so report it first.
     err = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
-    loc = tuple(err["loc"])
+    loc = prefix + tuple(err["loc"])
     kind = err["type"]
     if kind == "extra_forbidden":
         fields = fields_at(loc[:-1])
