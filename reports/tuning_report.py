@@ -111,7 +111,11 @@ def _fit_figure(loop):
     ax.set_ylabel("y")
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"step test: u {fit['amplitude']:+g} at t = {fit['t0']:g} s")
+    title = f"step test: u {fit['amplitude']:+g} at t = {fit['t0']:g} s"
+    if fit.get("stop") is not None:
+        ax.axvline(fit["stop"], color="k", lw=0.6, ls=":")
+        title += f"; fitted until the response stops dead at t = {fit['stop']:.4g} s (a limit)"
+    ax.set_title(title, fontsize=10)
     return _layout(fig)
 
 
