@@ -117,15 +117,16 @@ class RunResult:
         return folder
 
     def to_csv(self) -> str:
+        """``t`` and one column per scalar component, each value written as Python's shortest round-trip repr."""
         buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
         labels, cols = ["t"], [self.t]
         for label, v in self.components():
             labels.append(label)
-            cols.append(np.asarray(v, dtype=float))
-        w.writerow(labels)
-        for row in zip(*cols):
-            w.writerow([repr(float(x)) for x in row])
+            cols.append(v)
+        csv.writer(buf, lineterminator="\n").writerow(labels)       # a label like name[0,1] gets quoted
+        # numbers never need quoting: join the reprs of plain floats (float(x) per numpy scalar costs 2x)
+        text = [list(map(repr, np.asarray(c, dtype=float).tolist())) for c in cols]
+        buf.writelines(",".join(row) + "\n" for row in zip(*text))
         return buf.getvalue()
 
     def plot(self, folder) -> list[Path]:
