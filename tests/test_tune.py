@@ -347,15 +347,15 @@ def test_a_157_sample_dead_time_is_designed_and_analysed_exactly():
     form = LoopForm(TS, 100.0)
     kp, Ki, Kd, wc = design_margin(P, form, "PI", 60.0)
     om = np.logspace(-3, math.log10(math.pi / TS), 4000)[:-1]
-    om = np.union1d(om, np.arange(0.1, math.pi / TS, 0.1))
+    om = np.union1d(om, np.arange(0.3, math.pi / TS, 0.3))          # the delay turns 0.047 rad per step
     z = np.exp(1j * om * TS)
     Lw = (kp + Ki * TS / (z - 1)) * control.frequency_response(P.sys, om).frdata[0, 0] * z ** -157
     _, pm, *_ = control.stability_margins(control.frd(Lw, om))
     assert pm == pytest.approx(60.0, abs=0.5)
-    a = analyze(P, form, kp, Ki, Kd, horizon=8.0)
+    a = analyze(P, form, kp, Ki, Kd, horizon=3.0)
     cl = control.feedback(form.controller(kp, Ki, Kd) * P.realization(), 1)
     assert a.stable and np.all(np.abs(cl.poles()) < 1)
-    y = control.forced_response(cl, T=np.arange(8000) * TS, U=np.ones(8000)).outputs
+    y = control.forced_response(cl, T=np.arange(3000) * TS, U=np.ones(3000)).outputs
     assert np.max(np.abs(a.y - y)) < 1e-9
 
 

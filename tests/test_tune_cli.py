@@ -260,3 +260,18 @@ def test_write_refuses_an_expression_behind_a_parameter_with_its_location(tmp_pa
     assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert f"{top}:6:3: params.k: --write: kp of c.pid is the expression '${{2*1.5}}'" in err
     assert (top.read_text(), lib.read_text()) == before               # nothing written
+
+
+def test_write_from_a_variant_goes_to_the_file_that_defines_the_value(tmp_path, capsys):
+    """A variant (extends: top.yaml) that sets only its duration: the gains live in the base's params and the
+    library's default, so those are written and the variant itself stays as it was."""
+    top, lib = _library_case(tmp_path)
+    variant = tmp_path / "variant.yaml"
+    variant.write_text("extends: top.yaml\nname: variant   # only the name differs\nduration: 5.0\n")
+    before = variant.read_text()
+    code, out, err = run_cli(capsys, "tune", str(variant), "--pid", "c.pid", "--method", "margin", "--write")
+    assert code == 0, err
+    assert variant.read_text() == before
+    assert top.read_text() != TOP and lib.read_text() != LIB and f"params.k ({top})" in out
+    blk = sim.linearize.find_block(sim.load(variant), "c.pid")
+    assert blk.kp == sim.linearize.find_block(sim.load(top), "c.pid").kp != 2.0
