@@ -12,7 +12,9 @@ Time is discrete: t_k = k * dt for k = 0 .. K-1, with K = round(duration / dt). 
    k = 0, so a slow block's initial outputs are defined.
 2. **Log.** The selected signals are recorded for t_k.
 3. **Guard.** If any float signal is NaN or +-Inf the run stops: the error names the first such ``block.port`` in
-   evaluation order and t_k, and the result holds ticks 0..k.
+   evaluation order and t_k, and the result holds ticks 0..k. (Logged signals are checked in the log, a piece of
+   ticks at a time, and unlogged ones at every tick; the run may compute a few ticks past t_k before it stops,
+   but what it reports and returns is exactly the above.)
 4. **Update.** Every due block with state computes ``x+ = update(t_k, x-, u)`` from the *same* inputs as step 1.
    Updates cannot see each other: all outputs of tick k were computed before the first update.
 
@@ -27,6 +29,10 @@ own random streams, so it is bit-identical to ``run(d, members=[k])``.
 
 Speed: the compiled loop is Python source generated once per run, with one local variable per signal and one call
 per block and tick, no dictionaries, graph walks or checks inside the loop (stateless blocks' updates are skipped).
+A single run packs its logged scalar signals into one row of bytes per tick (one ``struct.pack_into`` call per 200
+signals instead of one numpy store per signal); after each piece of at most ``LOG_ROWS`` ticks the rows are copied
+into the per-signal arrays and checked for NaN/Inf there, with one numpy call per signal instead of one addition
+per signal and tick.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ import itertools
 import linecache
 import math
 import signal
+import struct
 import threading
 import time
 from collections import deque
@@ -57,8 +64,13 @@ MAX_LOG_BYTES = 8 * 2**30
 #: the generated loop returns to Python between chunks this often (s of wall time): Ctrl-C and the progress bar
 #: act there
 CHUNK_SECONDS = 0.25
-#: float signals summed per statement in the NaN guard (a single sum of 100,000 terms is too deep to compile)
+#: float signals summed per statement in the NaN guard (a single sum of 100,000 terms is too deep to compile), and
+#: signals packed per ``struct.pack_into`` call of the log
 _GUARD_TERMS = 200
+#: the generated loop runs at most this many ticks between two copies of the packed log into the signal arrays
+LOG_ROWS = 1024
+#: ... and its packed rows take at most this many bytes
+_LOG_SCRATCH_BYTES = 4 * 2**20
 _loop_ids = itertools.count(1)
 _registered_sources: deque = deque(maxlen=32)   # linecache names of recent loops (older ones are dropped)
 
@@ -84,6 +96,7 @@ class CompiledDiagram:
                 self.signals.append((ref, block, out))
         self.var = var
         self.log_names = select_signals(flat, log_patterns)
+        self._plan_log()
         self.constants: dict[str, object] = {}
         self._comments: dict[str, str] = {}          # line comment -> what the line computes ("pid (PID)")
         self.source = self._generate()
@@ -94,6 +107,7 @@ class CompiledDiagram:
         namespace = dict(self.constants)
         namespace["_any"] = np.any
         namespace["_bad"] = _any_nonfinite
+        namespace.update((f"_pk{g}", struct.Struct(fmt).pack_into) for g, (fmt, _, _) in enumerate(self.pack_groups))
         # Our own generated source (names and calls only, no text from the file): compiled on purpose.
         exec(compile(self.source, self.filename, "exec"), namespace)  # noqa: S102
         self._loop_factory = namespace["_make_loop"]
@@ -106,6 +120,32 @@ class CompiledDiagram:
         name = f"c{len(self.constants)}"
         self.constants[name] = np.asarray(port.default, dtype=port.dtype) if port.shape else port.dtype(port.default)
         return name
+
+    def _plan_log(self) -> None:
+        """How the loop records each logged signal: packed into the row of bytes of its tick (a single run's scalar
+        signals: floats first, then bools) or stored into its array (vectors, ensembles). A signal logged under
+        two names is recorded once and copied."""
+        port_of = {self.var[ref]: block.outputs[port] for ref, block, port in self.signals}
+        self.log_vars = [self.var[self.resolve(name)] for name in self.log_names]
+        self.primary: dict[str, int] = {}           # signal variable -> index of the first log name recording it
+        for i, v in enumerate(self.log_vars):
+            self.primary.setdefault(v, i)
+        scalar = [v for v in self.primary if self.n == 1 and port_of[v].shape == ()]
+        self.packed = [v for v in scalar if port_of[v].dtype is not bool] + \
+            [v for v in scalar if port_of[v].dtype is bool]
+        self.n_packed_float = sum(port_of[v].dtype is not bool for v in scalar)
+        self.direct = [v for v in self.primary if v not in set(self.packed)]
+        self.direct_float = [v for v in self.direct if port_of[v].dtype is not bool]
+        width = 8 * self.n_packed_float + (len(self.packed) - self.n_packed_float)
+        self.row_bytes = -(-width // 8) * 8                  # rows stay 8-byte aligned
+        self.pack_groups = []                                # (struct format, byte offset in the row, variables)
+        offset = 0
+        for i in range(0, len(self.packed), _GUARD_TERMS):
+            group = self.packed[i:i + _GUARD_TERMS]
+            codes = "".join("?" if port_of[v].dtype is bool else "d" for v in group)
+            self.pack_groups.append(("=" + codes, offset, group))
+            offset += struct.calcsize("=" + codes)
+        self.guarded = [v for v in self.var.values() if v not in self.primary and port_of[v].dtype is not bool]
 
     def _generate(self) -> str:
         outs, upds, guards, constant_outs = [], [], [], []
@@ -127,11 +167,18 @@ class CompiledDiagram:
                 call = f"x{bi} = u{bi}({args}){note}"
                 upds.append(call if due is None else f"if {due}:\n                {call}")
             for o, port in block.outputs.items():
-                if port.dtype is not bool:
-                    v = self.var[f"{path}.{o}"]
+                v = self.var[f"{path}.{o}"]
+                if v in self.guarded:           # logged signals are checked in the log, a piece at a time
                     guards.append(v if port.shape == () else f"{v}.sum()")
-        logs = [f"L{i}[k] = {self.var[self.resolve(name)]}{self._note(f'log {name}', f'logging {name}')}"
-                for i, name in enumerate(self.log_names)]
+        names = {v: [n for n, lv in zip(self.log_names, self.log_vars) if lv == v] for v in self.primary}
+        logs = [f"L{self.primary[v]}[k] = {v}{self._note(f'log {names[v][0]}', f'logging {names[v][0]}')}"
+                for v in self.direct]
+        for g, (_, offset, group) in enumerate(self.pack_groups):
+            what = f"{len(group)} signals from {names[group[0]][0]}"
+            logs.append(f"_pk{g}(_B, _o{f' + {offset}' if offset else ''}, {', '.join(group)})"
+                        + self._note(f"log {what}", f"logging {what}"))
+        if self.pack_groups:
+            logs.append(f"_o += {self.row_bytes}")
         nb = len(self.order)
         state_unpack = ", ".join(f"x{i}" for i in range(nb)) + ("," if nb == 1 else "")
         all_signals = ", ".join(v for v in self.var.values()) + ("," if len(self.var) == 1 else "")
@@ -155,7 +202,7 @@ class CompiledDiagram:
             # The kernels come in one tuple and are unpacked into locals: fast to load, and compiling stays
             # linear in the number of blocks (tens of thousands of closure variables compile in quadratic time).
             "def _make_loop(F):",
-            "    def _loop(k0, k1, dt, X, H):",
+            "    def _loop(k0, k1, dt, X, H, _B):",
             "        " + ", ".join([f"o{i}" for i in range(nb)] + [f"u{i}" for i in range(nb)]
                            + [f"L{i}" for i in range(len(self.log_names))]) + ", = F",
             f"        {state_unpack} = X" if nb else "        pass",
@@ -164,6 +211,7 @@ class CompiledDiagram:
             # declaring it); its call still receives every input, as None or a stale value, and must not read it.
             "        " + " = ".join([v for v in self.var.values() if v not in held] + ["None"]),
             ("        " + "\n        ".join(constant_outs)) if constant_outs else "",
+            "        _o = 0" if self.pack_groups else "",
             "        for k in range(k0, k1):",
             "            t = k * dt",
             ("            " + ind.join(outs)) if outs else "",
@@ -177,7 +225,11 @@ class CompiledDiagram:
             "        return k1, None",
             "    return _loop",
         ]
-        return "\n".join(l for l in lines if l) + "\n"
+        source = "\n".join(l for l in lines if l) + "\n"
+        # the update statements follow the guard's return: a block failing there failed after its tick was logged
+        self._updates_from = next(i for i, line in enumerate(source.splitlines(), 1)
+                                  if line.strip().startswith("return k, (")) + 1
+        return source
 
     def _note(self, comment: str, meaning: str) -> str:
         self._comments[comment] = meaning
@@ -188,17 +240,100 @@ class CompiledDiagram:
 
     def failure(self, exc: BaseException):
         """(what failed, tick) for an exception raised inside the loop, from its traceback; or (None, None)."""
-        tb, found = exc.__traceback__, (None, None)
+        what, k, _ = self._failure_line(exc)
+        return what, k
+
+    def _failure_line(self, exc: BaseException):
+        """(what failed, tick, line number in the generated loop) of an exception raised inside the loop."""
+        tb, found = exc.__traceback__, (None, None, None)
         while tb is not None:
             if tb.tb_frame.f_code.co_filename == self.filename:
-                found = (self.line_of.get(tb.tb_lineno), tb.tb_frame.f_locals.get("k"))
+                found = (self.line_of.get(tb.tb_lineno), tb.tb_frame.f_locals.get("k"), tb.tb_lineno)
             tb = tb.tb_next
         return found
 
     # ------------------------------------------------------------------ running
     def make_loop(self, buffers):
+        """``loop(k0, k1, dt, X, H)``: run ticks k0..k1-1; returns (k1, None), or (k, the values of every signal
+        at tick k) when a float signal is NaN or Inf at tick k (the first such tick). It runs the generated loop
+        a piece of ticks at a time and moves each piece's packed log into ``buffers``."""
         kernels = [self.flat.blocks[p].kernels(self.n) for p in self.order]
-        return self._loop_factory((*[k[0] for k in kernels], *[k[1] for k in kernels], *buffers))
+        step = self._loop_factory((*[k[0] for k in kernels], *[k[1] for k in kernels], *buffers))
+        log = _Log(self, buffers)
+
+        def loop(k0, k1, dt, X, H):
+            k = k0
+            while k < k1:
+                end = min(k1, k + log.rows)
+                try:
+                    stopped, bad = step(k, end, dt, X, H, log.scratch)
+                except BaseException as exc:
+                    # A non-finite logged signal before the failure stops the run there, as the guard would have.
+                    _, at, line = self._failure_line(exc)
+                    if at is None:
+                        raise
+                    first = log.flush(k, at + 1 if line >= self._updates_from else at)
+                    if first is None:
+                        raise
+                    return first, log.values_at(first)
+                first = log.flush(k, stopped + 1 if bad is not None else stopped)
+                if first is not None and (bad is None or first < stopped):
+                    return first, log.values_at(first)
+                if bad is not None:
+                    return stopped, bad
+                k = end
+            return k1, None
+        return loop
+
+
+class _Log:
+    """The packed rows of one piece of ticks (a single run's scalar signals) and their way into the signal arrays;
+    the NaN/Inf check of every logged float signal."""
+
+    def __init__(self, compiled: CompiledDiagram, buffers: list):
+        self.compiled, self.buffers = compiled, buffers
+        width = compiled.row_bytes
+        self.rows = max(1, min(LOG_ROWS, _LOG_SCRATCH_BYTES // width)) if width else LOG_ROWS
+        self.scratch = np.zeros(self.rows * width, dtype=np.uint8) if width else None
+        nf, nb = compiled.n_packed_float, len(compiled.packed) - compiled.n_packed_float
+        self.floats = np.ndarray((self.rows, nf), float, self.scratch, 0, (width, 8)) if nf else None
+        bools = np.ndarray((self.rows, nb), np.bool_, self.scratch, 8 * nf, (width, 1)) if nb else None
+        where = {v: i for i, v in enumerate(compiled.log_vars)}
+        #: (log name index, packed column view) and (log name index, index of the buffer it copies)
+        self.unpack = [(i, self.floats[:, c] if c < nf else bools[:, c - nf])
+                       for c, v in enumerate(compiled.packed) for i, lv in enumerate(compiled.log_vars) if lv == v]
+        self.copies = [(i, compiled.primary[v]) for i, v in enumerate(compiled.log_vars)
+                       if v in compiled.direct and compiled.primary[v] != i]
+        self.checked = [compiled.primary[v] for v in compiled.direct_float]
+        #: for each signal in evaluation order, the index of a log buffer that holds it (None: not logged)
+        self.source = [where.get(compiled.var[ref]) for ref, _, _ in compiled.signals]
+
+    def flush(self, k0: int, k1: int):
+        """Move the rows of ticks k0..k1-1 into the signal arrays; the first tick with a non-finite float, or None."""
+        n = k1 - k0
+        if n <= 0:
+            return None
+        for i, column in self.unpack:
+            self.buffers[i][k0:k1] = column[:n]
+        for i, j in self.copies:
+            self.buffers[i][k0:k1] = self.buffers[j][k0:k1]
+        first = n
+        if self.floats is not None:
+            first = _first_false(np.isfinite(self.floats[:n]).all(axis=1), first)
+        for i in self.checked:
+            if first == 0:
+                break
+            first = _first_false(np.isfinite(self.buffers[i][k0:k0 + first].reshape(first, -1)).all(axis=1), first)
+        return k0 + first if first < n else None
+
+    def values_at(self, k: int) -> tuple:
+        """Every signal's value at tick k, in evaluation order, for the error message: the logged ones from the
+        log; the others were checked in the loop at every tick, so they were finite at k (0.0 stands for them)."""
+        return tuple(0.0 if i is None else self.buffers[i][k] for i in self.source)
+
+
+def _first_false(ok: np.ndarray, default: int) -> int:
+    return default if ok.all() else int(np.argmin(ok))
 
 
 def select_signals(flat: FlatDiagram, patterns) -> list[str]:

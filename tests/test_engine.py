@@ -465,3 +465,130 @@ log: [r.y, z.y, d.y]
             x = ramp[k]
     assert r["z.y"].tolist() == held == [1, 1, 3, 3, 3, 6, 6, 6, 9, 9]
     assert r["d.y"].tolist() == delayed == [-1, -1, -1, -1, -1, 2, 2, 2, 2, 6]
+
+
+# ---------------------------------------------------------------------- the log and the guard, a piece at a time
+class _Turns(Block):
+    """y = t, a (2,) vector (t, -t) and a flag t >= 2; y (and the vector's second element) become NaN from tick
+    ``at``; with ``fail`` the output (or, ``in_update``, the update) raises at tick ``fail``."""
+
+    inputs = {"u": Port(default=0.0)}
+    outputs = {"y": Port(feedthrough=()), "v": Port(shape=(2,), feedthrough=()), "f": Port(dtype=bool,
+                                                                                       feedthrough=())}
+
+    def __init__(self, at=None, fail=None, in_update=False, vector_at=None):
+        self.at, self.fail, self.in_update, self.vector_at = at, fail, in_update, vector_at
+
+    def init(self, n, rng):
+        return 0, n                                    # (tick, members)
+
+    def output(self, t, x, u):
+        k, n = x
+        if self.fail is not None and k >= self.fail and not self.in_update:
+            raise RuntimeError("boom")
+        y = float("nan") if self.at is not None and k >= self.at else float(t)
+        v = np.array([t, np.nan if self.vector_at is not None and k >= self.vector_at else -t])
+        if n == 1:
+            return y, v, t >= 2.0
+        ys, vs = np.full(n, float(t)), np.tile([t, -t], (n, 1))   # member 1 only turns NaN
+        ys[1], vs[1] = y, v
+        return ys, vs, np.full(n, t >= 2.0)
+
+    def update(self, t, x, u):
+        if self.fail is not None and x[0] >= self.fail and self.in_update:
+            raise RuntimeError("boom in update")
+        return x[0] + 1, x[1]
+
+
+def _turns(log=None, **kw):
+    from blocks.linear import Gain
+    d = Diagram("turns", dt=1.0, duration=40.0)
+    d.add("src", _Turns(**kw))
+    d.add("g", Gain(k=2.0))
+    d.connect("src.y", "g.u")
+    if log is not None:
+        d.log = log
+    return d
+
+
+@pytest.mark.parametrize("ensemble", [1, 3])
+def test_nan_in_a_logged_signal_wins_over_a_later_failure(ensemble):
+    """The run goes on past a NaN until the end of its piece of ticks, but reports what the per-tick guard would:
+    the NaN at its tick, not the failure it caused two ticks later."""
+    with pytest.raises(SimulationError) as exc:
+        sim.run(_turns(at=3, fail=5), ensemble=ensemble)
+    assert type(exc.value) is SimulationError
+    assert str(exc.value).startswith("src.y" + (" (member 1)" if ensemble > 1 else "") + " became NaN at t = 3 s (tick 3)")
+    r = exc.value.result
+    assert len(r.t) == 4 and np.isnan(r["src.y"][..., 3]).any() and np.isfinite(r["g.y"][..., :3]).all()
+
+
+@pytest.mark.parametrize("in_update, message, ticks", [
+    (True, "src.y became NaN at t = 3 s (tick 3)", 4),         # the tick was logged and guarded before the update
+    (False, "block src (_Turns) raised RuntimeError: boom at t = 3 s (tick 3)", 3),   # the tick was never logged
+])
+def test_failure_at_the_tick_a_logged_signal_turns_nan(in_update, message, ticks):
+    with pytest.raises(SimulationError) as exc:
+        sim.run(_turns(at=3, fail=3, in_update=in_update))
+    assert str(exc.value).startswith(message) and len(exc.value.result.t) == ticks
+
+
+def test_failure_without_nan_saves_every_tick_before_it():
+    with pytest.raises(SimulationError) as exc:
+        sim.run(_turns(fail=30))
+    r = exc.value.result
+    assert "raised RuntimeError: boom at t = 30 s (tick 30)" in str(exc.value)
+    assert np.array_equal(r["src.y"], np.arange(30.0)) and np.array_equal(r["g.y"], 2 * np.arange(30.0))
+    assert np.array_equal(r["src.f"], np.arange(30) >= 2) and np.array_equal(r["src.v"][1], -np.arange(30.0))
+
+
+@pytest.mark.parametrize("log, first", [
+    (["g.y"], "src.y"),          # src (not logged, checked every tick) comes first in evaluation order
+    (["src.y"], "src.y"),        # g (not logged) turns NaN at the same tick but comes later
+    (["src.f"], "src.y"),        # nothing float logged: the guard in the loop
+])
+def test_first_nonfinite_in_evaluation_order_logged_or_not(log, first):
+    with pytest.raises(SimulationError, match=rf"^{first} became NaN at t = 7 s \(tick 7\)") as exc:
+        sim.run(_turns(log=log, at=7))
+    assert len(exc.value.result.t) == 8
+
+
+@pytest.mark.parametrize("ensemble", [1, 2])
+def test_nan_in_a_logged_vector_names_its_port(ensemble):
+    with pytest.raises(SimulationError) as exc:
+        sim.run(_turns(vector_at=12), ensemble=ensemble)
+    assert str(exc.value).startswith("src.v" + (" (member 1)" if ensemble > 1 else "") + " became NaN at t = 12 s")
+    assert len(exc.value.result.t) == 13
+
+
+def test_log_pieces_and_packed_rows_give_the_same_bits(monkeypatch):
+    """Pieces of 7 ticks (the log is copied and checked after each) give the bits of pieces of 1024: floats,
+    bools, vectors, a signal logged under two names (a subsystem output), held outputs of slower blocks, single
+    runs and ensembles."""
+    from sim import engine
+    text = CHUNKY.replace("log: [plant.y, w.y, pid.u, hold.y]", "log: ['*']").replace(
+        "  plant: {type: LTI", "  two:   {type: twice}\n  vec:   {type: Constant, value: [1.5, -2.0]}\n"
+        "  plant: {type: LTI").replace("u.y -> plant.u]", "u.y -> plant.u, plant.y -> two.u]") + """
+subsystems:
+  twice:
+    inputs: {u: g.u}
+    outputs: {y: g.y, late: late.y}
+    blocks:
+      g: {type: Gain, k: 2.0}
+      late: {type: OnDelay, delay: 0.5, threshold: 0.2}
+    wires: [g.y -> late.u]
+"""
+    d = loads(text)
+    runs = {}
+    for rows in (1024, 7):
+        monkeypatch.setattr(engine, "LOG_ROWS", rows)
+        runs[rows] = (sim.run(d), sim.run(d, ensemble=3))
+    single, ens = runs[1024]
+    assert {"two.y", "two.g.y", "two.late", "two.late.y", "vec.y"} <= set(single.names)
+    assert np.array_equal(single["two.y"], single["two.g.y"]) and single["two.late"].dtype == bool
+    assert single["two.late"].any() and not single["two.late"].all()
+    assert np.array_equal(single["vec.y"], np.tile([1.5, -2.0], (1237, 1)).T)
+    for name in single.names:
+        assert np.array_equal(single[name], runs[7][0][name]), name
+        assert np.array_equal(ens[name], runs[7][1][name]), name
+        assert np.array_equal(single[name], ens[name][0]), name
