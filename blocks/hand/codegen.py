@@ -3,7 +3,8 @@
 The description is Python source in a restricted, "one member" style. This module rewrites its syntax tree into
 
 - a **scalar** kernel for a single run: Python floats and bools, conditionals as ``if``/``x if c else y``, the
-  functions ``max min abs sqrt copysign`` of the standard library; and
+  functions ``abs sqrt copysign`` of the standard library and ``max``/``min`` as the conditional expression the
+  builtins evaluate (``b if b > a else a``); and
 - an **ensemble** kernel: every name holds a numpy array with one value per member, conditionals become
   ``numpy.where``, ``and/or/not`` become ``& | ~``.
 
@@ -39,7 +40,6 @@ inspection (``HandPlant.generated_source``).
 from __future__ import annotations
 
 import ast
-import copy
 import math
 
 import numpy as np
@@ -69,8 +69,9 @@ class _Specialize(ast.NodeTransformer):
     """Unroll (scalar) or vectorize (ensemble) the finger loops, substitute constants and flags, lower the
     selection functions for one target."""
 
-    def __init__(self, consts: dict, flags: dict, scalar: bool):
+    def __init__(self, consts: dict, flags: dict, scalar: bool, source: str | None = None):
         self.consts, self.flags, self.scalar = consts, flags, scalar
+        self.source = None if source is None else source.splitlines()     # the description's lines
         self.env: dict = {}          # loop variables -> int (scalar) or a marker (ensemble)
         self.when = 0
         self.columns: dict = {}      # ensemble: per-finger constants as (k, 1) columns, by name
@@ -138,18 +139,29 @@ class _Specialize(ast.NodeTransformer):
             if not self.scalar:                          # one vectorized pass over the fingers (or joints)
                 saved = dict(self.env)
                 self.env.update(dict(zip(targets, ("finger",) if it.id == "FINGERS" else ("rot", "rot_finger"))))
-                out = self._block(copy.deepcopy(node.body))
+                out = self._block(node.body)           # visited once: transformed in place
                 self.env = saved
                 return out
             out = []
-            for item in (FINGERS if it.id == "FINGERS" else ROTS):
+            items = FINGERS if it.id == "FINGERS" else ROTS
+            for n, item in enumerate(items):
                 binding = dict(zip(targets, item if isinstance(item, tuple) else (item,)))
                 saved = dict(self.env)
                 self.env.update(binding)
-                out.extend(self._block(copy.deepcopy(node.body)))
+                # each unrolled copy is transformed in place: a fresh body for all but the last
+                out.extend(self._block(self._fresh(node.body) if n < len(items) - 1 else node.body))
                 self.env = saved
             return out
         return self.generic_visit(node)
+
+    def _fresh(self, body: list) -> list:
+        """A new syntax tree of statements of the description, parsed again from their lines (faster than
+        copying the tree); the lines keep their numbers, so a loop inside them can be copied the same way."""
+        first, last = body[0].lineno, body[-1].end_lineno
+        if self.source is None or first < 2:
+            return _clone(body)
+        text = "\n" * (first - 2) + "if 1:\n" + "\n".join(self.source[first - 1:last])
+        return ast.parse(text).body[0].body
 
     # ---- flags and per-member branches
     def visit_If(self, node):
@@ -200,6 +212,8 @@ class _Specialize(ast.NodeTransformer):
             if not isinstance(a, ast.Name):
                 raise SyntaxError("RINT takes a name in the physics description")
             return _expr(f"_copysign(round({a.id}), {a.id})")
+        elif f in ("MAX", "MIN") and self.scalar:
+            return self._select(*node.args, ast.Gt() if f == "MAX" else ast.Lt())
         elif f in _SELECT:
             node.func = _expr(_SELECT[f][0 if self.scalar else 1])
         elif f == "WHERE":
@@ -208,6 +222,23 @@ class _Specialize(ast.NodeTransformer):
                 return ast.IfExp(test=c, body=a, orelse=b)
             node.func = _expr("_np.where")
         return node
+
+    def _select(self, a, b, op):
+        """max(a, b) as ``b if b > a else a`` (min: ``<``), exactly what the builtin returns (its first argument
+        unless the second compares greater: NaNs and signed zeros included), without its call; a compound
+        argument is evaluated once, into a temporary."""
+        self.when += 1
+        tag = self.when
+        args = []
+        for name, e in (("a", a), ("b", b)):
+            if isinstance(e, (ast.Name, ast.Constant)) or (isinstance(e, ast.UnaryOp) and isinstance(e.operand, ast.Constant)):
+                args.append((e, e))
+            else:
+                tmp = f"_{name}{tag}"
+                args.append((ast.NamedExpr(target=ast.Name(tmp, ast.Store()), value=e), ast.Name(tmp, ast.Load())))
+        (a_first, a_ref), (b_first, b_ref) = args
+        # evaluation order: the test reads b, then a (each once); the branches read the temporaries
+        return ast.IfExp(test=ast.Compare(left=b_first, ops=[op], comparators=[a_first]), body=b_ref, orelse=a_ref)
 
     def _group(self, e):
         """``x[ALL]`` / ``x[ROT]`` -> the element names (scalar) or the array name (ensemble); others as they are."""
@@ -260,6 +291,23 @@ class _Specialize(ast.NodeTransformer):
         return node
 
 
+def _clone(node):
+    """A deep copy of a syntax tree (what copy.deepcopy gives, several times faster: generating the kernels of
+    a run is then a small part of its first second)."""
+    if isinstance(node, list):
+        return [_clone(v) for v in node]
+    if not isinstance(node, ast.AST):
+        return node                                   # identifiers, numbers, None: immutable
+    new = node.__class__()
+    for f in node._fields:
+        if hasattr(node, f):
+            setattr(new, f, _clone(getattr(node, f)))
+    for a in node._attributes:
+        if hasattr(node, a):
+            setattr(new, a, getattr(node, a))
+    return new
+
+
 def _assigned(stmts) -> set:
     out = set()
     for stmt in stmts:
@@ -275,7 +323,7 @@ def _rename(stmts, names, suffix):
             if node.id in names:
                 return ast.copy_location(ast.Name(node.id + suffix, node.ctx), node)
             return node
-    return [R().visit(copy.deepcopy(s)) for s in stmts]
+    return [R().visit(_clone(s)) for s in stmts]
 
 
 def _expand(names: list) -> list:
@@ -302,7 +350,7 @@ def layout(names: list, scalar: bool) -> list:
 def generate(section: Section, consts: dict, flags: dict, scalar: bool, fname: str | None = None) -> str:
     """Python source of one kernel variant: ``def fname(group1, group2, ...)`` returning a list."""
     tree = ast.parse(section.body)
-    spec = _Specialize(consts, flags, scalar)
+    spec = _Specialize(consts, flags, scalar, section.body)
     body = spec._block(tree.body)
     lines = [f"{name} = _np.array({vals!r}).reshape(-1, 1)" for name, vals in sorted(spec.columns.items())]
     lines.append(f"def {fname or section.name}({', '.join(section.args)}):")

@@ -222,14 +222,7 @@ class HandPlant(Block):
         a_v = 0.0 if self.params.deterministic else self.params.vibration
         d = x.d
         if scalar:
-            if a_v:
-                vw = d[_DI1["vib_w"]]
-                vib = np.sin([vw * t + d[_DI1["vib_ph_0"]], vw * t + d[_DI1["vib_ph_1"]],
-                              vw * t + d[_DI1["vib_ph_2"]]]).tolist()
-                vib = [a_v * vib[0], a_v * vib[1], a_v * vib[2]]
-            else:
-                vib = [0.0, 0.0, 0.0]
-            noise = x.noise + vib
+            noise = x.noise + (self._vibration(t, x, a_v) if a_v else [0.0, 0.0, 0.0])
         else:
             lay = x.layout("d")
             vib = a_v * np.sin(lay.get(d, "vib_w") * t + d[lay.where["vib_ph_0"][0]]) if a_v else np.zeros((3, x.n))
@@ -247,11 +240,32 @@ class HandPlant(Block):
         lay = LAYOUTS["outputs", False]
         return (*lay.unpack(y, 0, _OX), tips[0], tips[1], tips[2], obj, *lay.unpack(y, _OX + 7))
 
+    def _vibration(self, t, x: HandState, a_v: float) -> list:
+        """A single run's vibration a_v sin(w_v t + ph_i) of the three load cells at t.
+
+        The ticks t = k dt come in order, so the sines of CHUNK ticks are computed by one numpy call (the same
+        operations, element by element, as one call per tick: the same bits); a t off that table (a block
+        running at a multiple of the base step, a plant stepped by hand) is computed alone."""
+        i = x.vi
+        if i >= len(x.vib_t) or x.vib_t[i] != t:
+            k = round(t / self.dt)
+            T = np.arange(k, k + CHUNK) * self.dt
+            if T[0] != t:
+                T = np.array([t])
+            d = x.d
+            vw = d[_DI1["vib_w"]]
+            ph = np.array([d[_DI1["vib_ph_0"]], d[_DI1["vib_ph_1"]], d[_DI1["vib_ph_2"]]])
+            x.vib_rows = (a_v * np.sin(vw * T[:, None] + ph)).tolist()
+            x.vib_t = T.tolist()
+            i = 0
+        x.vi = i + 1
+        return x.vib_rows[i]
+
     # ------------------------------------------------------------------ update
     def update(self, t, x, u1, u2, u3, ur1, ur3, fx, fy, t1, t2, t3, lift):
         scalar = x.n == 1
         ops = _SCALAR if scalar else _ENSEMBLE
-        ql = x.layout("q")
+        ql = LAYOUTS["q", scalar]
         q = x.q
         tch = [t1, t2, t3]
         if self.touches:
@@ -272,9 +286,13 @@ class HandPlant(Block):
                 (self._kernels.get(("possible", scalar, False, False, False)) or self.kernel("possible", scalar))(
                     q, x.kin, inp)[0])
             # the object needs integrating unless it rests on its support, untouched and unpushed
-            moving = contact or ops.any(fex != 0.0) or ops.any(fey != 0.0) or \
-                ops.any(ql.get(q, "sup") ^ True) or any(ops.any(ql.get(q, k) != 0.0)
-                                                        for k in ("vxo", "vyo", "om", "vz", "zo"))
+            if scalar:
+                iv = _QV[True]
+                moving = contact or fex != 0.0 or fey != 0.0 or not q[_QS[True]] or q[iv[0]] != 0.0 or \
+                    q[iv[1]] != 0.0 or q[iv[2]] != 0.0 or q[iv[3]] != 0.0 or q[iv[4]] != 0.0
+            else:
+                moving = contact or ops.any(fex != 0.0) or ops.any(fey != 0.0) or \
+                    ops.any(q[_QS[False]] ^ True) or any(ops.any(q[k] != 0.0) for k in _QV[False])
         if scalar:
             rot = contact or ur1 != 0.0 or ur3 != 0.0 or q[_W0] != 0.0 or q[_W1] != 0.0
         else:
@@ -282,7 +300,11 @@ class HandPlant(Block):
         step = self._kernels.get(("step", scalar, contact, rot, moving)) or \
             self.kernel("step", scalar, contact, rot, moving)
         x.q = step(q, x.d, x.kin, inp)
-        self._draw_noise(x)
+        if scalar and x.ni < CHUNK:        # the common case of _draw_noise, inline
+            x.noise = x.wbuf[x.ni]
+            x.ni += 1
+        else:
+            self._draw_noise(x)
         self._bends(x, ops)
         self.refresh(x, rotated=rot)
         return x
@@ -311,22 +333,23 @@ class HandPlant(Block):
         x.sense = (self._kernels.get(("sense", scalar, False, False, False)) or self.kernel("sense", scalar))(
             x.q, x.d, x.kin)
         tc = x.sense[9:12] if scalar else x.sense[3]
-        ql = x.layout("q")
+        q = x.q
         untouched = (tc[0] | tc[1] | tc[2]) ^ True
-        ql.set(x.q, "dropped", ql.get(x.q, "dropped") | ((ql.get(x.q, "sup") ^ True) & untouched))
+        qd, qs = _QD[scalar], _QS[scalar]
+        q[qd] = q[qd] | ((q[qs] ^ True) & untouched)
 
     def _support(self, t, x, lift, ops) -> None:
         sp = self.params.support
         if sp is None:
             return
-        ql = x.layout("q")
-        sup = ql.get(x.q, "sup")
+        q, sc = x.q, ops.scalar
+        sup = q[_QS[sc]]
         off = sp.remove_at is not None and t >= sp.remove_at - 1e-6 * self.dt
         new = sup & (not off) & ((lift > 0.5) ^ True)
         removed = sup & (new ^ True)
         if ops.any(removed):
-            ql.set(x.q, "zlift", ops.where(removed, ql.get(x.q, "zo"), ql.get(x.q, "zlift")))
-        ql.set(x.q, "sup", new)
+            q[_QZL[sc]] = ops.where(removed, q[_QZ[sc]], q[_QZL[sc]])
+        q[_QS[sc]] = new
 
     def _external_force(self, t, x, fx, fy):
         """The push of ``disturbance`` (ramp up, hold, ramp down, along the member's direction) plus Fx, Fy."""
@@ -341,8 +364,8 @@ class HandPlant(Block):
         if prof == 0.0:
             return fx, fy
         F = dist.force * prof
-        dl = x.layout("d")
-        return F * dl.get(x.d, "dirx") + fx, F * dl.get(x.d, "diry") + fy
+        sc = x.n == 1
+        return F * x.d[_DX[sc]] + fx, F * x.d[_DY[sc]] + fy
 
     def _touch_events(self, t, x, tch, ops):
         """Configured touches: a half-sine force opposing finger i's motion, from the first tick with s_i >= at."""
@@ -366,7 +389,12 @@ class HandPlant(Block):
         p = self.params
         rb = p.rebend_below
         ql, dl = x.layout("q"), x.layout("d")
-        if not ops.scalar and bool((x.q[_SE] >= rb).all()):       # every finger of every member is bending
+        q = x.q
+        if ops.scalar:
+            if q[_S1[0]] >= rb and q[_S1[1]] >= rb and q[_S1[2]] >= rb:     # every finger is bending
+                x.was_high = [True] * 3
+                return
+        elif bool((q[_SE] >= rb).all()):       # every finger of every member is bending
             x.was_high = [_TRUE] * 3
             return
         for i in range(3):
@@ -399,6 +427,20 @@ _COMPILED: dict = {}
 _W0, _W1 = LAYOUTS["q", True].where["w_0"][0], LAYOUTS["q", True].where["w_1"][0]
 _WE = LAYOUTS["q", False].where["w_0"][0]
 _SE = LAYOUTS["q", False].where["s_0"][0]
+_S1 = [LAYOUTS["q", True].where[f"s_{i}"][0] for i in range(3)]
+
+
+def _plain(group: str, name: str) -> tuple:
+    """(ensemble slot, single-run slot) of a group's plain element (one value per member in both modes), to be
+    indexed by ``scalar``."""
+    (k1, j1), (k2, j2) = LAYOUTS[group, True].where[name], LAYOUTS[group, False].where[name]
+    assert j1 is None and j2 is None, name
+    return k2, k1
+
+
+_QS, _QD, _QZ, _QZL = (_plain("q", nm) for nm in ("sup", "dropped", "zo", "zlift"))
+_QV = tuple(zip(*(_plain("q", nm) for nm in ("vxo", "vyo", "om", "vz", "zo"))))
+_DX, _DY = _plain("d", "dirx"), _plain("d", "diry")
 #: a placeholder kinematic map for the first evaluation (every slot computed)
 _NO_KIN = {True: [0.0] * LAYOUTS["kin", True].size, False: [0.0] * LAYOUTS["kin", False].size}
 _TRUE = True

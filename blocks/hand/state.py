@@ -117,6 +117,10 @@ class HandState:
     pending: object = None
     #: start time of each configured touch per member (NaN: not triggered yet)
     touch_t0: object = None
+    #: a single run's load-cell vibration for a table of ticks: their times, the three values per tick, the next
+    vib_t: list = field(default_factory=list)
+    vib_rows: list = field(default_factory=list)
+    vi: int = 0
 
     def layout(self, group: str) -> Layout:
         return LAYOUTS[group, self.n == 1]
