@@ -8,9 +8,15 @@ Prints:
 - an ensemble of ``--members`` 8 s grasps (diagrams/stable_grasp.yaml), budget 30 s for 100;
 - a per-block breakdown of one tick of the single run: every block's output and update kernels timed in place
   (the timer's own cost, measured on an empty kernel in the same run, subtracted), in us per tick, with the
-  engine's share (the loop, logging, the NaN guard) as the remainder;
+  engine's share (the loop and its calls, logging, the NaN guard) as the remainder of the uninstrumented best
+  tick (the timers' calls would otherwise count as the engine's);
 - a reference measured in the same run, a hand-written float loop of 1000 multiply-adds, so ratios stay
-  meaningful on a busy machine.
+  meaningful on a busy machine; the budget verdicts are given on the wall time and on the wall time scaled by
+  the reference (as if this machine ran the reference in IDLE_REFERENCE_US, its time on the idle 2-core machine
+  the budgets were set on).
+
+Each single run is a fresh load and compile of the diagram in this process; the first one also generates the
+plant's kernels, which is what ``graspsim run`` pays. ``--repeat`` reports the best of several and the first.
 """
 
 from __future__ import annotations
@@ -28,6 +34,10 @@ import sim  # noqa: E402
 PUSH = ROOT / "diagrams" / "grasp_push.yaml"
 GRASP = ROOT / "diagrams" / "stable_grasp.yaml"
 DURATION = 8.0
+#: budgets (s): the single 8 s grasp with the push, the ensemble of 100
+SINGLE_BUDGET, ENSEMBLE_BUDGET = 0.8, 30.0
+#: the reference loop's time on the idle 2-core machine the budgets were set on (us; measured there: 36-38)
+IDLE_REFERENCE_US = 37.0
 
 
 def reference_loop() -> float:
@@ -43,13 +53,23 @@ def reference_loop() -> float:
 
 
 def timed_single(repeat: int):
-    best, result = float("inf"), None
+    """(best, first) wall seconds of ``repeat`` single runs, and the last result."""
+    times, result = [], None
     for _ in range(repeat):
         d = sim.load(PUSH)
         t0 = time.perf_counter()
         result = sim.run(d, duration=DURATION)
-        best = min(best, time.perf_counter() - t0)
-    return best, result
+        times.append(time.perf_counter() - t0)
+    return min(times), times[0], result
+
+
+def verdict(wall: float, budget: float, ref: float) -> str:
+    """The budget verdict on the wall time and on the wall time scaled to the idle machine by the reference."""
+    scaled = wall * IDLE_REFERENCE_US * 1e-6 / ref
+    ok = lambda v: "within" if v <= budget else "OVER"  # noqa: E731
+    return (f"budget {budget:g} s: {ok(wall)} ({wall / budget:.0%} of it); scaled by the reference "
+            f"({ref * 1e6:.1f} us here, {IDLE_REFERENCE_US:g} us idle): {scaled:.3f} s, {ok(scaled)} "
+            f"({scaled / budget:.0%})")
 
 
 def timed_ensemble(n: int):
@@ -110,29 +130,32 @@ def per_block():
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--members", type=int, default=100)
-    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--repeat", type=int, default=3, help="single runs (best and first reported)")
     ap.add_argument("--no-ensemble", action="store_true", help="skip the ensemble (the slow part)")
     args = ap.parse_args(argv)
     ref = reference_loop()
     print(f"reference: 1000 float multiply-adds in Python: {ref * 1e6:.1f} us")
-    single, r = timed_single(args.repeat)
-    print(f"single {DURATION:g} s grasp with the push: {single:.3f} s wall, {single / DURATION:.3f} s per simulated s "
-          f"({DURATION / single:.1f}x real time; budget 0.8 s), {single / r.t.size * 1e6:.1f} us/tick "
-          f"= {single / r.t.size / ref:.2f} reference loops")
+    single, first, r = timed_single(args.repeat)
+    print(f"single {DURATION:g} s grasp with the push: {single:.3f} s wall (best of {args.repeat}; the first, with "
+          f"the kernels generated: {first:.3f} s), {single / DURATION:.3f} s per simulated s ({DURATION / single:.1f}x "
+          f"real time), {single / r.t.size * 1e6:.1f} us/tick = {single / r.t.size / ref:.2f} reference loops")
+    print(f"  best:  {verdict(single, SINGLE_BUDGET, ref)}")
+    print(f"  first: {verdict(first, SINGLE_BUDGET, ref)}")
     if not args.no_ensemble:
         ens, re = timed_ensemble(args.members)
         per = ens / (args.members * re.t.size) * 1e6
         print(f"ensemble of {args.members} x {DURATION:g} s grasps: {ens:.2f} s wall ({ens / DURATION:.2f} s per "
-              f"simulated s; budget 30 s for 100), {per:.2f} us per member-tick")
+              f"simulated s), {per:.2f} us per member-tick")
+        print(f"  {verdict(ens * 100 / args.members, ENSEMBLE_BUDGET, ref)} (for 100)")
     total, ticks, rows, bare = per_block()
-    print(f"per-block breakdown of a tick (single push run, instrumented: {total:.3f} s, {ticks} ticks):")
+    tick_us = single / r.t.size * 1e6
+    print(f"per-block breakdown of a tick (single push run; instrumented {total:.3f} s, {ticks} ticks; shares of "
+          f"the uninstrumented best tick, {tick_us:.1f} us):")
     print(f"  {'block':<28} {'us/tick':>9} {'share':>7}")
-    tick_us = total / ticks * 1e6
     for path, us in sorted(rows.items(), key=lambda kv: -kv[1]):
         print(f"  {path:<28} {us:>9.2f} {us / tick_us:>6.1%}")
-    blocks_us = sum(rows.values())
-    print(f"  {'(engine: loop, log, guard)':<28} {max(0.0, tick_us - blocks_us):>9.2f} "
-          f"{max(0.0, tick_us - blocks_us) / tick_us:>6.1%}")
+    engine = max(0.0, tick_us - sum(rows.values()))
+    print(f"  {'(engine: loop, calls, log, guard)':<28} {engine:>9.2f} {engine / tick_us:>6.1%}")
     print(f"  {'total':<28} {tick_us:>9.2f}   (an empty Python call: {bare * 1e6:.3f} us)")
     return 0
 
