@@ -174,9 +174,10 @@ class CompiledDiagram:
         logs = [f"L{self.primary[v]}[k] = {v}{self._note(f'log {names[v][0]}', f'logging {names[v][0]}')}"
                 for v in self.direct]
         for g, (_, offset, group) in enumerate(self.pack_groups):
-            what = f"{len(group)} signals from {names[group[0]][0]}"
+            listed = ", ".join(names[v][0] for v in group)
+            what = names[group[0]][0] + (f" and {len(group) - 1} more signals" if len(group) > 1 else "")
             logs.append(f"_pk{g}(_B, _o{f' + {offset}' if offset else ''}, {', '.join(group)})"
-                        + self._note(f"log {what}", f"logging {what}"))
+                        + self._note(f"log {listed}", f"logging {what}"))
         if self.pack_groups:
             logs.append(f"_o += {self.row_bytes}")
         nb = len(self.order)

@@ -3,8 +3,8 @@
 The description is Python source in a restricted, "one member" style. This module rewrites its syntax tree into
 
 - a **scalar** kernel for a single run: Python floats and bools, conditionals as ``if``/``x if c else y``, the
-  functions ``abs sqrt copysign`` of the standard library and ``max``/``min`` as the conditional expression the
-  builtins evaluate (``b if b > a else a``); and
+  functions ``sqrt copysign`` of the standard library, and ``max``/``min``/``abs`` as conditional expressions
+  that give the builtins' bits (``b if b > a else a``; ``a if a > 0.0 else 0.0 - a``) without their calls; and
 - an **ensemble** kernel: every name holds a numpy array with one value per member, conditionals become
   ``numpy.where``, ``and/or/not`` become ``& | ~``.
 
@@ -214,6 +214,8 @@ class _Specialize(ast.NodeTransformer):
             return _expr(f"_copysign(round({a.id}), {a.id})")
         elif f in ("MAX", "MIN") and self.scalar:
             return self._select(*node.args, ast.Gt() if f == "MAX" else ast.Lt())
+        elif f == "ABS" and self.scalar:
+            return self._abs(node.args[0])
         elif f in _SELECT:
             node.func = _expr(_SELECT[f][0 if self.scalar else 1])
         elif f == "WHERE":
@@ -239,6 +241,19 @@ class _Specialize(ast.NodeTransformer):
         (a_first, a_ref), (b_first, b_ref) = args
         # evaluation order: the test reads b, then a (each once); the branches read the temporaries
         return ast.IfExp(test=ast.Compare(left=b_first, ops=[op], comparators=[a_first]), body=b_ref, orelse=a_ref)
+
+    def _abs(self, a):
+        """abs(a) as ``a if a > 0.0 else 0.0 - a`` without the call: the same bits for every number (0.0 - a is
+        exact; it gives +0.0 for both zeros and +inf for -inf); a NaN keeps its sign bit, which nothing reads (a
+        NaN stops the run)."""
+        if isinstance(a, ast.Name):
+            first, ref = a, a
+        else:
+            self.when += 1
+            tmp = f"_v{self.when}"
+            first, ref = ast.NamedExpr(target=ast.Name(tmp, ast.Store()), value=a), ast.Name(tmp, ast.Load())
+        return ast.IfExp(test=ast.Compare(left=first, ops=[ast.Gt()], comparators=[ast.Constant(0.0)]), body=ref,
+                         orelse=ast.BinOp(left=ast.Constant(0.0), op=ast.Sub(), right=ref))
 
     def _group(self, e):
         """``x[ALL]`` / ``x[ROT]`` -> the element names (scalar) or the array name (ensemble); others as they are."""
