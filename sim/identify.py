@@ -30,7 +30,7 @@ from .diagram import Diagram
 from .errors import UserError
 
 __all__ = ["PlantModel", "step_test", "fit_step", "relay_test", "RelayResult", "StepExperiment",
-           "replace_block", "ultimate_point", "discrete_model"]
+           "replace_block", "ultimate_point", "sampling_made_ultimate_point", "discrete_model", "DELAY_STATES_MAX"]
 
 
 # ---------------------------------------------------------------------- models
@@ -39,8 +39,10 @@ class PlantModel:
     """A plant model: ``kind`` (fopdt, sopdt, integrating, linearized, nominal), its parameters, its systems.
 
     ``params`` holds K (gain, output unit per input unit), T or T1/T2 (time constants, s), Kv (integrating gain,
-    output unit per input unit per s) and L (dead time, s) as they apply. ``sysd`` is the discrete StateSpace at
-    the loop's step ``dt``; ``sysc`` the continuous rational part (None for a linearized model) and ``delay`` L.
+    output unit per input unit per s) and L (dead time, s) as they apply. ``sysd`` is the discrete model at the
+    loop's step ``dt``: a StateSpace, or a :class:`sim.linearize.Delayed` when the dead time is longer than
+    :data:`DELAY_STATES_MAX` samples; ``sysc`` the continuous rational part (None for a linearized model) and
+    ``delay`` L.
     """
 
     kind: str
@@ -81,19 +83,21 @@ def _tf_text(sys) -> str:
     return f"({poly(num)}) / ({poly(den)})"
 
 
-def discrete_model(sysc, delay: float, dt: float):
-    """Zero-order-hold discretization of ``sysc`` at ``dt`` in series with round(delay/dt) sample delays."""
+#: dead times up to this many samples are realized as states; a longer one stays the exact factor z^-d
+#: (:class:`sim.linearize.Delayed`), so the tuner's frequency responses cost nothing extra per sample of delay
+DELAY_STATES_MAX = 16
+
+
+def discrete_model(sysc, delay: float, dt: float, realize_up_to: float = math.inf):
+    """Zero-order-hold discretization of ``sysc`` at ``dt`` in series with d = round(delay/dt) sample delays.
+
+    A StateSpace with the d delays as shift states when d <= ``realize_up_to`` (default: always), else a
+    :class:`sim.linearize.Delayed` (the rational part and d): the same transfer function.
+    """
     import control
-    sysd = control.c2d(control.ss(sysc), dt, "zoh")
-    d = int(round(max(delay, 0.0) / dt))
-    if d:
-        A = np.eye(d, k=-1)
-        B = np.zeros((d, 1))
-        B[0, 0] = 1.0
-        C = np.zeros((1, d))
-        C[0, -1] = 1.0
-        sysd = control.series(control.ss(A, B, C, 0.0, dt), sysd)
-    return sysd
+    from .linearize import Delayed
+    P = Delayed(control.c2d(control.ss(sysc), dt, "zoh"), int(round(max(delay, 0.0) / dt)))
+    return P.realization() if P.d <= realize_up_to else P
 
 
 def model_from_params(kind: str, params: dict, dt: float, source: str = "", fit=None) -> PlantModel:
@@ -107,7 +111,8 @@ def model_from_params(kind: str, params: dict, dt: float, source: str = "", fit=
     else:
         raise ValueError(kind)
     L = params.get("L", 0.0)
-    return PlantModel(kind, dict(params), dt, discrete_model(sysc, L, dt), sysc, L, source, fit or {})
+    return PlantModel(kind, dict(params), dt, discrete_model(sysc, L, dt, DELAY_STATES_MAX), sysc, L, source,
+                      fit or {})
 
 
 # ---------------------------------------------------------------------- the probe
@@ -280,6 +285,9 @@ def fit_step(exp: StepExperiment, structure: str = "auto") -> PlantModel:
     if not span > 0:
         raise UserError(f"the step test shows no response on {exp.signal} (the loop has zero gain there: a stuck "
                         f"actuator, a dead zone, or the wrong signal)")
+    stop = _hard_stop(dy, dt)
+    if stop is not None:                 # the response ran into a limit: what follows says nothing of the plant
+        tau, dy = tau[:stop], dy[:stop]
     t_end = float(tau[-1])
     final = float(np.mean(dy[-max(3, dy.size // 20):]))
     # initial guesses from the curve
@@ -341,9 +349,32 @@ def fit_step(exp: StepExperiment, structure: str = "auto") -> PlantModel:
         yfit = _shape_integrating(tau, *p)
     fit = {"t": exp.t, "y": exp.y, "u": exp.u, "t0": exp.t0, "y0": y0, "amplitude": exp.amplitude,
            "tau": tau, "y_fit": y0 + exp.amplitude * yfit, "fits": fits, "signal": exp.signal,
-           "rel_rms": fits[structure]["rel_rms"]}
+           "rel_rms": fits[structure]["rel_rms"], "stop": None if stop is None else exp.t0 + float(tau[-1])}
+    cut = "" if stop is None else (f"; fitted until t = {exp.t0 + float(tau[-1]):.4g} s, where {exp.signal} stops "
+                                   f"dead at {exp.y[i0 + stop]:.4g} (a limit)")
     return model_from_params(structure, params, dt, f"step test on {exp.signal} "
-                             f"(u {exp.u0:g} -> {exp.u0 + exp.amplitude:g} at t = {exp.t0:g} s)", fit)
+                             f"(u {exp.u0:g} -> {exp.u0 + exp.amplitude:g} at t = {exp.t0:g} s{cut})", fit)
+
+
+def _hard_stop(dy: np.ndarray, dt: float) -> int | None:
+    """Where a step response runs into a limit (a joint's stop, a saturated sensor), or None.
+
+    A limit stops the response dead: from some sample on the value never changes again, and just before it the
+    response was still moving fast (over the 5 % of the window before, at least a quarter of its mean speed
+    over the window). A response that settles, even quantized by an encoder, approaches its final value
+    slowly and is not cut.
+    """
+    n = dy.size
+    moving = np.flatnonzero(np.diff(dy) != 0)
+    if not moving.size:
+        return None
+    k = int(moving[-1]) + 1                      # dy[k:] is constant
+    if n - k < max(10, n // 20) or k < 20:
+        return None
+    w = max(5, n // 20)
+    speed_before = abs(dy[k] - dy[max(0, k - w)]) / (min(w, k) * dt)
+    mean_speed = np.max(np.abs(dy[:k + 1])) / (k * dt)
+    return k + 1 if speed_before >= 0.25 * mean_speed else None
 
 
 # ---------------------------------------------------------------------- relay test
@@ -426,11 +457,12 @@ def relay_test(diagram: Diagram, pid_path: str, relay: float | None = None, hyst
 
 
 # ---------------------------------------------------------------------- ultimate point of a model
-def ultimate_point(sys, w_max: float | None = None) -> tuple[float, float]:
+def ultimate_point(sys, w_max: float | None = None, extra_delay: float = 0.0) -> tuple[float, float]:
     """(Ku, wu): the gain that puts the loop at the stability limit and the frequency where the phase is -180 deg.
 
-    Found on the frequency response (continuous or discrete ``sys``): the first crossing of -180 deg with the
-    unwrapped phase, refined by bisection. Raises UserError if the phase never reaches -180 deg.
+    Found on the frequency response (continuous or discrete ``sys``, times e^{-j w extra_delay} when
+    ``extra_delay`` s is given): the first crossing of -180 deg with the unwrapped phase, refined by bisection.
+    Raises UserError if the phase never reaches -180 deg.
     """
     from scipy.optimize import brentq
     dt = sys.dt if sys.isdtime() else 0.0
@@ -440,14 +472,18 @@ def ultimate_point(sys, w_max: float | None = None) -> tuple[float, float]:
     if dt:
         w = w[w < math.pi / dt * (1 - 1e-9)]
 
-    from .linearize import freqresp
+    from .linearize import Delayed, freqresp
     import control
-    sys = control.ss(sys)
+    if not isinstance(sys, Delayed):
+        sys = control.ss(sys)
+
+    def response(x):
+        return freqresp(sys, x) * np.exp(-1j * np.asarray(x) * extra_delay)
 
     def resp(x):
-        return complex(freqresp(sys, [x])[0])
+        return complex(response([x])[0])
 
-    h = freqresp(sys, w)
+    h = response(w)
     ph = np.unwrap(np.angle(h))
     # the phase relative to -180 deg, allowing for an initial offset of whole turns
     k = np.flatnonzero((ph[:-1] > -math.pi) & (ph[1:] <= -math.pi))
@@ -465,3 +501,32 @@ def ultimate_point(sys, w_max: float | None = None) -> tuple[float, float]:
 
     wu = brentq(f, w[i], w[i + 1], xtol=1e-12 * w[i])
     return 1.0 / abs(resp(wu)), wu
+
+
+#: an extra half sample of delay moving the ultimate frequency by more than this share marks an ultimate point
+#: that the sampling makes (see :func:`sampling_made_ultimate_point`)
+ULTIMATE_SAMPLING_SHIFT = 0.25
+
+
+def sampling_made_ultimate_point(sys) -> str | None:
+    """Why the discrete model's ultimate point is the sampling's rather than the plant's, or None.
+
+    Ziegler-Nichols' ultimate-cycle rule and the relay rules were derived for processes whose own lags and dead
+    time bring the phase to -180 deg. A plant that gets there only through the zero-order hold's half-sample delay
+    (1/(s + 1)^2 sampled at 1 ms: the continuous phase tends to -180 deg and never reaches it) has an ultimate
+    point that moves with the sample time: one more half sample of delay moves wu by a large share (on that plant
+    from 63.2 to 44.7 rad/s, as wu ~ 1/sqrt(delay)), where a process's own ultimate point barely moves
+    (1/(s + 1)^3: 1.732 rad/s either way). Such an ultimate point gives gains set by the sampling (Ku = 4001
+    there), outside the rules' validity.
+    """
+    try:
+        Ku, wu = ultimate_point(sys)
+        _, wu2 = ultimate_point(sys, extra_delay=0.5 * sys.dt)
+    except UserError:
+        return None
+    shift = abs(wu2 - wu) / wu
+    if shift <= ULTIMATE_SAMPLING_SHIFT:
+        return None
+    return (f"the model's ultimate point (Ku = {Ku:.4g}, wu = {wu:.4g} rad/s) is made by the sampling: half a "
+            f"sample more delay moves wu to {wu2:.4g} rad/s ({100 * shift:.0f} %), so the ultimate-point rules "
+            f"(Ziegler-Nichols ultimate cycle, relay) are outside their validity here")
