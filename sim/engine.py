@@ -123,21 +123,26 @@ class CompiledDiagram:
 
     def _plan_log(self) -> None:
         """How the loop records each logged signal: packed into the row of bytes of its tick (a single run's scalar
-        signals: floats first, then bools) or stored into its array (vectors, ensembles). A signal logged under
-        two names is recorded once and copied."""
+        signals: floats, then bools) or stored into its array (vectors, an ensemble's signals). A signal logged
+        under two names is recorded once and copied. Everything here is linear in the number of signals."""
         port_of = {self.var[ref]: block.outputs[port] for ref, block, port in self.signals}
         self.log_vars = [self.var[self.resolve(name)] for name in self.log_names]
-        self.primary: dict[str, int] = {}           # signal variable -> index of the first log name recording it
+        self.log_names_of: dict[str, list] = {}     # signal variable -> indices of the log names recording it
         for i, v in enumerate(self.log_vars):
-            self.primary.setdefault(v, i)
-        scalar = [v for v in self.primary if self.n == 1 and port_of[v].shape == ()]
-        self.packed = [v for v in scalar if port_of[v].dtype is not bool] + \
-            [v for v in scalar if port_of[v].dtype is bool]
-        self.n_packed_float = sum(port_of[v].dtype is not bool for v in scalar)
-        self.direct = [v for v in self.primary if v not in set(self.packed)]
+            self.log_names_of.setdefault(v, []).append(i)
+        self.primary = {v: names[0] for v, names in self.log_names_of.items()}
+        # Vectors are stored into their arrays: unpacking a numpy array into the pack call costs more than the
+        # store.
+        single = self.n == 1
+        floats = [v for v in self.primary if single and port_of[v].dtype is not bool and port_of[v].shape == ()]
+        bools = [v for v in self.primary if single and port_of[v].dtype is bool and port_of[v].shape == ()]
+        self.packed = floats + bools
+        self.column = {v: c for c, v in enumerate(self.packed)}      # the signal's column in the row
+        self.n_float_columns, self.n_bool_columns = len(floats), len(bools)
+        packed = set(self.packed)
+        self.direct = [v for v in self.primary if v not in packed]
         self.direct_float = [v for v in self.direct if port_of[v].dtype is not bool]
-        width = 8 * self.n_packed_float + (len(self.packed) - self.n_packed_float)
-        self.row_bytes = -(-width // 8) * 8                  # rows stay 8-byte aligned
+        self.row_bytes = -(-(8 * len(floats) + len(bools)) // 8) * 8     # rows stay 8-byte aligned
         self.pack_groups = []                                # (struct format, byte offset in the row, variables)
         offset = 0
         for i in range(0, len(self.packed), _GUARD_TERMS):
@@ -145,7 +150,7 @@ class CompiledDiagram:
             codes = "".join("?" if port_of[v].dtype is bool else "d" for v in group)
             self.pack_groups.append(("=" + codes, offset, group))
             offset += struct.calcsize("=" + codes)
-        self.guarded = [v for v in self.var.values() if v not in self.primary and port_of[v].dtype is not bool]
+        self.guarded = {v for v in self.var.values() if v not in self.primary and port_of[v].dtype is not bool}
 
     def _generate(self) -> str:
         outs, upds, guards, constant_outs = [], [], [], []
@@ -170,12 +175,12 @@ class CompiledDiagram:
                 v = self.var[f"{path}.{o}"]
                 if v in self.guarded:           # logged signals are checked in the log, a piece at a time
                     guards.append(v if port.shape == () else f"{v}.sum()")
-        names = {v: [n for n, lv in zip(self.log_names, self.log_vars) if lv == v] for v in self.primary}
-        logs = [f"L{self.primary[v]}[k] = {v}{self._note(f'log {names[v][0]}', f'logging {names[v][0]}')}"
+        name = {v: self.log_names[i] for v, i in self.primary.items()}
+        logs = [f"L{self.primary[v]}[k] = {v}{self._note(f'log {name[v]}', f'logging {name[v]}')}"
                 for v in self.direct]
         for g, (_, offset, group) in enumerate(self.pack_groups):
-            listed = ", ".join(names[v][0] for v in group)
-            what = names[group[0]][0] + (f" and {len(group) - 1} more signals" if len(group) > 1 else "")
+            listed = ", ".join(name[v] for v in group)
+            what = name[group[0]] + (f" and {len(group) - 1} more signals" if len(group) > 1 else "")
             logs.append(f"_pk{g}(_B, _o{f' + {offset}' if offset else ''}, {', '.join(group)})"
                         + self._note(f"log {listed}", f"logging {what}"))
         if self.pack_groups:
@@ -288,7 +293,7 @@ class CompiledDiagram:
 
 
 class _Log:
-    """The packed rows of one piece of ticks (a single run's scalar signals) and their way into the signal arrays;
+    """The packed rows of one piece of ticks (a single run's signals) and their way into the signal arrays;
     the NaN/Inf check of every logged float signal."""
 
     def __init__(self, compiled: CompiledDiagram, buffers: list):
@@ -296,18 +301,20 @@ class _Log:
         width = compiled.row_bytes
         self.rows = max(1, min(LOG_ROWS, _LOG_SCRATCH_BYTES // width)) if width else LOG_ROWS
         self.scratch = np.zeros(self.rows * width, dtype=np.uint8) if width else None
-        nf, nb = compiled.n_packed_float, len(compiled.packed) - compiled.n_packed_float
+        nf, nb = compiled.n_float_columns, compiled.n_bool_columns
         self.floats = np.ndarray((self.rows, nf), float, self.scratch, 0, (width, 8)) if nf else None
         bools = np.ndarray((self.rows, nb), np.bool_, self.scratch, 8 * nf, (width, 1)) if nb else None
-        where = {v: i for i, v in enumerate(compiled.log_vars)}
-        #: (log name index, packed column view) and (log name index, index of the buffer it copies)
-        self.unpack = [(i, self.floats[:, c] if c < nf else bools[:, c - nf])
-                       for c, v in enumerate(compiled.packed) for i, lv in enumerate(compiled.log_vars) if lv == v]
-        self.copies = [(i, compiled.primary[v]) for i, v in enumerate(compiled.log_vars)
-                       if v in compiled.direct and compiled.primary[v] != i]
+        #: (log name index, its packed columns) and (log name index, index of the buffer it copies)
+        self.unpack = []
+        for v in compiled.packed:
+            c = compiled.column[v]
+            view = self.floats[:, c] if c < nf else bools[:, c - nf]
+            self.unpack += [(i, view) for i in compiled.log_names_of[v]]
+        self.copies = [(i, names[0]) for v in compiled.direct for names in (compiled.log_names_of[v],)
+                       for i in names[1:]]
         self.checked = [compiled.primary[v] for v in compiled.direct_float]
         #: for each signal in evaluation order, the index of a log buffer that holds it (None: not logged)
-        self.source = [where.get(compiled.var[ref]) for ref, _, _ in compiled.signals]
+        self.source = [compiled.primary.get(compiled.var[ref]) for ref, _, _ in compiled.signals]
 
     def flush(self, k0: int, k1: int):
         """Move the rows of ticks k0..k1-1 into the signal arrays; the first tick with a non-finite float, or None."""

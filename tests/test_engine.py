@@ -592,3 +592,27 @@ subsystems:
         assert np.array_equal(single[name], runs[7][0][name]), name
         assert np.array_equal(ens[name], runs[7][1][name]), name
         assert np.array_equal(single[name], ens[name][0]), name
+
+
+def test_compiling_and_logging_stay_linear_in_the_number_of_signals():
+    """A chain of Gains logging every signal: 4x the blocks costs about 4x the time (16x would be quadratic)."""
+    import time
+    from blocks.linear import Gain
+    from blocks.sources import Constant
+
+    def chain(n):
+        d = Diagram("chain", dt=1.0, duration=3.0)
+        d.add("c", Constant(value=1.0))
+        prev = "c.y"
+        for i in range(n):
+            d.add(f"g{i}", Gain(k=1.0))
+            d.connect(prev, f"g{i}.u")
+            prev = f"g{i}.y"
+        d.log = ["*"]
+        t0 = time.process_time()
+        r = sim.run(d)
+        assert r[prev].tolist() == [1.0, 1.0, 1.0] and len(r.names) == n + 1
+        return time.process_time() - t0
+    small = min(chain(1500) for _ in range(2))
+    large = chain(6000)
+    assert large < 9 * small, (small, large)
