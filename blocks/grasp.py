@@ -21,7 +21,7 @@ import numpy as np
 
 from sim.block import Block, Port, check_choice, check_finite, check_nonnegative, check_positive, check_vector
 
-__all__ = ["ForwardKinematics", "VirtualFrame", "PhaseLogic", "PhaseSelect", "OnDelay"]
+__all__ = ["ForwardKinematics", "VirtualFrame", "PhaseLogic", "PhaseSelect", "OnDelay", "SqueezeSchedule"]
 
 DEG = math.pi / 180.0          # rad per deg
 RAD2DEG = 180.0 / math.pi      # deg per rad
@@ -653,3 +653,116 @@ class OnDelay(Block):
         c = np.where(np.asarray(u) >= self.threshold, np.minimum(x[0] + 1, need), 0)
         on = x[1] | ((c >= need) & self.latch)
         return [np.where(x[1], x[0], c), on]
+
+
+# ====================================================================== the squeeze schedule of Phase 3
+class SqueezeSchedule(Block):
+    """The user force of Phase 3, staged: a light grip while fingers 1 and 3 rotate to their targets, then a ramp.
+
+    At the Phase 3 entry fingers 1 and 3 still point where they approached from, and the virtual frame asks them to
+    rotate. Squeezed at the full force at once, a fingertip pressed against the object's side cannot rotate (the
+    contact force's moment about the rotation axis exceeds the joint's torque) and the grasp settles far from its
+    target. So the force handed to the virtual frame is ``grip`` until both rotations are within ``tol`` of their
+    setpoints for ``hold`` s (or ``timeout`` s have passed in Phase 3), then rises linearly to F2 over ``ramp`` s.
+    The virtual frame scales all three targets with it, so they balance at every step (docs/grasp.md).
+
+    Inputs: ``phase`` (the phase, 1..3; the schedule restarts whenever it is below 3), ``A1``, ``ref1``, ``A3``,
+    ``ref3`` (deg: rotation encoders and the angle loops' setpoints), ``F2`` (N, the user force). Outputs: ``F``
+    (N, the force for the virtual frame; feedthrough from ``phase`` and ``F2`` only, so the loop through the
+    frame's angle targets needs no delay) and ``aligned`` (bool, the ramp has begun).
+
+    Equations (T the sample time; g_k = min(grip, F2_k); counts n, c and the fraction r start at 0, on false)
+    ----------------------------------------------------------------------------------------------------------
+    ::
+
+        output:  F_k = g_k + r_k (F2_k - g_k) and aligned_k = on_k    if phase_k >= 2.5
+                 F_k = g_k                   and aligned_k = false   otherwise
+        update:  phase_k < 2.5:  n = c = 0, on = false, r = 0
+                 else:  n = n + 1;  c = c + 1 if max(|A1 - ref1|, |A3 - ref3|) <= tol else 0
+                        on = on or c >= N_hold or n >= N_timeout
+                        r = min(1, r + T/ramp) if on (r = 1 with ramp 0)
+
+    with N_hold = max(1, round(hold/T)) and N_timeout = max(1, round(timeout/T)) samples. ``grip: .inf`` hands F2
+    over from the Phase 3 entry (the paper's step).
+
+    Parameters
+    ----------
+    grip : float
+        Force of finger 2 while the fingers rotate, N (>= 0; .inf: no schedule, F = F2).
+    tol : float
+        Rotation error below which a finger counts as aligned, deg (> 0).
+    hold : float
+        Time both rotations must stay within ``tol``, s (>= 0).
+    timeout : float
+        Time in Phase 3 after which the ramp begins regardless, s (>= 0).
+    ramp : float
+        Duration of the rise from the grip to F2, s (>= 0; 0: a step).
+    """
+
+    inputs = {"phase": Port(doc="phase number (1, 2, 3)"),
+              "A1": Port(unit="deg", doc="finger 1 rotation encoder"), "ref1": Port(unit="deg", doc="its setpoint"),
+              "A3": Port(unit="deg", doc="finger 3 rotation encoder"), "ref3": Port(unit="deg", doc="its setpoint"),
+              "F2": Port(unit="N", doc="the user-set force of finger 2")}
+    outputs = {"F": Port(feedthrough=("phase", "F2"), unit="N", doc="the force handed to the virtual frame"),
+               "aligned": Port(dtype=bool, feedthrough=("phase",), doc="the rotations have settled: the ramp began")}
+
+    def __init__(self, *, grip: float = 3.0, tol: float = 2.0, hold: float = 0.05, timeout: float = 1.0,
+                 ramp: float = 0.5):
+        self.grip = check_nonnegative(self, "grip", grip, allow_inf=True)
+        self.tol = check_positive(self, "tol", tol)
+        self.hold = check_nonnegative(self, "hold", hold)
+        self.timeout = check_nonnegative(self, "timeout", timeout)
+        self.ramp = check_nonnegative(self, "ramp", ramp)
+        self._consts = None
+
+    def configure(self, dt: float) -> None:
+        T = check_positive(self, "sample time", dt)
+        self._consts = (max(1, int(math.floor(self.hold / T + 0.5))), max(1, int(math.floor(self.timeout / T + 0.5))),
+                        1.0 if self.ramp == 0.0 else T / self.ramp)
+
+    def _c(self):
+        if self._consts is None:
+            raise self.error("configure(dt) must be called before the block runs")
+        return self._consts
+
+    # state: [n (samples in Phase 3), c (samples aligned in a row), on, r (ramp fraction)]
+    def init(self, n, rng):
+        if n == 1:
+            return [0, 0, False, 0.0]
+        return [np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool), np.zeros(n)]
+
+    def scalar_output(self, t, x, phase, A1, ref1, A3, ref3, F2):
+        g = self.grip if self.grip < F2 else F2
+        if phase >= 2.5:
+            return g + x[3] * (F2 - g), x[2]
+        return g, False
+
+    def scalar_update(self, t, x, phase, A1, ref1, A3, ref3, F2):
+        if phase < 2.5:
+            x[0], x[1], x[2], x[3] = 0, 0, False, 0.0
+            return x
+        n_hold, n_to, dr = self._c()
+        e1, e3 = abs(A1 - ref1), abs(A3 - ref3)
+        x[0] += 1
+        x[1] = x[1] + 1 if (e1 if e1 > e3 else e3) <= self.tol else 0
+        x[2] = x[2] or x[1] >= n_hold or x[0] >= n_to
+        if x[2]:
+            r = x[3] + dr
+            x[3] = 1.0 if r > 1.0 else r
+        return x
+
+    def output(self, t, x, phase, A1, ref1, A3, ref3, F2):
+        F2 = np.asarray(F2, dtype=float)
+        g = np.minimum(self.grip, F2)
+        in3 = np.asarray(phase) >= 2.5
+        return np.where(in3, g + x[3] * (F2 - g), g), in3 & x[2]
+
+    def update(self, t, x, phase, A1, ref1, A3, ref3, F2):
+        n_hold, n_to, dr = self._c()
+        in3 = np.asarray(phase) >= 2.5
+        ok = np.maximum(np.abs(np.asarray(A1) - ref1), np.abs(np.asarray(A3) - ref3)) <= self.tol
+        n = np.where(in3, x[0] + 1, 0)
+        c = np.where(in3 & ok, x[1] + 1, 0)
+        on = in3 & (x[2] | (c >= n_hold) | (n >= n_to))
+        r = np.where(on, np.minimum(1.0, x[3] + dr), 0.0)
+        return [n, c, on, r]

@@ -12,13 +12,17 @@ params:
   P_approach: 52.0    # mm, Phase 1 setpoint of every finger
   A_approach: 20.0    # deg, rotation of fingers 1 and 3 during Phases 1-2
   F2: 10.0            # N, the user-set force of finger 2 in Phase 3
+  grip: 3.0           # N, finger 2's force while fingers 1 and 3 rotate to their targets (.inf: F2 at once)
+  align_tol: 2.0      # deg, ... until both are this close for 50 ms (or 1 s has passed), then
+  align_timeout: 1.0  # s
+  F2_ramp: 0.5        # s, the force rises from the grip to F2 over this time (docs/grasp.md)
   R_o: 30.0           # mm, object radius
   lift_after: 1.0     # s after Phase 3 begins, the support is removed
   detect_ticks: 10    # checks: most samples from the first true contact force to detection (60 after the lock)
   kp_pos: 0.5         # V/mm       position loop (Eq. 11), Phases 1-2
   ki_pos: 0.05        # V/(mm s)
   hold_gain: 0.0      # Phase 2: 0 = the self-locking screw holds where the finger stopped (docs/grasp.md)
-  kp_F: 0.5           # V/N        force loop (Eq. 12), Phase 3 (docs/grasp.md: why not 0.1)
+  kp_F: 1.5           # V/N        force loop (Eq. 12), Phase 3 (docs/grasp.md: why not 0.1 or 0.5)
   ki_F: 0.3           # V/(N s)
   u_min_F: -0.3       # V, lower limit of the force loop: the fingers give way slowly (docs/grasp.md)
   kp_A: ${radians(30)}     # V/deg      angle loop (Eq. 13): 30 V/rad (docs/grasp.md: why not 10)
@@ -30,6 +34,7 @@ blocks:
   fk: {type: ForwardKinematics}
   vf: {type: VirtualFrame, angles: desired}   # Eqs. 9-10 on the geometry's angles: the targets balance exactly
   F2: {type: Constant, value: $F2}
+  squeeze: {type: SqueezeSchedule, grip: $grip, tol: $align_tol, hold: 0.05, timeout: $align_timeout, ramp: $F2_ramp}
   finger1: {type: fingertip_controller, model: models/finger1.npz, finger: 1, P_approach: $P_approach,
             kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F,
             u_min_F: $u_min_F, hold_gain: $hold_gain}
@@ -83,7 +88,13 @@ wires:
   - fk.X3 -> vf.X3
   - hand.A1 -> vf.A1
   - hand.A3 -> vf.A3
-  - F2.y -> vf.F2
+  - phase.phase1 -> squeeze.phase
+  - hand.A1 -> squeeze.A1
+  - angle1.ref -> squeeze.ref1
+  - hand.A3 -> squeeze.A3
+  - angle3.ref -> squeeze.ref3
+  - F2.y -> squeeze.F2
+  - squeeze.F -> vf.F2
   - vf.Fd1 -> finger1.F_d
   - vf.Fd2 -> finger2.F_d
   - vf.Fd3 -> finger3.F_d
@@ -102,7 +113,7 @@ wires:
   - phase.phase1 -> lift.u
   - lift.y -> hand.lift
 log: [hand.*, phase.phase*, phase.enter*, phase.E_stop*, finger*.contact, finger*.F_est, finger*.L_ch, finger*.u,
-      vf.Fd*, vf.Ad*, vf.P, vf.valid, fk.X*, angle*.u, angle*.ref, lift.y]
+      vf.Fd*, vf.Ad*, vf.P, vf.valid, fk.X*, angle*.u, angle*.ref, lift.y, squeeze.F, squeeze.aligned]
 # Response checks (`graspsim check`, docs/checks.md), evaluated after every run on the plant's ground truth:
 # the parts of the paper's Fig. 22 a check can state per run, and that the object is held.
 checks:

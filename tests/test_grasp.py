@@ -1,8 +1,10 @@
-"""Grasp blocks (ForwardKinematics, VirtualFrame, PhaseLogic, PhaseSelect) against independent references.
+"""Grasp blocks (ForwardKinematics, VirtualFrame, PhaseLogic, PhaseSelect, OnDelay, SqueezeSchedule) against
+independent references.
 
 References written here, not taken from blocks/grasp.py: the virtual frame re-derived with plain vector algebra
 (centroid, projection, barycentric inside test, Lami's theorem through cross products), the hand plant's own
-fingertip ground truth for the forward kinematics, and a plain state machine of the phase rules.
+fingertip ground truth for the forward kinematics, and plain state machines of the phase rules, the timer and
+the squeeze schedule.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import numpy as np
 import pytest
 
 import sim
-from blocks.grasp import ForwardKinematics, OnDelay, PhaseLogic, PhaseSelect, VirtualFrame
+from blocks.grasp import ForwardKinematics, OnDelay, PhaseLogic, PhaseSelect, SqueezeSchedule, VirtualFrame
 from sim.errors import ParameterError, UserError
 
 D2 = np.array([0.0, 1.0])
@@ -446,6 +448,70 @@ def test_on_delay(latch):
         OnDelay(latch=1)
 
 
+# ====================================================================== squeeze schedule
+def reference_squeeze(ticks, grip, tol, hold_n, timeout_n, ramp_n):
+    """Plain re-statement of the schedule: (F, aligned) per tick; ``ramp_n`` samples from the grip to F2."""
+    out, n, c, on, steps = [], 0, 0, False, 0
+    for phase, a1, r1, a3, r3, F2 in ticks:
+        g = min(grip, F2)
+        if phase < 2.5:
+            out.append((g, False))
+            n, c, on, steps = 0, 0, False, 0
+            continue
+        frac = min(1.0, steps / ramp_n) if ramp_n else float(steps > 0)
+        out.append((g + frac * (F2 - g), on))
+        n += 1
+        c = c + 1 if max(abs(a1 - r1), abs(a3 - r3)) <= tol else 0
+        on = on or c >= hold_n or n >= timeout_n
+        steps += on
+    return out
+
+
+def squeeze_ticks(rng, K, F2=10.0):
+    phase = np.where(np.arange(K) < 5, 2.0, 3.0)
+    phase[60:63] = 1.0                                    # a reset (e.g. a new grasp) restarts the schedule
+    err = np.where(np.arange(K) < 20, 8.0, 1.0) * rng.choice([-1.0, 1.0], K)
+    err[30] = 2.5                                         # one sample out of tolerance restarts the count
+    return [(phase[k], 20.0 + err[k], 20.0, 30.0 - 0.5 * err[k], 30.0, F2) for k in range(K)]
+
+
+@pytest.mark.parametrize("hold,timeout,ramp", [(0.005, 1.0, 0.01), (0.05, 0.012, 0.0), (0.0, 1.0, 0.004)])
+def test_squeeze_schedule_against_a_plain_reference(hold, timeout, ramp):
+    K = 100
+    ticks = squeeze_ticks(np.random.default_rng(3), K)
+    rnd = lambda v: max(1, int(round(v / 1e-3)))         # noqa: E731
+    want = reference_squeeze(ticks, 3.0, 2.0, rnd(hold), rnd(timeout), int(round(ramp / 1e-3)))
+    got = run_block(SqueezeSchedule(grip=3.0, tol=2.0, hold=hold, timeout=timeout, ramp=ramp), ticks, 1)
+    for k, ((F, al), (Fw, alw)) in enumerate(zip(got, want)):
+        assert F == pytest.approx(Fw, abs=1e-12) and al == alw, k
+    assert got[4] == (3.0, False) and got[-1][0] == 10.0            # the grip before Phase 3, F2 at the end
+    assert any(3.0 < F < 10.0 for F, _ in got) == (ramp > 0)           # ... through a ramp, or a step
+
+
+def test_squeeze_schedule_paths_agree_and_infinite_grip_is_the_step():
+    rng = np.random.default_rng(5)
+    K, n = 90, 6
+    members = [squeeze_ticks(rng, K, F2=float(f)) for f in (10.0, 2.0, 6.0, 10.0, 1.0, 8.0)]
+    ens_ticks = [tuple(np.array([members[j][k][i] for j in range(n)]) for i in range(6)) for k in range(K)]
+    ens = run_block(SqueezeSchedule(hold=0.01, timeout=0.03, ramp=0.02), ens_ticks, n)
+    for j in range(n):
+        single = run_block(SqueezeSchedule(hold=0.01, timeout=0.03, ramp=0.02), members[j], 1)
+        for k in range(K):
+            assert single[k][0] == ens[k][0][j] and single[k][1] == bool(ens[k][1][j]), (j, k)
+    step = run_block(SqueezeSchedule(grip=math.inf), members[0], 1)
+    assert all(F == 10.0 for F, _ in step)               # the paper's step: F2 from the Phase 3 entry
+    small = run_block(SqueezeSchedule(grip=3.0), members[4], 1)
+    assert all(F == 1.0 for F, _ in small)               # F2 below the grip: F2 throughout
+
+
+def test_squeeze_schedule_parameter_errors():
+    for kw, msg in (({"grip": -1.0}, "grip must be >= 0"), ({"tol": 0.0}, "tol must be > 0"),
+                    ({"hold": -0.1}, "hold must be >= 0"), ({"timeout": float("nan")}, "timeout must be finite"),
+                    ({"ramp": "x"}, "ramp must be a number")):
+        with pytest.raises(ParameterError, match=msg):
+            SqueezeSchedule(**kw)
+
+
 # ====================================================================== in a diagram file
 def test_bad_parameters_are_located_in_the_file():
     text = "duration: 1\nblocks:\n  vf: {type: VirtualFrame, angles: measure}\n"
@@ -458,7 +524,8 @@ def test_blocks_document_their_equations():
     for cls, words in ((ForwardKinematics, ["smin", "X_i  = B_i + r*h_i", "lock"]),
                        (VirtualFrame, ["Eq. 7", "Eq. 9", "Eq. 10", "180 - phi_m", "strictly inside"]),
                        (PhaseLogic, ["1 -> 2 -> 3", "enter3", "E_stop"]),
-                       (PhaseSelect, ["n_inputs"]), (OnDelay, ["(n_k - 1)*T >= delay - T/2"])):
+                       (PhaseSelect, ["n_inputs"]), (OnDelay, ["(n_k - 1)*T >= delay - T/2"]),
+                       (SqueezeSchedule, ["g_k = min(grip, F2_k)", "r + T/ramp", "N_timeout"])):
         text = describe_block(cls)
         for w in words:
             assert w in text, (cls.__name__, w)

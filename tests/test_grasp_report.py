@@ -18,9 +18,9 @@ from sim.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 FRAMES = 24
-#: the shipped push, later and shorter: Fig. 23 is judged from 2 s into Phase 3 (~5.7 s) until the push at 7 s,
-#: and the object watched 3 s after the release (8.4 s)
-PUSH_SETS = ["params.push_start=7.0", "params.push_hold=1.0", "duration=11.5"]
+#: the shipped push as it is: Fig. 23 is judged from 2 s into Phase 3 (~5.7 s) until the push at 7 s, and the
+#: object watched 3 s after the release (9.4 s); a 1 s push moves the rotations by only 0.9 deg
+PUSH_SETS: list[str] = []
 
 
 @pytest.fixture(scope="session")

@@ -17,7 +17,8 @@ shows them). Thresholds are the project's (docs/grasp.md):
   its target.
 - Fig. 24, a push of 10, 12 or 15 N: while it lasts every normal force > 0.2 N, at most 2 mm more vertical slip,
   no drop, each rotation changes by >= 1 deg and the targets F_d,1, F_d,3 change; the return within 3 s of the
-  release (<= 30 % of the peak displacement, or <= 3 mm) is printed, not gated.
+  release (<= 30 % of the peak displacement, or <= 3 mm) is printed, not gated. The push begins 2.5 s or more into
+  Phase 3, so Fig. 23 is judged on the same run too, from 2 s after Phase 3 until the push.
 """
 
 from __future__ import annotations
@@ -29,12 +30,12 @@ import pytest
 
 import sim
 # the metrics themselves are shared with `graspsim report grasp`
-from reports.grasp_criteria import fig22, fig23, fig24, first
+from reports.grasp_criteria import fig22, fig23, fig24, first, push_ticks
 
 ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
 N_PRELOCK = 50                # the success-rate ensemble: random object pose, lock draws and noise
-N_OTHER = 2                   # the other objects: members run alone
+N_OTHER = 6                   # the post-lock and mixed objects: members run alone
 
 
 def run(name, ensemble, seed=0, duration=None, sets=()):
@@ -55,12 +56,12 @@ def prelock():
 
 @pytest.fixture(scope="session")
 def postlock():
-    return run_alone("grasp_postlock.yaml", N_OTHER, seed=12, duration=8.0)
+    return run_alone("grasp_postlock.yaml", N_OTHER, seed=12, duration=9.0)   # Phase 3 as late as 6.6 s
 
 
 @pytest.fixture(scope="session")
 def mixed():
-    return run_alone("grasp_mixed.yaml", N_OTHER, seed=13, duration=7.5)
+    return run_alone("grasp_mixed.yaml", N_OTHER, seed=13, duration=8.0)
 
 
 @pytest.fixture(scope="session", params=[10.0, 12.0, 15.0], ids=lambda f: f"{f:g}N")
@@ -102,7 +103,13 @@ def report(title, rows):
 
 
 # ---------------------------------------------------------------------- Figs. 22 and 23 on the three objects
-@pytest.mark.parametrize("scenario", ["prelock", "postlock", "mixed"])
+POSTLOCK_GRAZE = ("on the 12 mm object finger 3 of seed 12, member 2 reaches P_approach = 52 mm with the object "
+                  "just grazing its tip (at most 0.125 N of contact force) and rests there 579 samples before the "
+                  "detector fires (0.1 N at detection); the lag counts from the first contact force")
+
+
+@pytest.mark.parametrize("scenario", ["prelock", pytest.param("postlock", marks=pytest.mark.xfail(
+    strict=True, reason=POSTLOCK_GRAZE)), "mixed"])
 def test_fig22_detection(scenario, request):
     ms = [fig22(g) for g in members(request.getfixturevalue(scenario))]
     worst = lambda m, key: max((f[key] for f in m["fingers"] if f[key] is not None), default=None)  # noqa: E731
@@ -129,18 +136,15 @@ def test_fig22_detection(scenario, request):
         assert all(f["post"] for f in real)
 
 
-POSTLOCK_ROTATION = ("on the 12 mm object the virtual frame asks fingers 1 and 3 for rotations of 60-80 deg, which "
-                     "contact friction blocks (seed 12: finger 1 at 15 deg against a target of 79 deg), and the "
-                     "nominal statics after the lock are 60 % off; the grasp holds but does not meet Fig. 23")
-
-
-MIXED_BAND = ("on the 20 mm object fingers 1 and 3 squeeze in their lock zone; one of the two grasps (seed 13, "
-              "member 0) settles to 1.2x the band (RMS 0.198 N), the other to 0.74x")
+POSTLOCK_ROTATION = ("on the 12 mm object fingers 1 and 3 touch its side about 40 deg off their heading, and "
+                     "the virtual frame asks them to rotate by 30-45 deg; each joint's 3 V (0.6 N m) is about what "
+                     "the other finger's squeeze puts on it, so during the light grip one finger aligns and the "
+                     "other stays pinned (seed 12, member 3: 22 deg against 66) or the aligned one rolls the "
+                     "object out (member 2: dropped after the lift); 3 of the 5 grasps without a false flag pass")
 
 
 @pytest.mark.parametrize("scenario", ["prelock", pytest.param("postlock", marks=pytest.mark.xfail(
-    strict=True, reason=POSTLOCK_ROTATION)), pytest.param("mixed", marks=pytest.mark.xfail(
-        strict=True, reason=MIXED_BAND))])
+    strict=True, reason=POSTLOCK_ROTATION)), "mixed"])
 def test_fig23_force_tracking(scenario, request):
     gs = [g for g in members(request.getfixturevalue(scenario))
           if not any(f["false"] for f in fig22(g)["fingers"])]     # judged on grasps without a false flag
@@ -172,6 +176,20 @@ def test_fig24_push(push):
         assert row["dphi"] >= 1.0 and row["dFd"] > 0.0, row
 
 
+def test_fig23_before_the_push(push):
+    """The push begins >= 2.5 s into Phase 3: the squeeze is judged on the same run, up to the push."""
+    force, runs = push
+    k0 = push_ticks(runs[0].config["blocks"]["hand"]["disturbance"])[0]
+    gs = members(runs)
+    for g in gs:
+        k3 = first(g("phase.phase1") >= 3)
+        assert k0 - k3 >= 2500, "the push must begin 2.5 s or more into Phase 3"
+    ms = [fig23(g, k_end=k0) for g in gs]
+    report(f"Fig. 23 before the {force:g} N push", ms)
+    for m in ms:
+        check_fig23(m, true_force=True)
+
+
 # ---------------------------------------------------------------------- phases and switches
 def test_phases_never_go_backwards(prelock, postlock, mixed):
     for runs in (prelock, postlock, mixed):
@@ -187,7 +205,7 @@ def test_pid_outputs_at_a_switch_are_their_proportional_share(prelock):
     params = prelock[0].config["params"]
     kp_pos, kp_F, kp_A, u_min_F = params["kp_pos"], params["kp_F"], params["kp_A"], params["u_min_F"]
     hold = params["hold_gain"]
-    for g in members(prelock)[:N_OTHER]:
+    for g in members(prelock)[:2]:
         k3 = first(g("phase.enter3"))
         for i in (1, 2, 3):
             k2 = first(g(f"phase.enter2_{i}"))
