@@ -25,7 +25,7 @@ subsystems:
       rest: 0.2                   # s at rest before the approach (as when the bends of the contact model were taken)
       kp_pos: 0.5                 # V/mm        (Eq. 11)
       ki_pos: 0.05                # V/(mm s)
-      kp_F: 0.5                   # V/N         (Eq. 12; docs/grasp.md)
+      kp_F: 1.5                   # V/N         (Eq. 12; docs/grasp.md)
       ki_F: 0.3                   # V/(N s)
       u_max: 3.0                  # V
       u_min_F: -0.3               # V, the force loop's lower limit: a slow retreat (docs/grasp.md)
