@@ -75,6 +75,29 @@ __all__ = ["METHODS", "KINDS", "TuneResult", "Infeasible", "LoopForm", "tune", "
 METHODS = ("margin", "zn-step", "zn-ultimate", "cohen-coon", "simc", "amigo", "imc", "relay")
 #: the rules built on an ultimate point (flagged when the sampling makes that point)
 ULTIMATE_RULES = ("zn-ultimate", "relay")
+#: a relay cycle shorter than this many samples is the sampling's and the sensor's, not the plant's
+RELAY_MIN_SAMPLES = 10
+#: the step rules whose gains grow as 1/L (flagged when the model has next to no dead time of its own)
+DELAY_RULES = ("zn-step", "cohen-coon", "amigo", "imc")
+
+
+def sampling_made_dead_time(lm, Ts: float) -> str | None:
+    """Why the delay-based step rules are outside their validity on this model, or None.
+
+    Their gains grow as 1/L. The delay they see is the model's own (with a second lag folded in by the half rule)
+    plus the zero-order hold's half sample. When the model's own part is under half a sample, the sampling
+    makes up most of that L and sets the gains (the force loop: an integrator with a 0.1 ms lag and no dead
+    time gives AMIGO kp = 0.35/(Kv L) = 57 V/N). SIMC is not flagged: its tau_c keeps the first move within the
+    actuator limit (docs/tuning.md section 4).
+    """
+    if lm.fopdt is None:
+        return None
+    _, _, L_own = _fopdt_view(lm.fopdt)
+    if L_own >= 0.5 * Ts:
+        return None
+    return (f"the model has next to no dead time of its own ({L_own:.3g} s, under half a sample): the delay these "
+            f"rules see is the zero-order hold's half sample, which then sets their gains (they grow as 1/L), "
+            f"outside their validity")
 KINDS = ("P", "PI", "PD", "PID")
 
 
@@ -868,7 +891,7 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
     elif u_max <= 0 or not math.isfinite(u_max):
         u_max = None                       # no actuator constraint
     results, skipped = [], []
-    invalid_ultimate = None
+    invalid_ultimate = invalid_delay = None
     for method in methods:
         try:
             if method == "margin":
@@ -893,12 +916,22 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
         bk = form.block_gains(kp, Ki, Kd)
         an = analyze(lm.P, form, kp, Ki, Kd, diagram.duration)
         res = TuneResult(pid_path, method, kind, *bk, form.N, kp, Ki, Kd, an, note=note)
+        if method in DELAY_RULES:
+            if invalid_delay is None:
+                invalid_delay = sampling_made_dead_time(lm, diagram.dt) or ""
+            if invalid_delay:
+                res.valid, res.note = False, invalid_delay
         if method in ULTIMATE_RULES:
             if invalid_ultimate is None:
                 from .identify import sampling_made_ultimate_point
                 invalid_ultimate = sampling_made_ultimate_point(lm.P) or ""
             if invalid_ultimate:
                 res.valid, res.note = False, invalid_ultimate
+            elif method == "relay" and lm.relay is not None and lm.relay.Tu < RELAY_MIN_SAMPLES * diagram.dt:
+                res.valid, res.note = False, (
+                    f"the relay's cycle lasts {lm.relay.Tu / diagram.dt:.3g} samples (Tu = {lm.relay.Tu:.4g} s): "
+                    f"a cycle that short is set by the sampling and the sensor's resolution, not by the plant, so "
+                    f"the relay rule is outside its validity here")
         if run_nonlinear:
             res.nonlinear = nonlinear_step(diagram, pid_path, *bk)
         results.append(res)

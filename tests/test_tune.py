@@ -382,3 +382,19 @@ def test_an_ultimate_point_made_by_the_sampling_is_flagged():
     assert 63.24 / math.sqrt(2) == pytest.approx(44.72, abs=0.01)
     assert identify.sampling_made_ultimate_point(discrete_model(control.tf([1], [1, 3, 3, 1]), 0.0, TS)) is None
     assert identify.sampling_made_ultimate_point(discrete_model(control.tf([1], [1, 1]), 0.0, TS)) is None
+
+
+def test_delay_rules_on_a_model_without_dead_time_of_its_own_are_flagged():
+    """The force loop's model (10.3/s with a 0.1 ms lag, no dead time): the 1/L rules see only the zero-order hold's
+    half sample, L = 0.1 ms (the lag folded) + 0.5 ms, and AMIGO's integrating kp = 0.35/(Kv L) is 56.6 V/N. With
+    the position loop's 2.5 ms dead time, or a second lag (the half rule's T2/2 = 0.5 s), nothing is flagged."""
+    def loop(kind, params):
+        m = identify.model_from_params(kind, params, TS)
+        return tune.LoopModel(m.sysd, "step", model=m, fopdt=m)
+    force = loop("integrating", {"Kv": 10.3, "T": 1e-4, "L": 0.0})
+    why = tune.sampling_made_dead_time(force, TS)
+    assert why and "next to no dead time" in why
+    kp, Ti, _ = tune.rule_amigo("PI", 10.3, math.inf, 1e-4 + 0.5 * TS)
+    assert kp == pytest.approx(0.35 / (10.3 * 6e-4)) and kp == pytest.approx(56.6, abs=0.05)
+    assert tune.sampling_made_dead_time(loop("integrating", {"Kv": 3.811, "T": 0.03461, "L": 0.002537}), TS) is None
+    assert tune.sampling_made_dead_time(loop("sopdt", {"K": 1.0, "T1": 1.0, "T2": 1.0, "L": 0.0}), TS) is None
