@@ -23,7 +23,7 @@ params:
   ki_pos: 0.05        # V/(mm s)
   hold_gain: 0.0      # Phase 2: 0 = the self-locking screw holds where the finger stopped (docs/grasp.md)
   kp_F: 1.5           # V/N        force loop (Eq. 12), Phase 3 (docs/grasp.md: why not 0.1 or 0.5)
-  ki_F: 0.3           # V/(N s)
+  ki_F: 0.6           # V/(N s)
   u_min_F: -0.3       # V, lower limit of the force loop: the fingers give way slowly (docs/grasp.md)
   kp_A: ${radians(30)}     # V/deg      angle loop (Eq. 13): 30 V/rad (docs/grasp.md: why not 10)
   ki_A: ${radians(15)}     # V/(deg s)  15 V/(rad s)

@@ -139,7 +139,7 @@ def test_fig22_detection(scenario, request):
 POSTLOCK_ROTATION = ("on the 12 mm object fingers 1 and 3 touch its side about 40 deg off their heading, and "
                      "the virtual frame asks them to rotate by 30-45 deg; each joint's 3 V (0.6 N m) is about what "
                      "the other finger's squeeze puts on it, so during the light grip one finger aligns and the "
-                     "other stays pinned (seed 12, member 3: 22 deg against 66) or the aligned one rolls the "
+                     "other stays pinned (seed 12, member 3: 47 deg from its target) or the aligned one rolls the "
                      "object out (member 2: dropped after the lift); 3 of the 5 grasps without a false flag pass")
 
 

@@ -26,7 +26,7 @@ subsystems:
       kp_pos: 0.5                 # V/mm        (Eq. 11)
       ki_pos: 0.05                # V/(mm s)
       kp_F: 1.5                   # V/N         (Eq. 12; docs/grasp.md)
-      ki_F: 0.3                   # V/(N s)
+      ki_F: 0.6                   # V/(N s)
       u_max: 3.0                  # V
       u_min_F: -0.3               # V, the force loop's lower limit: a slow retreat (docs/grasp.md)
       hold_gain: 0.0              # Phase 2 command = hold_gain x the position loop's (0: the self-locking screw
