@@ -675,7 +675,7 @@ class SqueezeSchedule(Block):
     ----------------------------------------------------------------------------------------------------------
     ::
 
-        output:  F_k = g_k + r_k (F2_k - g_k) and aligned_k = on_k    if phase_k >= 2.5
+        output:  F_k = g_k + r_k (F2_k - g_k) and aligned_k = on_k    if phase_k >= 2.5 (F_k = F2_k once r_k = 1)
                  F_k = g_k                   and aligned_k = false   otherwise
         update:  phase_k < 2.5:  n = c = 0, on = false, r = 0
                  else:  n = n + 1;  c = c + 1 if max(|A1 - ref1|, |A3 - ref3|) <= tol else 0
@@ -732,14 +732,19 @@ class SqueezeSchedule(Block):
         return [np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool), np.zeros(n)]
 
     def scalar_output(self, t, x, phase, A1, ref1, A3, ref3, F2):
-        g = self.grip if self.grip < F2 else F2
         if phase >= 2.5:
-            return g + x[3] * (F2 - g), x[2]
-        return g, False
+            r = x[3]
+            if r == 1.0:
+                return F2, x[2]
+            g = self.grip if self.grip < F2 else F2
+            return g + r * (F2 - g), x[2]
+        return (self.grip if self.grip < F2 else F2), False
 
     def scalar_update(self, t, x, phase, A1, ref1, A3, ref3, F2):
         if phase < 2.5:
             x[0], x[1], x[2], x[3] = 0, 0, False, 0.0
+            return x
+        if x[3] == 1.0:                 # the ramp is done: nothing the outputs read changes any more
             return x
         n_hold, n_to, dr = self._c()
         e1, e3 = abs(A1 - ref1), abs(A3 - ref3)
@@ -755,7 +760,7 @@ class SqueezeSchedule(Block):
         F2 = np.asarray(F2, dtype=float)
         g = np.minimum(self.grip, F2)
         in3 = np.asarray(phase) >= 2.5
-        return np.where(in3, g + x[3] * (F2 - g), g), in3 & x[2]
+        return np.where(in3, np.where(x[3] == 1.0, F2, g + x[3] * (F2 - g)), g), in3 & x[2]
 
     def update(self, t, x, phase, A1, ref1, A3, ref3, F2):
         n_hold, n_to, dr = self._c()
