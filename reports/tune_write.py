@@ -77,14 +77,9 @@ def _dotted(keypath) -> str:
 
 def _sources(path: Path):
     """The diagram as the loader composes it: (merged top Source, {subsystem name: (Source, key path)})."""
-    from sim.loader.includes import collect, extend
-    from sim.loader.yamlsource import read_yaml
-    top = extend(read_yaml(path), path.parent)
-    local = top.data.get("subsystems") or {}
-    subs = {name: (top, ("subsystems", name)) for name in local}
-    for name, inc in collect(top.data.get("include"), top, path.parent, local).items():
-        subs[name] = (inc.src, ("subsystems", name))
-    return top, subs
+    from sim.loader import compose
+    top, defined = compose(path)
+    return top, {name: (src, ("subsystems", name)) for name, src in defined.items()}
 
 
 def find_target(path: Path, pid_path: str, key: str) -> Target:

@@ -222,3 +222,16 @@ def test_variant_errors_are_located_in_the_file_that_wrote_the_key(tmp_path):
     write(tmp_path, {"nope.yaml": "extends: gone.yaml\n"})
     with pytest.raises(UserError, match=r"nope\.yaml:1:\d+: extends: extended file 'gone\.yaml' not found"):
         sim.load(tmp_path / "nope.yaml")
+
+
+def test_compose_names_the_file_defining_each_subsystem(tmp_path):
+    """sim.loader.compose: the merged file and, per subsystem, the Source of the file that defines it."""
+    write(tmp_path, {"lib/scaled.yaml": LIB, "main.yaml": MAIN,
+                     "variant.yaml": "extends: main.yaml\nduration: 0.02\n"})
+    top, defined = sim.loader.compose(tmp_path / "variant.yaml")
+    assert top.data["duration"] == 0.02 and top.data["include"] == ["lib/scaled.yaml"]
+    assert top.where(("duration",)).startswith(str(tmp_path / "variant.yaml"))
+    assert top.where(("blocks", "a")).startswith(str(tmp_path / "main.yaml"))
+    assert set(defined) == {"scaled"} and defined["scaled"].path == str(tmp_path / "lib" / "scaled.yaml")
+    assert defined["scaled"].where(("subsystems", "scaled", "blocks", "g")).endswith(
+        "scaled.yaml:7:7: subsystems.scaled.blocks.g")

@@ -22,6 +22,7 @@ from ..diagram import Diagram
 from .building import build
 from .expressions import evaluate, substitute
 from .fileformat import RESERVED_BLOCK_KEYS, DiagramFile, SubsystemSpec, schema
+from .includes import compose
 from .overrides import apply_overrides
 from .yamlsource import Source, parse_yaml, read_yaml
 
@@ -37,5 +38,5 @@ def loads(text: str, overrides=None, name: str = "<string>", base_dir=".") -> Di
     return build(parse_yaml(text, name), overrides, base_dir=Path(base_dir))
 
 
-__all__ = ["load", "loads", "build", "schema", "read_yaml", "parse_yaml", "apply_overrides", "evaluate",
+__all__ = ["load", "loads", "build", "compose", "schema", "read_yaml", "parse_yaml", "apply_overrides", "evaluate",
            "substitute", "Source", "DiagramFile", "SubsystemSpec", "RESERVED_BLOCK_KEYS"]

@@ -53,6 +53,20 @@ def collect(include: Any, src: Source, base_dir: Path, local: dict) -> dict[str,
     return found
 
 
+def compose(path) -> tuple[Source, dict[str, Source]]:
+    """A diagram file as the loader composes it, before ``--set`` and ``$names``: the file merged over the base it
+    ``extends`` (each key located in the file that wrote it), and for every subsystem it can use, the Source that
+    defines it under ``subsystems.NAME`` (the file itself or an included library). For tools that edit the files
+    behind a diagram, such as ``graspsim tune --write``."""
+    path = Path(path)
+    top = extend(read_yaml(path), path.parent)
+    local = top.data.get("subsystems") if isinstance(top.data.get("subsystems"), dict) else {}
+    defined = {name: top for name in local}
+    for name, inc in collect(top.data.get("include"), top, path.parent, local).items():
+        defined[name] = inc.src
+    return top, defined
+
+
 def _key(path: str, base_dir: Path, top: bool = False) -> str:
     p = Path(path)
     if top and not p.exists():           # a diagram given as text (``loads``): name it by its folder
