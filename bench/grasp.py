@@ -11,9 +11,11 @@ Prints:
   engine's share (the loop and its calls, logging, the NaN guard) as the remainder of the uninstrumented best
   tick (the timers' calls would otherwise count as the engine's);
 - a reference measured in the same run, a hand-written float loop of 1000 multiply-adds, so ratios stay
-  meaningful on a busy machine; the budget verdicts are given on the wall time and on the wall time scaled by
-  the reference (as if this machine ran the reference in IDLE_REFERENCE_US, its time on the idle 2-core machine
-  the budgets were set on).
+  meaningful on a busy machine. The budget verdicts are given on the wall time (the gate, on an idle machine),
+  on the process's CPU time (close to the wall time of an idle machine when others share the cores) and on the
+  wall time scaled by the reference to IDLE_REFERENCE_US, the reference's time when the budgets were set. The
+  scaled one is a cross-check only: on the shared 2-core machine the reference alone has read 24 to 37 us on one
+  day while the grasp's own time moved far less.
 
 Each single run is a fresh load and compile of the diagram in this process; the first one also generates the
 plant's kernels, which is what ``graspsim run`` pays. ``--repeat`` reports the best of several and the first.
@@ -36,7 +38,7 @@ GRASP = ROOT / "diagrams" / "stable_grasp.yaml"
 DURATION = 8.0
 #: budgets (s): the single 8 s grasp with the push, the ensemble of 100
 SINGLE_BUDGET, ENSEMBLE_BUDGET = 0.8, 30.0
-#: the reference loop's time on the idle 2-core machine the budgets were set on (us; measured there: 36-38)
+#: the reference loop's time when the budgets were measured (us; the idle 2-core machine, 37.3 us)
 IDLE_REFERENCE_US = 37.0
 
 
@@ -53,23 +55,24 @@ def reference_loop() -> float:
 
 
 def timed_single(repeat: int):
-    """(best, first) wall seconds of ``repeat`` single runs, and the last result."""
+    """[(wall s, CPU s) of each of ``repeat`` single runs], and the last result."""
     times, result = [], None
     for _ in range(repeat):
         d = sim.load(PUSH)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = sim.run(d, duration=DURATION)
-        times.append(time.perf_counter() - t0)
-    return min(times), times[0], result
+        times.append((time.perf_counter() - t0, time.process_time() - c0))
+    return times, result
 
 
-def verdict(wall: float, budget: float, ref: float) -> str:
-    """The budget verdict on the wall time and on the wall time scaled to the idle machine by the reference."""
+def verdict(wall: float, cpu: float, budget: float, ref: float) -> str:
+    """The budget verdict on the wall time (the gate), the process's CPU time (about the wall time of an idle
+    machine) and the wall time scaled by the same-run reference."""
     scaled = wall * IDLE_REFERENCE_US * 1e-6 / ref
-    ok = lambda v: "within" if v <= budget else "OVER"  # noqa: E731
-    return (f"budget {budget:g} s: {ok(wall)} ({wall / budget:.0%} of it); scaled by the reference "
-            f"({ref * 1e6:.1f} us here, {IDLE_REFERENCE_US:g} us idle): {scaled:.3f} s, {ok(scaled)} "
-            f"({scaled / budget:.0%})")
+    ok = lambda v: f"{'within' if v <= budget else 'OVER'} ({v / budget:.0%})"  # noqa: E731
+    return (f"budget {budget:g} s: wall {wall:.3f} s {ok(wall)}; CPU {cpu:.3f} s {ok(cpu)}; cross-check, scaled "
+            f"by the reference from {ref * 1e6:.1f} us to {IDLE_REFERENCE_US:g} us (its time when the budget was "
+            f"set; it has read 24-37 us since): {scaled:.3f} s {ok(scaled)}")
 
 
 def timed_ensemble(n: int):
@@ -135,18 +138,22 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     ref = reference_loop()
     print(f"reference: 1000 float multiply-adds in Python: {ref * 1e6:.1f} us")
-    single, first, r = timed_single(args.repeat)
+    times, r = timed_single(args.repeat)
+    (first, first_cpu), (single, single_cpu) = times[0], min(times)
     print(f"single {DURATION:g} s grasp with the push: {single:.3f} s wall (best of {args.repeat}; the first, with "
           f"the kernels generated: {first:.3f} s), {single / DURATION:.3f} s per simulated s ({DURATION / single:.1f}x "
           f"real time), {single / r.t.size * 1e6:.1f} us/tick = {single / r.t.size / ref:.2f} reference loops")
-    print(f"  best:  {verdict(single, SINGLE_BUDGET, ref)}")
-    print(f"  first: {verdict(first, SINGLE_BUDGET, ref)}")
+    print(f"  best:  {verdict(single, single_cpu, SINGLE_BUDGET, ref)}")
+    print(f"  first: {verdict(first, first_cpu, SINGLE_BUDGET, ref)}")
     if not args.no_ensemble:
+        c0 = time.process_time()
         ens, re = timed_ensemble(args.members)
+        ens_cpu = time.process_time() - c0
         per = ens / (args.members * re.t.size) * 1e6
         print(f"ensemble of {args.members} x {DURATION:g} s grasps: {ens:.2f} s wall ({ens / DURATION:.2f} s per "
               f"simulated s), {per:.2f} us per member-tick")
-        print(f"  {verdict(ens * 100 / args.members, ENSEMBLE_BUDGET, ref)} (for 100)")
+        scale = 100 / args.members
+        print(f"  {verdict(ens * scale, ens_cpu * scale, ENSEMBLE_BUDGET, ref)} (for 100)")
     total, ticks, rows, bare = per_block()
     tick_us = single / r.t.size * 1e6
     print(f"per-block breakdown of a tick (single push run; instrumented {total:.3f} s, {ticks} ticks; shares of "

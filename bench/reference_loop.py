@@ -14,14 +14,16 @@ Targets (issue 2): single run <= 5x the hand-written loop; ensemble of 1000 in <
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-import sim
-
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))     # this tree's packages first: bench/blocks.py must not shadow the blocks package
+
+import numpy as np  # noqa: E402
+
+import sim  # noqa: E402
 TS, STEPS, KP, KI, KD, N, UMAX = 1e-3, 10000, 2.0, 1.0, 0.05, 100.0, 5.0
 
 
