@@ -167,6 +167,10 @@ def test_set_reaches_an_included_subsystem_like_an_inline_one(tmp_path):
     # the saved configuration carries the changed definition
     again = sim.loader.loads(yaml.safe_dump(d.source), base_dir=tmp_path)
     np.testing.assert_array_equal(sim.run(again)["a.y"], r["a.y"])
+    # the whole definition replaced
+    whole = ["subsystems.scaled={params: {gain: 1.0}, inputs: {u: g.u}, outputs: {y: g.y}, "
+             "blocks: {g: {type: Gain, k: '${-gain}'}}}"]
+    assert sim.run(sim.load(tmp_path / "main.yaml", overrides=whole))["a.y"][-1] == pytest.approx(-0.27)
     # a whole inner block replaced (here by another type), with $names of the subsystem
     swap = ["subsystems.scaled.blocks.g={type: Gain, k: '${2*gain}'}"]
     assert sim.run(sim.load(tmp_path / "main.yaml", overrides=swap))["a.y"][-1] == pytest.approx(0.54)
@@ -181,6 +185,8 @@ def test_set_reaches_an_included_subsystem_like_an_inline_one(tmp_path):
     ("subsystems.scaled.blocks.g.kk=1", "--set subsystems.scaled.blocks.g.kk: unknown parameter of Gain"),
     ("subsystems.scaled.blocks.g.k=abc", "--set subsystems.scaled.blocks.g.k"),
     ("subsystems..x=1", "has an empty part"),
+    ("subsystems.scaled=3", "--set subsystems.scaled: a subsystem is a mapping with blocks"),
+    ("subsystems.scaled={inputs: {u: g.u}}", "--set subsystems.scaled: missing required key 'blocks'"),
 ])
 def test_set_errors_in_an_included_subsystem_name_the_option(tmp_path, item, message):
     write(tmp_path, {"lib/scaled.yaml": LIB, "main.yaml": MAIN})

@@ -218,7 +218,9 @@ LOG = "log: [r.y, g.y, h.y]\n"
     ("log: [r.y, g.y]\nplot:\n  first: [h.y]\n", "scoped.yaml:10:11: plot.first.0: signal h.y is not logged "
                                                   "(add it to log:)"),
     (LOG + "plot:\n  first: []\n", "scoped.yaml:10:3: plot.first: a scope lists at least one signal"),
-    (LOG + "plot:\n  first: 3\n", "scoped.yaml:10:3: plot.first"),
+    (LOG + "plot:\n  first: 3\n", "scoped.yaml:10:3: plot.first: input should be a valid"),
+    (LOG + "plot:\n  first: [h.y, 3]\n", "scoped.yaml:10:16: plot.first.1: input should be a valid string, got 3"),
+    (LOG + "plot:\n  1: [h.y]\n", "scoped.yaml:10:3: plot.1: input should be a valid string, got 1"),
     (LOG + "plot: [h.y]\n", "scoped.yaml:9:1: plot: input should be a valid dictionary"),
 ])
 def test_plot_section_errors_are_located(tmp_path, section, message):

@@ -159,6 +159,27 @@ def test_bad_sweep_files_exit_2(loop_dir, tmp_path, capsys, text, message):
     assert code == 2 and message in err and err.count("\n") == 1, err
 
 
+def test_swept_keys_may_come_from_a_base_or_an_included_library(tmp_path):
+    """A variant's inherited params and a library's subsystem are swept like the file's own keys (the same
+    key paths --set takes); a typo inside the library is named with the library's file."""
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "scaled.yaml").write_text(
+        "subsystems:\n  scaled:\n    inputs: {u: g.u}\n    outputs: {y: g.y}\n    blocks:\n"
+        "      g: {type: Gain, k: 1.0}\n")
+    (tmp_path / "base.yaml").write_text(
+        "duration: 0.01\ninclude: [lib/scaled.yaml]\nparams: {v: 1.0}\nblocks:\n  src: {type: Constant, value: $v}\n"
+        "  a: {type: scaled}\nwires: [src.y -> a.u]\n")
+    (tmp_path / "variant.yaml").write_text("extends: base.yaml\nduration: 0.02\n")
+    (tmp_path / "ok.yaml").write_text("diagram: variant.yaml\ngrid:\n  params.v: [1.0, 2.0]\n"
+                                      "  subsystems.scaled.blocks.g.k: [3.0, 5.0]\n")
+    spec, _ = load_sweep(tmp_path / "ok.yaml")
+    assert len(points(spec)) == 4
+    (tmp_path / "typo.yaml").write_text("diagram: variant.yaml\ngrid: {subsystems.scaled.blocks.g.kk: [1]}\n")
+    with pytest.raises(UserError, match="scaled.yaml has no key 'kk' under subsystems.scaled.blocks.g; did you "
+                                        "mean k"):
+        load_sweep(tmp_path / "typo.yaml")
+
+
 def test_sweep_cli_prints_counts(loop_dir, tmp_path, capsys):
     code = main(["sweep", str(loop_dir / "lhs.yaml"), "--out", str(tmp_path / "o")])
     out = capsys.readouterr().out

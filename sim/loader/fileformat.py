@@ -94,7 +94,7 @@ def validate_file(resolved: dict, src) -> DiagramFile:
     try:
         return DiagramFile.model_validate(resolved)
     except ValidationError as e:
-        raise pydantic_error(e, src) from None
+        raise pydantic_error(e, src, data=resolved) from None
 
 
 def validate_subsystem(raw: dict, src, name: str) -> SubsystemSpec:
@@ -102,15 +102,38 @@ def validate_subsystem(raw: dict, src, name: str) -> SubsystemSpec:
     try:
         return SubsystemSpec.model_validate(raw)
     except ValidationError as e:
-        raise pydantic_error(e, src, prefix=("subsystems", name)) from None
+        raise pydantic_error(e, src, prefix=("subsystems", name), data=raw) from None
 
 
-def pydantic_error(e: ValidationError, src, prefix: tuple = ()) -> UserError:
-    """The first problem pydantic found, located in ``src`` (``prefix``: the key path of the validated part)."""
+def _file_path(loc: tuple, data, keep_last: bool) -> tuple:
+    """The part of pydantic's error location that is a place in ``data``: a union adds the name of the
+    alternative it tried (``str``, ``list[str]``) and a mapping's key its ``[key]``, which are no keys of the file.
+    ``keep_last``: keep the last element even so (the name of a missing key)."""
+    out, node = [], data
+    for i, part in enumerate(loc):
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            node = node[part]
+        elif not (keep_last and i == len(loc) - 1):
+            continue
+        out.append(part)
+    return tuple(out)
+
+
+def pydantic_error(e: ValidationError, src, prefix: tuple = (), data=None) -> UserError:
+    """The first problem pydantic found, located in ``src`` (``prefix``: the key path of the validated part;
+    ``data``: what was validated, to tell the file's keys from pydantic's own location parts)."""
     errors = e.errors()
-    # An unknown key explains a "missing" one (a typo), so report it first.
-    err = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
-    loc = prefix + tuple(err["loc"])
+
+    def where(x):
+        loc = tuple(x["loc"])
+        return prefix + (_file_path(loc, data, x["type"] == "missing") if data is not None else loc)
+    # An unknown key explains a "missing" one (a typo), so report it first; of a union's alternatives, the one
+    # that got deepest into the value says most (``[3]`` as a list of names: "plot.a.0: a valid string").
+    err = next((x for x in errors if x["type"] == "extra_forbidden"), None) or \
+        max(errors, key=lambda x: len(where(x)))
+    loc = where(err)
     kind = err["type"]
     if kind == "extra_forbidden":
         fields = fields_at(loc[:-1])

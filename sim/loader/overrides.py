@@ -51,7 +51,7 @@ def split_overrides(data: dict, overrides) -> tuple[list[str], list[str]]:
     local = data.get("subsystems") if isinstance(data.get("subsystems"), dict) else {}
     for item in overrides or ():
         parts = item.partition("=")[0].strip().split(".")
-        is_library = len(parts) > 2 and parts[0] == "subsystems" and parts[1] not in local
+        is_library = len(parts) >= 2 and parts[0] == "subsystems" and parts[1] not in local
         (included if is_library else own).append(item)
     return own, included
 
@@ -68,7 +68,14 @@ def apply_to_included(included: dict, overrides) -> set[str]:
         if name not in included:
             raise UserError(f"--set {key}: no subsystem {name!r} in the file or its included libraries"
                             f"{did_you_mean(name, list(included), cutoff=0.5)}")
-        set_path(included[name].raw, key, parts[2:], value, prefix=("subsystems", name))
+        if len(parts) == 2:              # the whole definition replaced
+            if not isinstance(value, dict):
+                raise UserError(f"--set {key}: a subsystem is a mapping with blocks (and params, inputs, outputs, "
+                                f"wires), got {value!r}")
+            included[name].raw.clear()
+            included[name].raw.update(value)
+        else:
+            set_path(included[name].raw, key, parts[2:], value, prefix=("subsystems", name))
         included[name].src.overridden.append(tuple(parts))
         changed.add(name)
     return changed
