@@ -231,9 +231,9 @@ class HandPlant(Block):
             x.q, d, x.kin, x.sense, noise, x.tch)
         k = _N_PLAIN
         if scalar:
-            X = [np.array([y[k + i], y[k + 3 + i], y[k + 6 + i]]) for i in range(3)]
-            obj = np.array(y[k + 9:k + 13])
-            return (*y[:k], *X, obj, *y[k + 13:])
+            array = np.array            # the fingertips (x, y, z) and the object pose
+            return (*y[:k], array((y[k], y[k + 3], y[k + 6])), array((y[k + 1], y[k + 4], y[k + 7])),
+                    array((y[k + 2], y[k + 5], y[k + 8])), array(y[k + 9:k + 13]), *y[k + 13:])
         # ensemble: (3, n) arrays per per-finger output; the fingertips (x, y, z) as (n, 3) per finger
         tips = np.stack(y[_OX:_OX + 3], axis=2)                                          # (3, n, 3)
         obj = np.stack(y[_OX + 3:_OX + 7], axis=1)
