@@ -90,7 +90,9 @@ def grasp_metrics(result, k: int | None = None) -> dict:
             k1 = min(t.size, int(round((stop + ramp) / dt)) + 1)
             k_ret = min(t.size - 1, int(round((stop + ramp + 3.0) / dt)))
             m["push"] = {"start": start, "stop": stop + ramp, "peak": float(disp[k0:k1].max()),
-                         "after_3s": float(disp[k_ret]) if k_ret >= k1 else None}
+                         "after_3s": float(disp[k_ret]) if k_ret >= k1 else None,
+                         # the direction drawn for this run (deg from +y, positive toward -x), when logged
+                         "angle": float(g("hand.push_angle")[0]) if "hand.push_angle" in result.signals else None}
     return m
 
 
@@ -116,7 +118,8 @@ def format_single(m: dict) -> list[str]:
     lines.append(f"  object: {state}, slip {m['slip']:.2f} mm after the support went away")
     p = m["push"]
     if p is not None:
-        lines.append(f"  push {p['start']:.2f}-{p['stop']:.2f} s: peak displacement {p['peak']:.2f} mm, "
+        toward = "" if p.get("angle") is None else f" at {p['angle']:+.1f} deg from +y"
+        lines.append(f"  push {p['start']:.2f}-{p['stop']:.2f} s{toward}: peak displacement {p['peak']:.2f} mm, "
                      f"{_num(p['after_3s'])} mm 3 s after the release")
     return lines
 

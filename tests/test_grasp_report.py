@@ -157,3 +157,15 @@ def test_bad_input_is_one_line_exit_2(case, message, grasp_run, tmp_path, capsys
     assert main(["report", "grasp", str(target), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1, err
+
+
+def test_the_summary_names_the_push_direction_drawn_for_the_run(grasp_run):
+    """The push line of the grasp summary states the logged direction (that ``hand.push_angle`` is the direction
+    the object is pushed along is tested on the plant itself, in tests/test_hand_plant.py)."""
+    from reports.grasp_summary import format_single, grasp_metrics
+    r = grasp_run[1]
+    m = grasp_metrics(r)
+    angle = float(np.asarray(r["hand.push_angle"])[0])
+    assert m["push"]["angle"] == angle and -20.0 <= angle <= 20.0
+    line = next(x for x in format_single(m) if x.lstrip().startswith("push "))
+    assert f"at {angle:+.1f} deg from +y:" in line
