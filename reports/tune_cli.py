@@ -101,9 +101,8 @@ def cmd_tune(args) -> int:
     if type(block).type_name() != "PID":
         raise UserError(f"--pid {args.pid}: block is a {type(block).type_name()}, not a PID")
     if args.write:                    # a gain --write cannot reach is refused before any tuning work
-        from reports.tune_write import find_target
-        for key in ("kp", "ki", "kd"):
-            find_target(path, args.pid, key)
+        from reports.tune_write import find_targets
+        find_targets(path, args.pid)
     kind = args.type or _default_kind(block)
     methods = list(METHODS) if args.method == "all" else [args.method]
     results, loop, skipped = tune(diagram, args.pid, methods=methods, kind=kind, pm_deg=args.pm, wc=args.wc,

@@ -11,20 +11,26 @@ Each gain of the PID block is followed to the value that defines it, across the 
   else the subsystem's default (``subsystems.angle_controller.params.kp`` in the library), else a name of the
   scope around it; ``$name`` at the top is ``params.name``, in whichever file (the diagram or its base) wrote it.
   The chain is followed until it ends at a number, which is replaced;
-- a gain the block does not set yet is added to the block;
+- a gain the block does not set yet is added to the block's mapping, first (a comment-keeping text insert), unless
+  its tuned value is the block's default (a PI's kd = 0), which the block already has;
+- two gains that end at the same number (``kp: $k, ki: $k``) cannot take different values: refused, naming both;
+- a number a block gets through a YAML merge key (``pid: {<<: *pid}``) lives in the anchor, which other mappings
+  share: refused, naming the merge key's line; edit the anchor or write the gain in the block;
 - an expression (``${radians(30)}``, ``2*$k``) has no single number to replace: refused, with the file, line and
   column of the expression (exit 2).
 
 ruamel.yaml's round-trip loader gives each value's line and column; only that token of the text changes, so
-comments, alignment and flow mappings stay. Each edited file is read back with the safe loader and must equal the
-old tree with the new values, or nothing is written. A value shared (the parameter of several blocks, a library
+comments, alignment, flow mappings and line endings (CRLF stays CRLF) stay. Each edited file is read back with
+the safe loader and must equal the old tree with the new values, each intended value at its key, or nothing is
+written. A value shared (the parameter of several blocks, a library
 default used by other diagrams, a base extended by variants) changes for every user; the message says which file
 and key were written.
 """
 
 from __future__ import annotations
 
-import io
+import inspect
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +38,9 @@ from pathlib import Path
 from sim.errors import UserError
 
 _NAME = re.compile(r"\s*\$([A-Za-z_]\w*)\s*")
+GAINS = ("kp", "ki", "kd")
+# Line breaks as ruamel.yaml counts them (its line numbers index these lines; str.splitlines also splits on \f etc.)
+_LINE_END = re.compile(r"(?<=[\n\x85\u2028\u2029])|(?<=\r)(?!\n)")
 
 
 @dataclass
@@ -51,6 +60,7 @@ class Target:
     keypath: tuple
     exists: bool
     chain: list
+    where: str = ""                 # file:line:col: key.path of the value (or of the block, for a key to add)
 
 
 def _get(data, keypath):
@@ -115,16 +125,59 @@ def _follow(src, keypath, scopes, chain, key, pid_path) -> Target:
     value = _get(src.data, keypath)
     where = _file_of(src, keypath)
     if value is None:
-        return Target(where, keypath, False, chain)
+        return _not_merged(Target(where, keypath, False, chain, src.where(keypath[:-1])), key, pid_path)
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
         raise UserError(f"--write: {key} of {pid_path} is {value!r}, not a number", src.where(keypath))
     if not isinstance(value, str):
-        return Target(where, keypath, True, chain)
+        return _not_merged(Target(where, keypath, True, chain, src.where(keypath)), key, pid_path)
     m = _NAME.fullmatch(value)
     if not m:
         raise UserError(f"--write: {key} of {pid_path} is the expression {value!r}, which has no single number to "
                         f"replace; edit it by hand", src.where(keypath))
     return _resolve(m.group(1), len(scopes) - 1, scopes, chain, key, pid_path, src.where(keypath))
+
+
+def find_targets(path: Path, pid_path: str) -> dict:
+    """``{gain: Target}`` for kp, ki, kd; refused when two gains end at the same number (they take one value)."""
+    targets = {k: find_target(Path(path), pid_path, k) for k in GAINS}
+    first = {}
+    for k, t in targets.items():
+        other = first.setdefault((os.path.realpath(t.path), t.keypath), k)
+        if other != k:
+            raise UserError(f"--write: {other} and {k} of {pid_path} both come from {_dotted(t.keypath)}, one number "
+                            f"that cannot hold two different tuned gains; give each gain its own parameter or "
+                            f"number", t.where)
+    return targets
+
+
+def _not_merged(t: Target, key: str, pid_path: str) -> Target:
+    """``t``, unless a mapping on its key path gets the key through a YAML merge key (the number is in the anchor,
+    shared by every mapping that merges it): refused, naming the merge key's line and the anchor."""
+    from ruamel.yaml import YAML
+    text = _read(t.path)
+    node = YAML(typ="rt").load(text)
+    keypath = t.keypath if t.exists else t.keypath[:-1]
+    for k in keypath:
+        if not hasattr(node, "merge") or k not in node:
+            return t
+        if k not in node.lc.data:          # not written in this mapping: it comes from a merged one
+            anchors = [m.anchor.value for m in node.merge if k in m and m.anchor.value]
+            at = _merge_line(text, node.lc.line)
+            alias = f"*{anchors[0]}" if anchors else "..."
+            raise UserError(f"--write: {key} of {pid_path} is set through the merge key `<<: {alias}` at "
+                            f"{t.path}:{at}; edit the anchor{f' &{anchors[0]}' if anchors else ''} by hand or write "
+                            f"{key} in the block", t.where)
+        node = node[k]
+    return t
+
+
+def _merge_line(text: str, start: int) -> int:
+    """1-based line of the first ``<<`` at or after 0-based line ``start`` (where the merging mapping begins)."""
+    lines = _LINE_END.split(text)
+    for i in range(start, len(lines)):
+        if "<<" in lines[i]:
+            return i + 1
+    return start + 1
 
 
 def _resolve(name, i, scopes, chain, key, pid_path, where_used) -> Target:
@@ -149,51 +202,72 @@ def write_gains(path: Path, pid_path: str, kp: float, ki: float, kd: float) -> s
     from ruamel.yaml import YAML
     from sim.fileio import atomic_write_text
     values = {"kp": _round(kp), "ki": _round(ki), "kd": _round(kd)}
-    targets = {k: find_target(Path(path), pid_path, k) for k in values}
-    files = {}
+    targets = find_targets(Path(path), pid_path)
+    defaults = _pid_defaults()
+    files, left_out = {}, []
     for k, t in targets.items():
         if t.exists and _current(t) == values[k]:
-            continue                   # already that value (a PI's kd = 0): its file is not touched
+            continue                   # already that value: its file is not touched
+        if not t.exists and values[k] == defaults[k]:
+            left_out.append(k)         # the block's default already (a PI's kd = 0): nothing to add
+            continue
         files.setdefault(t.path, []).append((t, values[k]))
     # ruamel's round-trip loader builds plain mappings, lists and scalars only (no Python objects), and every file
     # has already been read and validated by the project's own safe reader (tags refused) before tuning.
-    round_trip = YAML(typ="rt")
     new_texts = {}
     for fpath, edits in files.items():
-        text = Path(fpath).read_text(encoding="utf-8")
-        data, expected = round_trip.load(text), YAML(typ="safe").load(text)
-        splices, missing = [], False
-        for t, value in edits:
-            parent, leaf = _get(data, t.keypath[:-1]), t.keypath[-1]
-            _get(expected, t.keypath[:-1])[leaf] = value
-            if leaf in parent and t.exists:
-                splices.append((*parent.lc.value(leaf), value))
-            else:
-                parent[leaf] = value
-                missing = True
-        if missing:                   # a gain the block does not set yet: ruamel writes the whole file
-            round_trip.width = 4096
-            round_trip.indent(mapping=2, sequence=4, offset=2)
-            buf = io.StringIO()
-            round_trip.dump(data, buf)
-            new_text = buf.getvalue()
-        else:
-            new_text = _splice(text, splices)
-        if _plain(YAML(typ="safe").load(new_text)) != _plain(expected):
+        text = _read(fpath)
+        new_text, expected = _edit(text, edits)
+        got = YAML(typ="safe").load(new_text)
+        if _plain(got) != _plain(expected) or any(_get(got, t.keypath) != v for t, v in edits):
             raise UserError(f"--write: could not edit {fpath} safely (its layout defeats the editor); set the gains "
                             f"by hand: kp = {values['kp']:g}, ki = {values['ki']:g}, kd = {values['kd']:g}")
         new_texts[fpath] = new_text
     for fpath, new_text in new_texts.items():
         atomic_write_text(Path(fpath), new_text)
     where = [f"{' -> '.join(t.chain)} ({t.path})" if t.path != str(path) or len(t.chain) > 1 else t.chain[0]
-             for t in targets.values()]
+             for k, t in targets.items() if k not in left_out]
+    where += [f"{k} = {values[k]:g} is the block's default, not added" for k in left_out]
     return (f"wrote {', '.join(f'{k} = {v:g}' for k, v in values.items())} to "
             f"{', '.join(sorted(new_texts)) or 'no file (unchanged)'} ({'; '.join(where)}{_shared(path, targets)})")
 
 
+def _edit(text: str, edits):
+    """The text with each (target, value) spliced in, and the safe-loaded tree it must read back as."""
+    from ruamel.yaml import YAML
+    data, expected = YAML(typ="rt").load(text), YAML(typ="safe").load(text)
+    newline = "\r\n" if "\r\n" in text else "\n"
+    splices = []
+    for t, value in edits:
+        parent, leaf = _get(data, t.keypath[:-1]), t.keypath[-1]
+        _get(expected, t.keypath[:-1])[leaf] = value
+        if t.exists:
+            splices.append((*parent.lc.value(leaf), None, value))
+            continue
+        if not parent.lc.data:        # no key of its own to put the new one before
+            raise UserError(f"--write: cannot add {leaf} to {_dotted(t.keypath[:-1])} in {t.path}; write "
+                            f"{leaf}: {value:g} in the block by hand", t.where)
+        line, col = min(v[:2] for v in parent.lc.data.values())     # the mapping's first key
+        sep = ", " if parent.fa.flow_style() else newline + " " * col
+        splices.append((line, col, f"{leaf}: {float(value)!r}{sep}", None))
+    return _splice(text, splices), expected
+
+
+def _pid_defaults() -> dict:
+    from blocks.pid import PID
+    params = inspect.signature(PID.__init__).parameters
+    return {k: float(params[k].default) for k in GAINS}
+
+
+def _read(path) -> str:
+    """The file's text with its line endings as they are (CRLF stays CRLF when spliced and written back)."""
+    with open(path, encoding="utf-8", newline="") as f:
+        return f.read()
+
+
 def _current(t: Target):
     from ruamel.yaml import YAML
-    v = _get(YAML(typ="safe").load(Path(t.path).read_text(encoding="utf-8")), t.keypath)
+    v = _get(YAML(typ="safe").load(_read(t.path)), t.keypath)
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
 
 
@@ -221,12 +295,13 @@ def _plain(x):
 
 
 def _splice(text: str, edits) -> str:
-    """Replace the scalar token starting at each (line, col) by the value, from the last edit to the first."""
-    lines = text.splitlines(keepends=True)
-    for line, col, value in sorted(edits, reverse=True):
+    """Apply each (line, col, insert, value) from the last to the first: insert the text at (line, col), or replace
+    the scalar token starting there by the value. Only those characters change."""
+    lines = _LINE_END.split(text)
+    for line, col, insert, value in sorted(edits, key=lambda e: e[:2], reverse=True):
         s = lines[line]
-        end = _token_end(s, col)
-        lines[line] = s[:col] + repr(float(value)) + s[end:]
+        end = col if insert is not None else _token_end(s, col)
+        lines[line] = s[:col] + (insert if insert is not None else repr(float(value))) + s[end:]
     return "".join(lines)
 
 

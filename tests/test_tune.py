@@ -3,11 +3,13 @@ design against python-control, the analysis against numbers computed independent
 the fits and the relay test."""
 
 import math
+import warnings
 from pathlib import Path
 
 import control
 import numpy as np
 import pytest
+import scipy.optimize
 
 import sim
 from sim import identify, tune
@@ -378,8 +380,13 @@ def test_an_ultimate_point_made_by_the_sampling_is_flagged():
     at 63.2 rad/s, where half a sample more moves it to 44.7 rad/s (wu ~ 1/sqrt(delay): 63.2/sqrt(2) = 44.7).
     1/(s+1)^3 reaches -180 deg by itself (sqrt(3) rad/s either way) and is not flagged."""
     why = identify.sampling_made_ultimate_point(discrete_model(control.tf([1], [1, 2, 1]), 0.0, TS))
-    assert why and "wu = 63.24 rad/s" in why and "44.72 rad/s" in why
-    assert 63.24 / math.sqrt(2) == pytest.approx(44.72, abs=0.01)
+    # the references: python-control's phase crossover of the zero-order-hold model, and the continuous plant with
+    # one whole sample of delay (the hold's half sample and half a sample more): 2 atan(w) + w TS = pi
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # python-control falls back to its frequency-response method here
+        Ku, _, wu, _ = control.margin(control.c2d(control.tf([1], [1, 2, 1]), TS, "zoh"))
+    wu_delayed = scipy.optimize.brentq(lambda w: 2 * math.atan(w) + w * TS - math.pi, 1.0, 1e3)
+    assert why and f"Ku = {Ku:.0f}, wu = {wu:.2f} rad/s" in why and f"{wu_delayed:.2f} rad/s" in why
     assert identify.sampling_made_ultimate_point(discrete_model(control.tf([1], [1, 3, 3, 1]), 0.0, TS)) is None
     assert identify.sampling_made_ultimate_point(discrete_model(control.tf([1], [1, 1]), 0.0, TS)) is None
 

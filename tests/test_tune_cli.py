@@ -239,6 +239,9 @@ def test_write_follows_params_through_an_included_library(tmp_path, capsys):
     """kp is the instance's $k -> params.k of the diagram; ki is the library's default (the instance does not set
     it) -> written in the library; kd = 0 stays untouched. Comments and every other line stay."""
     top, lib = _library_case(tmp_path)
+    code, out, err = run_cli(capsys, "tune", str(top), "--pid", "c.pid", "--method", "margin", "--json")
+    assert code == 0, err
+    obj = json.loads(out)                                           # the tuner's own design, before the write
     code, out, err = run_cli(capsys, "tune", str(top), "--pid", "c.pid", "--method", "margin", "--write")
     assert code == 0, err
     new_top, new_lib = top.read_text(), lib.read_text()
@@ -247,10 +250,11 @@ def test_write_follows_params_through_an_included_library(tmp_path, capsys):
     assert len(changed_top) == 1 and changed_top[0].startswith("  k: ") and "# the instance's gain" in changed_top[0]
     assert len(changed_lib) == 1 and changed_lib[0].lstrip().startswith("ki: ") and "# V per unit s" in changed_lib[0]
     assert "params.k" in out and "subsystems.ctl.params.ki" in out and str(lib) in out
+    # the diagram as loaded now has the gains the tuner printed (not merely what the file says)
     blk = sim.linearize.find_block(sim.load(top), "c.pid")
-    kp = float(changed_top[0].split(":")[1].split("#")[0])
-    ki = float(changed_lib[0].split(":")[1].split("#")[0])
-    assert (blk.kp, blk.ki, blk.kd) == (kp, ki, 0.0) and kp != 2.0 and ki != 0.5
+    assert obj["kd"] == 0.0 and blk.kd == 0.0
+    assert blk.kp == pytest.approx(obj["kp"], rel=1e-5) and blk.ki == pytest.approx(obj["ki"], rel=1e-5)
+    assert obj["kp"] != pytest.approx(2.0, rel=1e-3) and obj["ki"] != pytest.approx(0.5, rel=1e-3)
 
 
 def test_write_refuses_an_expression_behind_a_parameter_with_its_location(tmp_path, capsys):
@@ -275,3 +279,118 @@ def test_write_from_a_variant_goes_to_the_file_that_defines_the_value(tmp_path, 
     assert top.read_text() != TOP and lib.read_text() != LIB and f"params.k ({top})" in out
     blk = sim.linearize.find_block(sim.load(variant), "c.pid")
     assert blk.kp == sim.linearize.find_block(sim.load(top), "c.pid").kp != 2.0
+
+
+PID_LINE = "  pid:   {type: PID, kp: $kp, ki: $ki, kd: $kd, N: 100.0, integrator: forward_euler, filter_method: forward_euler}"
+
+
+def _pid_step_copy(tmp_path, name, old=None, new=None, newline="\n"):
+    text = Path(PID_STEP).read_text()
+    if old is not None:
+        assert old in text
+        text = text.replace(old, new)
+    f = tmp_path / name
+    f.write_bytes(text.replace("\n", newline).encode())
+    return f
+
+
+def _tuned(capsys, f, *argv):
+    """(exit code, the tuner's own JSON design, stderr) of `tune f --pid pid ARGV --write --json`."""
+    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", *argv, "--write", "--json")
+    return code, (json.loads(out.splitlines()[-1]) if code == 0 else None), err
+
+
+def _gains(f):
+    blk = sim.linearize.find_block(sim.load(f), "pid")
+    return blk.kp, blk.ki, blk.kd
+
+
+def test_write_refuses_two_gains_sharing_one_parameter_before_tuning(tmp_path, capsys, monkeypatch):
+    f = _pid_step_copy(tmp_path, "shared.yaml", "kp: $kp, ki: $ki", "kp: $k, ki: $k")
+    f.write_text(f.read_text().replace("  kp: 2.0\n", "  k: 2.0\n"))
+    before = f.read_bytes()
+    import sim.tune
+
+    def no_tuning(*a, **k):
+        raise AssertionError("tuned before refusing")
+    monkeypatch.setattr(sim.tune, "tune", no_tuning)      # the command imports it when it runs
+    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "imc", "--write")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert f"{f}:9:3: params.k: --write: kp and ki of pid both come from params.k" in err
+    assert f.read_bytes() == before
+
+
+def test_write_leaves_out_a_missing_gain_at_its_default_and_inserts_another(tmp_path, capsys):
+    """kd not in the block: a PI's kd = 0 is the PID block's default, so only params.kp, ki change; a PID's kd is
+    added to the block's flow mapping, or as a line of a block mapping, every comment kept."""
+    f = _pid_step_copy(tmp_path, "pi.yaml", " kd: $kd,", "")
+    before = f.read_text()
+    code, obj, err = _tuned(capsys, f, "--type", "PI")
+    assert code == 0, err
+    assert obj["kd"] == 0.0
+    changed = [(a, b) for a, b in zip(before.splitlines(), f.read_text().splitlines()) if a != b]
+    assert [a.split(":")[0].strip() for a, _ in changed] == ["kp", "ki"]
+    assert _gains(f) == (pytest.approx(obj["kp"], rel=1e-5), pytest.approx(obj["ki"], rel=1e-5), 0.0)
+
+    g = _pid_step_copy(tmp_path, "pid.yaml", " kd: $kd,", "")
+    before = g.read_text().splitlines()
+    code, obj, err = _tuned(capsys, g, "--type", "PID")
+    assert code == 0, err
+    assert obj["kd"] > 0.0
+    after = g.read_text().splitlines()
+    assert len(after) == len(before)
+    pid_line = [b for a, b in zip(before, after) if a != b and a.startswith("  pid:")]
+    kd = float(f"{obj['kd']:.6g}")
+    assert pid_line == [f"  pid:   {{kd: {kd!r}, type: PID, kp: $kp, ki: $ki, N: 100.0, "
+                        f"integrator: forward_euler, filter_method: forward_euler}}"]
+    assert _gains(g) == tuple(pytest.approx(obj[k], rel=1e-5) for k in ("kp", "ki", "kd"))
+
+    block = ("  pid:                 # the controller\n    type: PID         # parallel form\n    kp: $kp\n"
+             "    ki: $ki\n    N: 100.0\n")
+    h = _pid_step_copy(tmp_path, "block.yaml", PID_LINE + "\n", block)
+    before = h.read_text()
+    code, obj, err = _tuned(capsys, h, "--type", "PID")
+    assert code == 0, err
+    after = h.read_text()
+    assert "# the controller\n    kd: " in after and "    type: PID         # parallel form\n" in after
+    assert len(after.splitlines()) == len(before.splitlines()) + 1
+    assert _gains(h) == tuple(pytest.approx(obj[k], rel=1e-5) for k in ("kp", "ki", "kd"))
+
+
+MERGED = "x-pid: &pid {type: PID, kp: 2.0, ki: 1.0, kd: 0.05, N: 100.0, filter_method: forward_euler}\nblocks:\n"
+
+
+def test_write_refuses_a_gain_set_through_a_merge_key(tmp_path, capsys):
+    f = _pid_step_copy(tmp_path, "merge.yaml", "blocks:\n", MERGED)
+    f.write_text(f.read_text().replace(PID_LINE, "  pid:   {<<: *pid, integrator: forward_euler}"))
+    before = f.read_bytes()
+    line = 1 + f.read_text().splitlines().index("  pid:   {<<: *pid, integrator: forward_euler}")
+    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--write")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert f"kp of pid is set through the merge key `<<: *pid` at {f}:{line}" in err
+    assert "edit the anchor &pid" in err and "write kp in the block" in err
+    assert f.read_bytes() == before
+    # $name in the anchor: the number is the diagram's parameter, which is written as usual
+    g = _pid_step_copy(tmp_path, "merge_params.yaml", "blocks:\n", MERGED.replace("kp: 2.0, ki: 1.0, kd: 0.05",
+                                                                                  "kp: $kp, ki: $ki, kd: $kd"))
+    g.write_text(g.read_text().replace(PID_LINE, "  pid:   {<<: *pid, integrator: forward_euler}"))
+    code, obj, err = _tuned(capsys, g)
+    assert code == 0, err
+    assert _gains(g) == tuple(pytest.approx(obj[k], rel=1e-5) for k in ("kp", "ki", "kd"))
+
+
+def test_write_keeps_crlf_line_endings(tmp_path, capsys):
+    f = _pid_step_copy(tmp_path, "crlf.yaml", newline="\r\n")
+    before = f.read_bytes()
+    code, obj, err = _tuned(capsys, f, "--type", "PID")
+    assert code == 0, err
+    after = f.read_bytes()
+    assert after.count(b"\r\n") == after.count(b"\n") == before.count(b"\r\n")
+    old_lines, new_lines = before.split(b"\r\n"), after.split(b"\r\n")
+    changed = {a: b for a, b in zip(old_lines, new_lines) if a != b}
+    assert set(changed) == {b"  kp: 2.0", b"  ki: 1.0", b"  kd: 0.05"} and len(old_lines) == len(new_lines)
+    for old, new in changed.items():
+        key = old.split(b":")[0].strip().decode()
+        assert new.startswith(f"  {key}: ".encode())
+        assert float(new.split(b":")[1]) == pytest.approx(obj[key], rel=1e-5)
+    assert _gains(f) == tuple(pytest.approx(obj[k], rel=1e-5) for k in ("kp", "ki", "kd"))
