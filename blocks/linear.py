@@ -420,8 +420,10 @@ class LTI(Block):
 
     def configure(self, dt):
         cached = self._by_dt.get(dt)
+        key = None
         if cached is None:               # the same system discretized by another LTI block (a sweep's reloads)
-            cached = _DISCRETIZED.get(self._discretization_key(dt))
+            key = self._discretization_key(dt)
+            cached = _DISCRETIZED.get(key)
         if cached is not None:           # compiled at this sample time before: the kernels are still valid
             self.__dict__.update(cached)
             self._by_dt[dt] = cached
@@ -447,7 +449,7 @@ class LTI(Block):
         self.generated_source = _lti_kernels(A, B, C, D, self.n_inputs == 1, self.n_outputs == 1)
         self._build()
         self._by_dt[dt] = {k: self.__dict__[k] for k in self._COMPILED}
-        _DISCRETIZED[self._discretization_key(dt)] = self._by_dt[dt]
+        _DISCRETIZED[key] = self._by_dt[dt]
         while len(_DISCRETIZED) > _DISCRETIZED_MAX:
             _DISCRETIZED.pop(next(iter(_DISCRETIZED)))
 

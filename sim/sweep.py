@@ -274,23 +274,19 @@ def load_sweep(path) -> tuple[SweepFile, Path]:
 def _keys_exist(spec: "SweepFile", diagram: Path, src) -> None:
     """A swept key must name a value already in the diagram as the loader composes it (its ``extends:`` base
     merged in; ``subsystems.NAME...`` in the file or library defining NAME): a typo would sweep nothing, silently."""
-    from .errors import did_you_mean
     from .loader import compose
+    from .loader.overrides import missing_key, no_key_message
     top, defined = compose(diagram)
     section = "grid" if spec.grid is not None else "sample"
     for key in (spec.grid or spec.sample.ranges):
         parts = key.split(".")
         # a library holds its subsystems under the same key path as the file itself
         owner = defined.get(parts[1], top) if len(parts) > 2 and parts[0] == "subsystems" else top
-        node = owner.data
-        for i, part in enumerate(parts):
-            if not isinstance(node, dict) or part not in node:
-                opts = list(node) if isinstance(node, dict) else []
-                under = ".".join(parts[:i]) or "the top level"
-                kp = (section, key) if section == "grid" else (section, "ranges", key)
-                raise UserError(f"{Path(owner.path).name} has no key {part!r} under {under}"
-                                f"{did_you_mean(part, opts, cutoff=0.5)}", src.where(kp))
-            node = node[part]
+        gap = missing_key(owner.data, parts)
+        if gap is not None:
+            kp = (section, key) if section == "grid" else (section, "ranges", key)
+            raise UserError(f"{Path(owner.path).name} has {no_key_message(parts, *gap, top='the top level')}",
+                            src.where(kp))
 
 
 def points(spec: SweepFile) -> list[dict]:

@@ -66,9 +66,9 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     if raw_subsystems:
         resolved["subsystems"] = raw_subsystems
     d.source = resolved
-    flat = _check(d, src)
-    _load_checks(d, flat, resolved.get("checks"), src)
-    d.plot = _load_plot(flat, d.log, resolved.get("plot"), src)
+    flat, logged = _check(d, src)
+    _load_checks(d, flat, logged, resolved.get("checks"), src)
+    d.plot = _load_plot(flat, logged, resolved.get("plot"), src)
     return d
 
 
@@ -89,24 +89,22 @@ def _check_run_settings(spec, src: Source) -> None:
 
 
 def _check(d: Diagram, src: Source):
-    """Flatten (wires, shapes, loops) and resolve the log patterns now, so a bad file fails at load time."""
+    """Flatten (wires, shapes, loops) and resolve the log patterns now, so a bad file fails at load time:
+    (the flat diagram, the logged signal names)."""
+    from ..engine import select_signals
     try:
         flat = d.flatten()
     except UserError as e:
         raise (e if e.where else e.at(src.path)) from None
-    if d.log is not None:
-        from ..engine import select_signals
-        try:
-            select_signals(flat, d.log)
-        except UserError as e:
-            raise e.at(src.where(("log",))) from None
-    return flat
+    try:
+        return flat, select_signals(flat, d.log)
+    except UserError as e:
+        raise e.at(src.where(("log",))) from None
 
 
-def _load_checks(d: Diagram, flat, raw, src: Source) -> None:
+def _load_checks(d: Diagram, flat, logged: list[str], raw, src: Source) -> None:
     """Parse ``checks:`` (sim.checks) and require every signal a check reads to be logged."""
     from ..checks import parse_checks, validate_signals
-    from ..engine import select_signals
     d.checks = parse_checks(raw, src.where)
     if not d.checks:
         return
@@ -115,17 +113,14 @@ def _load_checks(d: Diagram, flat, raw, src: Source) -> None:
         block, _, port = flat.resolve_output(name).rpartition(".")
         b = flat.blocks.get(block)
         return None if b is None or port not in b.outputs else b.outputs[port].shape
-    validate_signals(d.checks, select_signals(flat, d.log), shape, src.where)
+    validate_signals(d.checks, logged, shape, src.where)
 
 
-def _load_plot(flat, log, raw, src: Source) -> dict[str, list[str]]:
+def _load_plot(flat, logged: list[str], raw, src: Source) -> dict[str, list[str]]:
     """``plot:`` -> scope -> the logged signal names it draws (its patterns matched against what ``log:`` keeps)."""
     if not raw:
         return {}
     from fnmatch import fnmatchcase
-
-    from ..engine import select_signals
-    logged = select_signals(flat, log)
     scopes = {}
     for scope, patterns in raw.items():
         single = isinstance(patterns, str)

@@ -24,14 +24,31 @@ def parse_override(item: str) -> tuple[str, list[str], object]:
     return key, parts, parse_value(raw, f"--set {key}")
 
 
+def missing_key(data, parts) -> tuple[int, list] | None:
+    """Where the key path ``parts`` leaves ``data``: (index of the first part not found, the keys there), or None
+    when every part exists. Shared by ``--set`` and the sweeps' key check, so both name a missing key alike."""
+    node = data
+    for i, part in enumerate(parts):
+        if not isinstance(node, dict) or part not in node:
+            return i, (list(node) if isinstance(node, dict) else [])
+        node = node[part]
+    return None
+
+
+def no_key_message(parts, i: int, options: list, prefix: tuple = (), top: str = "the file") -> str:
+    """``no key 'x' under a.b; did you mean y?`` for the missing part ``parts[i]`` (``top``: the name of the
+    outermost level)."""
+    under = ".".join(list(prefix) + list(parts[:i])) or top
+    return f"no key {parts[i]!r} under {under}{did_you_mean(parts[i], options, cutoff=0.5)}"
+
+
 def set_path(data: dict, key: str, parts: list[str], value, prefix: tuple = ()) -> None:
     """``data[parts[0]]...[parts[-1]] = value``; every mapping on the way must exist (``prefix``: for messages)."""
+    gap = missing_key(data, parts[:-1])
+    if gap is not None:
+        raise UserError(f"--set {key}: {no_key_message(parts, *gap, prefix=prefix)}")
     node = data
-    for i, part in enumerate(parts[:-1]):
-        if not isinstance(node, dict) or part not in node:
-            opts = list(node) if isinstance(node, dict) else []
-            where = ".".join(list(prefix) + parts[:i]) or "the file"
-            raise UserError(f"--set {key}: no key {part!r} under {where}{did_you_mean(part, opts, cutoff=0.5)}")
+    for part in parts[:-1]:
         node = node[part]
     if not isinstance(node, dict):
         raise UserError(f"--set {key}: {'.'.join(list(prefix) + parts[:-1])} is not a mapping")
