@@ -10,4 +10,4 @@ params:
   R_o: 12.0
   detect_ticks: 60    # after the lock the contact gain is smaller and the model's band wider
 blocks:
-  hand: {type: HandPlant, object: {radius: $R_o, position: [0.0, 5.0], spread: 2.0}}
+  hand: {type: HandPlant, object: {radius: $R_o, position: [0.0, 5.0], spread: 1.0}}

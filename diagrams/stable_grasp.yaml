@@ -12,7 +12,7 @@ params:
   P_approach: 52.0    # mm, Phase 1 setpoint of every finger
   A_approach: 20.0    # deg, rotation of fingers 1 and 3 during Phases 1-2
   F2: 10.0            # N, the user-set force of finger 2 in Phase 3
-  grip: 3.0           # N, finger 2's force while fingers 1 and 3 rotate to their targets (.inf: F2 at once)
+  grip: 0.5           # N, finger 2's force while fingers 1 and 3 rotate to their targets (.inf: F2 at once)
   align_tol: 2.0      # deg, ... until both are this close for 50 ms (or 1 s has passed), then
   align_timeout: 1.0  # s
   F2_ramp: 0.5        # s, the force rises from the grip to F2 over this time (docs/grasp.md)
@@ -25,6 +25,7 @@ params:
   kp_F: 1.5           # V/N        force loop (Eq. 12), Phase 3 (docs/grasp.md: why not 0.1 or 0.5)
   ki_F: 0.6           # V/(N s)
   u_min_F: -0.3       # V, lower limit of the force loop: the fingers give way slowly (docs/grasp.md)
+  u_min_align: -1.0   # V, ... and faster while the rotations align (before the ramp)
   kp_A: ${radians(30)}     # V/deg      angle loop (Eq. 13): 30 V/rad (docs/grasp.md: why not 10)
   ki_A: ${radians(15)}     # V/(deg s)  15 V/(rad s)
   kd_A: ${radians(0.2)}    # V s/deg    0.2 V s/rad
@@ -37,13 +38,13 @@ blocks:
   squeeze: {type: SqueezeSchedule, grip: $grip, tol: $align_tol, hold: 0.05, timeout: $align_timeout, ramp: $F2_ramp}
   finger1: {type: fingertip_controller, model: models/finger1.npz, finger: 1, P_approach: $P_approach,
             kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F,
-            u_min_F: $u_min_F, hold_gain: $hold_gain}
+            u_min_F: $u_min_F, u_min_align: $u_min_align, hold_gain: $hold_gain}
   finger2: {type: fingertip_controller, model: models/finger2.npz, finger: 2, P_approach: $P_approach,
             kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F,
-            u_min_F: $u_min_F, hold_gain: $hold_gain}
+            u_min_F: $u_min_F, u_min_align: $u_min_align, hold_gain: $hold_gain}
   finger3: {type: fingertip_controller, model: models/finger3.npz, finger: 3, P_approach: $P_approach,
             kp_pos: $kp_pos, ki_pos: $ki_pos, kp_F: $kp_F, ki_F: $ki_F,
-            u_min_F: $u_min_F, hold_gain: $hold_gain}
+            u_min_F: $u_min_F, u_min_align: $u_min_align, hold_gain: $hold_gain}
   angle1: {type: angle_controller, A_approach: $A_approach, kp: $kp_A, ki: $ki_A, kd: $kd_A}
   angle3: {type: angle_controller, A_approach: $A_approach, kp: $kp_A, ki: $ki_A, kd: $kd_A}
   lift: {type: OnDelay, delay: $lift_after, threshold: 2.5}     # phase 3 held for lift_after s
@@ -95,6 +96,9 @@ wires:
   - angle3.ref -> squeeze.ref3
   - F2.y -> squeeze.F2
   - squeeze.F -> vf.F2
+  - squeeze.aligned -> finger1.aligned
+  - squeeze.aligned -> finger2.aligned
+  - squeeze.aligned -> finger3.aligned
   - vf.Fd1 -> finger1.F_d
   - vf.Fd2 -> finger2.F_d
   - vf.Fd3 -> finger3.F_d

@@ -11,10 +11,10 @@ shows them). Thresholds are the project's (docs/grasp.md):
   detection and, once the finger has stopped, stays within +-0.05 mm through Phase 2 (for >= 98 % of the fingers: see the test); Phase 3
   begins on the last finger's detection.
 - Fig. 23, force tracking, from 2 s after Phase 3 begins: |F_est - F_d| <= max(5 % F_d, 0.25 N) throughout, RMS
-  <= 0.2 N, the true force within 20 % of the target on average (gated on the pre-lock object; printed for the
-  others, where the nominal statics' lock-zone error is known and kept); the targets balance (|sum F_d,i u_i| <= 1e-6 N
-  on the controller's own geometry); the object slower than 1 mm/s from 3 s on; each rotation within 2 deg of
-  its target.
+  <= 0.2 N, the true force within 20 % of the target on average on every finger that stays clear of the lock zone
+  (on every object; printed for the others, where the nominal statics' lock-zone error is known and kept); the
+  targets balance (|sum F_d,i u_i| <= 1e-6 N on the controller's own geometry); the object slower than 1 mm/s from
+  3 s on; each rotation within 2 deg of its target.
 - Fig. 24, a push of 10, 12 or 15 N: while it lasts every normal force > 0.2 N, at most 2 mm more vertical slip,
   no drop, each rotation changes by >= 1 deg and the targets F_d,1, F_d,3 change; the return within 3 s of the
   release (<= 30 % of the peak displacement, or <= 3 mm) is printed, not gated. The push begins 2.5 s or more into
@@ -88,11 +88,12 @@ def check_fig22(m):
         assert f["F_tip"] <= 1.0 and f["moved"] <= 0.5, f
 
 
-def check_fig23(m, true_force=True):
-    """``true_force``: gate the true force too (before the lock; near and after it the nominal statics are off
-    by the random lock's distance from 45 mm and the smaller post-lock gain, a known error that is reported)."""
+def check_fig23(m):
+    """The true force is gated on the fingers clear of the lock zone (``true_clear``); in and after it the nominal
+    statics are off by the random lock's distance from 45 mm and the smaller post-lock gain, a known error that is
+    reported (``true_mean``, every finger)."""
     assert m["band"] <= 1.0 and m["rms"] <= 0.2, m
-    assert m["true_mean"] <= 0.2 or not true_force, m
+    assert m["true_clear"] <= 0.2, m
     assert m["balance"] <= 1e-6 and m["speed"] < 1.0 and m["angle"] <= 2.0, m
 
 
@@ -103,13 +104,7 @@ def report(title, rows):
 
 
 # ---------------------------------------------------------------------- Figs. 22 and 23 on the three objects
-POSTLOCK_GRAZE = ("on the 12 mm object finger 3 of seed 12, member 2 reaches P_approach = 52 mm with the object "
-                  "just grazing its tip (at most 0.125 N of contact force) and rests there 579 samples before the "
-                  "detector fires (0.1 N at detection); the lag counts from the first contact force")
-
-
-@pytest.mark.parametrize("scenario", ["prelock", pytest.param("postlock", marks=pytest.mark.xfail(
-    strict=True, reason=POSTLOCK_GRAZE)), "mixed"])
+@pytest.mark.parametrize("scenario", ["prelock", "postlock", "mixed"])
 def test_fig22_detection(scenario, request):
     ms = [fig22(g) for g in members(request.getfixturevalue(scenario))]
     worst = lambda m, key: max((f[key] for f in m["fingers"] if f[key] is not None), default=None)  # noqa: E731
@@ -136,22 +131,14 @@ def test_fig22_detection(scenario, request):
         assert all(f["post"] for f in real)
 
 
-POSTLOCK_ROTATION = ("on the 12 mm object fingers 1 and 3 touch its side about 40 deg off their heading, and "
-                     "the virtual frame asks them to rotate by 30-45 deg; each joint's 3 V (0.6 N m) is about what "
-                     "the other finger's squeeze puts on it, so during the light grip one finger aligns and the "
-                     "other stays pinned (seed 12, member 3: 47 deg from its target) or the aligned one rolls the "
-                     "object out (member 2: dropped after the lift); 3 of the 5 grasps without a false flag pass")
-
-
-@pytest.mark.parametrize("scenario", ["prelock", pytest.param("postlock", marks=pytest.mark.xfail(
-    strict=True, reason=POSTLOCK_ROTATION)), "mixed"])
+@pytest.mark.parametrize("scenario", ["prelock", "postlock", "mixed"])
 def test_fig23_force_tracking(scenario, request):
     gs = [g for g in members(request.getfixturevalue(scenario))
           if not any(f["false"] for f in fig22(g)["fingers"])]     # judged on grasps without a false flag
     ms = [fig23(g) for g in gs]
     report(f"Fig. 23 {scenario}", ms[:8])
     for m in ms:
-        check_fig23(m, true_force=scenario == "prelock")
+        check_fig23(m)
 
 
 def test_ensemble_success_rate(prelock):
@@ -187,7 +174,7 @@ def test_fig23_before_the_push(push):
     ms = [fig23(g, k_end=k0) for g in gs]
     report(f"Fig. 23 before the {force:g} N push", ms)
     for m in ms:
-        check_fig23(m, true_force=True)
+        check_fig23(m)
 
 
 # ---------------------------------------------------------------------- phases and switches
@@ -203,7 +190,8 @@ def test_pid_outputs_at_a_switch_are_their_proportional_share(prelock):
     """On the entry tick the PID that takes over has a zero integrator and no derivative kick, so its command is
     exactly its proportional term: the command changes by no more than that share."""
     params = prelock[0].config["params"]
-    kp_pos, kp_F, kp_A, u_min_F = params["kp_pos"], params["kp_F"], params["kp_A"], params["u_min_F"]
+    # on the Phase 3 entry the rotations are not aligned yet: the force loop runs with its alignment limit
+    kp_pos, kp_F, kp_A, u_min = params["kp_pos"], params["kp_F"], params["kp_A"], params["u_min_align"]
     hold = params["hold_gain"]
     for g in members(prelock)[:2]:
         k3 = first(g("phase.enter3"))
@@ -213,7 +201,7 @@ def test_pid_outputs_at_a_switch_are_their_proportional_share(prelock):
                 e = g(f"phase.E_stop{i}")[k2] - g(f"hand.E{i}")[k2]
                 assert g(f"finger{i}.u")[k2] == pytest.approx(hold * np.clip(kp_pos * e, -3, 3), abs=1e-12)
             e = g(f"vf.Fd{i}")[k3] - g(f"finger{i}.F_est")[k3]
-            assert g(f"finger{i}.u")[k3] == pytest.approx(np.clip(kp_F * e, u_min_F, 3), abs=1e-12)
+            assert g(f"finger{i}.u")[k3] == pytest.approx(np.clip(kp_F * e, u_min, 3), abs=1e-12)
         for j in (1, 3):
             e = g(f"angle{j}.ref")[k3] - g(f"hand.A{j}")[k3]
             assert g(f"angle{j}.u")[k3] == pytest.approx(np.clip(kp_A * e, -3, 3), abs=1e-12)

@@ -28,7 +28,9 @@ subsystems:
       kp_F: 1.5                   # V/N         (Eq. 12; docs/grasp.md)
       ki_F: 0.6                   # V/(N s)
       u_max: 3.0                  # V
-      u_min_F: -0.3               # V, the force loop's lower limit: a slow retreat (docs/grasp.md)
+      u_min_F: -0.3               # V, the force loop's lower limit once aligned: a slow retreat (docs/grasp.md)
+      u_min_align: -1.0           # V, its lower limit while fingers 1 and 3 still rotate (`aligned` false): the
+                                  # screws back off faster, so the tips can slide round the object (docs/grasp.md)
       hold_gain: 0.0              # Phase 2 command = hold_gain x the position loop's (0: the self-locking screw
                                   # holds the finger where it stopped; 1: the loop pulls it back to E_stop)
       est_N: 10                   # samples averaged by Algorithm 3
@@ -42,9 +44,10 @@ subsystems:
       L: [det.L, est.L]
       phase: [ref.phase, sel.phase]
       E_stop: [ref.u2, ref.u3]
-      F_d: force.r
+      F_d: [force.r, align.r]
       enter2: pos.reset
-      enter3: force.reset
+      enter3: [force.reset, align.reset]
+      aligned: stage.control
     outputs:
       u: sel.y
       contact: det.contact
@@ -62,6 +65,9 @@ subsystems:
             anti_windup: clamping}
       force: {type: PID, kp: $kp_F, ki: $ki_F, kd: 0.0, N: null, lower: $u_min_F, upper: $u_max,
               anti_windup: clamping}
+      align: {type: PID, kp: $kp_F, ki: $ki_F, kd: 0.0, N: null, lower: $u_min_align, upper: $u_max,
+              anti_windup: clamping}                # the same loop while the rotations align, a faster retreat
+      stage: {type: Switch, threshold: 0.5}         # force loop: `force` once aligned, `align` before
       hold: {type: Gain, k: $hold_gain}                 # Phase 2 "stop"
       sel: {type: PhaseSelect, n_inputs: 3}             # command: position, hold, force
     wires:
@@ -69,10 +75,13 @@ subsystems:
       - approach.y -> ref.u1
       - ref.y -> pos.r
       - est.F -> force.y
+      - est.F -> align.y
       - pos.u -> sel.u1
       - pos.u -> hold.u
       - hold.y -> sel.u2
-      - force.u -> sel.u3
+      - force.u -> stage.u1
+      - align.u -> stage.u2
+      - stage.y -> sel.u3
 
   angle_controller:
     params:
