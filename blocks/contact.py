@@ -26,6 +26,10 @@ docs/method.md section 3 states these conventions and why. Conventions (the pape
   tEps (a guaranteed superset of the tEps-ball in the 3x3 block), check round 1 on the candidate count, then exact
   counting with early exit.
 - Non-finite real-time inputs give contact = True (fail-safe: the finger stops).
+- **Side** (the detector's ``side``): ``both`` (default, the paper's form) flags any reading outside the band of D;
+  ``above`` does not flag one that lies below the band: iL < F(iE), F(iE) = the smallest iL of the D points with
+  |iE_D - iE| <= rE = floor(R / A) (the E reach of the tEps disc; no such point: nothing is below). A contact only
+  raises L, so it never produces such a reading. Readings outside the box (non-finite, far) stay contact.
 """
 
 from __future__ import annotations
@@ -510,6 +514,23 @@ class Grid:
         return True
 
 
+SIDES = ("both", "above")
+
+
+def lower_envelope(U: np.ndarray, lat: Lattice, R: int, box) -> np.ndarray:
+    """The ``above`` side's floor: F[iE - e_lo], iE = e_lo .. e_hi (the box of D), is the smallest iL of the D
+    points with |iE_D - iE| <= R // A (A |dIE| <= R: the E reach of the tEps disc); a reading is below the band iff
+    iL < F. Where no D point lies in that strip, F = l_lo - 1: nothing there is below the band. int64, exact."""
+    e_lo, e_hi, l_lo, l_hi = box
+    rE = R // lat.A
+    empty = l_hi + 1
+    col = np.full(e_hi - e_lo + 1 + 2 * rE, empty, dtype=np.int64)     # column minima, padded by rE each side
+    np.minimum.at(col, U[:, 0] - e_lo + rE, U[:, 1])
+    F = np.lib.stride_tricks.sliding_window_view(col, 2 * rE + 1).min(axis=1)
+    F[F == empty] = l_lo - 1
+    return F
+
+
 # ---------------------------------------------------------------------- the model
 class ContactModel:
     """A per-finger contact model: Algorithm 1 fits (tEps, tMinPts) on non-contact data D; Algorithm 2 answers.
@@ -762,7 +783,11 @@ class ContactDetector(Block):
     """Algorithm 2: fingertip contact from the lead-screw position E and the load cell L (docs/method.md section 3).
 
     Contact is True when (E, L), rounded to the model's lattice, has fewer than tMinPts points of D within tEps
-    (count rule as fitted). D is never modified.
+    (count rule as fitted). D is never modified. With ``side: above``, such a reading is not contact when it lies
+    below the band: its lattice iL is less than the iL of every D point whose E lies within tEps of its E
+    (|iE_D - iE| <= floor(tEps / dE); at least one such point). A fingertip contact only raises L, so it cannot
+    produce such a reading (a low load-cell sample does). Readings outside the box of D (NaN, inf, far values) are
+    contact either way.
 
     Parameters
     ----------
@@ -772,13 +797,16 @@ class ContactDetector(Block):
         Once contact, stay contact until the ``reset`` input is True (default False: the paper's stateless form).
     index : str
         ``table`` (precomputed lattice table, default) or ``grid`` (the paper's candidate grid + exact count).
+    side : str
+        ``both`` (default, the paper's form: any departure from the band is contact) or ``above`` (a departure
+        below the band is not contact; docs/method.md section 3).
     """
 
     inputs = {"E": Port(unit="mm", doc="lead-screw position"), "L": Port(unit="N", doc="load cell")}
     outputs = {"contact": Port(dtype=bool, feedthrough=("E", "L"), doc="contact detected")}
     path_params = ("model",)     # a relative path in a diagram file is relative to that file
 
-    def __init__(self, model=None, latch=False, index="table"):
+    def __init__(self, model=None, latch=False, index="table", side="both"):
         if model is None:
             raise self.error("model is required (a path to a contact model .npz or a ContactModel)")
         if isinstance(model, (str, Path)):
@@ -791,15 +819,19 @@ class ContactDetector(Block):
         self.model = model
         self.latch = bool(latch)
         self.index = check_choice(self, "index", index, ("table", "grid"))
+        self.side = check_choice(self, "side", side, SIDES)
         if self.latch:
             self.inputs = {**type(self).inputs,
                            "reset": Port(dtype=bool, default=False, doc="clear the latch")}
             self.outputs = {"contact": Port(dtype=bool, feedthrough=("E", "L", "reset"), doc="contact (latched)")}
         m = model
+        # ``above``: the floor F as an int64 array (the ensemble path) and a list of ints (the scalar path)
+        self._floor = lower_envelope(m.U_, m.lattice, m.R_, m.box_) if self.side == "above" else None
+        floor = None if self._floor is None else self._floor.tolist()
         if self.index == "grid":
-            raw = _grid_query(m.grid_, m.lattice.dE, m.lattice.dL, m.box_)
+            raw = _grid_query(m.grid_, m.lattice.dE, m.lattice.dL, m.box_, floor)
         else:
-            raw = m._kernel
+            raw = m._kernel if floor is None else _make_scalar_kernel(m, floor=floor)
         self._raw = raw
         if self.latch:
             self.scalar_output = self._latched_scalar_output
@@ -807,7 +839,7 @@ class ContactDetector(Block):
         elif self.index == "grid":
             self.scalar_output = lambda t, x, E, L: raw(E, L)
         else:
-            self.scalar_output = _make_scalar_kernel(m, block_signature=True)
+            self.scalar_output = _make_scalar_kernel(m, block_signature=True, floor=floor)
 
     def is_stateless(self) -> bool:
         return not self.latch
@@ -821,7 +853,10 @@ class ContactDetector(Block):
         if is_scalar_mode(E) and is_scalar_mode(L):      # in an ensemble one input may still be a float
             c = bool(self._raw(E, L))
             return c or (self.latch and bool(x[0]) and not reset)
-        c = self.model.is_contact(E, L, index=self.index)
+        if self._floor is None:
+            c = self.model.is_contact(E, L, index=self.index)
+        else:
+            c = self._contact_above(E, L)
         if self.latch:
             c = c | (x & ~np.asarray(reset, dtype=bool))
         return c
@@ -834,6 +869,23 @@ class ContactDetector(Block):
             return x
         return self.output(t, x, E, L, reset)
 
+    def _contact_above(self, E, L):
+        """Arrays, ``side: above``: the model's decision (as :meth:`ContactModel.is_contact`), then a reading outside
+        the band is contact unless iL < F(iE); readings outside the box of D are contact."""
+        m = self.model
+        E, L = np.broadcast_arrays(np.asarray(E, dtype=float), np.asarray(L, dtype=float))
+        qE, qL, inside = m.lattice_indices(E, L)
+        if self.index == "grid":
+            g = m.grid_
+            c = np.array([g.contact(a, b) for a, b in zip(qE.ravel().tolist(), qL.ravel().tolist())],
+                         dtype=bool).reshape(E.shape)
+        elif m.T_ <= 0:
+            c = np.zeros(E.shape, dtype=bool)
+        else:
+            c = ~m.table_.noncontact(qE, qL)
+        F = self._floor[np.where(inside, qE - m.box_[0], 0)]       # qE is 0 outside the box: any valid index
+        return (c & (qL >= F)) | ~inside
+
     def _latched_scalar_output(self, t, x, E, L, reset=False):
         if x[0] and not reset:
             return True
@@ -845,9 +897,24 @@ class ContactDetector(Block):
         return x
 
 
-def _grid_query(grid: Grid, dE: float, dL: float, box):
-    """One-point query through the candidate grid, with the table's conventions for NaN, inf and far points."""
+def _grid_query(grid: Grid, dE: float, dL: float, box, floor=None):
+    """One-point query through the candidate grid, with the table's conventions for NaN, inf and far points.
+
+    ``floor``: the ``above`` side's F (a list indexed by iE - e_lo, see :func:`lower_envelope`), or None (``both``).
+    """
     e_lo, e_hi, l_lo, l_hi = box
+
+    if floor is not None:
+        def raw_above(E, L):
+            try:
+                qe = round(E / dE)
+                ql = round(L / dL)
+            except (ValueError, OverflowError):
+                return True
+            if not (e_lo <= qe <= e_hi and l_lo <= ql <= l_hi):
+                return True
+            return grid.contact(qe, ql) and ql >= floor[qe - e_lo]
+        return raw_above
 
     def raw(E, L):
         try:
@@ -861,16 +928,59 @@ def _grid_query(grid: Grid, dE: float, dL: float, box):
     return raw
 
 
-def _make_scalar_kernel(m: ContactModel, block_signature=False):
+def _make_scalar_kernel(m: ContactModel, block_signature=False, floor=None):
     """A closure over the table with every constant bound locally: one query in well under 2 us.
 
-    ``block_signature``: the closure takes (t, x, E, L), the block's ``scalar_output``.
+    ``block_signature``: the closure takes (t, x, E, L), the block's ``scalar_output``. ``floor``: the ``above``
+    side's F (a list indexed by iE - e_lo, see :func:`lower_envelope`), or None (``both``, the paper's form).
     """
     tiles_get = m._tiles.get
     dE, dL = m.lattice.dE, m.lattice.dL
     sh, mask, K = m._sh, m._mask, _KEY
     absent = m.T_ > 0
     e_lo, e_hi, l_lo, l_hi = m.box_
+
+    if floor is not None:
+        # the same lookup; a reading outside the band is contact unless it lies below F (one list index more, on
+        # the contact branch only)
+        def raw_above(E, L):
+            try:
+                qe = round(E / dE)
+                ql = round(L / dL)
+            except (ValueError, OverflowError):
+                return True
+            if not (e_lo <= qe <= e_hi and l_lo <= ql <= l_hi):
+                return True
+            tile = tiles_get(((qe >> sh) << K) + (ql >> sh))
+            if tile is None:
+                if not absent:
+                    return False
+            else:
+                i = ((qe & mask) << sh) | (ql & mask)
+                if (tile[i >> 3] >> (i & 7)) & 1:
+                    return False
+            return ql >= floor[qe - e_lo]
+        if not block_signature:
+            return raw_above
+
+        def raw_above_block(t, x, E, L):
+            try:
+                qe = round(E / dE)
+                ql = round(L / dL)
+            except (ValueError, OverflowError):
+                return True
+            if not (e_lo <= qe <= e_hi and l_lo <= ql <= l_hi):
+                return True
+            tile = tiles_get(((qe >> sh) << K) + (ql >> sh))
+            if tile is None:
+                if not absent:
+                    return False
+            else:
+                i = ((qe & mask) << sh) | (ql & mask)
+                if (tile[i >> 3] >> (i & 7)) & 1:
+                    return False
+            return ql >= floor[qe - e_lo]
+        return raw_above_block
 
     # Two copies of the same few lines on purpose: wrapping one in the other would add a call (~0.1 us) to
     # every query of the 1 kHz loop.
