@@ -660,9 +660,11 @@ class SqueezeSchedule(Block):
     """The user force of Phase 3, staged: a light grip while fingers 1 and 3 rotate to their targets, then a ramp.
 
     At the Phase 3 entry fingers 1 and 3 still point where they approached from, and the virtual frame asks them to
-    rotate. Squeezed at the full force at once, a fingertip pressed against the object's side cannot rotate (the
-    contact force's moment about the rotation axis exceeds the joint's torque) and the grasp settles far from its
-    target. So the force handed to the virtual frame is ``grip`` until both rotations are within ``tol`` of their
+    rotate. Turning a finger moves its tip into the object, so the tip can only slide round it while its screw backs
+    off; squeezed at once (or at a grip of a few N) the force loop's target is met and the screw holds, the rotation
+    stalls and the grasp settles far from its target. So the force handed to the virtual frame is ``grip`` (small:
+    a tip pressed in by its rotation then exceeds its target and the screw gives way; the fingertip controllers also
+    retreat faster until ``aligned``) until both rotations are within ``tol`` of their
     setpoints for ``hold`` s (or ``timeout`` s have passed in Phase 3), then rises linearly to F2 over ``ramp`` s.
     The virtual frame scales all three targets with it, so they balance at every step (docs/grasp.md).
 
@@ -688,7 +690,8 @@ class SqueezeSchedule(Block):
     Parameters
     ----------
     grip : float
-        Force of finger 2 while the fingers rotate, N (>= 0; .inf: no schedule, F = F2).
+        Force of finger 2 while the fingers rotate, N (>= 0; .inf: no schedule, F = F2). Default 0.5: light enough
+        that a tip pressed into the object by its rotation makes its screw back off (docs/grasp.md).
     tol : float
         Rotation error below which a finger counts as aligned, deg (> 0).
     hold : float
@@ -706,7 +709,7 @@ class SqueezeSchedule(Block):
     outputs = {"F": Port(feedthrough=("phase", "F2"), unit="N", doc="the force handed to the virtual frame"),
                "aligned": Port(dtype=bool, feedthrough=("phase",), doc="the rotations have settled: the ramp began")}
 
-    def __init__(self, *, grip: float = 3.0, tol: float = 2.0, hold: float = 0.05, timeout: float = 1.0,
+    def __init__(self, *, grip: float = 0.5, tol: float = 2.0, hold: float = 0.05, timeout: float = 1.0,
                  ramp: float = 0.5):
         self.grip = check_nonnegative(self, "grip", grip, allow_inf=True)
         self.tol = check_positive(self, "tol", tol)
