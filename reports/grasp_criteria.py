@@ -85,7 +85,7 @@ def fig23(g, k_end=None, dt=DT):
     """Force-tracking metrics from SETTLE s after Phase 3 begins to ``k_end`` (default: the end), worst finger:
     band (max |F_est - F_d| / max(5 % F_d, 0.25 N)), rms (N), true_mean and true_max (relative true-force error),
     true_clear (true_mean over the fingers clear of the lock zone: E below LOCK_ZONE from Phase 3 to ``k_end``;
-    0 when there is none), balance (N), speed (object, mm/s, from 3 s on), angle (deg from the rotation target).
+    None when there is none), balance (N), speed (object, mm/s, from 3 s on), angle (deg from the rotation target).
     None without Phase 3."""
     k3 = first(g("phase.phase1") >= 3)
     if k3 is None:
@@ -94,7 +94,7 @@ def fig23(g, k_end=None, dt=DT):
     k_end = k_end or g("phase.phase1").size
     if ks >= k_end:
         return None
-    m = {"band": 0.0, "rms": 0.0, "true_mean": 0.0, "true_max": 0.0, "true_clear": 0.0}
+    m = {"band": 0.0, "rms": 0.0, "true_mean": 0.0, "true_max": 0.0, "true_clear": None}
     for i in (1, 2, 3):
         Fd, Fe, Ft = g(f"vf.Fd{i}")[ks:k_end], g(f"finger{i}.F_est")[ks:k_end], g(f"hand.Ftip{i}")[ks:k_end]
         m["band"] = max(m["band"], float(np.max(np.abs(Fe - Fd) / np.maximum(0.05 * Fd, 0.25))))
@@ -103,7 +103,7 @@ def fig23(g, k_end=None, dt=DT):
         m["true_mean"] = max(m["true_mean"], float(rel.mean()))
         m["true_max"] = max(m["true_max"], float(rel.max()))
         if g(f"hand.E{i}")[k3:k_end].max() < LOCK_ZONE[i - 1]:     # the nominal statics hold only below the lock
-            m["true_clear"] = max(m["true_clear"], float(rel.mean()))
+            m["true_clear"] = max(m["true_clear"] or 0.0, float(rel.mean()))
     m["balance"] = balance_residual(g, k3, k_end)
     xy = g("hand.obj")[:2, k3 + int(round(3.0 / dt)):k_end]
     m["speed"] = float((np.hypot(*(xy[:, 10:] - xy[:, :-10])) / (10 * dt)).max()) if xy.shape[1] > 10 else np.inf
@@ -164,8 +164,9 @@ def fig22_pass(m) -> list[tuple]:
 def fig23_pass(m) -> list[tuple]:
     return [("abs(F_est - F_d) / max(5 % F_d, 0.25 N), worst", m["band"], "<= 1", m["band"] <= 1.0),
             ("RMS F_est - F_d, N, worst finger", m["rms"], "<= 0.2", m["rms"] <= 0.2),
-            ("true force error, mean relative, worst finger clear of the lock zone", m["true_clear"], "<= 0.2",
-             m["true_clear"] <= 0.2),
+            ("true force error, mean relative, worst finger clear of the lock zone",
+             "no such finger" if m["true_clear"] is None else m["true_clear"], "<= 0.2",
+             m["true_clear"] is None or m["true_clear"] <= 0.2),
             ("true force error, mean relative, worst finger (soft)", m["true_mean"], "<= 0.2", m["true_mean"] <= 0.2),
             ("norm of sum F_d,i u_i, N", m["balance"], "<= 1e-6", m["balance"] <= 1e-6),
             ("object speed from 3 s, mm/s", m["speed"], "< 1", m["speed"] < 1.0),

@@ -76,6 +76,12 @@ def test_metrics_from_ground_truth(grasp_run, report):
     true = max(np.mean(np.abs(r[f"hand.Ftip{i}"][ks:kp] / r[f"vf.Fd{i}"][ks:kp] - 1)) for i in (1, 2, 3))
     assert m["fig23"]["rms"] == pytest.approx(rms, rel=1e-9)
     assert m["fig23"]["true_mean"] == pytest.approx(true, rel=1e-9)
+    # ... and on the fingers whose screw stays below its lock zone (the lock mean - 1.3 mm) through Phase 3
+    zone = {1: 44.6 - 1.3, 2: 45.4 - 1.3, 3: 45.0 - 1.3}
+    clear = [np.mean(np.abs(r[f"hand.Ftip{i}"][ks:kp] / r[f"vf.Fd{i}"][ks:kp] - 1)) for i in (1, 2, 3)
+             if np.max(r[f"hand.E{i}"][k3:kp]) < zone[i]]
+    assert clear, "the 30 mm object's grasp has fingers clear of the lock"
+    assert m["fig23"]["true_clear"] == pytest.approx(max(clear), rel=1e-9)
     # the balance through Lami's theorem instead of the vector sum: f_i / sin(angle between the other two) equal
     P = r["vf.P"][:, k3:kp]
     u = [(P - r[f"fk.X{i}"][:, k3:kp]) / np.linalg.norm(P - r[f"fk.X{i}"][:, k3:kp], axis=0) for i in (1, 2, 3)]

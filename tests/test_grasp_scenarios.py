@@ -93,7 +93,7 @@ def check_fig23(m):
     statics are off by the random lock's distance from 45 mm and the smaller post-lock gain, a known error that is
     reported (``true_mean``, every finger)."""
     assert m["band"] <= 1.0 and m["rms"] <= 0.2, m
-    assert m["true_clear"] <= 0.2, m
+    assert m["true_clear"] is None or m["true_clear"] <= 0.2, m
     assert m["balance"] <= 1e-6 and m["speed"] < 1.0 and m["angle"] <= 2.0, m
 
 
@@ -139,6 +139,8 @@ def test_fig23_force_tracking(scenario, request):
     report(f"Fig. 23 {scenario}", ms[:8])
     for m in ms:
         check_fig23(m)
+    if scenario == "postlock":      # every finger touches past its lock: none has its true force gated
+        assert all(m["true_clear"] is None for m in ms)
 
 
 def test_ensemble_success_rate(prelock):
