@@ -21,6 +21,7 @@ subsystems:
       model: models/finger1.npz   # contact model of this finger (relative to the diagram that instantiates it)
       finger: 1                   # which finger's nominal statics the force estimator uses
       latch: true                 # latch the contact and L_challenges from detection (false: the paper's form)
+      side: above                 # contact only raises L: a reading below the band is no contact (both: the paper)
       P_approach: 52.0            # mm, Phase 1 setpoint
       rest: 0.2                   # s at rest before the approach (as when the bends of the contact model were taken)
       kp_pos: 0.5                 # V/mm        (Eq. 11)
@@ -56,7 +57,7 @@ subsystems:
       u_pos: pos.u
       u_force: force.u
     blocks:
-      det: {type: ContactDetector, model: $model, latch: $latch}
+      det: {type: ContactDetector, model: $model, latch: $latch, side: $side}
       est: {type: ForceEstimator, finger: $finger, latch: $latch, N: $est_N, guard: $est_guard,
             weights: $est_weights, shift: $est_shift, start: $est_start, statics: $est_statics}
       approach: {type: Step, step_time: $rest, initial: 0.0, final: $P_approach}
