@@ -22,7 +22,8 @@ docs/method.md section 3 states these conventions and why. Conventions (the pape
   Two indices, both exact: ``table`` (default), a precomputed lattice table of the decision for every lattice point
   within tEps of D, held as 32x32 bit tiles in a dict (pure-Python lookup, well under 2 us a call); tiles absent from
   the table hold no D point within tEps, so they are contact. The table is built from exact integer counts (row
-  prefix sums over the tEps disc). ``grid``, the paper's algorithm literally: a uniform grid with cells of at least
+  prefix sums over the tEps disc); a saved model also stores it, under a digest of D and the parameters, and a
+  load uses it only when every check passes (else it is rebuilt; see ``_stored_table``). ``grid``, the paper's algorithm literally: a uniform grid with cells of at least
   tEps (a guaranteed superset of the tEps-ball in the 3x3 block), check round 1 on the candidate count, then exact
   counting with early exit.
 - Non-finite real-time inputs give contact = True (fail-safe: the finger stops).
@@ -34,6 +35,8 @@ docs/method.md section 3 states these conventions and why. Conventions (the pape
 
 from __future__ import annotations
 
+import hashlib
+import logging
 import math
 import time
 from fractions import Fraction
@@ -50,6 +53,11 @@ COUNT_RULES = ("ge_others", "gt_others", "ge_incl_self")
 _RULE_OFFSET = {"ge_others": 0, "gt_others": 1, "ge_incl_self": -1}
 METHODS = ("fast", "literal")
 FORMAT = "graspsim-contact-model/1"
+#: the stored lattice table's layout; change it whenever LatticeTable's arrays or their meaning change
+TABLE_FORMAT = "graspsim-lattice-table/1"
+#: the model file's optional entries holding the lattice table (older files have none of them)
+TABLE_ENTRIES = ("table_digest", "table_keys", "table_bits", "table_self_counts")
+_log = logging.getLogger("graspsim.contact")
 _MAX_PAIRS = 60_000_000
 _COORD_LIMIT = 2 ** 30
 
@@ -125,6 +133,14 @@ def lattice_points(points, lattice: Lattice, who="ContactModel") -> tuple[np.nda
         raise DataError(f"{who}: need at least 2 distinct points after rounding to the resolution, "
                         f"got {U.shape[0]} (from {P.shape[0]} rows)")
     return U, int(P.shape[0])
+
+
+def _sorted_unique_rows(U: np.ndarray) -> bool:
+    """True iff the rows of the int (n, 2) array U are strictly increasing in lexicographic order (iE, then iL):
+    U is then exactly ``np.unique(U, axis=0)`` (distinct rows in that order). Linear, no copy of U."""
+    e, l = U[:, 0], U[:, 1]
+    e0, e1 = e[:-1], e[1:]
+    return bool(np.all((e0 < e1) | ((e0 == e1) & (l[:-1] < l[1:]))))
 
 
 def _coords(U: np.ndarray, lat: Lattice) -> np.ndarray:
@@ -392,6 +408,14 @@ def _disc_halfwidths(R: int, A: int, B: int):
     return rE, rL, w
 
 
+def _tile_shift(R: int, lat: Lattice) -> int:
+    """log2 of the table's tile side: at least 2**_SH, and no less than the disc's reach on either axis."""
+    sh = _SH
+    while (1 << sh) < max(R // lat.A, R // lat.B):
+        sh += 1
+    return sh
+
+
 class LatticeTable:
     """Exact precomputed decision for every lattice point: tiles of 2**sh x 2**sh bits, bit = 1 <=> not contact.
 
@@ -403,10 +427,7 @@ class LatticeTable:
     def __init__(self, U: np.ndarray, lat: Lattice, R: int, T: int):
         self.R, self.T = R, T
         rE, rL, w = _disc_halfwidths(R, lat.A, lat.B)
-        sh = _SH
-        while (1 << sh) < max(rE, rL):
-            sh += 1
-        self.sh = sh
+        self.sh = sh = _tile_shift(R, lat)
         S = 1 << sh
         ptile = np.column_stack([U[:, 0] >> sh, U[:, 1] >> sh])
         pkey = (ptile[:, 0] << _KEY) + ptile[:, 1]
@@ -455,6 +476,18 @@ class LatticeTable:
             bits_all.append(np.packbits(nonc[keep], axis=1, bitorder="little"))
         self.keys = np.concatenate(keys_all)                     # sorted
         self.bits = np.concatenate(bits_all)
+        self._make_tiles()
+
+    @classmethod
+    def from_arrays(cls, R: int, T: int, sh: int, keys, bits, self_counts) -> "LatticeTable":
+        """A table from its arrays (as stored by ``ContactModel.save``); the caller has checked them."""
+        t = object.__new__(cls)
+        t.R, t.T, t.sh = R, T, sh
+        t.keys, t.bits, t.self_counts = keys, bits, self_counts
+        t._make_tiles()
+        return t
+
+    def _make_tiles(self):
         self.tiles = {k: bytes(b) for k, b in zip(self.keys.tolist(), self.bits)}
 
     def nbytes(self) -> int:
@@ -514,6 +547,93 @@ class Grid:
         return True
 
 
+def table_digest(U: np.ndarray, lat: Lattice, R: int, T: int, t_eps_k: int, t_min_pts: int, count_rule: str,
+                 keys: np.ndarray, bits: np.ndarray, self_counts: np.ndarray) -> str:
+    """sha256 (hex) of one lattice table and of everything it was built from: the table format, every parameter
+    the table depends on (the lattice (dE, dL, A, B), tEps in DeltaEps steps and in base units, tMinPts, the count
+    rule and its threshold, the tile size, the key layout), D's bytes (int64 little-endian, row-major, with its
+    shape), then the table's own arrays (keys, bits, self_counts; dtypes and shapes checked by the caller). A
+    stored table whose digest does not match the file's D, the model's parameters and its own arrays is not used."""
+    h = hashlib.sha256(TABLE_FORMAT.encode())
+    h.update(repr({"resolution": (lat.dE, lat.dL), "A": lat.A, "B": lat.B, "t_eps_k": int(t_eps_k), "R": int(R),
+                   "t_min_pts": int(t_min_pts), "count_rule": count_rule, "T": int(T), "sh": _tile_shift(R, lat),
+                   "min_sh": _SH, "key": _KEY, "D": tuple(U.shape), "keys": tuple(keys.shape),
+                   "bits": tuple(bits.shape), "self_counts": tuple(self_counts.shape)}).encode())
+    for a in (U, keys, self_counts):
+        h.update(np.ascontiguousarray(a, dtype="<i8").tobytes())
+    h.update(np.ascontiguousarray(bits, dtype=np.uint8).tobytes())
+    return h.hexdigest()
+
+
+def _stored_table(stored: dict, model: "ContactModel", U: np.ndarray) -> "LatticeTable | None":
+    """The lattice table held by a model file's entries ``stored`` (name -> array, see TABLE_ENTRIES), or None
+    when it is missing, does not belong to this D and these parameters, or fails a check (the caller rebuilds).
+
+    Checked: the digest (of D, the parameters and the arrays; see :func:`table_digest`); dtypes and shapes (keys int64 (n,), bits uint8 (n, S*S/8),
+    self_counts int64 (|D|,)); keys strictly increasing; no all-zero tile (the builder drops them); every
+    self-count in 1..|D| (a point counts itself); and, for every point p of D, the table says "not contact" at p
+    iff self_count(p) >= the core threshold (the table and the counts agree on D itself)."""
+    why, table = _stored_table_problem(stored, model, U), None
+    if why is None:
+        sh = _tile_shift(model.R_, model.lattice)
+        table = LatticeTable.from_arrays(model.R_, model.T_, sh, stored["table_keys"], stored["table_bits"],
+                                         stored["table_self_counts"])
+        if not np.array_equal(table.noncontact(U[:, 0], U[:, 1]), table.self_counts >= model.T_):
+            why, table = "the table and its self-counts disagree on D", None
+    if table is None:
+        if why == "none in the file":           # a file of the first format, or written without the table
+            model.table_source_ = "built"
+            return None
+        _log.debug("contact model: stored lattice table not used (%s); rebuilding it", why)
+        model.table_source_ = f"rebuilt (stored table not used: {why})"
+        return None
+    model.table_source_ = "stored"
+    return table
+
+
+def _stored_table_problem(stored: dict, model: "ContactModel", U: np.ndarray) -> str | None:
+    """Why the stored table's entries cannot be used (one phrase), or None (see :func:`_stored_table`)."""
+    missing = [k for k in TABLE_ENTRIES if k not in stored]
+    if missing:
+        return "none in the file" if len(missing) == len(TABLE_ENTRIES) else f"missing {', '.join(missing)}"
+    dig, keys, bits, counts = (stored[k] for k in TABLE_ENTRIES)
+    if not all(isinstance(a, np.ndarray) for a in (dig, keys, bits, counts)):
+        return "entries are not arrays"
+    if not (dig.dtype.kind == "U" and dig.ndim == 0):
+        return "the digest is not a string"
+    S = 1 << _tile_shift(model.R_, model.lattice)
+    n = keys.shape[0] if keys.ndim == 1 else -1
+    for name, a, dtype, shape in (("keys", keys, np.dtype(np.int64), (n,)),
+                                  ("bits", bits, np.dtype(np.uint8), (n, S * S // 8)),
+                                  ("self_counts", counts, np.dtype(np.int64), (U.shape[0],))):
+        if a.dtype != dtype or a.shape != shape:
+            return f"{name} is {a.dtype} {a.shape}, expected {dtype} {shape}"
+    want = table_digest(U, model.lattice, model.R_, model.T_, model.t_eps_k_, model.t_min_pts_, model.count_rule,
+                        keys, bits, counts)
+    if str(dig) != want:
+        return "the digest does not match D, the parameters and the table"
+    if n > 1 and not np.all(keys[1:] > keys[:-1]):
+        return "keys not strictly increasing"
+    if n and not bits.any(axis=1).all():
+        return "an empty tile"
+    if counts.min() < 1 or counts.max() > U.shape[0]:
+        return "self-counts out of range"
+    return None
+
+
+def _read_table_entries(z, path) -> dict:
+    """The stored table's entries of an open model file (those present; see TABLE_ENTRIES). An entry that cannot
+    be read without pickle (or at all) is left out, so the table is rebuilt: it is an optional cache."""
+    out = {}
+    for name in TABLE_ENTRIES:
+        if name in z.files:
+            try:
+                out[name] = z[name]
+            except Exception as e:      # an object array (needs pickle), a damaged member
+                _log.debug("%s: stored lattice table entry %s not read (%s: %s)", path, name, type(e).__name__, e)
+    return out
+
+
 SIDES = ("both", "above")
 
 
@@ -554,7 +674,8 @@ class ContactModel:
 
     Learned attributes: ``eps_``, ``min_pts_``, ``t_eps_``, ``t_min_pts_``, ``n_points_`` (distinct lattice points),
     ``n_raw_points_``, ``n_checks_`` (checks the paper's loop makes), ``n_evals_`` (checks actually run),
-    ``fit_seconds_``, ``loo_contact_fraction_`` (Algorithm 2 on D's own points, leave-one-out; docs/method.md section 3, "criterion
+    ``fit_seconds_``, ``table_source_`` (``built`` from D, ``stored``: read from the model file, or ``rebuilt (why)``
+    when the file's table failed a check), ``loo_contact_fraction_`` (Algorithm 2 on D's own points, leave-one-out; docs/method.md section 3, "criterion
     mismatch"), ``index_bytes_``.
     """
 
@@ -589,7 +710,7 @@ class ContactModel:
         self.fit_seconds_ = time.perf_counter() - t0
         return self
 
-    def _set(self, U, n_raw, k, m, n_checks, n_evals, tk=None, tm=None):
+    def _set(self, U, n_raw, k, m, n_checks, n_evals, tk=None, tm=None, stored=None):
         lat = self.lattice
         fe, fp = _exact(self.fos_eps), _exact(self.fos_pts)
         self.U_ = U
@@ -606,11 +727,18 @@ class ContactModel:
         self.n_checks_, self.n_evals_ = int(n_checks), int(n_evals)
         self.R_ = self.t_eps_k_ * lat.M                  # tEps in base units
         self.T_ = threshold(self.t_min_pts_, self.count_rule)
-        self._build_index()
+        self._build_index(stored)
         self._fitted = True
 
-    def _build_index(self):
-        self.table_ = LatticeTable(self.U_, self.lattice, self.R_, self.T_)
+    def _build_index(self, stored=None):
+        """The lattice table: the one stored in the model file (``stored``: its entries, from :meth:`load`) when it
+        passes every check of :func:`_stored_table`, else built from D. ``table_source_`` says which."""
+        table = None if stored is None else _stored_table(stored, self, self.U_)
+        if table is None:
+            if stored is None:
+                self.table_source_ = "built"
+            table = LatticeTable(self.U_, self.lattice, self.R_, self.T_)
+        self.table_ = table
         self._grid = None
         self._tiles = self.table_.tiles
         self._sh = self.table_.sh
@@ -716,6 +844,8 @@ class ContactModel:
     def save(self, path) -> Path:
         from sim.fileio import atomic_writer
         self._need_fit()
+        t = self.table_
+        table = (t.keys.astype(np.int64), t.bits.astype(np.uint8), t.self_counts.astype(np.int64))
         arrays = {
             "format": np.array(FORMAT), "count_rule": np.array(self.count_rule), "method": np.array(self.method),
             "D": self.U_.astype(np.int64), "resolution": np.array(self.resolution, dtype=float),
@@ -723,6 +853,10 @@ class ContactModel:
                               self.n_raw_points_, self.n_checks_, self.n_evals_], dtype=np.int64),
             "floats": np.array([self.fos, self.fos_eps, self.fos_pts,
                                 np.nan if self.eps_max is None else self.eps_max], dtype=float),
+            # the lattice table, so that a load need not rebuild it (optional entries; see _stored_table)
+            "table_digest": np.array(table_digest(self.U_, self.lattice, self.R_, self.T_, self.t_eps_k_,
+                                                  self.t_min_pts_, self.count_rule, *table)),
+            "table_keys": table[0], "table_bits": table[1], "table_self_counts": table[2],
         }
 
         def write(tmp):
@@ -749,6 +883,7 @@ class ContactModel:
                 ints = [int(v) for v in z["ints"]]
                 fl = [float(v) for v in z["floats"]]
                 rule, method = str(z["count_rule"]), str(z["method"])
+                stored = _read_table_entries(z, p)
         except DataError:
             raise
         except Exception as e:
@@ -766,8 +901,9 @@ class ContactModel:
         lim = _COORD_LIMIT // max(model.lattice.A, model.lattice.B)
         if np.abs(D).max() >= lim:
             raise DataError(f"{p}: malformed contact model (lattice indices beyond {lim})")
-        D = np.unique(D, axis=0)
-        model._set(D, n_raw, k, m, n_checks, n_evals, tk, tm)
+        if not _sorted_unique_rows(D):       # a file written by save() is sorted and unique: a linear check
+            D = np.unique(D, axis=0)
+        model._set(D, n_raw, k, m, n_checks, n_evals, tk, tm, stored=stored)
         model.fit_seconds_ = float("nan")
         return model
 

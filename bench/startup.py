@@ -1,0 +1,149 @@
+"""Start-up cost of the contact models: ``ContactModel.load``, the lattice table build and ``sim.load`` of the grasp.
+
+    python bench/startup.py [--repeat 3] [--cli]
+
+Prints, best of ``--repeat`` (the first call too where it differs: it pays the imports):
+
+- per shipped model (diagrams/models/finger1..3.npz): ``ContactModel.load`` as a whole, and its parts measured
+  apart: reading the arrays, ordering D (``np.unique`` and the linear sortedness check that replaces it on a sorted
+  D), building the lattice table from D (what a file without a stored table costs) and adopting the stored one
+  (digest, checks, tile dict); the model's ``table_source_`` says which one the load used;
+- ``sim.load("diagrams/stable_grasp.yaml")`` (three contact detectors among its blocks);
+- with ``--cli``: a whole ``graspsim run`` (no argument: the stable grasp) in a fresh process, wall and CPU time
+  (the child's user + system time), output in a temporary folder.
+
+Every time is also given as a ratio to a reference measured in the same run, a plain Python loop of 1000 float
+multiply-adds (best of 20), so a loaded machine shifts both alike: compare ratios across runs, not seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import sim  # noqa: E402
+from blocks import contact  # noqa: E402
+from blocks.contact import ContactModel, LatticeTable  # noqa: E402
+
+GRASP = ROOT / "diagrams" / "stable_grasp.yaml"
+MODELS = [ROOT / "diagrams" / "models" / f"finger{i}.npz" for i in (1, 2, 3)]
+
+
+def reference_loop() -> float:
+    """Seconds of a plain Python loop of 1000 float multiply-adds (best of 20)."""
+    best = float("inf")
+    for _ in range(20):
+        t0 = time.perf_counter()
+        a = 0.0
+        for i in range(1000):
+            a = a * 0.999 + 1.0
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def best_of(fn, repeat: int):
+    """(best s, first s, last result) of ``repeat`` calls of fn()."""
+    times, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), times[0], out
+
+
+def read_arrays(path):
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def is_sorted_unique(D) -> bool:
+    """The linear check (as ``ContactModel.load`` does it, if this tree has it; else the same test inline)."""
+    f = getattr(contact, "_sorted_unique_rows", None)
+    if f is not None:
+        return f(D)
+    a, b = D[:-1], D[1:]
+    return bool(np.all((a[:, 0] < b[:, 0]) | ((a[:, 0] == b[:, 0]) & (a[:, 1] < b[:, 1]))))
+
+
+def cli_run(repeat: int):
+    """[(wall s, CPU s)] of ``graspsim run`` (no argument) in fresh processes."""
+    code = "import sys; from sim.cli import main; sys.exit(main(sys.argv[1:]))"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeat):
+            r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code, "run", "--quiet", "--out", str(Path(tmp) / "run")],
+                           env=env, check=True, cwd=tmp)
+            wall = time.perf_counter() - t0
+            r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            out.append((wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)))
+    return out
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--cli", action="store_true", help="also time a whole 'graspsim run' in a fresh process")
+    args = ap.parse_args(argv)
+    R = max(1, args.repeat)
+    ref = reference_loop()
+    print(f"reference: 1000 float multiply-adds in Python: {ref * 1e6:.1f} us (best of 20)")
+    print(f"(times: best of {R}; x = ratio to the reference)")
+
+    def show(what, t, first=None):
+        extra = f"   first {first:.3f} s" if first is not None and first > 1.2 * t else ""
+        print(f"  {what:<40} {t:8.4f} s  {t / ref:9.0f} x{extra}")
+
+    total = 0.0
+    for path in MODELS:
+        t_load, first, m = best_of(lambda: ContactModel.load(path), R)
+        total += t_load
+        print(f"{path.name}: {m.n_points_} points, table {m.table_.keys.size} tiles; "
+              f"table source: {getattr(m, 'table_source_', 'built (this tree does not store tables)')}")
+        show("ContactModel.load", t_load, first)
+        t, _, arrays = best_of(lambda: read_arrays(path), R)
+        show("  read the arrays (np.load)", t)
+        D = np.asarray(arrays["D"], dtype=np.int64)
+        t, _, _ = best_of(lambda: np.unique(D, axis=0), R)
+        show("  np.unique(D, axis=0)", t)
+        t, _, ok = best_of(lambda: is_sorted_unique(D), R)
+        show(f"  sortedness check (sorted: {ok})", t)
+        t, _, T = best_of(lambda: LatticeTable(m.U_, m.lattice, m.R_, m.T_), R)
+        show("  build the lattice table from D", t)
+        adopt = getattr(contact, "_stored_table", None)
+        if adopt is not None:
+            t, _, S = best_of(lambda: adopt(arrays, m, m.U_), R)
+            show(f"  adopt the stored table ({'ok' if S is not None else 'rejected'})", t)
+            if S is not None:
+                same = all(np.array_equal(getattr(S, a), getattr(T, a)) for a in ("keys", "bits", "self_counts"))
+                print(f"    stored table == rebuilt table: {same}")
+    print(f"three models: {total:.3f} s  ({total / ref:.0f} x)")
+
+    t, first, _ = best_of(lambda: sim.load(GRASP), R)
+    print("sim.load(diagrams/stable_grasp.yaml):")
+    show("sim.load", t, first)
+
+    if args.cli:
+        runs = cli_run(R)
+        wall, cpu = min(w for w, _ in runs), min(c for _, c in runs)
+        print("graspsim run (stable_grasp.yaml, fresh process, --quiet):")
+        show("wall", wall)
+        show("CPU (user + system)", cpu)
+        print("  all runs (wall, CPU): " + ", ".join(f"({w:.2f}, {c:.2f})" for w, c in runs))
+
+
+if __name__ == "__main__":
+    main()
