@@ -22,10 +22,10 @@ docs/method.md section 3 states these conventions and why. Conventions (the pape
   Two indices, both exact: ``table`` (default), a precomputed lattice table of the decision for every lattice point
   within tEps of D, held as 32x32 bit tiles in a dict (pure-Python lookup, well under 2 us a call); tiles absent from
   the table hold no D point within tEps, so they are contact. The table is built from exact integer counts (row
-  prefix sums over the tEps disc); a saved model also stores it, under a digest of D and the parameters, and a
-  load uses it only when every check passes (else it is rebuilt; see ``_stored_table``). ``grid``, the paper's algorithm literally: a uniform grid with cells of at least
-  tEps (a guaranteed superset of the tEps-ball in the 3x3 block), check round 1 on the candidate count, then exact
-  counting with early exit.
+  prefix sums over the tEps disc); a saved model also stores it, under a digest of D, the parameters and the
+  table, and a load uses it only when every check passes (else it is rebuilt; see ``_stored_table``). ``grid``,
+  the paper's algorithm literally: a uniform grid with cells of at least tEps (a guaranteed superset of the
+  tEps-ball in the 3x3 block), check round 1 on the candidate count, then exact counting with early exit.
 - Non-finite real-time inputs give contact = True (fail-safe: the finger stops).
 - **Side** (the detector's ``side``): ``both`` (default, the paper's form) flags any reading outside the band of D;
   ``above`` does not flag one that lies below the band: iL < F(iE), F(iE) = the smallest iL of the D points with
@@ -569,10 +569,10 @@ def _stored_table(stored: dict, model: "ContactModel", U: np.ndarray) -> "Lattic
     """The lattice table held by a model file's entries ``stored`` (name -> array, see TABLE_ENTRIES), or None
     when it is missing, does not belong to this D and these parameters, or fails a check (the caller rebuilds).
 
-    Checked: the digest (of D, the parameters and the arrays; see :func:`table_digest`); dtypes and shapes (keys int64 (n,), bits uint8 (n, S*S/8),
-    self_counts int64 (|D|,)); keys strictly increasing; no all-zero tile (the builder drops them); every
-    self-count in 1..|D| (a point counts itself); and, for every point p of D, the table says "not contact" at p
-    iff self_count(p) >= the core threshold (the table and the counts agree on D itself)."""
+    Checked: dtypes and shapes (keys int64 (n,), bits uint8 (n, S*S/8), self_counts int64 (|D|,)); the digest (of
+    D, the parameters and the arrays; see :func:`table_digest`); keys strictly increasing; no all-zero tile (the
+    builder drops them); every self-count in 1..|D| (a point counts itself); and, for every point p of D, the
+    table says "not contact" at p iff self_count(p) >= the core threshold (the table and its counts agree on D)."""
     why, table = _stored_table_problem(stored, model, U), None
     if why is None:
         sh = _tile_shift(model.R_, model.lattice)
@@ -675,8 +675,8 @@ class ContactModel:
     Learned attributes: ``eps_``, ``min_pts_``, ``t_eps_``, ``t_min_pts_``, ``n_points_`` (distinct lattice points),
     ``n_raw_points_``, ``n_checks_`` (checks the paper's loop makes), ``n_evals_`` (checks actually run),
     ``fit_seconds_``, ``table_source_`` (``built`` from D, ``stored``: read from the model file, or ``rebuilt (why)``
-    when the file's table failed a check), ``loo_contact_fraction_`` (Algorithm 2 on D's own points, leave-one-out; docs/method.md section 3, "criterion
-    mismatch"), ``index_bytes_``.
+    when the file's table failed a check), ``loo_contact_fraction_`` (Algorithm 2 on D's own points,
+    leave-one-out; docs/method.md section 3, "criterion mismatch"), ``index_bytes_``.
     """
 
     def __init__(self, max_pts=20, fos=1.5, fos_eps=None, fos_pts=None, resolution=(0.01, 0.01),
