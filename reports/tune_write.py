@@ -13,7 +13,9 @@ Each gain of the PID block is followed to the value that defines it, across the 
   The chain is followed until it ends at a number, which is replaced;
 - a gain the block does not set yet is added to the block's mapping, first (a comment-keeping text insert), unless
   its tuned value is the block's default (a PI's kd = 0), which the block already has;
-- two gains that end at the same number (``kp: $k, ki: $k``) cannot take different values: refused, naming both;
+- two gains that end at the same number (``kp: $k, ki: $k``) take one value: written when their values as written
+  (6 significant digits) are equal (a P controller's ki = kd = 0 through one ``$zero``), else refused, naming both
+  and their values (after tuning: the values are not known before);
 - a number a block gets through a YAML merge key (``pid: {<<: *pid}``) lives in the anchor, which other mappings
   share: refused, naming the merge key's line; edit the anchor or write the gain in the block;
 - an expression (``${radians(30)}``, ``2*$k``) has no single number to replace: refused, with the file, line and
@@ -132,16 +134,19 @@ def _follow(src, keypath, scopes, chain, key, pid_path) -> Target:
     return _resolve(m.group(1), len(scopes) - 1, scopes, chain, key, pid_path, src.where(keypath))
 
 
-def find_targets(path: Path, pid_path: str) -> dict:
-    """``{gain: Target}`` for kp, ki, kd; refused when two gains end at the same number (they take one value)."""
+def find_targets(path: Path, pid_path: str, values: dict | None = None) -> dict:
+    """``{gain: Target}`` for kp, ki, kd. Two gains that end at the same number take one value: with ``values``
+    (the gains to write, as written) that is refused unless they are equal; without (the check before tuning,
+    when the values are not known yet) it is let through."""
     targets = {k: find_target(Path(path), pid_path, k) for k in GAINS}
-    first = {}
-    for k, t in targets.items():
-        other = first.setdefault((os.path.realpath(t.path), t.keypath), k)
-        if other != k:
-            raise UserError(f"--write: {other} and {k} of {pid_path} both come from {_dotted(t.keypath)}, one number "
-                            f"that cannot hold two different tuned gains; give each gain its own parameter or "
-                            f"number", t.where)
+    if values is not None:
+        first = {}
+        for k, t in targets.items():
+            other = first.setdefault((os.path.realpath(t.path), t.keypath), k)
+            if other != k and values[other] != values[k]:
+                raise UserError(f"--write: {other} and {k} of {pid_path} both come from {_dotted(t.keypath)}, one "
+                                f"number that cannot hold two different tuned gains ({other} = {values[other]:g}, "
+                                f"{k} = {values[k]:g}); give each gain its own parameter or number", t.where)
     return targets
 
 
@@ -197,10 +202,14 @@ def write_gains(path: Path, pid_path: str, kp: float, ki: float, kd: float) -> s
     from ruamel.yaml import YAML
     from sim.fileio import atomic_write_text
     values = {"kp": _round(kp), "ki": _round(ki), "kd": _round(kd)}
-    targets = find_targets(Path(path), pid_path)
+    targets = find_targets(Path(path), pid_path, values)
     defaults = _pid_defaults()
-    files, left_out = {}, []
+    files, left_out, seen = {}, [], set()
     for k, t in targets.items():
+        key = (os.path.realpath(t.path), t.keypath)
+        if key in seen:
+            continue                   # a number shared with a gain before (an equal value): written once
+        seen.add(key)
         if t.exists and _current(t) == values[k]:
             continue                   # already that value: its file is not touched
         if not t.exists and values[k] == defaults[k]:

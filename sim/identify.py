@@ -30,7 +30,8 @@ from .diagram import Diagram
 from .errors import UserError
 
 __all__ = ["PlantModel", "step_test", "fit_step", "relay_test", "RelayResult", "StepExperiment",
-           "replace_block", "ultimate_point", "sampling_made_ultimate_point", "discrete_model", "DELAY_STATES_MAX"]
+           "replace_block", "ultimate_point", "sampling_made_ultimate_point", "discrete_model", "DELAY_STATES_MAX",
+           "NEGLIGIBLE_DEAD_TIME", "negligible_dead_time"]
 
 
 # ---------------------------------------------------------------------- models
@@ -55,16 +56,35 @@ class PlantModel:
     fit: dict = field(default_factory=dict)      # experiment data and the model's response, for reports
 
     def describe(self) -> str:
+        """The model as text; a dead time of 0 (see :data:`NEGLIGIBLE_DEAD_TIME`) prints no factor e^(-L s)."""
         p = self.params
+        dead = _delay_text(p.get("L", self.delay))
         if self.kind == "fopdt":
-            return f"{p['K']:.4g} e^(-{p['L']:.4g} s) / ({p['T']:.4g} s + 1)"
+            return f"{p['K']:.4g}{dead} / ({p['T']:.4g} s + 1)"
         if self.kind == "sopdt":
-            return f"{p['K']:.4g} e^(-{p['L']:.4g} s) / (({p['T1']:.4g} s + 1)({p['T2']:.4g} s + 1))"
+            return f"{p['K']:.4g}{dead} / (({p['T1']:.4g} s + 1)({p['T2']:.4g} s + 1))"
         if self.kind == "integrating":
-            return f"{p['Kv']:.4g} e^(-{p['L']:.4g} s) / (s ({p['T']:.4g} s + 1))"
+            return f"{p['Kv']:.4g}{dead} / (s ({p['T']:.4g} s + 1))"
         if self.sysc is not None:
-            return _tf_text(self.sysc) + (f" e^(-{self.delay:.4g} s)" if self.delay else "")
+            return _tf_text(self.sysc) + _delay_text(self.delay)
         return f"discrete model with {self.sysd.nstates} states at dt = {self.dt:g} s"
+
+
+def _delay_text(L: float) -> str:
+    return f" e^(-{L:.4g} s)" if L else ""
+
+
+#: a fitted dead time under this share of the sample time is none: it is set to exactly 0 (model, fits, text).
+#: On delay-free data a fit leaves L at the optimizer's resolution, not at 0: 2e-21 to 2.1e-6 s at 1 ms
+#: (2.1e-3 of a sample; tests/test_tune.py). Zeroing below a hundredth of a sample changes nothing else: the
+#: discrete model rounds the dead time to whole samples anyway, and the step rules add the zero-order hold's
+#: half sample to L, so the L they see moves by under 2 %, where the artefact itself moved it by 0.4 % at most.
+NEGLIGIBLE_DEAD_TIME = 0.01
+
+
+def negligible_dead_time(L: float, dt: float) -> float:
+    """``L``, or exactly 0.0 when it is under :data:`NEGLIGIBLE_DEAD_TIME` samples of ``dt`` (a fit's artefact)."""
+    return 0.0 if abs(L) < NEGLIGIBLE_DEAD_TIME * dt else float(L)
 
 
 def _tf_text(sys) -> str:
@@ -110,8 +130,11 @@ def model_from_params(kind: str, params: dict, dt: float, source: str = "", fit=
         sysc = control.tf([params["Kv"]], [params["T"], 1.0, 0.0])
     else:
         raise ValueError(kind)
+    params = dict(params)
+    if "L" in params:
+        params["L"] = negligible_dead_time(params["L"], dt)
     L = params.get("L", 0.0)
-    return PlantModel(kind, dict(params), dt, discrete_model(sysc, L, dt, DELAY_STATES_MAX), sysc, L, source,
+    return PlantModel(kind, params, dt, discrete_model(sysc, L, dt, DELAY_STATES_MAX), sysc, L, source,
                       fit or {})
 
 
@@ -306,8 +329,10 @@ def fit_step(exp: StepExperiment, structure: str = "auto") -> PlantModel:
             sol = least_squares(resid, x0, bounds=(lo, hi), x_scale="jac", max_nfev=400)
         except ValueError:
             return
-        rms = float(np.sqrt(np.mean(sol.fun ** 2)))
-        fits[name] = {"params": sol.x.tolist(), "rms": rms, "rel_rms": rms / span}
+        x = sol.x.copy()
+        x[-1] = negligible_dead_time(x[-1], dt)          # L, the last parameter of every shape
+        rms = float(np.sqrt(np.mean(resid(x) ** 2)))
+        fits[name] = {"params": x.tolist(), "rms": rms, "rel_rms": rms / span}
 
     Lmax = 0.9 * t_end
     run_fit("fopdt", _shape_fopdt, [final or span, T0, L0], [-np.inf, dt / 10, 0.0], [np.inf, 100 * t_end, Lmax])

@@ -77,6 +77,17 @@ METHODS = ("margin", "zn-step", "zn-ultimate", "cohen-coon", "simc", "amigo", "i
 ULTIMATE_RULES = ("zn-ultimate", "relay")
 #: a relay cycle shorter than this many samples is the sampling's and the sensor's, not the plant's
 RELAY_MIN_SAMPLES = 10
+
+
+def relay_cycle_too_short(Tu: float, Ts: float) -> bool:
+    """Whether a relay cycle of period ``Tu`` lasts fewer than :data:`RELAY_MIN_SAMPLES` samples of ``Ts``.
+
+    A sampled relay's period is a whole number of samples, measured as a mean of differences of sample times;
+    a cycle of exactly 10 samples can read a rounding error short of 10 Ts and is not short (a relative
+    tolerance of 1e-9)."""
+    return Tu / Ts < RELAY_MIN_SAMPLES * (1.0 - 1e-9)
+
+
 #: the step rules whose gains grow as 1/L (flagged when the model has next to no dead time of its own)
 DELAY_RULES = ("zn-step", "cohen-coon", "amigo", "imc")
 
@@ -927,7 +938,7 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
                 invalid_ultimate = sampling_made_ultimate_point(lm.P) or ""
             if invalid_ultimate:
                 res.valid, res.note = False, invalid_ultimate
-            elif method == "relay" and lm.relay is not None and lm.relay.Tu < RELAY_MIN_SAMPLES * diagram.dt:
+            elif method == "relay" and lm.relay is not None and relay_cycle_too_short(lm.relay.Tu, diagram.dt):
                 res.valid, res.note = False, (
                     f"the relay's cycle lasts {lm.relay.Tu / diagram.dt:.3g} samples (Tu = {lm.relay.Tu:.4g} s): "
                     f"a cycle that short is set by the sampling and the sensor's resolution, not by the plant, so "

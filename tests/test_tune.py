@@ -405,3 +405,88 @@ def test_delay_rules_on_a_model_without_dead_time_of_its_own_are_flagged():
     assert kp == pytest.approx(0.35 / (10.3 * 6e-4)) and kp == pytest.approx(56.6, abs=0.05)
     assert tune.sampling_made_dead_time(loop("integrating", {"Kv": 3.811, "T": 0.03461, "L": 0.002537}), TS) is None
     assert tune.sampling_made_dead_time(loop("sopdt", {"K": 1.0, "T1": 1.0, "T2": 1.0, "L": 0.0}), TS) is None
+
+
+# ---------------------------------------------------------------------- a fitted dead time near zero
+@pytest.mark.parametrize("sysc, kind, text, kw", [
+    (control.tf([2.0], [1.5, 1.0]), "fopdt", "2 / (1.5 s + 1)", {}),
+    (control.tf([1.0], np.polymul([2.0, 1.0], [0.5, 1.0])), "sopdt", "1 / ((2 s + 1)(0.5 s + 1))", {}),
+    (control.tf([4.0], [0.04, 1.0, 0.0]), "integrating", "4 / (s (0.04 s + 1))", {"t_end": 2.0, "t0": 0.2}),
+])
+def test_a_fit_of_delay_free_data_has_no_dead_time_and_prints_none(sysc, kind, text, kw):
+    """Delay-free plants sampled by python-control: the fit's L was the optimizer's leftover (1e-20 to 2.1e-6 s,
+    printed as e^(-2.1e-06 s)); it is exactly 0 in the model, its fits and its text, and the discrete model has
+    no delay states (its order is the plant's)."""
+    m = identify.fit_step(synthetic(sysc, 0.0, **kw))
+    assert m.kind == kind
+    assert m.params["L"] == 0.0 and m.delay == 0.0 and m.fit["fits"][kind]["params"][-1] == 0.0
+    assert m.describe() == text and "e^(" not in m.describe()
+    assert m.sysd.nstates == len(np.ravel(sysc.den[0][0])) - 1
+
+
+def test_a_real_dead_time_still_prints():
+    """Three whole samples (python-control's discrete model of the plant) and a twentieth of a sample (the
+    continuous response sampled by hand, 2 (1 - e^{-(t - L)/0.3})): both recovered and printed."""
+    m = identify.fit_step(synthetic(control.tf([2.0], [1.5, 1.0]), 0.003))
+    assert m.params["L"] == pytest.approx(0.003, rel=1e-3) and "2 e^(-0.003 s) / (1.5 s + 1)" == m.describe()
+    L = 0.05 * TS
+    t = np.arange(4000) * TS
+    y = 2.0 * (1.0 - np.exp(-np.clip(t - 0.5 - L, 0.0, None) / 0.3))
+    m = identify.fit_step(identify.StepExperiment(t, (t >= 0.5 - 1e-9) * 1.0, y, 0.5, 0.0, 1.0, "y"))
+    assert m.kind == "fopdt" and m.params["L"] == pytest.approx(L, rel=0.01) and m.delay == m.params["L"]
+    assert f"e^(-{m.params['L']:.4g} s)" in m.describe() and L > identify.NEGLIGIBLE_DEAD_TIME * TS
+
+
+# ---------------------------------------------------------------------- the relay cycle's validity flag
+DELAY_LOOP = """name: delay-relay
+dt: 1.0e-3
+duration: 1.0
+blocks:
+  ref:   {{type: Constant, value: 1.0}}
+  pid:   {{type: PID, kp: 0.1, ki: 10.0, kd: 0.0}}
+  plant: {{type: LTI, sys: {{tf: [[{K}], {den}], dt: true}}}}
+wires:
+  - ref.y -> pid.r
+  - plant.y -> pid.y
+  - pid.u -> plant.u
+"""
+
+
+@pytest.mark.filterwarnings("ignore:Badly conditioned filter coefficients")   # the fit's 0.1 ms lags, c2d
+@pytest.mark.parametrize("d", [3, 4, 5, 8])
+def test_a_relay_cycle_under_10_samples_is_flagged_and_never_recommended(tmp_path, d):
+    """The plant y_k = K u_{k-d} (a pure delay of d samples, K = 2) under the relay u_k = u0 - sign(y_k - r):
+    u_k = -u_{k-d}, a square wave of period 2 d samples whose first harmonics give |Y1/U1| = K, so by hand
+    Tu = 2 d Ts and Ku = 1/K; python-control's margin of K z^-d says the same (GM 1/K at pi/(d Ts)). d = 3, 4
+    (6 and 8 samples) are under 10: the relay row is invalid, starred, explained, "valid": false in the JSON and
+    not recommended, though it would be if it were valid; d = 5 (10 samples exactly) and 8 are valid."""
+    import dataclasses
+
+    from reports.tuning_report import invalid_notes, methods_table
+    K = 2.0
+    f = tmp_path / f"delay{d}.yaml"
+    f.write_text(DELAY_LOOP.format(K=K, den=[1.0] + [0.0] * d))
+    diagram = sim.load(f)
+    lm = tune.plant_model(diagram, "pid", "relay")
+    gm, _, wpc, _ = control.margin(control.tf([K], [1.0] + [0.0] * d, TS))
+    assert lm.relay.Tu == pytest.approx(2 * d * TS, rel=1e-9) == pytest.approx(2 * math.pi / wpc, rel=1e-9)
+    assert lm.relay.Ku == pytest.approx(1.0 / K, rel=1e-6) == pytest.approx(gm, rel=1e-6)
+    results, _, _ = tune.tune(diagram, "pid", methods=["margin", "zn-ultimate", "relay"], kind="PI", loop=lm)
+    by = {r.method: r for r in results}
+    relay = by["relay"]
+    assert (relay.kp, relay.ki) == pytest.approx((1.0 / K / 3.2, 1.0 / K / 3.2 / (2.2 * 2 * d * TS)), rel=1e-6)
+    assert by["zn-ultimate"].valid             # the ultimate point is the plant's: only the cycle's length flags
+    short = 2 * d < 10
+    assert relay.valid is (not short) and relay.as_json()["valid"] is (not short)
+    _, rows = methods_table(results)
+    assert [row[0] for row in rows] == ["margin", "zn-ultimate", "relay*" if short else "relay"]
+    notes = invalid_notes(results)
+    if short:
+        assert notes == [f"* relay: not recommended, the relay's cycle lasts {2 * d} samples (Tu = {2 * d * TS:g} "
+                         f"s): a cycle that short is set by the sampling and the sensor's resolution, not by the "
+                         f"plant, so the relay rule is outside its validity here"]
+        assert tune.recommend(results)[0].method != "relay"
+        assert tune.recommend([relay])[0] is None
+        assert tune.recommend([dataclasses.replace(relay, valid=True)])[0].method == "relay"
+    else:
+        assert notes == [] and tune.recommend([relay])[0] is relay

@@ -62,6 +62,9 @@ def test_method_all_gives_a_list_and_a_report(all_methods):
     assert [o["method"] for o in objs if not o["valid"]] == ["zn-ultimate", "relay"]
     assert "| zn-ultimate* |" in md and "| relay* |" in md and "made by the sampling" in md
     assert "(imc, PID)" in md
+    # 1/(s + 1)^2 has no dead time: its step-rule description prints none (it read e^(-2.582e-09 s))
+    assert "Step-rule description (sopdt, fitted to the model's step response): 1 / ((1 s + 1)(" in md
+    assert "e^(" not in md
 
 
 def test_report_renders_in_headless_chromium(all_methods, tmp_path):
@@ -305,19 +308,56 @@ def _gains(f):
     return blk.kp, blk.ki, blk.kd
 
 
-def test_write_refuses_two_gains_sharing_one_parameter_before_tuning(tmp_path, capsys, monkeypatch):
+def test_write_refuses_two_gains_sharing_one_parameter_with_different_values(tmp_path, capsys):
+    """kp: $k, ki: $k on a PI: the tuned kp and ki differ, and one number cannot hold both. Refused with the
+    place of params.k, both gains and their values named, the file untouched; the values are the ones the same
+    design gives without --write."""
     f = _pid_step_copy(tmp_path, "shared.yaml", "kp: $kp, ki: $ki", "kp: $k, ki: $k")
     f.write_text(f.read_text().replace("  kp: 2.0\n", "  k: 2.0\n"))
     before = f.read_bytes()
-    import sim.tune
-
-    def no_tuning(*a, **k):
-        raise AssertionError("tuned before refusing")
-    monkeypatch.setattr(sim.tune, "tune", no_tuning)      # the command imports it when it runs
-    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "imc", "--write")
+    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "imc", "--type", "PI", "--write")
     assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert f"{f}:9:3: params.k: --write: kp and ki of pid both come from params.k" in err
+    obj = json.loads(run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "imc", "--type", "PI",
+                             "--json")[1])
+    kp, ki = (float(f"{obj[k]:.6g}") for k in ("kp", "ki"))
+    assert kp != ki and f"(kp = {kp:g}, ki = {ki:g}); give each gain its own parameter or number" in err
     assert f.read_bytes() == before
+
+
+def test_write_puts_equal_gains_into_the_one_parameter_they_share(tmp_path, capsys):
+    """ki: $z, kd: $z on a P design: both tuned values are 0, so params.z (0.5) becomes 0.0, written once; kp goes to
+    params.kp as usual. Only those two lines of the file change."""
+    f = _pid_step_copy(tmp_path, "zero.yaml", "ki: $ki, kd: $kd", "ki: $z, kd: $z")
+    f.write_text(f.read_text().replace("  ki: 1.0\n  kd: 0.05\n", "  z: 0.5\n"))
+    before = f.read_text().splitlines()
+    code, obj, err = _tuned(capsys, f, "--method", "margin", "--type", "P")
+    assert code == 0, err
+    assert obj["ki"] == obj["kd"] == 0.0 and obj["kp"] > 0
+    after = f.read_text().splitlines()
+    kp = float(f"{obj['kp']:.6g}")
+    assert [(a, b) for a, b in zip(before, after) if a != b] == [("  kp: 2.0", f"  kp: {kp!r}"), ("  z: 0.5", "  z: 0.0")]
+    assert _gains(f) == (pytest.approx(obj["kp"], rel=1e-5), 0.0, 0.0)
+
+
+def test_write_gains_shared_by_two_gains_equal_to_the_written_precision(tmp_path):
+    """write_gains itself: kp: $k, ki: $k with values equal to the 6 significant digits written (1.2345671 and
+    1.2345674 both write 1.23457) go to params.k once; 1.2345 and 1.2346 are refused, located, nothing written."""
+    from reports.tune_write import write_gains
+    from sim.errors import UserError
+    f = _pid_step_copy(tmp_path, "shared.yaml", "kp: $kp, ki: $ki", "kp: $k, ki: $k")
+    f.write_text(f.read_text().replace("  kp: 2.0\n", "  k: 2.0\n"))
+    before = f.read_bytes()
+    with pytest.raises(UserError) as e:
+        write_gains(f, "pid", 1.2345, 1.2346, 0.05)
+    assert "kp and ki of pid both come from params.k" in str(e.value) and "(kp = 1.2345, ki = 1.2346)" in \
+        str(e.value) and f"{f}:9:3" in str(e.value.where)
+    assert f.read_bytes() == before
+    msg = write_gains(f, "pid", 1.2345671, 1.2345674, 0.05)
+    assert "kp = 1.23457, ki = 1.23457" in msg
+    text = f.read_text()
+    assert "  k: 1.23457\n" in text and text.count("1.23457") == 1
+    assert _gains(f) == (1.23457, 1.23457, 0.05)
 
 
 def test_write_leaves_out_a_missing_gain_at_its_default_and_inserts_another(tmp_path, capsys):
