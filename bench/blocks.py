@@ -1,7 +1,7 @@
 """Per-tick cost of the force-estimation and grasp blocks, against an empty Python function call measured in the
 same run.
 
-    python bench/blocks.py [--ticks 20000] [--members 1000] [--ens-ticks 500] [--repeat 5]
+    python bench/blocks.py [--ticks 20000] [--members 1000] [--ens-ticks 300] [--repeat 7] [--only WORD]
 
 Each block is called the way the engine's generated loop calls it: for a single run its ``scalar_output`` then its
 ``scalar_update`` (``Block.kernels(1)``) with Python floats/bools, for an ensemble the array kernels on arrays of
@@ -51,6 +51,17 @@ def noisy(level, sd=0.03, q=0.01, seed=0):
     return f
 
 
+def moving(X0, seed, step=1e-3):
+    """A fingertip centre drifting from X0 (mm), a different drift per member: the frame is re-evaluated every
+    tick."""
+    rng = np.random.default_rng(seed)
+
+    def f(k, n):
+        d = step * k * (1.0 + 0.1 * rng.standard_normal((n, 2)))
+        return X0 + d[0] if n == 1 else X0 + d
+    return f
+
+
 def _grasp_inputs():
     """Fingertip centres of a grasp posture (E 41.3 / 33.0 / 41.3 mm, phi 20 deg), from ForwardKinematics."""
     from blocks.grasp import ForwardKinematics
@@ -68,7 +79,13 @@ def _grasp_cases():
     return [
         ("ForwardKinematics", ForwardKinematics,
          {"E1": ramp(41.0, 1e-4), "E2": ramp(33.0, 1e-4), "E3": ramp(41.0, 1e-4), "A1": 20.0, "A3": 20.0}),
+        # every finger inside the lock zone (|E - 45| < 3.6 mm): the smooth minimum's log-add-exp is evaluated
+        ("ForwardKinematics (lock zone)", ForwardKinematics,
+         {"E1": ramp(44.0, 1e-4, 2.0), "E2": ramp(46.0, 1e-4, 2.0), "E3": ramp(45.0, 1e-4, 2.0), "A1": 20.0,
+          "A3": 20.0}),
         ("VirtualFrame", VirtualFrame, {**X, "A1": 20.0, "A3": 20.0, "F2": 5.0}),
+        ("VirtualFrame desired (moving)", lambda: VirtualFrame(angles="desired"),
+         {**{f"X{i}": moving(X[f"X{i}"], i) for i in (1, 2, 3)}, "F2": 5.0}),
         ("PhaseLogic (approach)", PhaseLogic,
          {"contact1": False, "contact2": False, "contact3": False, "E1": ramp(10.0, 0.0118),
           "E2": ramp(10.0, 0.0118), "E3": ramp(10.0, 0.0118), "reset": False}),
@@ -147,18 +164,25 @@ def main(argv=None):
     p.add_argument("--members", type=int, default=1000, help="ensemble size (default 1000)")
     p.add_argument("--ens-ticks", type=int, default=300, help="ticks of the ensemble run (default 300)")
     p.add_argument("--repeat", type=int, default=7, help="best of this many rounds (default 7)")
+    p.add_argument("--only", default=None, help="only the cases whose label contains this (case-insensitive)")
     args = p.parse_args(argv)
+    cases = [c for c in CASES if args.only is None or args.only.lower() in c[0].lower()]
+    if not cases:
+        print(f"bench/blocks.py: --only {args.only!r} matches no case (the cases: "
+              f"{', '.join(c[0] for c in CASES)})", file=sys.stderr)
+        return 2
     print(f"per tick, CPU time, best of {args.repeat} rounds; each block alternates with the reference (an empty "
           f"Python function call in the same loop); ensemble of {args.members}")
     print(f"{'block (path)':34s} {'single us/tick':>14s} {'empty call us':>14s} {'ratio':>7s} "
           f"{'ensemble us/member-tick':>24s}")
-    for label, factory, spec in CASES:
+    for label, factory, spec in cases:
         probe = factory()
         ref_rows = [(0.0,) * len(probe.inputs)] * args.ticks
         one, ref = time_case(factory, spec, args.ticks, 1, args.repeat, ref_rows)
         ens, _ = time_case(factory, spec, args.ens_ticks, args.members, max(3, args.repeat // 2), None)
         print(f"{label:34s} {1e6 * one:14.3f} {1e6 * ref:14.3f} {one / ref:6.1f}x {1e6 * ens / args.members:24.4f}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,6 +1,6 @@
 """Benchmark of the stable grasp (issue 9's speed budget).
 
-    python bench/grasp.py [--members 100] [--repeat 1]
+    python bench/grasp.py [--members 100] [--repeat 3] [--clock wall|cpu] [--ensemble-breakdown] [--top N]
 
 Prints:
 - a single 8 s grasp with the push (diagrams/grasp_push.yaml cut at 8 s: approach, squeeze, lift, the push),
@@ -9,7 +9,9 @@ Prints:
 - a per-block breakdown of one tick of the single run: every block's output and update kernels timed in place
   (the timer's own cost, measured on an empty kernel in the same run, subtracted), in us per tick, with the
   engine's share (the loop and its calls, logging, the NaN guard) as the remainder of the uninstrumented best
-  tick (the timers' calls would otherwise count as the engine's);
+  tick (the timers' calls would otherwise count as the engine's); with ``--ensemble-breakdown`` the same for the
+  ensemble, in us per member-tick; ``--clock cpu`` times both with the thread's CPU time (against the runs' CPU
+  time), for a machine shared with other work;
 - a reference measured in the same run, a hand-written float loop of 1000 multiply-adds, so ratios stay
   meaningful on a busy machine. The budget verdicts are given on the wall time (the gate, on an idle machine),
   on the process's CPU time (close to the wall time of an idle machine when others share the cores) and on the
@@ -82,8 +84,7 @@ def timed_ensemble(n: int):
     return time.perf_counter() - t0, r
 
 
-def _wrap(fn, acc, key):
-    pc = time.perf_counter
+def _wrap(fn, acc, key, pc=time.perf_counter):
 
     def timed(*a):
         t0 = pc()
@@ -93,12 +94,15 @@ def _wrap(fn, acc, key):
     return timed
 
 
-def per_block():
-    """us per tick of every block's kernels in a single push run (timer cost subtracted).
+def per_block(members: int = 1, clock: str = "wall"):
+    """us per tick (per member-tick for an ensemble) of every block's kernels (timer cost subtracted).
 
     The engine runs copies of the blocks it compiles, so the timers go in at the class level: ``Block.kernels``
-    is wrapped for the duration of the run, keyed by each block's path (``Block.name``)."""
+    is wrapped for the duration of the run, keyed by each block's path (``Block.name``). ``members`` 1 is the
+    single push run; more is an ensemble of the stable grasp. ``clock`` "wall" (``time.perf_counter``) or "cpu"
+    (``time.thread_time``: what the machine's other processes take does not count; a costlier timer)."""
     from sim.block import Block
+    pc = time.perf_counter if clock == "wall" else time.thread_time
     acc: dict = {}
     calls: dict = {}
     original = Block.kernels
@@ -107,27 +111,40 @@ def per_block():
         out, upd = original(self, n)
         acc.setdefault(self.name, 0.0)
         calls[self.name] = 1 if upd is None else 2
-        return _wrap(out, acc, self.name), (None if upd is None else _wrap(upd, acc, self.name))
+        return _wrap(out, acc, self.name, pc), (None if upd is None else _wrap(upd, acc, self.name, pc))
 
     # the timer's own cost per wrapped call
     calib = {"empty": 0.0}
-    empty = _wrap(lambda *a: None, calib, "empty")
-    t0 = time.perf_counter()
+    empty = _wrap(lambda *a: None, calib, "empty", pc)
+    t0 = pc()
     for _ in range(100000):
         empty(1, 2)
     timer = calib["empty"] / 100000
-    bare = (time.perf_counter() - t0) / 100000 - timer
-    d = sim.load(PUSH)
+    bare = (pc() - t0) / 100000 - timer
+    d = sim.load(PUSH if members == 1 else GRASP)
     Block.kernels = kernels
     try:
-        t0 = time.perf_counter()
-        r = sim.run(d, duration=DURATION)
-        total = time.perf_counter() - t0
+        t0 = pc()
+        r = sim.run(d, duration=DURATION) if members == 1 else sim.run(d, ensemble=members, duration=DURATION)
+        total = pc() - t0
     finally:
         Block.kernels = original
     ticks = r.t.size
-    rows = {p: max(0.0, acc[p] / ticks - calls[p] * timer) * 1e6 for p in acc}
+    rows = {p: max(0.0, acc[p] / ticks - calls[p] * timer) * 1e6 / members for p in acc}
     return total, ticks, rows, bare
+
+
+def print_breakdown(rows: dict, tick_us: float, bare: float, top: int | None = None) -> None:
+    print(f"  {'block':<28} {'us/tick':>9} {'share':>7}")
+    ranked = sorted(rows.items(), key=lambda kv: -kv[1])
+    for path, us in ranked[:top]:
+        print(f"  {path:<28} {us:>9.2f} {us / tick_us:>6.1%}")
+    if top is not None and len(ranked) > top:
+        rest = sum(us for _, us in ranked[top:])
+        print(f"  {f'({len(ranked) - top} more blocks)':<28} {rest:>9.2f} {rest / tick_us:>6.1%}")
+    engine = max(0.0, tick_us - sum(rows.values()))
+    print(f"  {'(engine: loop, calls, log, guard)':<28} {engine:>9.2f} {engine / tick_us:>6.1%}")
+    print(f"  {'total':<28} {tick_us:>9.2f}   (an empty Python call: {bare * 1e6:.3f} us)")
 
 
 def main(argv=None) -> int:
@@ -135,7 +152,17 @@ def main(argv=None) -> int:
     ap.add_argument("--members", type=int, default=100)
     ap.add_argument("--repeat", type=int, default=3, help="single runs (best and first reported)")
     ap.add_argument("--no-ensemble", action="store_true", help="skip the ensemble (the slow part)")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="timer of the per-block breakdowns: wall (perf_counter) or cpu (this thread's CPU time, "
+                         "for a shared machine)")
+    ap.add_argument("--ensemble-breakdown", action="store_true",
+                    help="also a per-block breakdown of the ensemble (one more instrumented ensemble run)")
+    ap.add_argument("--top", type=int, default=None, help="breakdown rows shown (the rest summed)")
     args = ap.parse_args(argv)
+    for name in ("members", "repeat", "top"):
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            ap.error(f"--{name} must be >= 1, got {v}")
     ref = reference_loop()
     print(f"reference: 1000 float multiply-adds in Python: {ref * 1e6:.1f} us")
     times, r = timed_single(args.repeat)
@@ -154,16 +181,17 @@ def main(argv=None) -> int:
               f"simulated s), {per:.2f} us per member-tick")
         scale = 100 / args.members
         print(f"  {verdict(ens * scale, ens_cpu * scale, ENSEMBLE_BUDGET, ref)} (for 100)")
-    total, ticks, rows, bare = per_block()
-    tick_us = single / r.t.size * 1e6
-    print(f"per-block breakdown of a tick (single push run; instrumented {total:.3f} s, {ticks} ticks; shares of "
-          f"the uninstrumented best tick, {tick_us:.1f} us):")
-    print(f"  {'block':<28} {'us/tick':>9} {'share':>7}")
-    for path, us in sorted(rows.items(), key=lambda kv: -kv[1]):
-        print(f"  {path:<28} {us:>9.2f} {us / tick_us:>6.1%}")
-    engine = max(0.0, tick_us - sum(rows.values()))
-    print(f"  {'(engine: loop, calls, log, guard)':<28} {engine:>9.2f} {engine / tick_us:>6.1%}")
-    print(f"  {'total':<28} {tick_us:>9.2f}   (an empty Python call: {bare * 1e6:.3f} us)")
+    total, ticks, rows, bare = per_block(1, args.clock)
+    tick_us = (single if args.clock == "wall" else min(c for _, c in times)) / r.t.size * 1e6
+    print(f"per-block breakdown of a tick (single push run, {args.clock} clock; instrumented {total:.3f} s, {ticks} "
+          f"ticks; shares of the uninstrumented best tick, {tick_us:.1f} us):")
+    print_breakdown(rows, tick_us, bare, args.top)
+    if args.ensemble_breakdown and not args.no_ensemble:
+        total, ticks, rows, bare = per_block(args.members, args.clock)
+        per_us = (ens if args.clock == "wall" else ens_cpu) / (args.members * re.t.size) * 1e6
+        print(f"per-block breakdown of the ensemble of {args.members} ({args.clock} clock; instrumented "
+              f"{total:.2f} s; us per member-tick; shares of the uninstrumented run's {per_us:.2f} us):")
+        print_breakdown(rows, per_us, bare / args.members, args.top)
     return 0
 
 

@@ -8,8 +8,9 @@ Conventions (docs/grasp.md states them in full)
   It is obtuse in a grasp (typically 120-160 deg), not the deviation from anti-parallel. With the hand's geometry a
   rotation encoder reading phi_m maps to the force angle A_m = 180 deg - phi_m.
 - Every block here has a Python-float path for a single run and a numpy path for ensembles that perform the same
-  IEEE operations in the same order (+ - * /, sqrt, abs, sin, cos, log1p(exp(.)), and atan2 from the C library in
-  both), which the tests check bit for bit, so member k of an ensemble equals member k run alone.
+  IEEE operations in the same order (+ - * /, sqrt, abs, sin, cos, log1p(exp(.)) in both; atan2 is numpy's in
+  both, on a two-element array for a single run), which the tests check bit for bit, so member k of an ensemble
+  equals member k run alone.
 """
 
 from __future__ import annotations
@@ -52,19 +53,14 @@ def _same(a, b) -> bool:
     return b is not None and len(a) == len(b) and all(map(operator.is_, a, b))
 
 
-def _logaddexp0(t: float) -> float:
-    """log(1 + exp(t)) with numpy's ``logaddexp(0, t)`` operations, in floats (same bits)."""
-    if t == 0.0:
-        return _LOGE2
-    if t > 0.0:
-        return t + math.log1p(math.exp(-t))
-    return math.log1p(math.exp(t))
+#: beyond this, log(1 + exp(t)) = t + log1p(exp(-t)) rounds to t itself (exp(-36) < 2.4e-16, less than half an
+#: ulp of any t >= 36), so the kinematics skip the transcendental calls for the values this far out
+_FAR = 36.0
 
-
-def _atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``math.atan2`` member by member: numpy's vectorized arctan2 rounds differently from the C library in the
-    last bit on some CPUs, and the single-run path must give the same bits."""
-    return np.array(list(map(math.atan2, y.tolist(), x.tolist())), dtype=float).reshape(np.shape(y))
+#: atan2 of both paths: numpy's vectorized arctan2 can differ from the C library's (``math.atan2``) in the last bit
+#: on some CPUs, but not between array lengths or strides, so the single run evaluates it on a two-element array
+#: and member k of an ensemble gets the bits of member k run alone (and the ensemble avoids a per-member loop)
+_ARCTAN2 = np.arctan2
 
 
 # ====================================================================== forward kinematics
@@ -81,7 +77,7 @@ def _hand():
 class ForwardKinematics(Block):
     """Nominal forward kinematics: lead-screw encoders and rotation encoders -> planar fingertip centres.
 
-    The controller's model of the hand: the hand plant's own kinematics (``blocks.hand.finger_kinematics``, the
+    The controller's model of the hand: the hand plant's own kinematics (``blocks.hand.finger_reach``, the
     same formulas and the plant's default link lengths, joint gains and smooth-minimum width) evaluated at the
     *nominal* lock position (45.0 mm by default for every finger) with the encoder reading E taken as the screw
     position. The controller never sees the plant's per-bend random lock or its encoder zeroing error, so near
@@ -151,18 +147,32 @@ class ForwardKinematics(Block):
         self._c = [(float(self.lock[i]), 1.0 / w, w, k1, k2, float(arr[i, 0]), float(arr[i, 1]),
                     float(self.bases[i, 0]), float(self.bases[i, 1])) for i in range(3)]
         self._memo = [(math.nan, math.nan, None)] * 3
+        # (3, 1) columns of the ensemble path, one row per finger
+        self._lock_col = self.lock.reshape(3, 1).copy()
+        self._L1_col, self._L2_col = arr[:, 0:1].copy(), arr[:, 1:2].copy()
+        self._c_bases = tuple((float(b[0]), float(b[1])) for b in self.bases)
 
     def _tip(self, i, E, A):
-        """Fingertip i's planar centre for one member (floats, the operations of finger_kinematics)."""
+        """Fingertip i's planar centre for one member (floats, the operations of ``finger_reach``)."""
         sL, iw, w, k1, k2, L1, L2, bx, by = self._c[i]
-        smin = sL - w * _logaddexp0((sL - E) * iw)
+        t = (sL - E) * iw
+        if t >= _FAR:                   # log(1 + exp(t)) rounds to t
+            sp = t
+        elif t > 0.0:                   # numpy's logaddexp(0, t): the same operations
+            sp = t + math.log1p(math.exp(-t))
+        elif t == 0.0:
+            sp = _LOGE2
+        else:
+            sp = math.log1p(math.exp(t))
+        smin = sL - w * sp
         q1 = k1 * smin
         r = L1 * math.sin(q1) + L2 * math.sin(q1 + k2 * (E - smin))
         if i == 1:
-            X = np.array((bx + r * 0.0, by + r * 1.0))
+            X = np.array((bx + r * 0.0, by + r))
         else:
             p = A * DEG
-            X = np.array((bx + r * (math.sin(p) if i == 0 else -math.sin(p)), by + r * -math.cos(p)))
+            # h_1 = (sin, -cos), h_3 = (-sin, -cos): b + r*(-c) is b - r*c exactly
+            X = np.array((bx + r * math.sin(p) if i == 0 else bx - r * math.sin(p), by - r * math.cos(p)))
         # a pure function of (E, A): remember the last one (encoders are quantized, so a resting finger reads
         # the same values tick after tick); one tuple assignment, so a reader never sees a torn entry
         self._memo[i] = (E, A, X)
@@ -175,27 +185,36 @@ class ForwardKinematics(Block):
                 m3[2] if m3[0] == E3 and m3[1] == A3 else self._tip(2, E3, A3))
 
     def output(self, t, x, E1, E2, E3, A1, A3):
-        from blocks.hand import finger_kinematics
         n = np.shape(E1)[0] if np.ndim(E1) else 1
-        E = np.empty((n, 3))
-        E[:, 0], E[:, 1], E[:, 2] = E1, E2, E3
-        L = self.link_lengths
-        r = finger_kinematics(E, self.lock, L[:, 0], L[:, 1], self._k1, self._k2, self.smin_width)[0]
-        p1 = np.asarray(A1, dtype=float) * DEG
-        p3 = np.asarray(A3, dtype=float) * DEG
-        B = self.bases
-        X1 = np.stack([B[0, 0] + r[:, 0] * np.sin(p1), B[0, 1] + r[:, 0] * -np.cos(p1)], axis=-1)
-        X2 = np.stack([B[1, 0] + r[:, 1] * 0.0, B[1, 1] + r[:, 1] * 1.0], axis=-1)
-        X3 = np.stack([B[2, 0] + r[:, 2] * -np.sin(p3), B[2, 1] + r[:, 2] * -np.cos(p3)], axis=-1)
+        E = np.empty((3, n))                      # one row per finger
+        E[0], E[1], E[2] = E1, E2, E3
+        sL, iw, w = self._lock_col, 1.0 / self.smin_width, self.smin_width
+        tt = (sL - E) * iw
+        # as finger_reach, with log(1 + exp(t)) = t where t >= _FAR (the same bits, no transcendental call)
+        near = tt < _FAR
+        if near.all():
+            sp = np.logaddexp(0.0, tt)
+        else:
+            sp = tt.copy()
+            if near.any():
+                sp[near] = np.logaddexp(0.0, tt[near])
+        smin = sL - w * sp
+        q1 = self._k1 * smin
+        r = self._L1_col * np.sin(q1) + self._L2_col * np.sin(q1 + self._k2 * (E - smin))
+        p = np.empty((2, n))
+        p[0], p[1] = A1, A3
+        p *= DEG
+        sp, cp = np.sin(p), np.cos(p)
+        (b1x, b1y), (b2x, b2y), (b3x, b3y) = self._c_bases
+        X1, X2, X3 = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
+        r0, r1, r2 = r
+        np.add(b1x, r0 * sp[0], out=X1[:, 0])
+        np.subtract(b1y, r0 * cp[0], out=X1[:, 1])
+        np.add(b2x, r1 * 0.0, out=X2[:, 0])
+        np.add(b2y, r1, out=X2[:, 1])
+        np.subtract(b3x, r2 * sp[1], out=X3[:, 0])
+        np.subtract(b3y, r2 * cp[1], out=X3[:, 1])
         return X1, X2, X3
-
-
-def _edge_sides(x1, y1, x2, y2, x3, y3, px, py):
-    """Cross products of the triangle's edges with P (floats or arrays): P is strictly inside the triangle
-    X1 X2 X3 exactly when all three are > 0 or all three are < 0."""
-    return ((x2 - x1) * (py - y1) - (y2 - y1) * (px - x1),
-            (x3 - x2) * (py - y2) - (y3 - y2) * (px - x2),
-            (x1 - x3) * (py - y3) - (y1 - y3) * (px - x3))
 
 
 # ====================================================================== virtual frame
@@ -227,9 +246,22 @@ class VirtualFrame(Block):
         Fd2  = F2
 
     This is Lami's theorem: with the obtuse angles Fd1 u_1 + Fd2 d2 + Fd3 u_3 = 0, and the three lines of action
-    meet at P, so the moments about P vanish too. ``valid`` with ``projection: checked``: s > 0, P strictly inside
-    the triangle X1 X2 X3 (then A1 + A3 > 180 deg and both magnitudes are > 0), |P - X_m| > 0, sin(A1 + A3) != 0,
-    Fd1 > 0 and Fd3 > 0 (measured angles can still give negative forces), every value finite. With
+    meet at P, so the moments about P vanish too.
+
+    Evaluation: Eqs. 9-10 are evaluated from sines and cosines without forming the angles. With a_m = P - X_m,
+    sin A_m = |a_m x d2|/|a_m| and cos A_m = (a_m . d2)/|a_m|, so sin(A1 + A3) = sin A1 cos A3 + cos A1 sin A3 and::
+
+        Fd1 = -F2*|a_3x|*|a_1| / (|a_1x|*a_3y + a_1y*|a_3x|)     (angles: desired; Fd3: swap 1 and 3)
+        Fd1 =  F2*sin(phi_3) / (sin(phi_1)*cos(phi_3) + cos(phi_1)*sin(phi_3))   (angles: measured)
+
+    (the acute convention negates both: it flips the cosines), and Ad_m = atan2(|a_mx|, a_my), the scale of a_m
+    cancelling. The degrees-to-radians round trip of the printed form loses accuracy when sin(A1 + A3) is small
+    (fingers 1 and 3 nearly opposite); this form does not.
+
+    ``valid`` with ``projection: checked``: P strictly inside the triangle X1 X2 X3, i.e. P above X2 on finger 2's
+    line (s > 0), X1 and X3 strictly on either side of that line and P strictly on the inner side of the edge X3 X1
+    (then A1 + A3 > 180 deg and both magnitudes are > 0), |P - X_m| > 0, sin(A1 + A3) != 0, Fd1 > 0 and Fd3 > 0
+    (measured angles can still give negative forces), every value finite (a fingertip at infinity is invalid). With
     ``projection: abs`` (the paper as printed, for the ablation) only the degenerate cases (|P - X_m| = 0,
     sin(A1 + A3) = 0, a non-finite value) are invalid, so negative forces pass through. The acute convention makes
     the minus sign of Eqs. 9-10 wrong: the symmetric 135 deg case gives -F instead of +F.
@@ -276,18 +308,15 @@ class VirtualFrame(Block):
         self._measured = self.angles == "measured"
         self._abs = self.projection == "abs"
         self._acute = self.convention == "acute"
+        # Eqs. 9-10 as Fd1 = nF*g1/d, Fd3 = nF*g3/d (class docstring) with nF = -F2 or +F2: the acute convention
+        # flips the cosines, so the sign of sin(A1 + A3); the measured form's d is -sin(A1 + A3)
+        self._negate_f2 = self._measured == self._acute
         self._alpha = 1.0
+        self._abuf = (np.empty(2), np.empty(2), np.empty(2))
 
     def configure(self, dt: float) -> None:
         T = check_positive(self, "sample time", dt)
         self._alpha = 1.0 if self.angle_tau == 0.0 else T / (self.angle_tau + T)
-
-    def _eq910_angles(self, ad1, ad3, A1, A3):
-        """The force angles that enter Eqs. 9-10 (floats or arrays)."""
-        a1, a3 = (180.0 - A1, 180.0 - A3) if self._measured else (ad1, ad3)
-        if self._acute:
-            a1, a3 = 180.0 - a1, 180.0 - a3
-        return a1, a3
 
     # state: [Fd1, Fd2, Fd3, Ad1, Ad3, Px, Py, have_valid] then a stash (next state, the inputs it came from) and,
     # for a single run, the last (inputs, outputs)
@@ -304,41 +333,58 @@ class VirtualFrame(Block):
         x1, y1 = X1.tolist()
         x2, y2 = X2.tolist()
         x3, y3 = X3.tolist()
-        gy = ((y1 + y2) + y3) / 3.0
-        s = gy - y2                                   # (X_G - X2) . d2 with d2 = (0, 1)
+        s = ((y1 + y2) + y3) / 3.0 - y2               # (X_G - X2) . d2 with d2 = (0, 1)
         if self._abs:
             s = abs(s)
-        px, py = x2, y2 + s
-        ax, ay = px - x1, py - y1
-        bx, by = px - x3, py - y3
-        n1 = math.sqrt(ax * ax + ay * ay)
-        n3 = math.sqrt(bx * bx + by * by)
-        ok = n1 > 0.0 and n3 > 0.0
+        py = y2 + s                                   # P = (x2, py)
+        ax, ay = x2 - x1, py - y1                     # P - X1
+        bx, by = x2 - x3, py - y3                     # P - X3
+        q1 = ax * ax + ay * ay
+        q3 = bx * bx + by * by
+        ok = 0.0 < q1 < math.inf and 0.0 < q3 < math.inf
         if ok:
-            u1x, u1y = ax / n1, ay / n1
-            u3x, u3y = bx / n3, by / n3
-            ad1 = math.atan2(abs(u1x), u1y) * RAD2DEG          # |u x d2| = |u_x|, u . d2 = u_y
-            ad3 = math.atan2(abs(u3x), u3y) * RAD2DEG
-            a1, a3 = self._eq910_angles(ad1, ad3, A1, A3)
-            den = math.sin((a1 + a3) * DEG)
-            ok = den != 0.0
-        if ok:
-            f1 = -F2 * math.sin(a3 * DEG) / den
-            f3 = -F2 * math.sin(a1 * DEG) / den
-            ok = math.isfinite(f1) and math.isfinite(f3) and math.isfinite(F2) and math.isfinite(ad1) \
-                and math.isfinite(ad3)
+            aax, abx = abs(ax), abs(bx)
+            nF = -F2 if self._negate_f2 else F2
+            if self._measured:
+                ok = math.isfinite(A1) and math.isfinite(A3)
+                if ok:
+                    p1, p3 = A1 * DEG, A3 * DEG
+                    s1, s3 = math.sin(p1), math.sin(p3)
+                    d = s1 * math.cos(p3) + math.cos(p1) * s3
+                    ok = d != 0.0
+                    if ok:
+                        f1 = nF * s3 / d
+                        f3 = nF * s1 / d
+            else:
+                d = aax * by + ay * abx
+                ok = d != 0.0
+                if ok:
+                    f1 = nF * abx * math.sqrt(q1) / d
+                    f3 = nF * aax * math.sqrt(q3) / d
+            ok = ok and math.isfinite(f1) and math.isfinite(f3)
             if ok and not self._abs:
-                # strictly inside: the three edge cross products have one strict sign
-                c1, c2, c3 = _edge_sides(x1, y1, x2, y2, x3, y3, px, py)
-                inside = (c1 > 0.0 and c2 > 0.0 and c3 > 0.0) or (c1 < 0.0 and c2 < 0.0 and c3 < 0.0)
-                ok = s > 0.0 and inside and f1 > 0.0 and f3 > 0.0
+                # P strictly inside the triangle: above X2, X1 and X3 strictly on either side of finger 2's line
+                # and P strictly on the inner side of the edge X3 X1
+                c3 = (x1 - x3) * by - (y1 - y3) * bx
+                ok = py - y2 > 0.0 and ax * c3 > 0.0 and bx * c3 < 0.0 and f1 > 0.0 and f3 > 0.0
         if not ok:
             return (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]), False
+        # Ad_m = atan2(|u_m x d2|, u_m . d2) (the scale of P - X_m cancels): numpy's arctan2 on a two-element
+        # array, the very function the ensemble path applies (see _ARCTAN2)
+        yb, xb, ob = self._abuf
+        yb[0] = aax
+        yb[1] = abx
+        xb[0] = ay
+        xb[1] = by
+        _ARCTAN2(yb, xb, ob)
+        ad1, ad3 = ob.tolist()
+        ad1 *= RAD2DEG
+        ad3 *= RAD2DEG
         if x[7] and self._alpha != 1.0:
             al = self._alpha
             ad1 = x[3] + al * (ad1 - x[3])
             ad3 = x[4] + al * (ad3 - x[4])
-        return (f1, F2, f3, ad1, ad3, px, py, True), True
+        return (f1, F2, f3, ad1, ad3, x2, py, True), True
 
     def scalar_output(self, t, x, *u):
         m = x[10]
@@ -374,45 +420,63 @@ class VirtualFrame(Block):
         x2, y2 = X2[:, 0], X2[:, 1]
         x3, y3 = X3[:, 0], X3[:, 1]
         F2 = np.asarray(F2, dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gy = ((y1 + y2) + y3) / 3.0
-            s = gy - y2
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            s = ((y1 + y2) + y3) / 3.0 - y2
             if self._abs:
                 s = np.abs(s)
-            px, py = x2, y2 + s
-            ax, ay = px - x1, py - y1
-            bx, by = px - x3, py - y3
-            n1 = np.sqrt(ax * ax + ay * ay)
-            n3 = np.sqrt(bx * bx + by * by)
-            u1x, u1y = ax / n1, ay / n1
-            u3x, u3y = bx / n3, by / n3
-            ad1 = _atan2(np.abs(u1x), u1y) * RAD2DEG
-            ad3 = _atan2(np.abs(u3x), u3y) * RAD2DEG
-            a1, a3 = self._eq910_angles(ad1, ad3, A1, A3)
-            den = np.sin((a1 + a3) * DEG)
-            f1 = -F2 * np.sin(a3 * DEG) / den
-            f3 = -F2 * np.sin(a1 * DEG) / den
-            ok = (n1 > 0.0) & (n3 > 0.0) & (den != 0.0) & np.isfinite(f1) & np.isfinite(f3) & np.isfinite(F2) \
-                & np.isfinite(ad1) & np.isfinite(ad3)
+            py = y2 + s
+            ax, ay = x2 - x1, py - y1
+            bx, by = x2 - x3, py - y3
+            q1 = ax * ax + ay * ay
+            q3 = bx * bx + by * by
+            aax, abx = np.abs(ax), np.abs(bx)
+            nF = -F2 if self._negate_f2 else F2
+            if self._measured:
+                p1, p3 = np.asarray(A1, dtype=float) * DEG, np.asarray(A3, dtype=float) * DEG
+                s1, s3 = np.sin(p1), np.sin(p3)
+                d = s1 * np.cos(p3) + np.cos(p1) * s3
+                f1 = nF * s3 / d
+                f3 = nF * s1 / d
+                ok = (q1 > 0.0) & (q3 > 0.0) & (q1 < math.inf) & (q3 < math.inf)
+            else:
+                d = aax * by + ay * abx
+                f1 = nF * abx * np.sqrt(q1) / d
+                f3 = nF * aax * np.sqrt(q3) / d
+                ok = (q1 > 0.0) & (q3 > 0.0)        # (d = 0 or a non-finite coordinate: a non-finite force)
+            ok &= np.isfinite(f1)
+            ok &= np.isfinite(f3)
             if not self._abs:
-                c1, c2, c3 = _edge_sides(x1, y1, x2, y2, x3, y3, px, py)
-                inside = ((c1 > 0.0) & (c2 > 0.0) & (c3 > 0.0)) | ((c1 < 0.0) & (c2 < 0.0) & (c3 < 0.0))
-                ok = ok & (s > 0.0) & inside & (f1 > 0.0) & (f3 > 0.0)
+                c3 = (x1 - x3) * by - (y1 - y3) * bx
+                ok &= py - y2 > 0.0
+                ok &= ax * c3 > 0.0
+                ok &= bx * c3 < 0.0
+                ok &= f1 > 0.0
+                ok &= f3 > 0.0
+            ad1 = _ARCTAN2(aax, ay)
+            ad1 *= RAD2DEG
+            ad3 = _ARCTAN2(abx, by)
+            ad3 *= RAD2DEG
             if self._alpha != 1.0:
                 al = self._alpha
                 filt = ok & x[7]
                 ad1 = np.where(filt, x[3] + al * (ad1 - x[3]), ad1)
                 ad3 = np.where(filt, x[4] + al * (ad3 - x[4]), ad3)
+        if np.count_nonzero(ok) == ok.shape[0]:     # the usual case: every member's new values
+            F2c = np.empty(ok.shape)                # (copies of the inputs, not views)
+            F2c[...] = F2
+            return [f1, F2c, f3, ad1, ad3, x2.copy(), py, ok.copy()], ok
         w = np.where
-        F2b = np.broadcast_to(F2, ok.shape)
-        nxt = [w(ok, f1, x[0]), w(ok, F2b, x[1]), w(ok, f3, x[2]), w(ok, ad1, x[3]), w(ok, ad3, x[4]),
-               w(ok, px, x[5]), w(ok, py, x[6]), ok | x[7]]
+        nxt = [w(ok, f1, x[0]), w(ok, F2, x[1]), w(ok, f3, x[2]), w(ok, ad1, x[3]), w(ok, ad3, x[4]),
+               w(ok, x2, x[5]), w(ok, py, x[6]), ok | x[7]]
         return nxt, ok
 
     def output(self, t, x, *u):
         nxt, ok = self._array_eval(x, u)
         x[8], x[9] = nxt, u
-        return nxt[0], nxt[1], nxt[2], nxt[3], nxt[4], np.stack([nxt[5], nxt[6]], axis=-1), ok
+        P = np.empty((ok.shape[0], 2))
+        P[:, 0] = nxt[5]
+        P[:, 1] = nxt[6]
+        return nxt[0], nxt[1], nxt[2], nxt[3], nxt[4], P, ok
 
     def update(self, t, x, *u):
         nxt = x[8]

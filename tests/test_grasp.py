@@ -328,6 +328,98 @@ def test_forward_kinematics_uses_the_nominal_lock_not_the_draw():
         ForwardKinematics(kappa1=0)
 
 
+def test_forward_kinematics_same_bits_as_the_plant_kinematics_near_and_far_from_the_lock():
+    """Both paths against the plant's own ``finger_kinematics`` and ``headings`` (B_i + r h_i) to the bit, with the
+    screw positions far before the lock (where log(1 + exp(t)) = t is taken without the call), in the lock zone
+    and past it, members mixed or all alike, and the boundary of the shortcut itself."""
+    from blocks.hand.kinematics import FINGER_BASES, finger_kinematics, finger_reach, headings
+    fk = ForwardKinematics()
+    L = fk.link_lengths
+    rng = np.random.default_rng(21)
+    w = fk.smin_width
+    edge = 45.0 - 36.0 * w                      # t = (s_L - E)/w = 36 here
+    sets = {"mixed": rng.uniform(-2.0, 70.0, (3, 600)), "far": rng.uniform(0.0, 40.0, (3, 200)),
+            "zone": rng.uniform(42.0, 48.0, (3, 200)),
+            "edge": edge + np.array([-3, -2, -1, 0, 1, 2, 3])[None, :] * 1e-13 + np.zeros((3, 1))}
+    for name, E in sets.items():
+        A1, A3 = rng.uniform(0.0, 100.0, E.shape[1]), rng.uniform(0.0, 100.0, E.shape[1])
+        got = run_block(ForwardKinematics(), [(E[0], E[1], E[2], A1, A3)], E.shape[1])[0]
+        for i, phi in ((0, A1), (1, np.zeros_like(A1)), (2, A3)):
+            r = finger_kinematics(E[i], 45.0, L[i, 0], L[i, 1], fk._k1, fk._k2, w)[0]
+            np.testing.assert_array_equal(finger_reach(E[i], 45.0, L[i, 0], L[i, 1], fk._k1, fk._k2, w), r)
+            h, _ = headings(i + 1, phi * (math.pi / 180.0))
+            want = np.asarray(FINGER_BASES[i]) + r[:, None] * h
+            np.testing.assert_array_equal(got[i], want, err_msg=f"{name}: finger {i + 1}")
+        for k in range(0, E.shape[1], max(1, E.shape[1] // 40)):
+            one = run_block(ForwardKinematics(), [(float(E[0, k]), float(E[1, k]), float(E[2, k]), float(A1[k]),
+                                                   float(A3[k]))], 1)[0]
+            for i in range(3):
+                np.testing.assert_array_equal(one[i], got[i][k], err_msg=f"{name}: member {k}, finger {i + 1}")
+
+
+def test_virtual_frame_same_bits_in_any_ensemble_size():
+    """The desired angles (atan2) and forces of a member do not depend on the ensemble around it: one member
+    alone, and ensembles of 2, 3, 8, 9 and 2000 (numpy's vectorized loops take different tails)."""
+    X1, X2, X3, _ = random_geometries(2000, seed=31)
+    F2 = np.random.default_rng(32).uniform(1.0, 20.0, len(X1))
+    for angles in ("desired", "measured"):
+        phi = np.random.default_rng(33).uniform(0.0, 100.0, (2, len(X1)))
+        full = run_block(VirtualFrame(angles=angles), [(X1, X2, X3, phi[0], phi[1], F2)], len(X1))[0]
+        assert full[6].any()
+        for m in (2, 3, 8, 9):
+            for start in (0, 11, 1000):
+                sl = slice(start, start + m)
+                part = run_block(VirtualFrame(angles=angles), [(X1[sl], X2[sl], X3[sl], phi[0][sl], phi[1][sl],
+                                                                F2[sl])], m)[0]
+                for p in range(7):
+                    np.testing.assert_array_equal(part[p], full[p][sl], err_msg=f"{angles} {m} {start} {p}")
+        for k in range(0, len(X1), 50):
+            one = run_block(VirtualFrame(angles=angles), [(X1[k], X2[k], X3[k], float(phi[0][k]),
+                                                           float(phi[1][k]), float(F2[k]))], 1)[0]
+            for p in range(7):
+                assert np.array_equal(np.asarray(one[p]), np.asarray(full[p])[k]), (angles, k, p)
+
+
+@pytest.mark.parametrize("convention", ["obtuse", "acute"])
+def test_virtual_frame_measured_forces_follow_eqs_9_10_on_random_encoders(convention):
+    """Eqs. 9-10 as printed, with A_m = 180 - phi_m (obtuse) or phi_m (acute), evaluated here in radians with
+    the math module: the block's algebraic form must agree on random encoder readings (no geometry guard)."""
+    n = 3000
+    rng = np.random.default_rng(41)
+    phi1, phi3 = rng.uniform(0.0, 100.0, n), rng.uniform(0.0, 100.0, n)
+    F2 = rng.uniform(0.5, 20.0, n)
+    A1 = np.radians(180.0 - phi1) if convention == "obtuse" else np.radians(phi1)
+    A3 = np.radians(180.0 - phi3) if convention == "obtuse" else np.radians(phi3)
+    keep = np.abs(np.sin(A1 + A3)) > 0.05
+    X1, X2, X3 = np.tile([-30.0, 20.0], (n, 1)), np.tile([0.0, -40.0], (n, 1)), np.tile([30.0, 20.0], (n, 1))
+    Fd1, Fd2, Fd3, _, _, _, valid = run_block(VirtualFrame(projection="abs", convention=convention),
+                                              [(X1, X2, X3, phi1, phi3, F2)], n)[0]
+    assert valid.all()
+    want1 = np.array([-f * math.sin(a3) / math.sin(a1 + a3) for f, a1, a3 in zip(F2, A1, A3)])
+    want3 = np.array([-f * math.sin(a1) / math.sin(a1 + a3) for f, a1, a3 in zip(F2, A1, A3)])
+    # (the reference's sin(pi - A) loses relative accuracy when a force is near 0: an absolute floor of 1e-12 N)
+    np.testing.assert_allclose(Fd1[keep], want1[keep], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Fd3[keep], want3[keep], rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(Fd2, F2)
+
+
+@pytest.mark.parametrize("angles", ["measured", "desired"])
+@pytest.mark.parametrize("projection", ["checked", "abs"])
+def test_virtual_frame_non_finite_fingertips_are_invalid(angles, projection):
+    """A fingertip at infinity or NaN makes the sample invalid in every mode and both paths (the outputs hold)."""
+    X1, X2, X3, F2 = symmetric_135()
+    bad = [((math.inf, X1[1]), X2, X3), ((X1[0], -math.inf), X2, X3), (X1, (math.nan, X2[1]), X3),
+           (X1, X2, (X3[0], math.inf)), (X1, X2, (math.inf, math.inf))]
+    for B1, B2, B3 in bad:
+        ticks = [(X1, X2, X3, 45.0, 45.0, F2), (np.array(B1), np.array(B2), np.array(B3), 45.0, 45.0, F2)]
+        good, held = run_block(VirtualFrame(angles=angles, projection=projection), ticks, 1)
+        assert good[6] and not held[6]
+        for p in range(6):
+            assert np.array_equal(np.asarray(held[p]), np.asarray(good[p]))
+        two = [tuple(np.array([v, v]) if np.ndim(v) == 0 else np.stack([v, v]) for v in t) for t in ticks]
+        ens = run_block(VirtualFrame(angles=angles, projection=projection), two, 2)
+        assert ens[0][6].all() and not ens[1][6].any()
+
 # ====================================================================== phase logic
 def reference_phases(contacts, E, resets):
     """The phase rules as a plain state machine, one tick at a time (independent of the block)."""

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["FINGER_BASES", "finger_kinematics", "headings"]
+__all__ = ["FINGER_BASES", "finger_kinematics", "finger_reach", "headings"]
 
 #: rotation-axis positions B_1, B_2, B_3 in the palm plane (mm)
 FINGER_BASES = ((-45.0, 90.0), (0.0, -90.0), (45.0, 90.0))
@@ -38,6 +38,16 @@ def finger_kinematics(s, s_lock, L1, L2, k1, k2, w):
     drds = L1 * c1 * dq1 + L2 * c12 * dq12
     dzds = -(L1 * s1 * dq1 + L2 * s12 * dq12)
     return r, z, drds, dzds, q1, q12, smax, sig, dq1, dq12
+
+
+def finger_reach(s, s_lock, L1, L2, k1, k2, w):
+    """The reach r = L1 sin q1 + L2 sin q12 alone (the first result of ``finger_kinematics``, the same operations
+    in the same order, so the same bits), for code that needs only the fingertip's position in the palm plane:
+    one log-add-exp and two sines per value instead of the full set of derivatives."""
+    t = (s_lock - s) * (1.0 / w)
+    smin = s_lock - w * np.logaddexp(0.0, t)
+    q1 = k1 * smin
+    return L1 * np.sin(q1) + L2 * np.sin(q1 + k2 * (s - smin))
 
 
 def headings(finger: int, phi):
