@@ -6,8 +6,9 @@ Prints, best of ``--repeat`` (the first call too where it differs: it pays the i
 
 - per shipped model (diagrams/models/finger1..3.npz): ``ContactModel.load`` as a whole, and its parts measured
   apart: reading the arrays, ordering D (``np.unique`` and the linear sortedness check that replaces it on a sorted
-  D), building the lattice table from D (what a file without a stored table costs) and adopting the stored one
-  (digest, checks, tile dict); the model's ``table_source_`` says which one the load used;
+  D), building the lattice table from D and adopting the stored one (digest, checks, tile dict); the model's
+  ``table_source_`` says which one the load used. Where the file stores a table, the load of a copy without it
+  (the first file format: the order check, then the build) is timed too;
 - ``sim.load("diagrams/stable_grasp.yaml")`` (three contact detectors among its blocks);
 - with ``--cli``: a whole ``graspsim run`` (no argument: the stable grasp) in a fresh process, wall and CPU time
   (the child's user + system time), output in a temporary folder.
@@ -105,7 +106,7 @@ def main(argv=None) -> None:
 
     def show(what, t, first=None):
         extra = f"   first {first:.3f} s" if first is not None and first > 1.2 * t else ""
-        print(f"  {what:<40} {t:8.4f} s  {t / ref:9.0f} x{extra}")
+        print(f"  {what:<48} {t:8.4f} s  {t / ref:9.0f} x{extra}")
 
     total = 0.0
     for path in MODELS:
@@ -123,6 +124,13 @@ def main(argv=None) -> None:
         show(f"  sortedness check (sorted: {ok})", t)
         t, _, T = best_of(lambda: LatticeTable(m.U_, m.lattice, m.R_, m.T_), R)
         show("  build the lattice table from D", t)
+        entries = getattr(contact, "TABLE_ENTRIES", ())
+        if any(k in arrays for k in entries):
+            with tempfile.TemporaryDirectory() as tmp:
+                old = Path(tmp) / path.name
+                np.savez_compressed(old, **{k: v for k, v in arrays.items() if k not in entries})
+                t, _, _ = best_of(lambda: ContactModel.load(old), R)
+            show("ContactModel.load, the file without its table", t)
         adopt = getattr(contact, "_stored_table", None)
         if adopt is not None:
             t, _, S = best_of(lambda: adopt(arrays, m, m.U_), R)
