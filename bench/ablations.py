@@ -47,6 +47,9 @@ def per_finger(key, value):
 KALMAN = ("subsystems.fingertip_controller.blocks.est={type: KalmanForceEstimator, finger: $finger, latch: $latch, "
           "guard: $est_guard, statics: $est_statics}")
 
+#: the paper's Phase 3: the user force handed to the frame at once, the force loop's one lower limit throughout
+PAPER_SQUEEZE = ["params.grip=.inf", "params.u_min_align=-0.3"]
+
 #: name -> (what it changes, --set overrides)
 VARIANTS = {
     "recommended": ("as shipped: latched, FIFO, checked projection, obtuse, nominal statics, Algorithm 3", []),
@@ -63,8 +66,13 @@ VARIANTS = {
     "phase2-hold": ("Phase 2 holds E_stop with the position loop instead of a zero command", ["params.hold_gain=1"]),
     "no-guard": ("Algorithm 3 averages up to the detection (guard 0)", per_finger("est_guard", 0)),
     "kalman": ("KalmanForceEstimator instead of Algorithm 3", [KALMAN]),
-    "paper-literal": ("unlatched + literal shift + abs + acute + measured angles",
-                      per_finger("latch", "false") + per_finger("est_shift", "literal")
+    "two-sided": ("Algorithm 2 two-sided (side: both): a reading below the band is contact too",
+                  per_finger("side", "both")),
+    "paper-squeeze": ("F2 from the Phase 3 entry and one retreat limit (no light grip, no fast retreat to align)",
+                      PAPER_SQUEEZE),
+    "paper-literal": ("all of the paper's forms: unlatched, two-sided, literal shift, abs, acute, measured angles, "
+                      "F2 at once", per_finger("latch", "false") + per_finger("side", "both")
+                      + per_finger("est_shift", "literal") + PAPER_SQUEEZE
                       + ["blocks.vf.projection=abs", "blocks.vf.convention=acute", "blocks.vf.angles=measured"]),
 }
 
