@@ -77,8 +77,9 @@ def _hand():
 class ForwardKinematics(Block):
     """Nominal forward kinematics: lead-screw encoders and rotation encoders -> planar fingertip centres.
 
-    The controller's model of the hand: the hand plant's own kinematics (``blocks.hand.finger_reach``, the
-    same formulas and the plant's default link lengths, joint gains and smooth-minimum width) evaluated at the
+    The controller's model of the hand: the hand plant's own kinematics (the reach of
+    ``blocks.hand.kinematics.finger_reach``, whose operations the block repeats inline, to the same bits, with the
+    plant's default link lengths, joint gains and smooth-minimum width) evaluated at the
     *nominal* lock position (45.0 mm by default for every finger) with the encoder reading E taken as the screw
     position. The controller never sees the plant's per-bend random lock or its encoder zeroing error, so near
     45 mm the model is off by what the real lock differs from the nominal one (a realistic error).

@@ -9,8 +9,9 @@ Every function takes ``g``, a function from a logged signal name to that member'
   detection and, once the finger has stopped, stays within +-0.05 mm through Phase 2; Phase 3 begins on the last
   finger's detection.
 - Fig. 23, force tracking, from 2 s after Phase 3 begins: |F_est - F_d| <= max(5 % F_d, 0.25 N) throughout, RMS
-  <= 0.2 N, the true force within 20 % of the target on average on every finger clear of the lock zone (soft on
-  the others, where the nominal statics are off by the random lock's distance from 45 mm); the targets balance (|sum F_d,i u_i| <= 1e-6 N on
+  <= 0.2 N, the true force within 20 % of the target on average on every finger clear of the lock zone (not
+  judged when none is; the same over every finger is a soft criterion: near and after its lock the nominal
+  statics are off by the random lock's distance from 45 mm); the targets balance (|sum F_d,i u_i| <= 1e-6 N on
   the controller's own geometry); the object slower than 1 mm/s from 3 s on; each rotation within 2 deg of its
   target.
 - Fig. 24, a push: while it lasts every normal force > 0.2 N, at most 2 mm more vertical slip, no drop, each
@@ -166,7 +167,7 @@ def fig23_pass(m) -> list[tuple]:
             ("RMS F_est - F_d, N, worst finger", m["rms"], "<= 0.2", m["rms"] <= 0.2),
             ("true force error, mean relative, worst finger clear of the lock zone",
              "no such finger" if m["true_clear"] is None else m["true_clear"], "<= 0.2",
-             m["true_clear"] is None or m["true_clear"] <= 0.2),
+             None if m["true_clear"] is None else m["true_clear"] <= 0.2),     # None: not judged
             ("true force error, mean relative, worst finger (soft)", m["true_mean"], "<= 0.2", m["true_mean"] <= 0.2),
             ("norm of sum F_d,i u_i, N", m["balance"], "<= 1e-6", m["balance"] <= 1e-6),
             ("object speed from 3 s, mm/s", m["speed"], "< 1", m["speed"] < 1.0),

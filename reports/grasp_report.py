@@ -416,9 +416,10 @@ def _why_no_fig23(m, t, window) -> str:
 
 
 def _rows(rows):
-    """Table rows; a soft criterion that is not met reads "not met (soft)", not FAIL."""
-    return [[name, _val(v), lim, "pass" if ok else ("not met (soft)" if name.endswith("(soft)") else "FAIL")]
-            for name, v, lim, ok in rows]
+    """Table rows; a soft criterion that is not met reads "not met (soft)", not FAIL; one not judged (passed None:
+    nothing to judge it on) reads "not judged"."""
+    return [[name, _val(v), lim, "not judged" if ok is None else "pass" if ok else
+             ("not met (soft)" if name.endswith("(soft)") else "FAIL")] for name, v, lim, ok in rows]
 
 
 def _val(v):

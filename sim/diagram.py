@@ -178,6 +178,13 @@ class FlatDiagram:
             ref = self.aliases[ref]
         return ref
 
+    def exported_as(self, ref: str) -> str:
+        """The outermost subsystem input that feeds the inner input ``ref`` (``ref`` itself if none does)."""
+        for outer, targets in self.exports.items():
+            if ref in targets:
+                return self.exported_as(outer)
+        return ref
+
     def resolve_inputs(self, ref: str) -> list[str]:
         if ref in self.exports:
             return [leaf for t in self.exports[ref] for leaf in self.resolve_inputs(t)]
@@ -203,6 +210,10 @@ class FlatDiagram:
             for pname, port in block.inputs.items():
                 ref = f"{path}.{pname}"
                 if ref not in self.drivers and port.default is None:
+                    outer = self.exported_as(ref)
+                    if outer != ref:     # name the subsystem's input the user has to wire, not its inner port
+                        raise DiagramError(f"input {outer} is not connected (it feeds {ref}, which has no "
+                                           f"default; wire something to {outer})", self.where.get(path) or None)
                     raise DiagramError(f"input {ref} is not connected and has no default "
                                        f"(wire something to it)", self.where.get(path) or None)
         cycle = self.find_algebraic_loop()

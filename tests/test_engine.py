@@ -214,6 +214,13 @@ def test_subsystem_instantiated_twice_with_different_parameters():
     assert "a.g.y" in sim.engine.select_signals(loads(SUB).flatten(), ["a.*"])
 
 
+def test_an_unwired_subsystem_input_is_named_as_the_user_wrote_it():
+    text = SUB.replace("src.y -> b.u, ", "")
+    with pytest.raises(sim.DiagramError, match=r"input b\.u is not connected \(it feeds b\.g\.u, which has no "
+                                               r"default; wire something to b\.u\)"):
+        sim.run(loads(text))
+
+
 # ---------------------------------------------------------------------- build-time errors
 @pytest.mark.parametrize("wires, match", [
     ("[src.y -> gg.u]", r"wires.0: unknown block 'gg' in 'gg.u'; did you mean 'g'"),

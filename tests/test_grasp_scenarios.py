@@ -154,6 +154,25 @@ def test_ensemble_success_rate(prelock):
     assert rate >= 0.98
 
 
+def test_the_force_loops_retreat_fast_only_while_the_rotations_align(postlock, push):
+    """Phase 3's two stages: before ``squeeze.aligned`` the commands reach down to u_min_align (the screws back off
+    so the tips can slide round the 12 mm object), from it on never below u_min_F (the push's slow retreat)."""
+    for runs in (postlock, push[1]):
+        params = runs[0].config["params"]
+        fast, slow = params["u_min_align"], params["u_min_F"]
+        assert fast < slow
+        lowest_before = []
+        for g in members(runs):
+            k3, ka = first(g("phase.phase1") >= 3), first(g("squeeze.aligned"))
+            assert k3 is not None and ka is not None and ka > k3
+            for i in (1, 2, 3):
+                u = g(f"finger{i}.u")
+                assert u[k3:ka].min() >= fast - 1e-12 and u[ka:].min() >= slow - 1e-12
+                lowest_before.append(u[k3:ka].min())
+        if runs is postlock:           # the fast retreat is used there: the screws back off at the limit
+            assert min(lowest_before) == pytest.approx(fast, abs=1e-12)
+
+
 # ---------------------------------------------------------------------- Fig. 24, the push
 def test_fig24_push(push):
     force, runs = push

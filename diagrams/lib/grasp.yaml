@@ -3,9 +3,11 @@
 # fingertip_controller (Fig. 18), one per finger: its own contact detector (Algorithm 2) and force estimator
 # (Algorithm 3); a position PID (Eq. 11) that approaches P_approach in Phase 1; in Phase 2 the command is zero and
 # the self-locking screw holds the finger where it stopped (or, with hold_gain 1, the position loop holds E_stop);
-# a force PID (Eq. 12) on the estimated force in Phase 3. The phase itself comes from the hand's PhaseLogic (it needs all
-# three contacts), so the controller exports `contact` and takes `phase`, `E_stop` and the one-tick entry pulses
-# back. Each PID restarts on the entry of the phase in which it takes over: the integrator from zero and the
+# a force PID (Eq. 12) on the estimated force in Phase 3, in two copies that differ only in their lower limit: `align`
+# (u_min_align, a faster retreat) until the `aligned` input turns true, then `force` (u_min_F, a slow retreat that
+# rides out a push; docs/grasp.md). The phase itself comes from the hand's PhaseLogic (it needs all three
+# contacts), so the controller exports `contact` and takes `phase`, `E_stop`, the one-tick entry pulses and
+# `aligned` back. Each PID restarts on the entry of the phase in which it takes over: the integrator from zero and the
 # derivative without a kick, so right after a switch the command is the new loop's proportional share.
 #
 # angle_controller (Fig. 19, Eq. 13), for fingers 1 and 3: the rotation angle phi follows A_approach in Phases 1-2
@@ -55,7 +57,7 @@ subsystems:
       F_est: est.F
       L_ch: est.L_ch
       u_pos: pos.u
-      u_force: force.u
+      u_force: stage.y            # the force command sent in Phase 3 (`align`'s, then `force`'s)
     blocks:
       det: {type: ContactDetector, model: $model, latch: $latch, side: $side}
       est: {type: ForceEstimator, finger: $finger, latch: $latch, N: $est_N, guard: $est_guard,
