@@ -26,6 +26,8 @@ ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
 
 from blocks.contact import ContactDetector, ContactModel  # noqa: E402
+sys.path.insert(0, HERE)
+from contact import timer_overhead  # noqa: E402  (bench/contact.py: the timer's own cost)
 
 
 def stream(finger):
@@ -47,15 +49,6 @@ def per_call(f, Q):
         f(0.0, None, e, l)
         out[k] = pc() - t0
     return out
-
-
-def timer_overhead(n=20000):
-    pc = time.perf_counter_ns
-    out = np.empty(n, dtype=np.int64)
-    for k in range(n):
-        t0 = pc()
-        out[k] = pc() - t0
-    return float(np.median(out))
 
 
 def main(argv=None):
