@@ -172,7 +172,11 @@ def cmd_learn(args) -> int:
 def cmd_detect(args) -> int:
     model = load_model(args.model)
     data = read_data(args.data, min_points=1)
-    c = np.asarray(model.is_contact(data.E, data.L), dtype=bool)
+    if args.side == "both":
+        c = np.asarray(model.is_contact(data.E, data.L), dtype=bool)
+    else:           # the detector block's own decision, so an offline run matches what a diagram's detector says
+        from blocks.contact import ContactDetector
+        c = np.asarray(ContactDetector(model=model, side=args.side).output(0.0, None, data.E, data.L), dtype=bool)
     if args.latch:
         c = _latch(c, data.run)
     out = args.out
@@ -255,6 +259,9 @@ def register(commands, reports) -> None:
     p.add_argument("data", help="run file (.csv or .npz) with columns E, L")
     p.add_argument("--out", default=None, help="output CSV (default: standard output)")
     p.add_argument("--latch", action="store_true", help="once contact, stay contact until the run changes")
+    p.add_argument("--side", choices=("both", "above"), default="both",
+                   help="both (default, the paper's form): any reading outside the band is contact; above: a reading "
+                        "below the band is not (a contact only raises L; the grasp diagrams' detectors use it)")
     p.set_defaults(func=cmd_detect)
 
     p = reports.add_parser(

@@ -149,6 +149,21 @@ def test_detect_latch_and_stdout(tmp_path, capsys):
     assert [r.split(",")[-1] for r in out.strip().splitlines()[1:]] == ["0", "1", "0", "0"]
     code, out, _ = run_cli(["detect", model, run, "--latch"], capsys)
     assert [r.split(",")[-1] for r in out.strip().splitlines()[1:]] == ["0", "1", "1", "0"]
+    # a band along L = E (N, mm): at E = 0.50 a reading of 0.30 N lies below the band (inside the box of D), 0.80 N
+    # above it; two-sided both are contact, with --side above only the high one
+    P2 = [[i * 0.01, i * 0.01] for i in range(100)]
+    bends2 = write_csv(tmp_path / "b2.csv", ["E", "L"], [[f"{e:.2f}", f"{l:.2f}"] for e, l in P2])
+    model2 = str(tmp_path / "m2.npz")
+    assert run_cli(["learn-contact", bends2, "--max-pts", "2", "--fos", "1", "--out", model2], capsys)[0] == 0
+    low = write_csv(tmp_path / "low.csv", ["E", "L"], [["0.50", "0.30"], ["0.50", "0.80"], ["0.50", "0.50"]])
+    code, out, _ = run_cli(["detect", model2, low], capsys)
+    assert [r.split(",")[-1] for r in out.strip().splitlines()[1:]] == ["1", "1", "0"]
+    code, out, _ = run_cli(["detect", model2, low, "--side", "above"], capsys)
+    assert [r.split(",")[-1] for r in out.strip().splitlines()[1:]] == ["0", "1", "0"]
+    with pytest.raises(SystemExit) as exit_:         # argparse's one line, exit code 2
+        main(["detect", model2, low, "--side", "below"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "--side" in err and "Traceback" not in err
 
 
 def test_diagram_model_path_is_relative_to_the_diagram_file(files, capsys, tmp_path, monkeypatch):
