@@ -1040,18 +1040,6 @@ def _grid_query(grid: Grid, dE: float, dL: float, box, floor=None):
     """
     e_lo, e_hi, l_lo, l_hi = box
 
-    if floor is not None:
-        def raw_above(E, L):
-            try:
-                qe = round(E / dE)
-                ql = round(L / dL)
-            except (ValueError, OverflowError):
-                return True
-            if not (e_lo <= qe <= e_hi and l_lo <= ql <= l_hi):
-                return True
-            return grid.contact(qe, ql) and ql >= floor[qe - e_lo]
-        return raw_above
-
     def raw(E, L):
         try:
             qe = round(E / dE)
@@ -1060,83 +1048,19 @@ def _grid_query(grid: Grid, dE: float, dL: float, box, floor=None):
             return True
         if not (e_lo <= qe <= e_hi and l_lo <= ql <= l_hi):
             return True
-        return grid.contact(qe, ql)
+        if not grid.contact(qe, ql):
+            return False
+        return floor is None or ql >= floor[qe - e_lo]
     return raw
 
 
-def _make_scalar_kernel(m: ContactModel, block_signature=False, floor=None):
-    """A closure over the table with every constant bound locally: one query in well under 2 us.
-
-    ``block_signature``: the closure takes (t, x, E, L), the block's ``scalar_output``. ``floor``: the ``above``
-    side's F (a list indexed by iE - e_lo, see :func:`lower_envelope`), or None (``both``, the paper's form).
-    """
-    tiles_get = m._tiles.get
-    dE, dL = m.lattice.dE, m.lattice.dL
-    sh, mask, K = m._sh, m._mask, _KEY
-    absent = m.T_ > 0
-    e_lo, e_hi, l_lo, l_hi = m.box_
-
-    if floor is not None:
-        # the same lookup; a reading outside the band is contact unless it lies below F (one list index more, on
-        # the contact branch only)
-        def raw_above(E, L):
-            try:
-                qe = round(E / dE)
-                ql = round(L / dL)
-            except (ValueError, OverflowError):
-                return True
-            if not (e_lo <= qe <= e_hi and l_lo <= ql <= l_hi):
-                return True
-            tile = tiles_get(((qe >> sh) << K) + (ql >> sh))
-            if tile is None:
-                if not absent:
-                    return False
-            else:
-                i = ((qe & mask) << sh) | (ql & mask)
-                if (tile[i >> 3] >> (i & 7)) & 1:
-                    return False
-            return ql >= floor[qe - e_lo]
-        if not block_signature:
-            return raw_above
-
-        def raw_above_block(t, x, E, L):
-            try:
-                qe = round(E / dE)
-                ql = round(L / dL)
-            except (ValueError, OverflowError):
-                return True
-            if not (e_lo <= qe <= e_hi and l_lo <= ql <= l_hi):
-                return True
-            tile = tiles_get(((qe >> sh) << K) + (ql >> sh))
-            if tile is None:
-                if not absent:
-                    return False
-            else:
-                i = ((qe & mask) << sh) | (ql & mask)
-                if (tile[i >> 3] >> (i & 7)) & 1:
-                    return False
-            return ql >= floor[qe - e_lo]
-        return raw_above_block
-
-    # Two copies of the same few lines on purpose: wrapping one in the other would add a call (~0.1 us) to
-    # every query of the 1 kHz loop.
-    if block_signature:
-        def raw(t, x, E, L):
-            try:
-                qe = round(E / dE)
-                ql = round(L / dL)
-            except (ValueError, OverflowError):
-                return True
-            if not (e_lo <= qe <= e_hi and l_lo <= ql <= l_hi):
-                return True
-            tile = tiles_get(((qe >> sh) << K) + (ql >> sh))
-            if tile is None:
-                return absent
-            i = ((qe & mask) << sh) | (ql & mask)
-            return not (tile[i >> 3] >> (i & 7)) & 1
-        return raw
-
-    def raw(E, L):
+#: The table query of the 1 kHz loop, written once and specialised by text: the (E, L) or the block's (t, x, E, L)
+#: signature, and ``side: both`` (a reading outside the band is contact) or ``above`` (unless it lies below F). A
+#: wrapper or a runtime branch would add a call or a test to every query; the factory binds every constant as a
+#: closure cell, as a hand-written closure would.
+_KERNEL_TEMPLATE = """
+def factory(tiles_get, dE, dL, sh, mask, K, absent, e_lo, e_hi, l_lo, l_hi, floor):
+    def kernel({args}):
         try:
             qe = round(E / dE)
             ql = round(L / dL)
@@ -1145,8 +1069,42 @@ def _make_scalar_kernel(m: ContactModel, block_signature=False, floor=None):
         if not (e_lo <= qe <= e_hi and l_lo <= ql <= l_hi):
             return True
         tile = tiles_get(((qe >> sh) << K) + (ql >> sh))
-        if tile is None:
+{decision}
+    return kernel
+"""
+_DECIDE_BOTH = """        if tile is None:
             return absent
         i = ((qe & mask) << sh) | (ql & mask)
-        return not (tile[i >> 3] >> (i & 7)) & 1
-    return raw
+        return not (tile[i >> 3] >> (i & 7)) & 1"""
+_DECIDE_ABOVE = """        if tile is None:
+            if not absent:
+                return False
+        else:
+            i = ((qe & mask) << sh) | (ql & mask)
+            if (tile[i >> 3] >> (i & 7)) & 1:
+                return False
+        return ql >= floor[qe - e_lo]"""
+_KERNEL_FACTORIES: dict = {}
+
+
+def _kernel_factory(block_signature: bool, above: bool):
+    key = (block_signature, above)
+    if key not in _KERNEL_FACTORIES:
+        src = _KERNEL_TEMPLATE.format(args="t, x, E, L" if block_signature else "E, L",
+                                      decision=_DECIDE_ABOVE if above else _DECIDE_BOTH)
+        namespace: dict = {}
+        # generated on purpose: one source for the four variants of the hot-path query (see _KERNEL_TEMPLATE)
+        exec(compile(src, f"<contact kernel {key}>", "exec"), namespace)  # noqa: S102
+        _KERNEL_FACTORIES[key] = namespace["factory"]
+    return _KERNEL_FACTORIES[key]
+
+
+def _make_scalar_kernel(m: ContactModel, block_signature=False, floor=None):
+    """A closure over the table with every constant bound locally: one query in well under 2 us.
+
+    ``block_signature``: the closure takes (t, x, E, L), the block's ``scalar_output``. ``floor``: the ``above``
+    side's F (a list indexed by iE - e_lo, see :func:`lower_envelope`), or None (``both``, the paper's form).
+    """
+    e_lo, e_hi, l_lo, l_hi = m.box_
+    return _kernel_factory(block_signature, floor is not None)(
+        m._tiles.get, m.lattice.dE, m.lattice.dL, m._sh, m._mask, _KEY, m.T_ > 0, e_lo, e_hi, l_lo, l_hi, floor)
