@@ -36,21 +36,11 @@ sys.path.insert(0, str(ROOT))
 import sim  # noqa: E402
 from blocks import contact  # noqa: E402
 from blocks.contact import ContactModel, LatticeTable  # noqa: E402
+sys.path.insert(0, str(ROOT / "bench"))
+from grasp import reference_loop  # noqa: E402  (bench/grasp.py: 1000 float multiply-adds)
 
 GRASP = ROOT / "diagrams" / "stable_grasp.yaml"
 MODELS = [ROOT / "diagrams" / "models" / f"finger{i}.npz" for i in (1, 2, 3)]
-
-
-def reference_loop() -> float:
-    """Seconds of a plain Python loop of 1000 float multiply-adds (best of 20)."""
-    best = float("inf")
-    for _ in range(20):
-        t0 = time.perf_counter()
-        a = 0.0
-        for i in range(1000):
-            a = a * 0.999 + 1.0
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def best_of(fn, repeat: int):
