@@ -620,6 +620,11 @@ def test_compiling_and_logging_stay_linear_in_the_number_of_signals():
         r = sim.run(d)
         assert r[prev].tolist() == [1.0, 1.0, 1.0] and len(r.names) == n + 1
         return time.process_time() - t0
-    small = min(chain(1500) for _ in range(2))
-    large = chain(6000)
+    # CPU time, best of two each, measured up to three times: a loaded machine inflates a single reading (seen once
+    # at 9x), a quadratic cost would read 16x every time
+    for _ in range(3):
+        small = min(chain(1500) for _ in range(2))
+        large = min(chain(6000) for _ in range(2))
+        if large < 9 * small:
+            break
     assert large < 9 * small, (small, large)
