@@ -5,6 +5,10 @@
     page.table(["quantity", "value"], [["eps", 0.08]])
     page.figure(fig, "bends", caption="Load cell against lead-screw position")
     page.write("reports/finger1/")      # index.html, report.md, bends.png (atomic writes)
+
+A page rewritten into the same folder removes the figures its previous version wrote and this one does not (a
+relay plot of a run that now has no relay test, say): ``.report-files`` in the folder lists what the page wrote.
+Other files in the folder are never touched.
 """
 
 from __future__ import annotations
@@ -45,8 +49,11 @@ class ReportPage:
         self._items.append(("figure", name, data, caption, ext))
 
     def write(self, folder) -> Path:
-        """Write index.html, report.md and one PNG per figure into ``folder``; returns the HTML path."""
+        """Write index.html, report.md and one PNG per figure into ``folder``; returns the HTML path. Figures that
+        the page's previous version in ``folder`` wrote and this one does not are removed (module docstring)."""
         folder = Path(folder)
+        written = ["index.html", "report.md"] + [f"{i[1]}.{i[4]}" for i in self._items if i[0] == "figure"]
+        _remove_stale(folder, written)
         md = [f"# {self.title}", ""]
         body = [f"<h1>{html.escape(self.title)}</h1>"]
         for item in self._items:
@@ -76,7 +83,23 @@ class ReportPage:
         page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(self.title)}</title>"
                 f"<style>{style}</style></head><body>{''.join(body)}</body></html>")
         atomic_write_text(folder / "report.md", "\n".join(md))
-        return atomic_write_text(folder / "index.html", page)
+        html_path = atomic_write_text(folder / "index.html", page)
+        atomic_write_text(folder / MANIFEST, "\n".join(written) + "\n")
+        return html_path
+
+
+MANIFEST = ".report-files"
+
+
+def _remove_stale(folder: Path, written: list[str]) -> None:
+    """Delete the files the previous page in ``folder`` listed in its manifest and this page will not write."""
+    try:
+        listed = (folder / MANIFEST).read_text().split()
+    except OSError:
+        return
+    for name in set(listed) - set(written):
+        if "/" not in name and "\\" not in name and name not in ("", ".", ".."):     # plain names only
+            (folder / name).unlink(missing_ok=True)
 
 
 def _fmt(v) -> str:
