@@ -779,17 +779,20 @@ class ContactModel:
             if index == "grid":
                 return _grid_query(self.grid_, self.lattice.dE, self.lattice.dL, self.box_)(E, L)
             return self._kernel(E, L)
-        E, L = np.broadcast_arrays(np.asarray(E, dtype=float), np.asarray(L, dtype=float))
-        qE, qL, inside = self.lattice_indices(E, L)
+        qE, qL, inside = self.lattice_indices(*np.broadcast_arrays(np.asarray(E, dtype=float),
+                                                                  np.asarray(L, dtype=float)))
+        return self.band_contact(qE, qL, index) | ~inside
+
+    def band_contact(self, qE, qL, index="table"):
+        """Arrays of lattice indices (from :meth:`lattice_indices`) -> fewer than tMinPts points of D within tEps,
+        through the table or the candidate grid; readings outside the box of D are the caller's to decide."""
         if index == "grid":
             g = self.grid_
-            out = np.array([g.contact(a, b) for a, b in zip(qE.ravel().tolist(), qL.ravel().tolist())],
-                           dtype=bool).reshape(E.shape)
-        elif self.T_ <= 0:
-            out = np.zeros(E.shape, dtype=bool)
-        else:
-            out = ~self.table_.noncontact(qE, qL)
-        return out | ~inside
+            return np.array([g.contact(a, b) for a, b in zip(qE.ravel().tolist(), qL.ravel().tolist())],
+                            dtype=bool).reshape(qE.shape)
+        if self.T_ <= 0:
+            return np.zeros(qE.shape, dtype=bool)
+        return ~self.table_.noncontact(qE, qL)
 
     def lattice_indices(self, E, L):
         """(qE, qL, inside): int64 lattice indices of float arrays, 0 where the reading is outside the box of D
@@ -1009,16 +1012,9 @@ class ContactDetector(Block):
         """Arrays, ``side: above``: the model's decision (as :meth:`ContactModel.is_contact`), then a reading outside
         the band is contact unless iL < F(iE); readings outside the box of D are contact."""
         m = self.model
-        E, L = np.broadcast_arrays(np.asarray(E, dtype=float), np.asarray(L, dtype=float))
-        qE, qL, inside = m.lattice_indices(E, L)
-        if self.index == "grid":
-            g = m.grid_
-            c = np.array([g.contact(a, b) for a, b in zip(qE.ravel().tolist(), qL.ravel().tolist())],
-                         dtype=bool).reshape(E.shape)
-        elif m.T_ <= 0:
-            c = np.zeros(E.shape, dtype=bool)
-        else:
-            c = ~m.table_.noncontact(qE, qL)
+        qE, qL, inside = m.lattice_indices(*np.broadcast_arrays(np.asarray(E, dtype=float),
+                                                               np.asarray(L, dtype=float)))
+        c = m.band_contact(qE, qL, self.index)
         F = self._floor[np.where(inside, qE - m.box_[0], 0)]       # qE is 0 outside the box: any valid index
         return (c & (qL >= F)) | ~inside
 
