@@ -176,16 +176,18 @@ def main(argv=None):
     def sk(e, l):
         return skt.query_radius([q_int(e, l)], R, count_only=True)[0] < T
 
+    # the block's output kernel as the engine calls it: output_kernel(t, x, p, E, L), x its (empty) state row
     blk = ContactDetector(model=model)
-    kernel, _ = blk.kernels(1)
+    kernel, kp = blk.output_kernel, blk.params()
 
     def block(e, l):
-        return kernel(0.0, None, e, l)
+        return kernel(0.0, [], kp, e, l)
 
-    grid = ContactDetector(model=model, index="grid").kernels(1)[0]
+    gblk = ContactDetector(model=model, index="grid")
+    grid, gp = gblk.output_kernel, gblk.params()
 
     def block_grid(e, l):
-        return grid(0.0, None, e, l)
+        return grid(0.0, [], gp, e, l)
 
     isc = model.is_contact
     n_slow = min(len(Ql), 2000)
@@ -229,7 +231,7 @@ def main(argv=None):
         return np.array([brute(float(e), float(l)) for e, l in Qb])
 
     b = [("model.is_contact(array)", lambda: model.is_contact(Qb[:, 0], Qb[:, 1]), 20),
-         ("ContactDetector.output (ensemble n=1000)", lambda: blk.output(0.0, None, Qb[:, 0], Qb[:, 1]), 20),
+         ("ContactDetector.decide (kernel per reading)", lambda: blk.decide(Qb[:, 0], Qb[:, 1]), 20),
          ("scipy cKDTree (return_length)", lambda: kd.query_ball_point(qi, R, return_length=True) < T, 20),
          ("sklearn KDTree (count_only)", lambda: skt.query_radius(qi, R, count_only=True) < T, 5),
          ("brute force numpy", brute_batch, 1)]

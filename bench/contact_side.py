@@ -9,7 +9,7 @@ readings of the same stream moved 0.05-0.5 N below it (the case ``above`` adds w
 Single-query latency is one point per call through the block's scalar kernel (the 1 kHz loop), each call timed on
 its own (perf_counter_ns; the timer's own cost is printed and included). The methods are measured in interleaved
 rounds and each figure is the median over rounds of the per-round median, so load from other processes hits both
-sides alike. Ensemble figures: one ``output`` call on n members, best of 50.
+sides alike. Batch figures: one ``decide`` call (the kernel per reading) on n readings, best of 50.
 """
 
 from __future__ import annotations
@@ -79,15 +79,15 @@ def main(argv=None):
                 t_build[index, side, latch] = time.perf_counter() - t0
 
     def scalar(blk):
-        out, upd = blk.kernels(1)
+        out, upd, p = blk.output_kernel, blk.update_kernel, blk.params()     # as the engine calls them
+        x = blk.init(1, None)[0].tolist()
         if upd is None:
-            return out
-        x = blk.init(1, None)
+            return lambda t, _x, e, l: out(t, x, p, e, l)
 
         def step(t, _x, e, l):
-            y = out(t, x, e, l, False)
-            upd(t, x, e, l, False)
-            x[0] = False                # keep the latch open: every call does the lookup
+            y = out(t, x, p, e, l, False)
+            upd(t, x, p, e, l, False)
+            x[0] = 0.0                  # keep the latch open: every call does the lookup
             return y
         return step
 
@@ -116,7 +116,7 @@ def main(argv=None):
     same = all(answers[i, s, True] == answers["table", s, False] for i in ("table", "grid") for s in ("both", "above"))
     print(f"  identical decisions across index and latch (latch held open): {same}")
 
-    print("\nensemble, one output call on n members (best of 50):")
+    print("\noffline batch, one decide call on n readings (best of 50):")
     for n in (50, 1000):
         E, L = Q[:n, 0].copy(), Q[:n, 1].copy()
         row = []
@@ -125,7 +125,7 @@ def main(argv=None):
             ts = []
             for _ in range(50):
                 t0 = time.perf_counter()
-                r = blk.output(0.0, None, E, L)
+                r = blk.decide(E, L)
                 ts.append(time.perf_counter() - t0)
             row.append(min(ts))
             assert r.tolist() == answers["table", side, False][:n]

@@ -5,7 +5,8 @@
 Prints:
 - a single 8 s grasp with the push (diagrams/grasp_push.yaml cut at 8 s: approach, squeeze, lift, the push),
   budget 0.8 s (10x real time), as wall time and as a ratio to the simulated time;
-- an ensemble of ``--members`` 8 s grasps (diagrams/stable_grasp.yaml), budget 30 s for 100;
+- an ensemble of ``--members`` 8 s grasps (diagrams/stable_grasp.yaml), budget 30 s for 100, on the compiled
+  backend (``--ensemble-backend``; its compilation, or the load of the cached one, before the timing);
 - a per-block breakdown of one tick of the single run: every block's output and update kernels timed in place
   (the timer's own cost, measured on an empty kernel in the same run, subtracted), in us per tick, with the
   engine's share (the loop and its calls, logging, the NaN guard) as the remainder of the uninstrumented best
@@ -19,8 +20,8 @@ Prints:
   scaled one is a cross-check only: on the shared 2-core machine the reference alone has read 24 to 37 us on one
   day while the grasp's own time moved far less.
 
-Each single run is a fresh load and compile of the diagram in this process; the first one also generates the
-plant's kernels, which is what ``graspsim run`` pays. ``--repeat`` reports the best of several and the first.
+Each single run is a fresh load of the diagram and an interpreted run (what ``graspsim run`` of the quick start
+does); the first one also generates the plant's kernel source, which a fresh process pays once. ``--repeat`` reports the best of several and the first.
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ def timed_single(repeat: int):
     for _ in range(repeat):
         d = sim.load(PUSH)
         t0, c0 = time.perf_counter(), time.process_time()
-        result = sim.run(d, duration=DURATION)
+        result = sim.run(d, duration=DURATION, backend="interpreted")
         times.append((time.perf_counter() - t0, time.process_time() - c0))
     return times, result
 
@@ -77,10 +78,12 @@ def verdict(wall: float, cpu: float, budget: float, ref: float) -> str:
             f"set; it has read 24-37 us since): {scaled:.3f} s {ok(scaled)}")
 
 
-def timed_ensemble(n: int):
+def timed_ensemble(n: int, backend: str):
     d = sim.load(GRASP)
+    if backend == "compiled":
+        sim.run(d, duration=0.01, backend="compiled")      # compile (or load the cache) before the timing
     t0 = time.perf_counter()
-    r = sim.run(d, ensemble=n, duration=DURATION)
+    r = sim.run(d, ensemble=n, duration=DURATION, backend=backend)
     return time.perf_counter() - t0, r
 
 
@@ -95,23 +98,32 @@ def _wrap(fn, acc, key, pc=time.perf_counter):
 
 
 def per_block(members: int = 1, clock: str = "wall"):
-    """us per tick (per member-tick for an ensemble) of every block's kernels (timer cost subtracted).
+    """us per tick (per member-tick for an ensemble) of every block's kernels on the interpreted backend (timer
+    cost subtracted).
 
-    The engine runs copies of the blocks it compiles, so the timers go in at the class level: ``Block.kernels``
-    is wrapped for the duration of the run, keyed by each block's path (``Block.name``). ``members`` 1 is the
+    The engine runs copies of the blocks it compiles, so the timers go in where the interpreted loop takes the
+    kernels: ``CompiledDiagram.make_loop`` is wrapped for the duration of the run, and wraps each block's
+    ``output_kernel``/``update_kernel`` (instance attributes), keyed by the block's path. ``members`` 1 is the
     single push run; more is an ensemble of the stable grasp. ``clock`` "wall" (``time.perf_counter``) or "cpu"
     (``time.thread_time``: what the machine's other processes take does not count; a costlier timer)."""
-    from sim.block import Block
+    from sim import engine
     pc = time.perf_counter if clock == "wall" else time.thread_time
     acc: dict = {}
     calls: dict = {}
-    original = Block.kernels
+    original = engine.CompiledDiagram.make_loop
 
-    def kernels(self, n):
-        out, upd = original(self, n)
-        acc.setdefault(self.name, 0.0)
-        calls[self.name] = 1 if upd is None else 2
-        return _wrap(out, acc, self.name, pc), (None if upd is None else _wrap(upd, acc, self.name, pc))
+    def make_loop(self, buffers, draws=None):
+        for path, block in self.flat.blocks.items():
+            if getattr(block, "_bench_wrapped", False) or not block.is_kernel_block():
+                continue
+            acc.setdefault(path, 0.0)
+            calls[path] = 2 if block.update_kernel is not None else 1
+            if block.output_kernel is not None:
+                block.output_kernel = _wrap(block.output_kernel, acc, path, pc)
+            if block.update_kernel is not None:
+                block.update_kernel = _wrap(block.update_kernel, acc, path, pc)
+            block._bench_wrapped = True
+        return original(self, buffers, draws)
 
     # the timer's own cost per wrapped call
     calib = {"empty": 0.0}
@@ -122,13 +134,14 @@ def per_block(members: int = 1, clock: str = "wall"):
     timer = calib["empty"] / 100000
     bare = (pc() - t0) / 100000 - timer
     d = sim.load(PUSH if members == 1 else GRASP)
-    Block.kernels = kernels
+    engine.CompiledDiagram.make_loop = make_loop
     try:
         t0 = pc()
-        r = sim.run(d, duration=DURATION) if members == 1 else sim.run(d, ensemble=members, duration=DURATION)
+        r = sim.run(d, duration=DURATION, backend="interpreted") if members == 1 else \
+            sim.run(d, ensemble=members, duration=DURATION, backend="interpreted")
         total = pc() - t0
     finally:
-        Block.kernels = original
+        engine.CompiledDiagram.make_loop = original
     ticks = r.t.size
     rows = {p: max(0.0, acc[p] / ticks - calls[p] * timer) * 1e6 / members for p in acc}
     return total, ticks, rows, bare
@@ -158,6 +171,8 @@ def main(argv=None) -> int:
     ap.add_argument("--ensemble-breakdown", action="store_true",
                     help="also a per-block breakdown of the ensemble (one more instrumented ensemble run)")
     ap.add_argument("--top", type=int, default=None, help="breakdown rows shown (the rest summed)")
+    ap.add_argument("--ensemble-backend", choices=("compiled", "interpreted"), default="compiled",
+                    help="backend of the ensemble (the single runs and the breakdowns are interpreted)")
     args = ap.parse_args(argv)
     for name in ("members", "repeat", "top"):
         v = getattr(args, name)
@@ -174,10 +189,10 @@ def main(argv=None) -> int:
     print(f"  first: {verdict(first, first_cpu, SINGLE_BUDGET, ref)}")
     if not args.no_ensemble:
         c0 = time.process_time()
-        ens, re = timed_ensemble(args.members)
+        ens, re = timed_ensemble(args.members, args.ensemble_backend)
         ens_cpu = time.process_time() - c0
         per = ens / (args.members * re.t.size) * 1e6
-        print(f"ensemble of {args.members} x {DURATION:g} s grasps: {ens:.2f} s wall ({ens / DURATION:.2f} s per "
+        print(f"ensemble of {args.members} x {DURATION:g} s grasps ({args.ensemble_backend}): {ens:.2f} s wall ({ens / DURATION:.2f} s per "
               f"simulated s), {per:.2f} us per member-tick")
         scale = 100 / args.members
         print(f"  {verdict(ens * scale, ens_cpu * scale, ENSEMBLE_BUDGET, ref)} (for 100)")

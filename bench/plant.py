@@ -1,13 +1,16 @@
 """Benchmark of the HandPlant (issue 8's speed targets), with ratios to a float reference loop measured in the same run.
 
-    python bench/plant.py [--repeat 3] [--members 200] [--squeeze-members 100] [--quick]
+    python bench/plant.py [--repeat 3] [--members 200] [--squeeze-members 100] [--ensemble-backend compiled] [--quick]
 
 Cases (best of ``--repeat``; the machine may be shared, so compare the ratios):
-- free bend: diagrams/finger_bend.yaml, a single 5 s run (plant + three PIDs + engine); target <= 0.2 s;
-- closing on a 30 mm object: the same diagram with ``object: {radius: 30, spread: 0}``, single 5 s; <= 0.25 s;
-- 200 free bends of 6 s (finger_bend.yaml as shipped, ``--ensemble 200``); no slower than about 3 s;
+- free bend: diagrams/finger_bend.yaml, a single 5 s run (plant + three PIDs + engine), interpreted; target
+  <= 0.2 s;
+- closing on a 30 mm object: the same diagram with ``object: {radius: 30, spread: 0}``, single 5 s, interpreted;
+  <= 0.25 s;
+- 200 free bends of 6 s (finger_bend.yaml as shipped, ``--ensemble 200``, on ``--ensemble-backend``: compiled by
+  default, its compilation done before the timings); no slower than about 3 s;
 - squeeze and lift: diagrams/squeeze_lift.yaml, 100 members of 5 s, each closing its three fingers at 0.6 V on a
-  30 mm object (random offset), the support removed at 2.5 s; <= 10 s;
+  30 mm object (random offset), the support removed at 2.5 s (the same backend); <= 10 s;
 - the reference: a hand-written pure-Python float loop of the three screws' implicit-friction sub-steps (no
   kinematics, no sensors), 5000 ticks of 10 sub-steps (the reference of the earlier benchmark: 0.68 us per sub-step,
   about 0.034 s, on a quiet machine), timed right before each case.
@@ -74,6 +77,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--members", type=int, default=200)
     ap.add_argument("--squeeze-members", type=int, default=100)
+    ap.add_argument("--ensemble-backend", choices=("compiled", "interpreted", "auto"), default="compiled",
+                    help="backend of the two ensemble cases (the single runs are interpreted)")
     ap.add_argument("--quick", action="store_true", help="one repeat, small ensembles (a smoke run)")
     args = ap.parse_args(argv)
     if args.quick:
@@ -85,37 +90,39 @@ def main(argv=None) -> int:
                      overrides=["blocks.hand.object={radius: 30, spread: 0}",
                                 "log=[hand.E*, hand.L*, hand.lock*, hand.lam*, hand.fn*]"])
     squeeze = sim.load(ROOT / "diagrams" / "squeeze_lift.yaml")
-    for d in (bend, grasp):                   # generate and compile the kernels once, outside the timings
-        sim.run(d, duration=2.0)
-    sim.run(squeeze, ensemble=2, duration=3.0)
+    eb = args.ensemble_backend
+    for d in (bend, grasp):                   # generate the kernels (and compile them) once, outside the timings
+        sim.run(d, duration=2.0, backend="interpreted")
+    sim.run(bend, ensemble=2, duration=0.1, backend=eb)
+    sim.run(squeeze, ensemble=2, duration=0.1, backend=eb)
 
     rows = []
     r0 = ref()
-    t, _ = best(lambda: sim.run(bend, duration=5.0), args.repeat)
-    rows.append(("free", "finger_bend.yaml, single 5 s run", t, min(r0, ref())))
+    t, _ = best(lambda: sim.run(bend, duration=5.0, backend="interpreted"), args.repeat)
+    rows.append(("free", "finger_bend.yaml, single 5 s run (interpreted)", t, min(r0, ref())))
     r0 = ref()
-    t, rg = best(lambda: sim.run(grasp, duration=5.0), args.repeat)
+    t, rg = best(lambda: sim.run(grasp, duration=5.0, backend="interpreted"), args.repeat)
     contact_ticks = int((rg["hand.fn2"] > 0).sum())
     rows.append(("grasp", f"closing on a 30 mm object, single 5 s ({contact_ticks} ticks in contact)", t,
                  min(r0, ref())))
     r0 = ref()
-    t, _ = best(lambda: sim.run(bend, ensemble=args.members), max(1, args.repeat // 2))
-    rows.append(("bends", f"finger_bend.yaml, {args.members} members x 6 s", t, min(r0, ref())))
+    t, _ = best(lambda: sim.run(bend, ensemble=args.members, backend=eb), max(1, args.repeat // 2))
+    rows.append(("bends", f"finger_bend.yaml, {args.members} members x 6 s ({eb})", t, min(r0, ref())))
     r0 = ref()
-    t, rs = best(lambda: sim.run(squeeze, ensemble=args.squeeze_members), 1)
+    t, rs = best(lambda: sim.run(squeeze, ensemble=args.squeeze_members, backend=eb), 1)
     held = int((rs["hand.slip"][:, -1] < 5.0).sum())
-    rows.append(("squeeze", f"squeeze and lift, {args.squeeze_members} members x 5 s ({held} held)", t,
+    rows.append(("squeeze", f"squeeze and lift, {args.squeeze_members} members x 5 s ({held} held, {eb})", t,
                  min(r0, ref())))
 
     print(f"HandPlant benchmark: {substeps} sub-steps per 1 ms tick; best of {args.repeat}; ratios to the float "
           f"reference loop (3 screws x 10 sub-steps x 5000 ticks, timed next to each case)")
-    print(f"{'case':62s} {'time':>8s} {'ref':>7s} {'/ ref':>7s} {'target':>8s}")
+    print(f"{'case':72s} {'time':>8s} {'ref':>7s} {'/ ref':>7s} {'target':>8s}")
     ok = True
     for key, label, t, t_ref in rows:
         target = TARGETS[key] / REF_QUIET
         met = t / t_ref <= target or args.quick
         ok = ok and met
-        print(f"{label:62s} {t:7.3f}s {t_ref:6.3f}s {t / t_ref:6.1f}x {target:7.1f}x{'' if met else '  MISSED'}")
+        print(f"{label:72s} {t:7.3f}s {t_ref:6.3f}s {t / t_ref:6.1f}x {target:7.1f}x{'' if met else '  MISSED'}")
     return 0 if ok else 1
 
 

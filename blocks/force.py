@@ -16,15 +16,21 @@ K^(E) (``statics: nominal``) is the plant's contact-gain curve K_c(E) = split(E)
 *nominal* parameters a controller may know: lock at 45.0 mm for every finger, k_pre = 1.0, k_post = 0.7, and the
 plant's default geometry (``blocks.hand.finger_kinematics`` with HandPlant's default link lengths, joint gains,
 smooth-min width and lock-ramp width), never a random draw of the plant. See :func:`nominal_contact_gain`.
+
+Both blocks follow the compiled contract (``sim/block.py``): module-level kernels over one member's named state
+(``alg3_output``/``alg3_update``, ``kalman_output``/``kalman_update``), parameters as a namedtuple of data. The
+kernels read K^(E) from a table of :func:`nominal_contact_gain` on the 0.01-mm encoder lattice (the plant's encoder
+writes lattice values) and evaluate it with ``math`` elsewhere (:func:`contact_gain`).
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
-from sim.block import Block, Port, check_choice, check_finite, check_int, check_nonnegative, check_positive
+from sim.block import Block, Port, check_choice, check_int, check_nonnegative, check_positive, kernel_function
 
 __all__ = ["ForceEstimator", "KalmanForceEstimator"]
 
@@ -36,8 +42,9 @@ NOMINAL_K_POST = 0.7
 WEIGHTS = ("uniform", "linear", "exponential")
 STARTS = ("zero", "first", "count_aware")
 SHIFTS = ("fifo", "literal")
-KERNELS = ("inline", "filterpy")
-_CACHE_MAX = 1 << 16      # entries of the per-finger K^(E) cache (E is quantized, so a run needs a few thousand)
+#: the encoder lattice of the K^ table, mm
+_LATTICE = 0.01
+_LN2 = 0.6931471805599453          # numpy's NPY_LOGE2 (logaddexp(0, 0))
 
 
 # ---------------------------------------------------------------------- the nominal statics gain
@@ -48,6 +55,7 @@ def _plant_defaults() -> dict:
 
 
 _GEOMETRY: dict = {}
+_TABLES: dict = {}
 
 
 def _geometry(finger: int) -> tuple:
@@ -77,88 +85,81 @@ def nominal_contact_gain(E, finger: int) -> np.ndarray:
     return (NOMINAL_K_PRE + (NOMINAL_K_POST - NOMINAL_K_PRE) * lam) * drds
 
 
-class _Statics:
-    """K^(E): a constant, or the nominal curve with a per-value cache for single runs and a changed-only update for
-    ensembles. Both paths evaluate :func:`nominal_contact_gain` on arrays, element by element the same bits."""
-
-    def __init__(self, block, statics, finger):
-        if isinstance(statics, str):
-            check_choice(block, "statics", statics, ("nominal",))
-            self.constant = None
-        else:
-            self.constant = check_positive(block, "statics", statics)
-        self.finger = finger
-        self.cache: dict = {}
-        self.table = None
-
-    def scalar(self, E: float) -> float:
-        if self.constant is not None:
-            return self.constant
-        k = self.cache.get(E)
-        if k is None:
-            if len(self.cache) >= _CACHE_MAX:
-                self.cache.clear()
-            k = float(nominal_contact_gain(np.array([E]), self.finger)[0])
-            self.cache[E] = k
-        return k
-
-    def array(self, E, need, last_E, last_K):
-        """K^ for the members in ``need`` (bool array): re-evaluated only where E changed since ``last_E``."""
-        if self.constant is not None:
-            return self.constant
-        changed = need & (E != last_E)
-        if changed.any():
-            idx = np.flatnonzero(changed)
-            Ec = E[idx]
-            last_K[idx] = self._lookup(Ec)
-            last_E[idx] = Ec
-        return last_K
-
-    def _lookup(self, E):
-        """K^ of an array: from a table on the 0.01-mm encoder lattice where E is exactly a lattice value k*0.01
-        (the plant's encoder output), else evaluated. The table holds nominal_contact_gain(arange*0.01), the same
-        element-wise evaluation, so both give the same bits."""
-        if self.table is None:
-            stroke = _geometry(self.finger)[6]
-            self.table = nominal_contact_gain(np.arange(int(round(stroke / 0.01)) + 1) * 0.01, self.finger)
-        k = np.rint(E * 100.0)
-        ok = (k * 0.01 == E) & (k >= 0.0) & (k < self.table.size)
-        if ok.all():
-            return self.table[k.astype(np.int64)]
-        out = nominal_contact_gain(E, self.finger)
-        out[ok] = self.table[k[ok].astype(np.int64)]
-        return out
+def _gain_data(statics, finger: int) -> tuple:
+    """(K_const, table, geom) for the kernels: a constant K^ (table and geom empty), or K_const = 0 with the
+    table nominal_contact_gain(k * 0.01), k = 0 .. stroke/0.01, and geom = [L1, L2, k1, k2, w, w_L, stroke,
+    s_lock, k_pre, k_post - k_pre] for values off the lattice. The table is shared by the blocks of one finger."""
+    if not isinstance(statics, str):
+        return float(statics), np.zeros(0), np.zeros(0)
+    t = _TABLES.get(finger)
+    if t is None:
+        L1, L2, k1, k2, w, wL, stroke = _geometry(finger)
+        table = nominal_contact_gain(np.arange(int(round(stroke / _LATTICE)) + 1) * _LATTICE, finger)
+        geom = np.array([L1, L2, k1, k2, w, wL, stroke, NOMINAL_LOCK, NOMINAL_K_PRE,
+                         NOMINAL_K_POST - NOMINAL_K_PRE])
+        t = _TABLES[finger] = (table, geom)
+    return 0.0, t[0], t[1]
 
 
-class _Drag:
-    """Linkage-drag compensation: L_ch is learned on L - b v^ and predicted as (that) + b v^_k, so the drag the
-    finger had while approaching does not stay in L_ch once it stops. v^_k = (E_k - E_{k-m}) / (m dt) from the
-    encoder (m = speed_window ticks; a ring of the last m encoder values, pushed every tick)."""
+@kernel_function
+def contact_gain(E, K_const, table, geom):
+    """K^(E) inside a kernel: ``K_const`` when > 0 (``statics: <number>``), else the nominal curve at
+    s = clip(E, 0, stroke): ``table[k]`` where s is exactly the lattice value k * 0.01 (the very bits of
+    :func:`nominal_contact_gain`), else evaluated with ``math`` in the order of ``finger_kinematics`` (within an ulp
+    or so of numpy's evaluation: numpy's SIMD tanh and math.tanh differ in the last bit on a few values)."""
+    if K_const > 0.0:
+        return K_const
+    stroke = geom[6]
+    s = E
+    if s < 0.0:
+        s = 0.0
+    if s > stroke:
+        s = stroke
+    k = round(s * 100.0)
+    if k >= 0 and k < table.shape[0] and k * 0.01 == s:
+        return float(table[k])
+    L1, L2, k1, k2, w, wL = geom[0], geom[1], geom[2], geom[3], geom[4], geom[5]
+    s_lock = geom[7]
+    t = (s_lock - s) * (1.0 / w)
+    if t == 0.0:                            # numpy's logaddexp(0, t), branch by branch
+        sp = _LN2
+    elif t < 0.0:
+        sp = 0.0 + math.log1p(math.exp(t))
+    else:
+        sp = t + math.log1p(math.exp(-t))
+    smin = s_lock - w * sp
+    sig = math.exp(t - sp)
+    q1 = k1 * smin
+    q12 = q1 + k2 * (s - smin)
+    drds = L1 * math.cos(q1) * (k1 * sig) + L2 * math.cos(q12) * (k2 + (k1 - k2) * sig)
+    lam = 0.5 + 0.5 * math.tanh((s - s_lock) * (1.0 / wL))
+    return float((geom[8] + geom[9] * lam) * drds)
 
-    def __init__(self, block, drag, window):
-        if isinstance(drag, str):
-            check_choice(block, "drag", drag, ("nominal",))
-            drag = float(_plant_defaults()["b_L"])
-        self.b = check_nonnegative(block, "drag", drag)
-        self.m = check_int(block, "speed_window", window, minimum=1)
-        self.configure(1e-3)
 
-    def configure(self, dt):
-        self.inv = 1.0 / (self.m * dt)
-
-    def init(self, n):
-        return [[0.0] * self.m, 0] if n == 1 else [np.zeros((self.m, n)), 0]
-
-    def speed(self, st, E):
-        """v^ at this tick (E minus the encoder value m ticks ago, over m dt); floats or arrays."""
-        return (E - st[0][st[1]]) * self.inv
-
-    def push(self, st, E):
-        st[0][st[1]] = E
-        j = st[1] + 1
-        st[1] = 0 if j == self.m else j
+@kernel_function
+def memo_contact_gain(x, p, E, e_slot, k_slot):
+    """K^(E) through the memo slots x[e_slot] (the last E at which K^ was evaluated) and x[k_slot] (K^ there)."""
+    if E == x[e_slot]:
+        return x[k_slot]
+    K = contact_gain(E, p.K_const, p.table, p.geom)
+    x[e_slot] = E
+    x[k_slot] = K
+    return K
 
 
+@kernel_function
+def push_encoder_ring(x, p, E, pos_slot, old_slot):
+    """Push E into the encoder ring from ``p.speed0`` (slot x[pos_slot]: the oldest value), then x[old_slot] :=
+    E_{k+1-m}, for the next tick's v^."""
+    r0 = p.speed0
+    j = int(x[pos_slot])
+    x[r0 + j] = E
+    j = 0 if j + 1 == p.m else j + 1
+    x[pos_slot] = float(j)
+    x[old_slot] = x[r0 + j]
+
+
+# ---------------------------------------------------------------------- shared validation
 def _check_bool(block, name, value) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise block.error(f"{name} must be true or false, got {value!r}")
@@ -172,30 +173,26 @@ def _check_finger(block, finger) -> int:
     return f
 
 
-def _active(contact, lat, reset, latch, n):
-    """Ensemble: contact or (latch and latched and not reset), as a bool array of shape (n,).
-
-    The common cases cost one numpy operation: an unconnected ``reset`` arrives as the Python constant False."""
-    if not latch:
-        c = contact
-    elif isinstance(reset, np.ndarray):
-        c = np.logical_or(contact, np.logical_and(lat, np.logical_not(reset)))
-    elif reset:
-        c = contact
-    else:
-        c = np.logical_or(contact, lat)
-    if not isinstance(c, np.ndarray) or c.shape != (n,):
-        c = np.broadcast_to(np.asarray(c, dtype=bool), (n,))
-    return c
+def _check_statics(block, statics):
+    if isinstance(statics, str):
+        return check_choice(block, "statics", statics, ("nominal",))
+    return check_positive(block, "statics", statics)
 
 
-def _stashed_active(x, slot, contact, reset, latch, n):
-    """The ``active`` array ``output`` computed this tick from the same inputs (the engine passes update the very
-    objects it passed output), or a fresh one."""
-    st = x[slot]
-    if st is not None and st[0] is contact and st[1] is reset:
-        return st[2]
-    return _active(contact, x[0], reset, latch, n)
+def _check_drag(block, drag, window) -> tuple[float, int]:
+    """(b, m): linkage-drag compensation, N per mm/s ('nominal': the plant's b_L), and the speed window, ticks.
+
+    L_ch is learned on L - b v^ and predicted as (that) + b v^_k, so the drag the finger had while approaching
+    does not stay in L_ch once it stops; v^_k = (E_k - E_{k-m}) / (m dt) from the encoder (a ring of the last m
+    encoder values in the state, pushed every tick)."""
+    if isinstance(drag, str):
+        check_choice(block, "drag", drag, ("nominal",))
+        drag = float(_plant_defaults()["b_L"])
+    return check_nonnegative(block, "drag", drag), check_int(block, "speed_window", window, minimum=1)
+
+
+def _sample_time(block, dt) -> float:
+    return check_positive(block, "sample time", dt)
 
 
 _INPUTS = {
@@ -242,8 +239,16 @@ class ForceEstimator(Block):
 
     Implementation: a ring of N + g slots and running sums updated in O(1) per push (uniform: W += enter - leave;
     linear: W += N enter - S, S += enter - leave; exponential: W = enter + decay (W - decay**(N-1) leave)), with
-    an exact re-summation every N + g pushes so rounding never accumulates; ensemble members keep their own ring
-    position and are bit-identical to single runs.
+    an exact re-summation every N + g pushes so rounding never accumulates.
+
+    State slots (one layout for a single run and every ensemble member; constants of this module): ``latched``
+    (LATCHED, 0/1), ``W`` (W_SUM, the weighted window sum), ``S`` (S_SUM, the plain window sum, linear weights),
+    ``pos`` (POS, the ring's write slot), ``full`` (FULL, 0/1: every slot holds a pushed sample, after N + g
+    pushes or a fill; until then ``pos`` is the number of samples pushed), ``speed_pos``
+    (SPEED_POS, the encoder ring's slot of E_{k-m}, drag only), ``speed_E_old`` (SPEED_OLD, E_{k-m}), ``gain_E``,
+    ``gain`` (GAIN_E, GAIN: the last E at which K^ was evaluated, and K^ there: a memo), then ``ring[0]`` ..
+    ``ring[N+g-1]`` (from RING: the buffer; :meth:`buffer` gives it in age order) and, with drag, ``speed_E[0]``
+    .. ``speed_E[m-1]`` (the last m encoder values, from ``params().speed0``).
 
     Parameters
     ----------
@@ -278,6 +283,7 @@ class ForceEstimator(Block):
 
     inputs = _INPUTS
     outputs = _OUTPUTS
+    # output_kernel = alg3_output, update_kernel = alg3_update: set below the kernels' definitions
 
     def __init__(self, *, N: int = 10, weights: str = "uniform", decay: float = 0.8, guard: int = 20,
                  start: str = "zero", latch: bool = True, shift: str = "fifo", statics: str | float = "nominal",
@@ -292,9 +298,8 @@ class ForceEstimator(Block):
         self.latch = _check_bool(self, "latch", latch)
         self.shift = check_choice(self, "shift", shift, SHIFTS)
         self.finger = _check_finger(self, finger)
-        self.K = _Statics(self, statics, self.finger)
-        d = _Drag(self, drag, speed_window)
-        self.drag = d if d.b > 0.0 else None
+        self.statics = _check_statics(self, statics)
+        self.drag, self.speed_window = _check_drag(self, drag, speed_window)
         N_, g = self.N, self.guard
         self.M = N_ + g
         if self.weights == "uniform":
@@ -304,7 +309,6 @@ class ForceEstimator(Block):
         else:
             w = [self.decay ** (i - 1) for i in range(1, N_ + 1)]
         self.w = w
-        self.decay_last = self.decay ** (N_ - 1)
         # den[c]: the weight sum after c pushes (c = 0 .. M); inf (L_ch = 0) when the window holds no pushed sample
         full = math.fsum(w)
         if self.start == "count_aware":
@@ -312,230 +316,163 @@ class ForceEstimator(Block):
         else:
             den = [full] * (self.M + 1)
         self.den = den
-        self.den_arr = np.array(den)
-        self.first = self.start == "first"
-        self.literal = self.shift == "literal"
+        m = self.speed_window if self.drag > 0.0 else 0
+        self.state_names = (("latched", "W", "S", "pos", "full", "speed_pos", "speed_E_old", "gain_E", "gain")
+                            + tuple(f"ring[{i}]" for i in range(self.M))
+                            + tuple(f"speed_E[{i}]" for i in range(m)))
+        self._dt = 1e-3
+        self._p = None
 
     def configure(self, dt: float) -> None:
-        if self.drag is not None:
-            self.drag.configure(check_positive(self, "sample time", dt))
+        self._dt = _sample_time(self, dt)
+        self._p = None
 
-    # ------------------------------------------------------------------ state
-    def init(self, n, rng=None):
-        """[latched, W (weighted window sum), S (window sum), write position, pushes (<= N+g), ring, ...,
-        drag state (the encoder ring, or None)]."""
-        dr = None if self.drag is None else self.drag.init(n)
-        if n == 1:
-            return [False, 0.0, 0.0, 0, 0, [0.0] * self.M, dr]
-        z = np.zeros(n)
-        zi = np.zeros(n, dtype=np.int64)
-        ring = np.zeros((self.M, n))          # slot-major: ring[slot] is one row over the members
-        # ensemble extras: K^ cache (last E, last K), member indices, the entering slot (p - g) mod M per member,
-        # the ring as a flat view, the stash of output's ``active``, and the shared write slot while every member
-        # has pushed on every tick (None once members diverge: then x[3], x[9] hold per-member slots)
-        return [np.zeros(n, dtype=bool), z, z.copy(), zi, zi.copy(), ring, np.full(n, np.nan), np.ones(n),
-                np.arange(n, dtype=np.int64), (zi - self.guard) % self.M, ring.reshape(-1), None, 0, dr]
+    def params(self) -> "ForceEstimatorParams":
+        """The kernels' data (the sample time defaults to 1 ms when ``configure`` was not called)."""
+        if self._p is None:
+            K_const, table, geom = _gain_data(self.statics, self.finger)
+            drag = self.drag > 0.0
+            self._p = ForceEstimatorParams(
+                N=self.N, M=self.M, guard=self.guard, wmode=WEIGHTS.index(self.weights), decay=float(self.decay),
+                decay_last=float(self.decay ** (self.N - 1)), w=np.array(self.w, dtype=np.float64),
+                count_aware=self.start == "count_aware", den=np.array(self.den, dtype=np.float64),
+                den_full=float(math.fsum(self.w)),
+                first=self.start == "first", literal=self.shift == "literal",
+                fill=self.start == "first" or self.shift == "literal", latch=self.latch,
+                plain=self.start == "zero" and not drag,
+                K_const=K_const, table=table, geom=geom, drag=drag, b=float(self.drag), m=int(self.speed_window),
+                inv=float(1.0 / (self.speed_window * self._dt)), speed0=RING + self.M)
+        return self._p
+
+    def init(self, n: int, rng=None) -> np.ndarray:
+        """Every slot 0 (the buffer starts empty; ``start: first`` fills it at the first tick), the K^ memo
+        holding (0, K^(0))."""
+        x = np.zeros((n, len(self.state_names)))
+        x[:, GAIN] = self.gain(0.0)
+        return x
 
     def buffer(self, x, member: int = 0) -> list:
-        """The buffer in age order [L_{T-1}, L_{T-2}, ..., L_{T-N-g}] (for inspection and tests)."""
-        if isinstance(x[5], list):
-            R, p = x[5], x[3]
-        else:
-            R, p = x[5][:, member].tolist(), int(x[3][member] if x[12] is None else x[12])
-        return [R[(p - a) % self.M] for a in range(1, self.M + 1)]
+        """The buffer in age order [L_{T-1}, L_{T-2}, ..., L_{T-N-g}] of a state row (or of row ``member`` of an
+        (n, nx) state array), for inspection and tests."""
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 2:
+            x = x[member]
+        R, p, M = x[RING:RING + self.M].tolist(), int(x[POS]), self.M
+        return [R[(p - a) % M] for a in range(1, M + 1)]
 
-    # ------------------------------------------------------------------ single run: Python floats
-    def scalar_output(self, t, x, contact, L, E, reset):
-        c = x[4]
-        if c or not self.first:
-            lch = x[1] / self.den[c]
-            if self.drag is not None:
-                lch = lch + self.drag.b * self.drag.speed(x[-1], E)
+    def gain(self, E: float) -> float:
+        """K^(E) as the kernels compute it (:func:`contact_gain` with this block's statics)."""
+        p = self.params()
+        return contact_gain(float(E), p.K_const, p.table, p.geom)
+
+
+# ---------------------------------------------------------------------- Algorithm 3 kernels (one member)
+LATCHED, W_SUM, S_SUM, POS, FULL, SPEED_POS, SPEED_OLD, GAIN_E, GAIN, RING = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
+UNIFORM, LINEAR, EXPONENTIAL = 0, 1, 2
+
+#: plain: start 'zero' and no drag (L_ch = W / sum(w)); fill: start 'first' or the literal shift
+ForceEstimatorParams = namedtuple(
+    "ForceEstimatorParams", "N M guard wmode decay decay_last w count_aware den den_full first literal fill latch "
+                            "plain K_const table geom drag b m inv speed0")
+
+
+def alg3_output(t, x, p, contact, L, E, reset):
+    """(F, L_ch, active) from the state before this tick's update (the equations of the class docstring)."""
+    if p.plain:                     # start 'zero', no drag: W / sum(w)
+        lch = x[W_SUM] / p.den_full
+    else:
+        full = x[FULL] != 0.0
+        if full or x[POS] != 0.0 or not p.first:
+            if p.count_aware:       # the weights of the samples pushed so far: c = N + g once full, else pos
+                lch = x[W_SUM] / float(p.den[p.M if full else int(x[POS])])
+            else:
+                lch = x[W_SUM] / p.den_full
+            if p.drag:
+                lch = lch + p.b * ((E - x[SPEED_OLD]) * p.inv)
         else:
             lch = L
-        if contact or (x[0] and not reset):
-            return (L - lch) / self.K.scalar(E), lch, True
-        return 0.0, lch, False
-
-    def scalar_update(self, t, x, contact, L, E, reset):
-        if self.drag is not None:          # learn L - b v^; the encoder ring advances every tick
-            dr, st = self.drag, x[-1]
-            L = L - dr.b * dr.speed(st, E)
-            dr.push(st, E)
-        active = contact or (x[0] and not reset)
-        x[0] = active and self.latch
-        R = x[5]
-        M = self.M
-        if (self.first and x[4] == 0) or (self.literal and not active):
-            R[:] = [L] * M          # start 'first' at the first tick; 'literal': every slot := the newest L
-            x[4] = M
-            self._resum(x, R, x[3])
-            return x
-        if active:
-            return x
-        p = x[3]
-        leave = R[p]
-        enter = R[p - self.guard] if self.guard else L     # a negative index wraps: the slot of age g
-        R[p] = L
-        wts = self.weights
-        if wts == "uniform":
-            x[1] = x[1] + enter - leave
-        elif wts == "linear":
-            S = x[2]
-            x[1] = x[1] + self.N * enter - S
-            x[2] = S + enter - leave
-        else:
-            x[1] = enter + self.decay * (x[1] - self.decay_last * leave)
-        p += 1
-        if p == M:
-            p = 0
-            self._resum(x, R, 0)
-        x[3] = p
-        if x[4] < M:
-            x[4] += 1
-        return x
-
-    def _resum(self, x, R, p):
-        """Exact window sums from the ring (oldest sample first), so the running sums never drift."""
-        g, M, w = self.guard, self.M, self.w
-        S = 0.0
-        W = 0.0
-        for i in range(self.N, 0, -1):
-            b = R[(p - g - i) % M]
-            S = S + b
-            W = W + w[i - 1] * b
-        x[1] = W
-        x[2] = S
-
-    # ------------------------------------------------------------------ ensembles: arrays of shape (n,)
-    def output(self, t, x, contact, L, E, reset):
-        n = x[1].shape[0]
-        active = _active(contact, x[0], reset, self.latch, n)
-        x[11] = (contact, reset, active)
-        c = x[4]
-        lch = x[1] / self.den_arr[c] if self.start == "count_aware" else x[1] / self.den[0]
-        if self.drag is not None:
-            lch = lch + self.drag.b * self.drag.speed(x[-1], E)
-        if self.first:
-            lch = np.where(c == 0, L, lch)
-        if not active.any():
-            return np.zeros(n), lch, active
-        K = self.K.array(np.asarray(E, dtype=float), active, x[6], x[7])
-        F = (L - lch) / K
-        if active.all():
-            return F, lch, active
-        return np.where(active, F, 0.0), lch, active
-
-    def update(self, t, x, contact, L, E, reset):
-        n = x[1].shape[0]
-        if self.drag is not None:
-            dr, st = self.drag, x[-1]
-            L = L - dr.b * dr.speed(st, E)
-            dr.push(st, E)
-        active = _stashed_active(x, 11, contact, reset, self.latch, n)
-        x[11] = None
-        if self.latch:
-            x[0] = active
-        M, g = self.M, self.guard
-        some_active = active.any()
-        push = ~active
-        fill = None
-        if self.first:
-            fill = x[4] == 0
-        if self.literal:
-            fill = push if fill is None else fill | push
-        if fill is not None and fill.any():
-            L = _as_members(L, n)
-            idx = np.flatnonzero(fill)
-            x[5][:, idx] = L[idx]
-            x[4][idx] = M
-            self._resum_members(x, idx, self._slots(x)[idx])
-            push = push & ~fill
-            some_active = True
-        if some_active and not push.any():
-            return x
-        L = _as_members(L, n)
-        W, S = x[1], x[2]
-        wts = self.weights
-        sp = x[12]
-        if sp is not None and not some_active:
-            # every member pushes at every tick so far: one shared slot, whole rows of the ring
-            R = x[5]
-            leave = R[sp]
-            enter = R[sp - g] if g else L              # a negative index wraps: the slot of age g
-            if wts == "uniform":
-                x[1] = W + enter - leave
-            elif wts == "linear":
-                x[1] = W + self.N * enter - S
-                x[2] = S + enter - leave
-            else:
-                x[1] = enter + self.decay * (W - self.decay_last * leave)
-            R[sp] = L
-            if self.start == "count_aware":
-                x[4] = np.minimum(x[4] + 1, M)
-            sp += 1
-            if sp == M:
-                sp = 0
-                self._resum_members(x, x[8], np.zeros(n, dtype=np.int64))
-            x[12] = sp
-            return x
-        if sp is not None:               # members diverge from here on: per-member slots
-            x[3] = np.full(n, sp, dtype=np.int64)
-            x[9] = (x[3] - g) % M
-            x[12] = None
-        Rf, p = x[10], x[3]
-        idx = p * n + x[8]
-        leave = Rf.take(idx)
-        enter = Rf.take(x[9] * n + x[8]) if g else L
-        if wts == "uniform":
-            Wn = W + enter - leave
-        elif wts == "linear":
-            Wn = W + self.N * enter - S
-            Sn = S + enter - leave
-        else:
-            Wn = enter + self.decay * (W - self.decay_last * leave)
-        Rf[idx] = np.where(push, L, leave)       # frozen members keep their slot, sums and counters
-        x[1] = np.where(push, Wn, W)
-        if wts == "linear":
-            x[2] = np.where(push, Sn, S)
-        p = p + push
-        if g:
-            e = x[9] + push
-            e[e == M] = 0
-            x[9] = e
-        if self.start == "count_aware":
-            x[4] = np.minimum(x[4] + push, M)
-        wrap = p == M
-        x[3] = p
-        if wrap.any():
-            p[wrap] = 0
-            w = np.flatnonzero(wrap)
-            self._resum_members(x, w, p[w])
-        return x
-
-    def _slots(self, x):
-        """Per-member write slots (the shared one broadcast while the members are in step)."""
-        return x[3] if x[12] is None else np.full(x[1].shape[0], x[12], dtype=np.int64)
-
-    def _resum_members(self, x, idx, p):
-        """:meth:`_resum` for the members ``idx`` (write slots ``p``), in the same order of operations."""
-        g, M, w = self.guard, self.M, self.w
-        R = x[5]
-        S = np.zeros(idx.size)
-        W = np.zeros(idx.size)
-        for i in range(self.N, 0, -1):
-            b = R[(p - g - i) % M, idx]
-            S = S + b
-            W = W + w[i - 1] * b
-        x[1][idx] = W
-        x[2][idx] = S
+    if contact or (x[LATCHED] != 0.0 and not reset):
+        K = memo_contact_gain(x, p, E, GAIN_E, GAIN)   # the memo slots; E moves by lattice steps
+        return (L - lch) / K, lch, True
+    return 0.0, lch, False
 
 
-def _as_members(v, n):
-    """An input as a float array of shape (n,) (a constant input arrives as a Python float)."""
-    if isinstance(v, np.ndarray) and v.shape == (n,) and v.dtype == np.float64:
-        return v
-    return np.broadcast_to(np.asarray(v, dtype=float), (n,))
+def alg3_update(t, x, p, contact, L, E, reset):
+    """Push L (or L - b v^) into the ring unless active; the running sums, re-summed every N + g pushes."""
+    if p.drag:                      # learn L - b v^; push E into the encoder ring (slot: the oldest value)
+        L = L - p.b * ((E - x[SPEED_OLD]) * p.inv)
+        push_encoder_ring(x, p, E, SPEED_POS, SPEED_OLD)
+    if contact or (x[LATCHED] != 0.0 and not reset):       # active: the buffer is frozen
+        x[LATCHED] = 1.0 if p.latch else 0.0
+        if p.first and x[FULL] == 0.0:
+            _alg3_fill(x, p, L)
+        return
+    if reset:                       # not active: latched already 0 unless this reset releases it
+        x[LATCHED] = 0.0
+    if p.fill and (p.literal or x[FULL] == 0.0):
+        _alg3_fill(x, p, L)         # start 'first' at the first tick; 'literal': every slot := the newest L
+        return
+    pos = int(x[POS])
+    M = p.M
+    g = p.guard
+    ri = RING + pos
+    leave = x[ri]
+    if g == 0:
+        enter = L
+    else:                           # the slot of age g: (pos - g) mod M
+        enter = x[ri - g] if pos >= g else x[ri - g + M]
+    x[ri] = L
+    wmode = p.wmode
+    if wmode == UNIFORM:
+        x[W_SUM] = x[W_SUM] + enter - leave
+    elif wmode == LINEAR:
+        S = x[S_SUM]
+        x[W_SUM] = x[W_SUM] + p.N * enter - S
+        x[S_SUM] = S + enter - leave
+    else:
+        x[W_SUM] = enter + p.decay * (x[W_SUM] - p.decay_last * leave)
+    if pos + 1 == M:
+        x[POS] = 0.0
+        x[FULL] = 1.0
+        _alg3_resum(x, p, 0)
+    else:
+        x[POS] = pos + 1.0
+
+
+@kernel_function
+def _alg3_fill(x, p, L):
+    """Every slot of the ring := L (the ring full), and the sums re-summed."""
+    M = p.M
+    for i in range(M):
+        x[RING + i] = L
+    x[FULL] = 1.0
+    _alg3_resum(x, p, int(x[POS]))
+
+
+@kernel_function
+def _alg3_resum(x, p, pos):
+    """Exact window sums from the ring (oldest sample first), so the running sums never drift. The weights are
+    1.0 (uniform: W = S), N + 1 - i (linear) or p.w[i - 1] (exponential), the products the same bits as w_i * b."""
+    M, N, wmode = p.M, p.N, p.wmode
+    j = (pos - p.guard - N) % M     # the oldest slot of the window: age g + N
+    S = 0.0
+    W = 0.0
+    for i in range(N, 0, -1):
+        b = x[RING + j]
+        S = S + b
+        if wmode == LINEAR:
+            W = W + float(N + 1 - i) * b
+        elif wmode != UNIFORM:
+            W = W + float(p.w[i - 1]) * b
+        j += 1
+        if j == M:
+            j = 0
+    x[W_SUM] = S if wmode == UNIFORM else W
+    x[S_SUM] = S
+
+
+ForceEstimator.output_kernel = staticmethod(alg3_output)
+ForceEstimator.update_kernel = staticmethod(alg3_update)
 
 
 # ---------------------------------------------------------------------- Kalman-filter estimator
@@ -554,9 +491,10 @@ _MEAS_SD, _DRIFT_SD = _plant_noise()
 class KalmanForceEstimator(Block):
     """Fingertip force with L_challenges tracked by a Kalman filter as a local linear trend in E before contact.
 
-    Same ports as ForceEstimator plus ``F_std`` (N, the one-sigma uncertainty of F). Built on filterpy's
-    ``KalmanFilter`` (state x = [level l (N, L_challenges at E_f), slope b (N/mm)], H = [1, 0], R = meas_sd^2);
-    ``kernel: inline`` runs the same equations hand-inlined (tests check them against filterpy step by step).
+    Same ports as ForceEstimator plus ``F_std`` (N, the one-sigma uncertainty of F). The filter is filterpy's
+    ``KalmanFilter`` model (state x = [level l (N, L_challenges at E_f), slope b (N/mm)], H = [1, 0], R =
+    meas_sd^2; :meth:`make_filter` and :meth:`transition` build it), its predict/update written out in the kernel
+    for the 2-state case (the tests run filterpy beside it on the same data).
 
     Before contact, each tick feeds the filter the sample (E_f, L_f) from g ticks earlier (the guard: the newest g
     samples before detection already carry contact force and are never learned). One filter step, with
@@ -577,6 +515,14 @@ class KalmanForceEstimator(Block):
     learned slope as E changes during the grasp, where Algorithm 3 holds a constant. active, latch, reset and
     K^ (``statics``, ``finger``) are as in ForceEstimator. The filter starts at l = b = 0 (the load cell and the
     encoder are zeroed with the finger straight) with P = diag(level_sd0^2, slope_sd0^2) at E = 0.
+
+    State slots (one layout for a single run and every ensemble member; constants of this module): ``latched``
+    (KF_LATCHED, 0/1), ``level``, ``slope`` (KF_LEVEL, KF_SLOPE), ``P11``, ``P12``, ``P22`` (KF_P11 ..: the
+    covariance), ``E_f`` (KF_EF, the E of the last filter update), ``age`` (KF_AGE, ticks since that sample),
+    ``held`` (KF_HELD, samples in the guard's delay line, at most g), ``delay_pos`` (KF_DPOS), ``speed_pos``,
+    ``speed_E_old`` (KF_SPEED_POS, KF_SPEED_OLD: as in ForceEstimator, drag only), ``gain_E``, ``gain`` (KF_GAIN_E,
+    KF_GAIN: the K^ memo), then ``delay_E[0..g-1]`` (from KF_DELAY), ``delay_L[0..g-1]`` (from KF_DELAY + g) and,
+    with drag, ``speed_E[0..m-1]`` (from ``params().speed0``).
 
     Parameters
     ----------
@@ -600,9 +546,6 @@ class KalmanForceEstimator(Block):
         'nominal' (K^(E), the nominal contact-gain curve of ``finger``) or a positive constant K^, N per N.
     finger : int
         Which finger's nominal geometry K^(E) uses (1, 2, 3).
-    kernel : str
-        'inline' (hand-inlined filter step, default) or 'filterpy' (filterpy's KalmanFilter.predict/update per
-        member and tick; slow, for verification).
     drag : float or str
         Linkage-drag compensation b, N per mm/s, as in ForceEstimator: the filter learns L - b v^ and
         L_ch = l + b D + b v^_k (0: none, the default; 'nominal': the plant's nominal 0.02).
@@ -612,11 +555,12 @@ class KalmanForceEstimator(Block):
 
     inputs = _INPUTS
     outputs = {**_OUTPUTS, "F_std": Port(feedthrough=None, unit="N", doc="one-sigma uncertainty of F")}
+    # output_kernel = kalman_output, update_kernel = kalman_update: set below the kernels' definitions
 
     def __init__(self, *, guard: int = 20, meas_sd: float = _MEAS_SD, drift_sd: float = _DRIFT_SD,
                  slope_q: float = 3e-4, level_sd0: float = 1.0, slope_sd0: float = 0.1, latch: bool = True,
-                 statics: str | float = "nominal", finger: int = 1, kernel: str = "inline",
-                 drag: float | str = 0.0, speed_window: int = 10):
+                 statics: str | float = "nominal", finger: int = 1, drag: float | str = 0.0,
+                 speed_window: int = 10):
         self.guard = check_int(self, "guard", guard, minimum=0)
         self.meas_sd = check_positive(self, "meas_sd", meas_sd)
         self.drift_sd = check_nonnegative(self, "drift_sd", drift_sd)
@@ -625,16 +569,21 @@ class KalmanForceEstimator(Block):
         self.slope_sd0 = check_positive(self, "slope_sd0", slope_sd0)
         self.latch = _check_bool(self, "latch", latch)
         self.finger = _check_finger(self, finger)
-        self.K = _Statics(self, statics, self.finger)
-        self.kernel = check_choice(self, "kernel", kernel, KERNELS)
-        d = _Drag(self, drag, speed_window)
-        self.drag = d if d.b > 0.0 else None
+        self.statics = _check_statics(self, statics)
+        self.drag, self.speed_window = _check_drag(self, drag, speed_window)
         self.r = self.meas_sd ** 2
         self.qd = self.drift_sd ** 2
         self.qs = self.slope_q
         self.q2 = self.slope_q / 2.0
         self.q3 = self.slope_q / 3.0
-        self._age = None
+        g = self.guard
+        m = self.speed_window if self.drag > 0.0 else 0
+        self.state_names = (("latched", "level", "slope", "P11", "P12", "P22", "E_f", "age", "held", "delay_pos",
+                             "speed_pos", "speed_E_old", "gain_E", "gain")
+                            + tuple(f"delay_E[{i}]" for i in range(g)) + tuple(f"delay_L[{i}]" for i in range(g))
+                            + tuple(f"speed_E[{i}]" for i in range(m)))
+        self._dt = 1e-3
+        self._p = None
 
     # ------------------------------------------------------------------ the filter, as filterpy sees it
     def make_filter(self):
@@ -654,200 +603,109 @@ class KalmanForceEstimator(Block):
         Q = np.array([[self.q3 * (a * a * a) + self.qd, self.q2 * (d * a)], [self.q2 * (d * a), self.qs * a]])
         return F, Q
 
+    # ------------------------------------------------------------------ the contract
     def configure(self, dt: float) -> None:
-        if self.drag is not None:
-            self.drag.configure(check_positive(self, "sample time", dt))
+        self._dt = _sample_time(self, dt)
+        self._p = None
 
-    # ------------------------------------------------------------------ state
-    def init(self, n, rng=None):
-        """[latched, l, b, P11, P12, P22, E_f, age, delayed samples held, delay position, delay E, delay L, ...,
-        drag state (the encoder ring, or None)]."""
-        dr = None if self.drag is None else self.drag.init(n)
-        g = self.guard
-        P11, P22 = self.level_sd0 ** 2, self.slope_sd0 ** 2
-        kfs = [self.make_filter() for _ in range(n)] if self.kernel == "filterpy" else None
-        if n == 1:
-            return [False, 0.0, 0.0, P11, 0.0, P22, 0.0, 0, 0, 0, [0.0] * g, [0.0] * g, kfs, dr]
-        z = np.zeros(n)
-        zi = np.zeros(n, dtype=np.int64)
-        DE, DL = np.zeros((g, n)), np.zeros((g, n))      # slot-major delay rings
-        # ensemble extras: K^ cache (last E, last K), member indices, flat views of the delay rings, the stash of
-        # output's ``active``, whether every member's delay ring is full, and the shared delay slot while every
-        # member has pushed on every tick (None once they diverge: then x[9] holds per-member slots)
-        return [np.zeros(n, dtype=bool), z, z.copy(), np.full(n, P11), z.copy(), np.full(n, P22), z.copy(),
-                zi, zi.copy(), zi.copy(), DE, DL, kfs, np.full(n, np.nan), np.ones(n),
-                np.arange(n, dtype=np.int64), DE.reshape(-1), DL.reshape(-1), None, g == 0, 0, dr]
+    def params(self) -> "KalmanForceEstimatorParams":
+        """The kernels' data (the sample time defaults to 1 ms when ``configure`` was not called)."""
+        if self._p is None:
+            K_const, table, geom = _gain_data(self.statics, self.finger)
+            g = self.guard
+            self._p = KalmanForceEstimatorParams(
+                guard=g, age0=float(g + 1), r=float(self.r), qd=float(self.qd), qs=float(self.qs), q2=float(self.q2),
+                q3=float(self.q3), latch=self.latch, K_const=K_const, table=table, geom=geom,
+                drag=self.drag > 0.0, b=float(self.drag), m=int(self.speed_window),
+                inv=float(1.0 / (self.speed_window * self._dt)), speed0=KF_DELAY + 2 * g)
+        return self._p
 
-    # ------------------------------------------------------------------ single run: Python floats
-    def scalar_output(self, t, x, contact, L, E, reset):
-        d = E - x[6]
-        lch = x[1] + x[2] * d
-        if self.drag is not None:
-            lch = lch + self.drag.b * self.drag.speed(x[-1], E)
-        if contact or (x[0] and not reset):
-            K = self.K.scalar(E)
-            a = abs(d)
-            var = x[3] + d * (2.0 * x[4] + d * x[5]) + self.q3 * (a * a * a) + self.qd * x[7] + self.r
-            return (L - lch) / K, lch, True, math.sqrt(var) / K
-        return 0.0, lch, False, 0.0
-
-    def scalar_update(self, t, x, contact, L, E, reset):
-        if self.drag is not None:          # learn L - b v^; the encoder ring advances every tick
-            dr, st = self.drag, x[-1]
-            L = L - dr.b * dr.speed(st, E)
-            dr.push(st, E)
-        active = contact or (x[0] and not reset)
-        x[0] = active and self.latch
-        if active:
-            x[7] += 1
-            return x
-        g = self.guard
-        if g:
-            j = x[9]
-            DE, DL = x[10], x[11]
-            Ef, Lf = DE[j], DL[j]
-            DE[j] = E
-            DL[j] = L
-            j += 1
-            x[9] = 0 if j == g else j
-            if x[8] < g:
-                x[8] += 1
-                x[7] += 1
-                return x
-        else:
-            Ef, Lf = E, L
-        if x[12] is not None:
-            self._filterpy_step(x[12][0], x, 0, Ef, Lf)
-        else:
-            x[1:6] = self._trend_step(x, Ef, Lf)
-        x[6] = Ef
-        x[7] = g + 1
+    def init(self, n: int, rng=None) -> np.ndarray:
+        """l = b = 0, P = diag(level_sd0^2, slope_sd0^2) at E_f = 0, empty delay line, the K^ memo holding
+        (0, K^(0)); every other slot 0."""
+        x = np.zeros((n, len(self.state_names)))
+        x[:, KF_P11] = self.level_sd0 ** 2
+        x[:, KF_P22] = self.slope_sd0 ** 2
+        x[:, KF_GAIN] = self.gain(0.0)
         return x
 
-    def _trend_step(self, x, Ef, Lf):
-        """The inlined Kalman predict + update of the (level, slope) trend, for floats and member arrays alike.
+    def gain(self, E: float) -> float:
+        """K^(E) as the kernels compute it (:func:`contact_gain` with this block's statics)."""
+        p = self.params()
+        return contact_gain(float(E), p.K_const, p.table, p.geom)
 
-        Returns the new (level, slope, P11, P12, P22) from the state slots x[1..6] (x[6]: the E of the last
-        update), the encoder reading Ef (mm) and the load cell Lf (N). ``abs`` serves both float and array
-        inputs, so one expression gives the single run and every ensemble member the same bits.
-        """
-        d = Ef - x[6]
+
+# ---------------------------------------------------------------------- Kalman kernels (one member)
+KF_LATCHED, KF_LEVEL, KF_SLOPE, KF_P11, KF_P12, KF_P22, KF_EF, KF_AGE, KF_HELD, KF_DPOS = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
+KF_SPEED_POS, KF_SPEED_OLD, KF_GAIN_E, KF_GAIN, KF_DELAY = 10, 11, 12, 13, 14
+
+KalmanForceEstimatorParams = namedtuple(
+    "KalmanForceEstimatorParams", "guard age0 r qd qs q2 q3 latch K_const table geom drag b m inv speed0")
+
+
+def kalman_output(t, x, p, contact, L, E, reset):
+    """(F, L_ch, active, F_std): the trend predicted at the current E (the equations of the class docstring)."""
+    d = E - x[KF_EF]
+    lch = x[KF_LEVEL] + x[KF_SLOPE] * d
+    if p.drag:
+        lch = lch + p.b * ((E - x[KF_SPEED_OLD]) * p.inv)
+    if contact or (x[KF_LATCHED] != 0.0 and not reset):
+        K = memo_contact_gain(x, p, E, KF_GAIN_E, KF_GAIN)
         a = abs(d)
-        lev = x[1] + x[2] * d
-        p22 = x[5]
-        dp = d * p22
-        p12 = x[4] + dp + self.q2 * (d * a)
-        p11 = x[3] + d * (2.0 * x[4] + dp) + self.q3 * (a * a * a) + self.qd
-        p22 = p22 + self.qs * a
-        r = self.r
-        s = p11 + r
-        k1 = p11 / s
-        k2 = p12 / s
-        y = Lf - lev
-        return lev + k1 * y, x[2] + k2 * y, k1 * r, k2 * r, p22 - k2 * p12
+        var = x[KF_P11] + d * (2.0 * x[KF_P12] + d * x[KF_P22]) + p.q3 * (a * a * a) + p.qd * x[KF_AGE] + p.r
+        return (L - lch) / K, lch, True, math.sqrt(var) / K
+    return 0.0, lch, False, 0.0
 
-    def _filterpy_step(self, kf, x, i, Ef, Lf):
-        """One filterpy predict/update of member i; its state is copied into the block's state slots."""
-        scalar = not isinstance(x[1], np.ndarray)
-        Ep = x[6] if scalar else float(x[6][i])
-        F, Q = self.transition(Ef - Ep)
-        kf.predict(F=F, Q=Q)
-        kf.update(Lf)
-        vals = (float(kf.x[0, 0]), float(kf.x[1, 0]), float(kf.P[0, 0]), float(kf.P[0, 1]), float(kf.P[1, 1]))
-        if scalar:
-            x[1:6] = vals
-        else:
-            for slot, v in zip(range(1, 6), vals):
-                x[slot][i] = v
 
-    # ------------------------------------------------------------------ ensembles: arrays of shape (n,)
-    def output(self, t, x, contact, L, E, reset):
-        n = x[1].shape[0]
-        active = _active(contact, x[0], reset, self.latch, n)
-        x[18] = (contact, reset, active)
-        d = E - x[6]
-        lch = x[1] + x[2] * d
-        if self.drag is not None:
-            lch = lch + self.drag.b * self.drag.speed(x[-1], E)
-        if not active.any():
-            z = np.zeros(n)
-            return z, lch, active, z
-        K = self.K.array(np.asarray(E, dtype=float), active, x[13], x[14])
-        a = np.abs(d)
-        var = x[3] + d * (2.0 * x[4] + d * x[5]) + self.q3 * (a * a * a) + self.qd * x[7] + self.r
-        F, Fs = (L - lch) / K, np.sqrt(var) / K
-        if active.all():
-            return F, lch, active, Fs
-        return np.where(active, F, 0.0), lch, active, np.where(active, Fs, 0.0)
+def kalman_update(t, x, p, contact, L, E, reset):
+    """Unless active: the sample g ticks old through the delay line, then one predict + update of the trend."""
+    if p.drag:                      # learn L - b v^; push E into the encoder ring (slot: the oldest value)
+        L = L - p.b * ((E - x[KF_SPEED_OLD]) * p.inv)
+        push_encoder_ring(x, p, E, KF_SPEED_POS, KF_SPEED_OLD)
+    if contact or (x[KF_LATCHED] != 0.0 and not reset):     # active: the filter is frozen
+        x[KF_LATCHED] = 1.0 if p.latch else 0.0
+        x[KF_AGE] = x[KF_AGE] + 1.0
+        return
+    x[KF_LATCHED] = 0.0
+    g = p.guard
+    if g:
+        j = int(x[KF_DPOS])
+        ie = KF_DELAY + j
+        il = ie + g                 # delay_L[j]
+        Ef = x[ie]
+        Lf = x[il]
+        x[ie] = E
+        x[il] = L
+        x[KF_DPOS] = 0.0 if j + 1 == g else j + 1.0
+        if x[KF_HELD] < g:
+            x[KF_HELD] = x[KF_HELD] + 1.0
+            x[KF_AGE] = x[KF_AGE] + 1.0
+            return
+    else:
+        Ef = E
+        Lf = L
+    # predict over d = Ef - E_prev, then update with Lf (the inlined 2-state predict/update)
+    d = Ef - x[KF_EF]
+    a = abs(d)
+    lev = x[KF_LEVEL] + x[KF_SLOPE] * d
+    p22 = x[KF_P22]
+    dp = d * p22
+    p12 = x[KF_P12] + dp + p.q2 * (d * a)
+    p11 = x[KF_P11] + d * (2.0 * x[KF_P12] + dp) + p.q3 * (a * a * a) + p.qd
+    p22 = p22 + p.qs * a
+    r = p.r
+    s = p11 + r
+    k1 = p11 / s
+    k2 = p12 / s
+    y = Lf - lev
+    x[KF_LEVEL] = lev + k1 * y
+    x[KF_SLOPE] = x[KF_SLOPE] + k2 * y
+    x[KF_P11] = k1 * r
+    x[KF_P12] = k2 * r
+    x[KF_P22] = p22 - k2 * p12
+    x[KF_EF] = Ef
+    x[KF_AGE] = p.age0
 
-    def update(self, t, x, contact, L, E, reset):
-        n, g = x[1].shape[0], self.guard
-        if self.drag is not None:
-            dr, st = self.drag, x[-1]
-            L = L - dr.b * dr.speed(st, E)
-            dr.push(st, E)
-        active = _stashed_active(x, 18, contact, reset, self.latch, n)
-        x[18] = None
-        if self.latch:
-            x[0] = active
-        some_active = bool(active.any())
-        push = ~active
-        if some_active and not push.any():
-            x[7] = x[7] + 1
-            return x
-        E = _as_members(E, n)
-        L = _as_members(L, n)
-        if g:
-            sj = x[20]
-            if sj is not None and not some_active:      # members in step: one shared slot, whole rows
-                Ef, Lf = x[10][sj].copy(), x[11][sj].copy()
-                x[10][sj] = E
-                x[11][sj] = L
-                sj += 1
-                x[20] = 0 if sj == g else sj
-            else:
-                if sj is not None:
-                    x[9] = np.full(n, sj, dtype=np.int64)
-                    x[20] = None
-                j = x[9]
-                idx = j * n + x[15]
-                Ef, Lf = x[16].take(idx), x[17].take(idx)
-                x[16][idx] = np.where(push, E, Ef)
-                x[17][idx] = np.where(push, L, Lf)
-                j = j + push
-                j[j == g] = 0
-                x[9] = j
-            if x[19]:
-                ready = push
-            else:
-                ready = push & (x[8] >= g)
-                x[8] = np.minimum(x[8] + push, g)
-                x[19] = bool(x[8].min() >= g)
-            masked = some_active or not x[19] or not ready.all()
-        else:
-            Ef, Lf, ready = E, L, push
-            masked = some_active
-        if x[12] is not None:
-            for i in np.flatnonzero(ready):
-                self._filterpy_step(x[12][i], x, i, float(Ef[i]), float(Lf[i]))
-        else:
-            new = self._trend_step(x, Ef, Lf)
-            if masked:
-                for slot, v in zip(range(1, 6), new):
-                    x[slot] = np.where(ready, v, x[slot])
-            else:
-                x[1:6] = new
-        if masked:
-            x[6] = np.where(ready, Ef, x[6])
-            x[7] = np.where(ready, g + 1, x[7] + 1)
-        else:
-            x[6] = Ef
-            x[7] = self._age_after_update(n)
-        return x
 
-    def _age_after_update(self, n):
-        """The age array g + 1 of members just updated (shared: every later change makes a new array)."""
-        a = self._age
-        if a is None or a.shape[0] != n:
-            a = self._age = np.full(n, self.guard + 1, dtype=np.int64)
-        return a
+KalmanForceEstimator.output_kernel = staticmethod(kalman_output)
+KalmanForceEstimator.update_kernel = staticmethod(kalman_update)

@@ -7,26 +7,30 @@ Conventions (docs/grasp.md states them in full)
 - *Force angle* A_m (m = 1, 3): the angle between fingertip m's force direction and finger 2's, in [0, 180] deg.
   It is obtuse in a grasp (typically 120-160 deg), not the deviation from anti-parallel. With the hand's geometry a
   rotation encoder reading phi_m maps to the force angle A_m = 180 deg - phi_m.
-- Every block here has a Python-float path for a single run and a numpy path for ensembles that perform the same
-  IEEE operations in the same order (+ - * /, sqrt, abs, sin, cos, log1p(exp(.)) in both; atan2 is numpy's in
-  both, on a two-element array for a single run), which the tests check bit for bit, so member k of an ensemble
-  equals member k run alone.
+- Every block here is written once, to the compiled contract of ``sim/block.py``: module-level kernels over one
+  member's named float state (phases, counters and flags as floats), parameters in a namedtuple, scalar ``math``
+  (sin, cos, sqrt, atan2, log1p(exp(.))) so the interpreted and the compiled backends give the same bits.
 """
 
 from __future__ import annotations
 
 import math
-import operator
+from collections import namedtuple
 
 import numpy as np
 
-from sim.block import Block, Port, check_choice, check_finite, check_nonnegative, check_positive, check_vector
+from sim.block import (Block, Port, check_choice, check_finite, check_int, check_nonnegative, check_positive,
+                       check_vector, kernel_function)
 
 __all__ = ["ForwardKinematics", "VirtualFrame", "PhaseLogic", "PhaseSelect", "OnDelay", "SqueezeSchedule"]
 
 DEG = math.pi / 180.0          # rad per deg
 RAD2DEG = 180.0 / math.pi      # deg per rad
 _LOGE2 = math.log(2.0)
+
+#: beyond this, log(1 + exp(t)) = t + log1p(exp(-t)) rounds to t itself (exp(-36) < 2.4e-16, less than half an
+#: ulp of any t >= 36), so the kinematics skip the transcendental calls for the values this far out
+_FAR = 36.0
 
 
 def _hand_defaults() -> dict:
@@ -45,22 +49,8 @@ def _check_bool(block, pname, value) -> bool:
     return bool(value)
 
 
-_KEEP = object()     # a stash meaning "the state does not change this tick"
-
-
-def _same(a, b) -> bool:
-    """True if the two input tuples hold the very same objects (an update called right after its output)."""
-    return b is not None and len(a) == len(b) and all(map(operator.is_, a, b))
-
-
-#: beyond this, log(1 + exp(t)) = t + log1p(exp(-t)) rounds to t itself (exp(-36) < 2.4e-16, less than half an
-#: ulp of any t >= 36), so the kinematics skip the transcendental calls for the values this far out
-_FAR = 36.0
-
-#: atan2 of both paths: numpy's vectorized arctan2 can differ from the C library's (``math.atan2``) in the last bit
-#: on some CPUs, but not between array lengths or strides, so the single run evaluates it on a two-element array
-#: and member k of an ensemble gets the bits of member k run alone (and the ensemble avoids a per-member loop)
-_ARCTAN2 = np.arctan2
+def _need_configure(block):
+    return block.error("configure(dt) must be called before the block runs")
 
 
 # ====================================================================== forward kinematics
@@ -74,6 +64,41 @@ def _hand():
     return _HAND
 
 
+FKParams = namedtuple("FKParams", "iw w k1 k2 sL1 L11 L12 sL2 L21 L22 sL3 L31 L32 b1x b1y b2x b2y b3x b3y")
+
+
+@kernel_function
+def fk_reach(E, sL, iw, w, k1, k2, L1, L2):
+    """The reach r of one finger at screw position E (mm): the operations of ``finger_reach``, in floats."""
+    t = (sL - E) * iw
+    if t >= _FAR:                   # log(1 + exp(t)) rounds to t
+        sp = t
+    elif t > 0.0:                   # numpy's logaddexp(0, t): the same operations
+        sp = t + math.log1p(math.exp(-t))
+    elif t == 0.0:
+        sp = _LOGE2
+    else:
+        sp = math.log1p(math.exp(t))
+    smin = sL - w * sp
+    q1 = k1 * smin
+    return L1 * math.sin(q1) + L2 * math.sin(q1 + k2 * (E - smin))
+
+
+def fk_output(t, x, p, E1, E2, E3, A1, A3):
+    """(X1, X2, X3): three new (2,) arrays, the fingertip centres (the equations of the class docstring)."""
+    iw, w, k1, k2 = p.iw, p.w, p.k1, p.k2
+    r = fk_reach(E1, p.sL1, iw, w, k1, k2, p.L11, p.L12)
+    a = A1 * DEG
+    # h_1 = (sin, -cos), h_3 = (-sin, -cos): b + r*(-c) is b - r*c exactly
+    X1 = np.array((p.b1x + r * math.sin(a), p.b1y - r * math.cos(a)))
+    r = fk_reach(E2, p.sL2, iw, w, k1, k2, p.L21, p.L22)
+    X2 = np.array((p.b2x + r * 0.0, p.b2y + r))
+    r = fk_reach(E3, p.sL3, iw, w, k1, k2, p.L31, p.L32)
+    a = A3 * DEG
+    X3 = np.array((p.b3x - r * math.sin(a), p.b3y - r * math.cos(a)))
+    return X1, X2, X3
+
+
 class ForwardKinematics(Block):
     """Nominal forward kinematics: lead-screw encoders and rotation encoders -> planar fingertip centres.
 
@@ -85,7 +110,8 @@ class ForwardKinematics(Block):
     45 mm the model is off by what the real lock differs from the nominal one (a realistic error).
 
     Inputs: ``E1, E2, E3`` (mm, lead-screw encoders), ``A1, A3`` (deg, rotation encoders phi_1, phi_3).
-    Outputs: ``X1, X2, X3`` (mm, planar fingertip centres (x, y)); no state, feedthrough from the inputs.
+    Outputs: ``X1, X2, X3`` (mm, planar fingertip centres (x, y)); no state (``state_names`` is empty),
+    feedthrough from the inputs.
 
     Equations
     ---------
@@ -119,6 +145,8 @@ class ForwardKinematics(Block):
     outputs = {"X1": Port(shape=(2,), feedthrough=("E1", "A1"), unit="mm", doc="fingertip 1 centre (x, y)"),
                "X2": Port(shape=(2,), feedthrough=("E2",), unit="mm", doc="fingertip 2 centre (x, y)"),
                "X3": Port(shape=(2,), feedthrough=("E3", "A3"), unit="mm", doc="fingertip 3 centre (x, y)")}
+    state_names = ()
+    output_kernel = staticmethod(fk_output)
 
     def __init__(self, *, lock=45.0, link_lengths=None, kappa1: float | None = None, kappa2: float | None = None,
                  smin_width: float | None = None):
@@ -142,83 +170,105 @@ class ForwardKinematics(Block):
         self.smin_width = check_positive(self, "smin_width", hand["smin_width"] if smin_width is None
                                          else smin_width)
         self.bases = np.array(hand["bases"])
-        # float constants of the scalar path, per finger: (s_L, 1/w, w, k1, k2, L1, L2, Bx, By)
-        k1, k2, w = self.kappa1 * DEG, self.kappa2 * DEG, self.smin_width
-        self._k1, self._k2 = k1, k2
-        self._c = [(float(self.lock[i]), 1.0 / w, w, k1, k2, float(arr[i, 0]), float(arr[i, 1]),
-                    float(self.bases[i, 0]), float(self.bases[i, 1])) for i in range(3)]
-        self._memo = [(math.nan, math.nan, None)] * 3
-        # (3, 1) columns of the ensemble path, one row per finger
-        self._lock_col = self.lock.reshape(3, 1).copy()
-        self._L1_col, self._L2_col = arr[:, 0:1].copy(), arr[:, 1:2].copy()
-        self._c_bases = tuple((float(b[0]), float(b[1])) for b in self.bases)
+        self._k1, self._k2 = self.kappa1 * DEG, self.kappa2 * DEG       # rad/mm
 
-    def _tip(self, i, E, A):
-        """Fingertip i's planar centre for one member (floats, the operations of ``finger_reach``)."""
-        sL, iw, w, k1, k2, L1, L2, bx, by = self._c[i]
-        t = (sL - E) * iw
-        if t >= _FAR:                   # log(1 + exp(t)) rounds to t
-            sp = t
-        elif t > 0.0:                   # numpy's logaddexp(0, t): the same operations
-            sp = t + math.log1p(math.exp(-t))
-        elif t == 0.0:
-            sp = _LOGE2
-        else:
-            sp = math.log1p(math.exp(t))
-        smin = sL - w * sp
-        q1 = k1 * smin
-        r = L1 * math.sin(q1) + L2 * math.sin(q1 + k2 * (E - smin))
-        if i == 1:
-            X = np.array((bx + r * 0.0, by + r))
-        else:
-            p = A * DEG
-            # h_1 = (sin, -cos), h_3 = (-sin, -cos): b + r*(-c) is b - r*c exactly
-            X = np.array((bx + r * math.sin(p) if i == 0 else bx - r * math.sin(p), by - r * math.cos(p)))
-        # a pure function of (E, A): remember the last one (encoders are quantized, so a resting finger reads
-        # the same values tick after tick); one tuple assignment, so a reader never sees a torn entry
-        self._memo[i] = (E, A, X)
-        return X
-
-    def scalar_output(self, t, x, E1, E2, E3, A1, A3):
-        m1, m2, m3 = self._memo
-        return (m1[2] if m1[0] == E1 and m1[1] == A1 else self._tip(0, E1, A1),
-                m2[2] if m2[0] == E2 else self._tip(1, E2, 0.0),
-                m3[2] if m3[0] == E3 and m3[1] == A3 else self._tip(2, E3, A3))
-
-    def output(self, t, x, E1, E2, E3, A1, A3):
-        n = np.shape(E1)[0] if np.ndim(E1) else 1
-        E = np.empty((3, n))                      # one row per finger
-        E[0], E[1], E[2] = E1, E2, E3
-        sL, iw, w = self._lock_col, 1.0 / self.smin_width, self.smin_width
-        tt = (sL - E) * iw
-        # as finger_reach, with log(1 + exp(t)) = t where t >= _FAR (the same bits, no transcendental call)
-        near = tt < _FAR
-        if near.all():
-            sp = np.logaddexp(0.0, tt)
-        else:
-            sp = tt.copy()
-            if near.any():
-                sp[near] = np.logaddexp(0.0, tt[near])
-        smin = sL - w * sp
-        q1 = self._k1 * smin
-        r = self._L1_col * np.sin(q1) + self._L2_col * np.sin(q1 + self._k2 * (E - smin))
-        p = np.empty((2, n))
-        p[0], p[1] = A1, A3
-        p *= DEG
-        sp, cp = np.sin(p), np.cos(p)
-        (b1x, b1y), (b2x, b2y), (b3x, b3y) = self._c_bases
-        X1, X2, X3 = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
-        r0, r1, r2 = r
-        np.add(b1x, r0 * sp[0], out=X1[:, 0])
-        np.subtract(b1y, r0 * cp[0], out=X1[:, 1])
-        np.add(b2x, r1 * 0.0, out=X2[:, 0])
-        np.add(b2y, r1, out=X2[:, 1])
-        np.subtract(b3x, r2 * sp[1], out=X3[:, 0])
-        np.subtract(b3y, r2 * cp[1], out=X3[:, 1])
-        return X1, X2, X3
+    def params(self) -> FKParams:
+        w, L, B, s = self.smin_width, self.link_lengths, self.bases, self.lock
+        f = float
+        return FKParams(iw=1.0 / w, w=f(w), k1=f(self._k1), k2=f(self._k2),
+                        sL1=f(s[0]), L11=f(L[0, 0]), L12=f(L[0, 1]), sL2=f(s[1]), L21=f(L[1, 0]), L22=f(L[1, 1]),
+                        sL3=f(s[2]), L31=f(L[2, 0]), L32=f(L[2, 1]),
+                        b1x=f(B[0, 0]), b1y=f(B[0, 1]), b2x=f(B[1, 0]), b2y=f(B[1, 1]), b3x=f(B[2, 0]),
+                        b3y=f(B[2, 1]))
 
 
 # ====================================================================== virtual frame
+#: state slots: the held outputs, whether a valid sample was seen, then the next values the output kernel leaves
+#: for the update (written only on a valid sample) and whether this tick's sample was valid
+(VF_FD1, VF_FD2, VF_FD3, VF_AD1, VF_AD3, VF_PX, VF_PY, VF_HAVE,
+ VF_NFD1, VF_NFD3, VF_NAD1, VF_NAD3, VF_NPY, VF_VALID) = range(14)
+
+VFParams = namedtuple("VFParams", "measured abs_ negate_f2 alpha filt")
+
+
+def vf_output(t, x, p, X1, X2, X3, A1, A3, F2):
+    """(Fd1, Fd2, Fd3, Ad1, Ad3, P, valid) from the fingertips and the state (the class docstring's equations);
+    leaves the next state for :func:`vf_update`."""
+    x1 = float(X1[0])
+    y1 = float(X1[1])
+    x2 = float(X2[0])
+    y2 = float(X2[1])
+    x3 = float(X3[0])
+    y3 = float(X3[1])
+    absp = p.abs_
+    s = ((y1 + y2) + y3) / 3.0 - y2               # (X_G - X2) . d2 with d2 = (0, 1)
+    if absp:
+        s = abs(s)
+    py = y2 + s                                   # P = (x2, py)
+    ax, ay = x2 - x1, py - y1                     # P - X1
+    bx, by = x2 - x3, py - y3                     # P - X3
+    q1 = ax * ax + ay * ay
+    q3 = bx * bx + by * by
+    ok = 0.0 < q1 < math.inf and 0.0 < q3 < math.inf
+    f1 = f3 = aax = abx = 0.0
+    if ok:
+        aax, abx = abs(ax), abs(bx)
+        nF = -F2 if p.negate_f2 else F2
+        if p.measured:
+            ok = math.isfinite(A1) and math.isfinite(A3)
+            if ok:
+                p1, p3 = A1 * DEG, A3 * DEG
+                s1, s3 = math.sin(p1), math.sin(p3)
+                d = s1 * math.cos(p3) + math.cos(p1) * s3
+                ok = d != 0.0
+                if ok:
+                    f1 = nF * s3 / d
+                    f3 = nF * s1 / d
+        else:
+            d = aax * by + ay * abx
+            ok = d != 0.0
+            if ok:
+                f1 = nF * abx * math.sqrt(q1) / d
+                f3 = nF * aax * math.sqrt(q3) / d
+        ok = ok and math.isfinite(f1) and math.isfinite(f3)
+        if ok and not absp:
+            # P strictly inside the triangle: above X2, X1 and X3 strictly on either side of finger 2's line
+            # and P strictly on the inner side of the edge X3 X1
+            c3 = (x1 - x3) * by - (y1 - y3) * bx
+            ok = py - y2 > 0.0 and ax * c3 > 0.0 and bx * c3 < 0.0 and f1 > 0.0 and f3 > 0.0
+    if not ok:
+        x[VF_VALID] = 0.0
+        return x[VF_FD1], x[VF_FD2], x[VF_FD3], x[VF_AD1], x[VF_AD3], np.array((x[VF_PX], x[VF_PY])), False
+    # Ad_m = atan2(|u_m x d2|, u_m . d2) (the scale of P - X_m cancels)
+    ad1 = math.atan2(aax, ay) * RAD2DEG
+    ad3 = math.atan2(abx, by) * RAD2DEG
+    if p.filt and x[VF_HAVE] != 0.0:
+        al = p.alpha
+        a1, a3 = x[VF_AD1], x[VF_AD3]
+        ad1 = a1 + al * (ad1 - a1)
+        ad3 = a3 + al * (ad3 - a3)
+    x[VF_NFD1] = f1
+    x[VF_NFD3] = f3
+    x[VF_NAD1] = ad1
+    x[VF_NAD3] = ad3
+    x[VF_NPY] = py
+    x[VF_VALID] = 1.0
+    return f1, F2, f3, ad1, ad3, np.array((x2, py)), True
+
+
+def vf_update(t, x, p, X1, X2, X3, A1, A3, F2):
+    """x+ : the values :func:`vf_output` left on a valid sample; the state holds on an invalid one."""
+    if x[VF_VALID] != 0.0:
+        x[VF_FD1] = x[VF_NFD1]
+        x[VF_FD2] = F2
+        x[VF_FD3] = x[VF_NFD3]
+        x[VF_AD1] = x[VF_NAD1]
+        x[VF_AD3] = x[VF_NAD3]
+        x[VF_PX] = float(X2[0])
+        x[VF_PY] = x[VF_NPY]
+        x[VF_HAVE] = 1.0
+
+
 class VirtualFrame(Block):
     """The virtual frame (Eqs. 7-10): one user force F2 -> three desired fingertip forces that balance on the object.
 
@@ -272,6 +322,11 @@ class VirtualFrame(Block):
     outputs Ad1, Ad3 are the filtered angles (Eqs. 9-10 use the unfiltered ones, so the forces balance on the
     current geometry). The filter damps the fixed-point iteration between the angle loop and the geometry.
 
+    State slots: ``Fd1, Fd2, Fd3, Ad1, Ad3, Px, Py`` (the last valid outputs, held), ``have_valid`` (1.0 once a
+    valid sample was seen), then scratch the output kernel leaves for the update at the same tick:
+    ``next_Fd1, next_Fd3, next_Ad1, next_Ad3, next_Py`` (this tick's values on a valid sample) and ``valid``
+    (1.0 if this tick's sample is valid).
+
     Parameters
     ----------
     angles : str
@@ -291,6 +346,10 @@ class VirtualFrame(Block):
                **{f"Ad{m}": Port(unit="deg", doc=f"desired force angle of finger {m} (obtuse)") for m in (1, 3)},
                "P": Port(shape=(2,), unit="mm", doc="virtual frame point (projection of the centroid)"),
                "valid": Port(dtype=bool, doc="geometry valid (else every output holds)")}
+    state_names = ("Fd1", "Fd2", "Fd3", "Ad1", "Ad3", "Px", "Py", "have_valid",
+                   "next_Fd1", "next_Fd3", "next_Ad1", "next_Ad3", "next_Py", "valid")
+    output_kernel = staticmethod(vf_output)
+    update_kernel = staticmethod(vf_update)
 
     def __init__(self, *, angles: str = "measured", projection: str = "checked", convention: str = "obtuse",
                  angle_tau: float = 0.0):
@@ -306,189 +365,100 @@ class VirtualFrame(Block):
                     for m in (1, 3)})
         ins["F2"] = Port(unit="N", doc="user-set force of finger 2")
         self.inputs = ins
-        self._measured = self.angles == "measured"
-        self._abs = self.projection == "abs"
-        self._acute = self.convention == "acute"
-        # Eqs. 9-10 as Fd1 = nF*g1/d, Fd3 = nF*g3/d (class docstring) with nF = -F2 or +F2: the acute convention
-        # flips the cosines, so the sign of sin(A1 + A3); the measured form's d is -sin(A1 + A3)
-        self._negate_f2 = self._measured == self._acute
-        self._alpha = 1.0
-        self._abuf = (np.empty(2), np.empty(2), np.empty(2))
+        self._alpha = None
 
     def configure(self, dt: float) -> None:
         T = check_positive(self, "sample time", dt)
         self._alpha = 1.0 if self.angle_tau == 0.0 else T / (self.angle_tau + T)
 
-    # state: [Fd1, Fd2, Fd3, Ad1, Ad3, Px, Py, have_valid] then a stash (next state, the inputs it came from) and,
-    # for a single run, the last (inputs, outputs)
-    def init(self, n, rng):
-        if n == 1:
-            return [0.0, 0.0, 0.0, 180.0, 180.0, 0.0, 0.0, False, None, None, None]
-        z = np.zeros(n)
-        return [z, z.copy(), z.copy(), np.full(n, 180.0), np.full(n, 180.0), z.copy(), z.copy(),
-                np.zeros(n, dtype=bool), None, None]
+    def params(self) -> VFParams:
+        if self._alpha is None:
+            raise _need_configure(self)
+        measured, acute = self.angles == "measured", self.convention == "acute"
+        # Eqs. 9-10 as Fd1 = nF*g1/d, Fd3 = nF*g3/d (class docstring) with nF = -F2 or +F2: the acute convention
+        # flips the cosines, so the sign of sin(A1 + A3); the measured form's d is -sin(A1 + A3)
+        return VFParams(measured=measured, abs_=self.projection == "abs", negate_f2=measured == acute,
+                        alpha=float(self._alpha), filt=self._alpha != 1.0)
 
-    # ------------------------------------------------------------------ single run
-    def _scalar_eval(self, x, u):
-        X1, X2, X3, A1, A3, F2 = u
-        x1, y1 = X1.tolist()
-        x2, y2 = X2.tolist()
-        x3, y3 = X3.tolist()
-        s = ((y1 + y2) + y3) / 3.0 - y2               # (X_G - X2) . d2 with d2 = (0, 1)
-        if self._abs:
-            s = abs(s)
-        py = y2 + s                                   # P = (x2, py)
-        ax, ay = x2 - x1, py - y1                     # P - X1
-        bx, by = x2 - x3, py - y3                     # P - X3
-        q1 = ax * ax + ay * ay
-        q3 = bx * bx + by * by
-        ok = 0.0 < q1 < math.inf and 0.0 < q3 < math.inf
-        if ok:
-            aax, abx = abs(ax), abs(bx)
-            nF = -F2 if self._negate_f2 else F2
-            if self._measured:
-                ok = math.isfinite(A1) and math.isfinite(A3)
-                if ok:
-                    p1, p3 = A1 * DEG, A3 * DEG
-                    s1, s3 = math.sin(p1), math.sin(p3)
-                    d = s1 * math.cos(p3) + math.cos(p1) * s3
-                    ok = d != 0.0
-                    if ok:
-                        f1 = nF * s3 / d
-                        f3 = nF * s1 / d
-            else:
-                d = aax * by + ay * abx
-                ok = d != 0.0
-                if ok:
-                    f1 = nF * abx * math.sqrt(q1) / d
-                    f3 = nF * aax * math.sqrt(q3) / d
-            ok = ok and math.isfinite(f1) and math.isfinite(f3)
-            if ok and not self._abs:
-                # P strictly inside the triangle: above X2, X1 and X3 strictly on either side of finger 2's line
-                # and P strictly on the inner side of the edge X3 X1
-                c3 = (x1 - x3) * by - (y1 - y3) * bx
-                ok = py - y2 > 0.0 and ax * c3 > 0.0 and bx * c3 < 0.0 and f1 > 0.0 and f3 > 0.0
-        if not ok:
-            return (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]), False
-        # Ad_m = atan2(|u_m x d2|, u_m . d2) (the scale of P - X_m cancels): numpy's arctan2 on a two-element
-        # array, the very function the ensemble path applies (see _ARCTAN2)
-        yb, xb, ob = self._abuf
-        yb[0] = aax
-        yb[1] = abx
-        xb[0] = ay
-        xb[1] = by
-        _ARCTAN2(yb, xb, ob)
-        ad1, ad3 = ob.tolist()
-        ad1 *= RAD2DEG
-        ad3 *= RAD2DEG
-        if x[7] and self._alpha != 1.0:
-            al = self._alpha
-            ad1 = x[3] + al * (ad1 - x[3])
-            ad3 = x[4] + al * (ad3 - x[4])
-        return (f1, F2, f3, ad1, ad3, x2, py, True), True
-
-    def scalar_output(self, t, x, *u):
-        m = x[10]
-        if m is not None:
-            mu = m[0]
-            if mu[0] is u[0] and mu[1] is u[1] and mu[2] is u[2] and mu[3:] == u[3:]:
-                # the same fingertip arrays (the kinematics reuse them while a finger rests) and the same
-                # numbers: without the angle filter the outputs are a function of these, and the state stays
-                x[8], x[9] = _KEEP, u
-                return m[1]
-        nxt, valid = self._scalar_eval(x, u)
-        x[8], x[9] = nxt, u
-        out = (nxt[0], nxt[1], nxt[2], nxt[3], nxt[4], np.array((nxt[5], nxt[6])), valid)
-        if self._alpha == 1.0:
-            x[10] = (u, out)
-        return out
-
-    def scalar_update(self, t, x, *u):
-        nxt = x[8]
-        if not _same(u, x[9]):
-            nxt = self._scalar_eval(x, u)[0]
-        elif nxt is _KEEP:
-            x[8] = x[9] = None
-            return x
-        x[0:8] = nxt
-        x[8] = x[9] = None
-        return x
-
-    # ------------------------------------------------------------------ ensembles
-    def _array_eval(self, x, u):
-        X1, X2, X3, A1, A3, F2 = u
-        x1, y1 = X1[:, 0], X1[:, 1]
-        x2, y2 = X2[:, 0], X2[:, 1]
-        x3, y3 = X3[:, 0], X3[:, 1]
-        F2 = np.asarray(F2, dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            s = ((y1 + y2) + y3) / 3.0 - y2
-            if self._abs:
-                s = np.abs(s)
-            py = y2 + s
-            ax, ay = x2 - x1, py - y1
-            bx, by = x2 - x3, py - y3
-            q1 = ax * ax + ay * ay
-            q3 = bx * bx + by * by
-            aax, abx = np.abs(ax), np.abs(bx)
-            nF = -F2 if self._negate_f2 else F2
-            if self._measured:
-                p1, p3 = np.asarray(A1, dtype=float) * DEG, np.asarray(A3, dtype=float) * DEG
-                s1, s3 = np.sin(p1), np.sin(p3)
-                d = s1 * np.cos(p3) + np.cos(p1) * s3
-                f1 = nF * s3 / d
-                f3 = nF * s1 / d
-                ok = (q1 > 0.0) & (q3 > 0.0) & (q1 < math.inf) & (q3 < math.inf)
-            else:
-                d = aax * by + ay * abx
-                f1 = nF * abx * np.sqrt(q1) / d
-                f3 = nF * aax * np.sqrt(q3) / d
-                ok = (q1 > 0.0) & (q3 > 0.0)        # (d = 0 or a non-finite coordinate: a non-finite force)
-            ok &= np.isfinite(f1)
-            ok &= np.isfinite(f3)
-            if not self._abs:
-                c3 = (x1 - x3) * by - (y1 - y3) * bx
-                ok &= py - y2 > 0.0
-                ok &= ax * c3 > 0.0
-                ok &= bx * c3 < 0.0
-                ok &= f1 > 0.0
-                ok &= f3 > 0.0
-            ad1 = _ARCTAN2(aax, ay)
-            ad1 *= RAD2DEG
-            ad3 = _ARCTAN2(abx, by)
-            ad3 *= RAD2DEG
-            if self._alpha != 1.0:
-                al = self._alpha
-                filt = ok & x[7]
-                ad1 = np.where(filt, x[3] + al * (ad1 - x[3]), ad1)
-                ad3 = np.where(filt, x[4] + al * (ad3 - x[4]), ad3)
-        if np.count_nonzero(ok) == ok.shape[0]:     # the usual case: every member's new values
-            F2c = np.empty(ok.shape)                # (copies of the inputs, not views)
-            F2c[...] = F2
-            return [f1, F2c, f3, ad1, ad3, x2.copy(), py, ok.copy()], ok
-        w = np.where
-        nxt = [w(ok, f1, x[0]), w(ok, F2, x[1]), w(ok, f3, x[2]), w(ok, ad1, x[3]), w(ok, ad3, x[4]),
-               w(ok, x2, x[5]), w(ok, py, x[6]), ok | x[7]]
-        return nxt, ok
-
-    def output(self, t, x, *u):
-        nxt, ok = self._array_eval(x, u)
-        x[8], x[9] = nxt, u
-        P = np.empty((ok.shape[0], 2))
-        P[:, 0] = nxt[5]
-        P[:, 1] = nxt[6]
-        return nxt[0], nxt[1], nxt[2], nxt[3], nxt[4], P, ok
-
-    def update(self, t, x, *u):
-        nxt = x[8]
-        if not _same(u, x[9]):
-            nxt = self._array_eval(x, u)[0]
-        x[0:8] = nxt
-        x[8] = x[9] = None
+    def init(self, n, rng=None) -> np.ndarray:
+        """Fd = 0, Ad = 180 deg, P = (0, 0), no valid sample yet."""
+        x = np.zeros((n, len(self.state_names)))
+        x[:, VF_AD1] = 180.0
+        x[:, VF_AD3] = 180.0
         return x
 
 
 # ====================================================================== phase logic
+#: state slots: per finger its phase (1.0, 2.0, 3.0), latched (0.0/1.0), E_stop (mm), then in3 (0.0/1.0)
+PL_PH1, PL_PH2, PL_PH3, PL_LAT1, PL_LAT2, PL_LAT3, PL_ES1, PL_ES2, PL_ES3, PL_IN3 = range(10)
+
+
+def phase_logic_output(t, x, p, contact1, contact2, contact3, E1, E2, E3, reset):
+    """The 13 outputs at this tick (the transitions of the class docstring); the state is not written."""
+    if reset:
+        return 1.0, 1.0, 1.0, False, False, False, E1, E2, E3, False, False, False, False
+    p1, p2, p3 = x[PL_PH1], x[PL_PH2], x[PL_PH3]
+    l1, l2, l3 = x[PL_LAT1] != 0.0, x[PL_LAT2] != 0.0, x[PL_LAT3] != 0.0
+    s1, s2, s3 = x[PL_ES1], x[PL_ES2], x[PL_ES3]
+    if x[PL_IN3] != 0.0:            # Phase 3 until a reset: nothing changes any more
+        return p1, p2, p3, l1, l2, l3, s1, s2, s3, False, False, False, False
+    n1 = n2 = n3 = False
+    if not l1:
+        s1 = E1
+        if contact1:
+            l1, p1, n1 = True, 2.0, True
+    if not l2:
+        s2 = E2
+        if contact2:
+            l2, p2, n2 = True, 2.0, True
+    if not l3:
+        s3 = E3
+        if contact3:
+            l3, p3, n3 = True, 2.0, True
+    e3 = l1 and l2 and l3
+    if e3:
+        p1 = p2 = p3 = 3.0
+    return p1, p2, p3, l1, l2, l3, s1, s2, s3, n1, n2, n3, e3
+
+
+def phase_logic_update(t, x, p, contact1, contact2, contact3, E1, E2, E3, reset):
+    """x+ by the same transitions."""
+    if reset:
+        x[PL_PH1] = 1.0
+        x[PL_PH2] = 1.0
+        x[PL_PH3] = 1.0
+        x[PL_LAT1] = 0.0
+        x[PL_LAT2] = 0.0
+        x[PL_LAT3] = 0.0
+        x[PL_ES1] = E1
+        x[PL_ES2] = E2
+        x[PL_ES3] = E3
+        x[PL_IN3] = 0.0
+        return
+    if x[PL_IN3] != 0.0:
+        return
+    if x[PL_LAT1] == 0.0:
+        x[PL_ES1] = E1
+        if contact1:
+            x[PL_LAT1] = 1.0
+            x[PL_PH1] = 2.0
+    if x[PL_LAT2] == 0.0:
+        x[PL_ES2] = E2
+        if contact2:
+            x[PL_LAT2] = 1.0
+            x[PL_PH2] = 2.0
+    if x[PL_LAT3] == 0.0:
+        x[PL_ES3] = E3
+        if contact3:
+            x[PL_LAT3] = 1.0
+            x[PL_PH3] = 2.0
+    if x[PL_LAT1] != 0.0 and x[PL_LAT2] != 0.0 and x[PL_LAT3] != 0.0:
+        x[PL_PH1] = 3.0
+        x[PL_PH2] = 3.0
+        x[PL_PH3] = 3.0
+        x[PL_IN3] = 1.0
+
+
 class PhaseLogic(Block):
     """The grasp's phase logic (Figs. 18-20): per-finger phase 1 (approach), 2 (stop), 3 (squeeze), never backwards.
 
@@ -509,6 +479,9 @@ class PhaseLogic(Block):
 
     The last finger to touch goes 1 -> 2 -> 3 in one sample (enter2_i and enter3 both true, phase 3 out).
     Contacts are latched: a detector that drops its contact later changes nothing.
+
+    State slots: ``phase1..3`` (1.0, 2.0, 3.0), ``latched1..3`` (0.0 or 1.0), ``E_stop1..3`` (mm) and ``in3``
+    (1.0 once every finger is in Phase 3), before the tick.
     """
 
     inputs = {**{f"contact{i}": Port(dtype=bool, doc=f"finger {i} contact detected") for i in (1, 2, 3)},
@@ -519,103 +492,43 @@ class PhaseLogic(Block):
                **{f"E_stop{i}": Port(unit="mm", doc=f"finger {i} E at detection") for i in (1, 2, 3)},
                **{f"enter2_{i}": Port(dtype=bool, doc=f"finger {i} enters Phase 2 (one tick)") for i in (1, 2, 3)},
                "enter3": Port(dtype=bool, doc="all fingers enter Phase 3 (one tick)")}
+    state_names = ("phase1", "phase2", "phase3", "latched1", "latched2", "latched3", "E_stop1", "E_stop2",
+                   "E_stop3", "in3")
+    output_kernel = staticmethod(phase_logic_output)
+    update_kernel = staticmethod(phase_logic_update)
 
     def __init__(self):
         pass
 
-    # state: [phase (3), latched (3), E_stop (3), in3] then a stash (next state, inputs) and, once in Phase 3,
-    # the constant output tuple
-    def init(self, n, rng):
-        if n == 1:
-            return [(1.0, 1.0, 1.0), (False, False, False), (0.0, 0.0, 0.0), False, None, None, None]
-        return [np.ones((n, 3)), np.zeros((n, 3), dtype=bool), np.zeros((n, 3)), np.zeros(n, dtype=bool),
-                None, None, None]
-
-    def _scalar_eval(self, x, c1, c2, c3, E1, E2, E3, reset):
-        """(next state, output tuple) for one member."""
-        if reset:
-            nxt = ((1.0, 1.0, 1.0), (False, False, False), (E1, E2, E3), False)
-            return nxt, (1.0, 1.0, 1.0, False, False, False, E1, E2, E3, False, False, False, False)
-        (p1, p2, p3), (l1, l2, l3), (s1, s2, s3) = x[0], x[1], x[2]
-        n1 = c1 and not l1
-        n2 = c2 and not l2
-        n3 = c3 and not l3
-        if not l1:
-            s1 = E1
-            if c1:
-                l1, p1 = True, 2.0
-        if not l2:
-            s2 = E2
-            if c2:
-                l2, p2 = True, 2.0
-        if not l3:
-            s3 = E3
-            if c3:
-                l3, p3 = True, 2.0
-        e3 = not x[3] and l1 and l2 and l3
-        if e3:
-            p1 = p2 = p3 = 3.0
-        nxt = ((p1, p2, p3), (l1, l2, l3), (s1, s2, s3), x[3] or e3)
-        return nxt, (p1, p2, p3, l1, l2, l3, s1, s2, s3, bool(n1), bool(n2), bool(n3), e3)
-
-    def scalar_output(self, t, x, *u):
-        if x[3] and not u[6]:           # Phase 3 until a reset: nothing changes any more
-            return x[6]
-        nxt, out = self._scalar_eval(x, *u)
-        x[4], x[5] = nxt, u
-        return out
-
-    def scalar_update(self, t, x, *u):
-        if x[3] and not u[6]:
-            return x
-        nxt = x[4] if _same(u, x[5]) else self._scalar_eval(x, *u)[0]
-        x[0], x[1], x[2], x[3] = nxt
-        x[4] = x[5] = None
-        if nxt[3]:
-            p, lat, Es = nxt[0], nxt[1], nxt[2]
-            x[6] = (*p, *lat, *Es, False, False, False, False)
-        return x
-
-    def _array_eval(self, x, c1, c2, c3, E1, E2, E3, reset):
-        n = x[0].shape[0]
-        C = np.empty((n, 3), dtype=bool)
-        C[:, 0], C[:, 1], C[:, 2] = c1, c2, c3
-        E = np.empty((n, 3))
-        E[:, 0], E[:, 1], E[:, 2] = E1, E2, E3
-        R = np.broadcast_to(np.asarray(reset, dtype=bool), (n,))[:, None]
-        lat0 = x[1] & ~R
-        new = C & ~lat0 & ~R
-        lat = lat0 | new
-        phase = np.where(R, 1.0, np.where(new, 2.0, x[0]))
-        Es = np.where(lat0, x[2], E)
-        all3 = lat[:, 0] & lat[:, 1] & lat[:, 2]
-        in3_0 = x[3] & ~R[:, 0]
-        enter3 = all3 & ~in3_0
-        in3 = in3_0 | enter3
-        phase = np.where(enter3[:, None], 3.0, phase)
-        return (phase, lat, Es, in3), new, enter3
-
-    def output(self, t, x, *u):
-        nxt, new, enter3 = self._array_eval(x, *u)
-        x[4], x[5] = nxt, u
-        p, lat, Es = nxt[0], nxt[1], nxt[2]
-        return (p[:, 0], p[:, 1], p[:, 2], lat[:, 0], lat[:, 1], lat[:, 2], Es[:, 0], Es[:, 1], Es[:, 2],
-                new[:, 0], new[:, 1], new[:, 2], enter3)
-
-    def update(self, t, x, *u):
-        nxt = x[4]
-        if not _same(u, x[5]):
-            nxt = self._array_eval(x, *u)[0]
-        x[0], x[1], x[2], x[3] = nxt
-        x[4] = x[5] = None
+    def init(self, n, rng=None) -> np.ndarray:
+        """Every finger in Phase 1, nothing latched, E_stop = 0."""
+        x = np.zeros((n, len(self.state_names)))
+        x[:, PL_PH1:PL_PH3 + 1] = 1.0
         return x
 
 
 # ====================================================================== phase selection
+PhaseSelectParams = namedtuple("PhaseSelectParams", "n_inputs")
+
+
+def phase_select_output(t, x, p, phase, *u):
+    """u{j} with j = round(phase) clamped to 1..n_inputs (u1 for a NaN phase)."""
+    if phase != phase:      # NaN: the first input (the engine's guard reports non-finite signals anyway)
+        return u[0]
+    n = p.n_inputs
+    h = phase + 0.5
+    if phase < 0.5:
+        return u[0]
+    if h >= n:              # (min(int(h), n) without int() of a huge or infinite phase)
+        return u[n - 1]
+    return u[int(h) - 1]
+
+
 class PhaseSelect(Block):
     """Selects one of its inputs by a phase number (a multi-way switch, as Simulink's Multiport Switch).
 
-    ``y_k = u{j}_k`` with j = round(phase_k) clamped to 1..n_inputs. Inputs: ``phase`` then ``u1 .. un``.
+    ``y_k = u{j}_k`` with j = round(phase_k) clamped to 1..n_inputs (u1 for a NaN phase). Inputs: ``phase`` then
+    ``u1 .. un``. No state.
 
     Parameters
     ----------
@@ -624,34 +537,43 @@ class PhaseSelect(Block):
     """
 
     outputs = {"y": Port()}
+    state_names = ()
+    output_kernel = staticmethod(phase_select_output)
 
     def __init__(self, n_inputs: int = 3):
-        from sim.block import check_int
         self.n_inputs = check_int(self, "n_inputs", n_inputs, minimum=1)
         names = tuple(f"u{i + 1}" for i in range(self.n_inputs))
         self.inputs = {"phase": Port(doc="phase number (1 .. n_inputs)"), **{nm: Port() for nm in names}}
         self.outputs = {"y": Port(feedthrough=("phase",) + names)}
 
-    def _index(self, phase):
-        j = int(phase + 0.5) if phase >= 0.5 else 1
-        return min(j, self.n_inputs) - 1
-
-    def scalar_output(self, t, x, phase, *u):
-        if phase != phase:      # NaN: the first input (the engine's guard reports non-finite signals anyway)
-            return u[0]
-        return u[self._index(phase)]
-
-    def output(self, t, x, phase, *u):
-        if not isinstance(phase, np.ndarray):
-            return self.scalar_output(t, x, phase, *u)
-        j = np.clip(np.floor(np.nan_to_num(phase, nan=1.0) + 0.5), 1, self.n_inputs).astype(np.intp) - 1
-        y = np.broadcast_to(np.asarray(u[0], dtype=float), j.shape).copy()
-        for i in range(1, self.n_inputs):
-            y = np.where(j == i, u[i], y)
-        return y
+    def params(self) -> PhaseSelectParams:
+        return PhaseSelectParams(n_inputs=int(self.n_inputs))
 
 
 # ====================================================================== on-delay timer
+OD_COUNT, OD_ON = 0, 1
+
+OnDelayParams = namedtuple("OnDelayParams", "threshold need latch")
+
+
+def on_delay_output(t, x, p, u):
+    if x[OD_ON] != 0.0:
+        return True
+    return u >= p.threshold and x[OD_COUNT] + 1.0 >= p.need
+
+
+def on_delay_update(t, x, p, u):
+    if x[OD_ON] != 0.0:
+        return
+    need = p.need
+    c = x[OD_COUNT] + 1.0 if u >= p.threshold else 0.0
+    if c > need:
+        c = need
+    x[OD_COUNT] = c
+    if p.latch and c >= need:
+        x[OD_ON] = 1.0
+
+
 class OnDelay(Block):
     """On-delay timer: true once its input has stayed at or above a threshold for a given time (a PLC's TON).
 
@@ -659,7 +581,8 @@ class OnDelay(Block):
     samples of the current streak, and ``y_k = (n_k - 1)*T >= delay - T/2``: y turns on at the sample ``delay``
     s after the first sample of the streak (delay rounded to samples), so delay 0 passes c_k through. With
     ``latch: true`` y stays true once on. The grasp uses it to remove the object's support a set time after
-    Phase 3 begins.
+    Phase 3 begins. State slots: ``count`` (n, the streak in samples, held at the samples needed) and ``on``
+    (1.0 once latched on).
 
     Parameters
     ----------
@@ -673,6 +596,9 @@ class OnDelay(Block):
 
     inputs = {"u": Port(doc="the signal tested against the threshold")}
     outputs = {"y": Port(dtype=bool, feedthrough=("u",), doc="condition held for delay s")}
+    state_names = ("count", "on")
+    output_kernel = staticmethod(on_delay_output)
+    update_kernel = staticmethod(on_delay_update)
 
     def __init__(self, *, delay: float = 1.0, threshold: float = 0.5, latch: bool = True):
         self.delay = check_nonnegative(self, "delay", delay)
@@ -685,42 +611,50 @@ class OnDelay(Block):
         # samples of the streak (counting the current one) needed: (n - 1)*T >= delay - T/2
         self._need = int(math.floor(self.delay / T + 0.5)) + 1
 
-    # state: [count (the streak in samples, held at the need), on]
-    def init(self, n, rng):
-        if n == 1:
-            return [0, False]
-        return [np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)]
-
-    def _need_count(self):
+    def params(self) -> OnDelayParams:
         if self._need is None:
-            raise self.error("configure(dt) must be called before the block runs")
-        return self._need
-
-    def scalar_output(self, t, x, u):
-        if x[1]:
-            return True
-        return u >= self.threshold and x[0] + 1 >= self._need_count()
-
-    def scalar_update(self, t, x, u):
-        if x[1]:
-            return x
-        c = x[0] + 1 if u >= self.threshold else 0
-        x[0] = min(c, self._need_count())
-        x[1] = self.latch and x[0] >= self._need
-        return x
-
-    def output(self, t, x, u):
-        need = self._need_count()
-        return x[1] | ((np.asarray(u) >= self.threshold) & (x[0] + 1 >= need))
-
-    def update(self, t, x, u):
-        need = self._need_count()
-        c = np.where(np.asarray(u) >= self.threshold, np.minimum(x[0] + 1, need), 0)
-        on = x[1] | ((c >= need) & self.latch)
-        return [np.where(x[1], x[0], c), on]
+            raise _need_configure(self)
+        return OnDelayParams(threshold=float(self.threshold), need=float(self._need), latch=bool(self.latch))
 
 
 # ====================================================================== the squeeze schedule of Phase 3
+SQ_N, SQ_C, SQ_ON, SQ_R = 0, 1, 2, 3
+
+SqueezeParams = namedtuple("SqueezeParams", "grip tol n_hold n_timeout dr")
+
+
+def squeeze_output(t, x, p, phase, A1, ref1, A3, ref3, F2):
+    if phase >= 2.5:
+        r = x[SQ_R]
+        if r == 1.0:
+            return F2, x[SQ_ON] != 0.0
+        grip = p.grip
+        g = grip if grip < F2 else F2
+        return g + r * (F2 - g), x[SQ_ON] != 0.0
+    grip = p.grip
+    return (grip if grip < F2 else F2), False
+
+
+def squeeze_update(t, x, p, phase, A1, ref1, A3, ref3, F2):
+    if phase < 2.5:
+        x[SQ_N] = 0.0
+        x[SQ_C] = 0.0
+        x[SQ_ON] = 0.0
+        x[SQ_R] = 0.0
+        return
+    if x[SQ_R] == 1.0:              # the ramp is done: nothing the outputs read changes any more
+        return
+    e1, e3 = abs(A1 - ref1), abs(A3 - ref3)
+    n = x[SQ_N] + 1.0
+    c = x[SQ_C] + 1.0 if (e1 if e1 > e3 else e3) <= p.tol else 0.0
+    x[SQ_N] = n
+    x[SQ_C] = c
+    if x[SQ_ON] != 0.0 or c >= p.n_hold or n >= p.n_timeout:
+        x[SQ_ON] = 1.0
+        r = x[SQ_R] + p.dr
+        x[SQ_R] = 1.0 if r > 1.0 else r
+
+
 class SqueezeSchedule(Block):
     """The user force of Phase 3, staged: a light grip while fingers 1 and 3 rotate to their targets, then a ramp.
 
@@ -750,7 +684,8 @@ class SqueezeSchedule(Block):
                         r = min(1, r + T/ramp) if on (r = 1 with ramp 0)
 
     with N_hold = max(1, round(hold/T)) and N_timeout = max(1, round(timeout/T)) samples. ``grip: .inf`` hands F2
-    over from the Phase 3 entry (the paper's step).
+    over from the Phase 3 entry (the paper's step). State slots: ``n``, ``c`` (the counts, in samples), ``on``
+    (0.0 or 1.0) and ``r`` (the ramp fraction).
 
     Parameters
     ----------
@@ -773,6 +708,9 @@ class SqueezeSchedule(Block):
               "F2": Port(unit="N", doc="the user-set force of finger 2")}
     outputs = {"F": Port(feedthrough=("phase", "F2"), unit="N", doc="the force handed to the virtual frame"),
                "aligned": Port(dtype=bool, feedthrough=("phase",), doc="the rotations have settled: the ramp began")}
+    state_names = ("n", "c", "on", "r")
+    output_kernel = staticmethod(squeeze_output)
+    update_kernel = staticmethod(squeeze_update)
 
     def __init__(self, *, grip: float = 0.5, tol: float = 2.0, hold: float = 0.05, timeout: float = 1.0,
                  ramp: float = 0.5):
@@ -781,61 +719,16 @@ class SqueezeSchedule(Block):
         self.hold = check_nonnegative(self, "hold", hold)
         self.timeout = check_nonnegative(self, "timeout", timeout)
         self.ramp = check_nonnegative(self, "ramp", ramp)
-        self._consts = None
+        self._p = None
 
     def configure(self, dt: float) -> None:
         T = check_positive(self, "sample time", dt)
-        self._consts = (max(1, int(math.floor(self.hold / T + 0.5))), max(1, int(math.floor(self.timeout / T + 0.5))),
-                        1.0 if self.ramp == 0.0 else T / self.ramp)
+        self._p = SqueezeParams(grip=float(self.grip), tol=float(self.tol),
+                                n_hold=float(max(1, int(math.floor(self.hold / T + 0.5)))),
+                                n_timeout=float(max(1, int(math.floor(self.timeout / T + 0.5)))),
+                                dr=1.0 if self.ramp == 0.0 else T / self.ramp)
 
-    def _c(self):
-        if self._consts is None:
-            raise self.error("configure(dt) must be called before the block runs")
-        return self._consts
-
-    # state: [n (samples in Phase 3), c (samples aligned in a row), on, r (ramp fraction)]
-    def init(self, n, rng):
-        if n == 1:
-            return [0, 0, False, 0.0]
-        return [np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool), np.zeros(n)]
-
-    def scalar_output(self, t, x, phase, A1, ref1, A3, ref3, F2):
-        if phase >= 2.5:
-            r = x[3]
-            if r == 1.0:
-                return F2, x[2]
-            g = self.grip if self.grip < F2 else F2
-            return g + r * (F2 - g), x[2]
-        return (self.grip if self.grip < F2 else F2), False
-
-    def scalar_update(self, t, x, phase, A1, ref1, A3, ref3, F2):
-        if phase < 2.5:
-            x[0], x[1], x[2], x[3] = 0, 0, False, 0.0
-            return x
-        if x[3] == 1.0:                 # the ramp is done: nothing the outputs read changes any more
-            return x
-        n_hold, n_to, dr = self._c()
-        e1, e3 = abs(A1 - ref1), abs(A3 - ref3)
-        x[0] += 1
-        x[1] = x[1] + 1 if (e1 if e1 > e3 else e3) <= self.tol else 0
-        x[2] = x[2] or x[1] >= n_hold or x[0] >= n_to
-        if x[2]:
-            r = x[3] + dr
-            x[3] = 1.0 if r > 1.0 else r
-        return x
-
-    def output(self, t, x, phase, A1, ref1, A3, ref3, F2):
-        F2 = np.asarray(F2, dtype=float)
-        g = np.minimum(self.grip, F2)
-        in3 = np.asarray(phase) >= 2.5
-        return np.where(in3, np.where(x[3] == 1.0, F2, g + x[3] * (F2 - g)), g), in3 & x[2]
-
-    def update(self, t, x, phase, A1, ref1, A3, ref3, F2):
-        n_hold, n_to, dr = self._c()
-        in3 = np.asarray(phase) >= 2.5
-        ok = np.maximum(np.abs(np.asarray(A1) - ref1), np.abs(np.asarray(A3) - ref3)) <= self.tol
-        n = np.where(in3, x[0] + 1, 0)
-        c = np.where(in3 & ok, x[1] + 1, 0)
-        on = in3 & (x[2] | (c >= n_hold) | (n >= n_to))
-        r = np.where(on, np.minimum(1.0, x[3] + dr), 0.0)
-        return [n, c, on, r]
+    def params(self) -> SqueezeParams:
+        if self._p is None:
+            raise _need_configure(self)
+        return self._p

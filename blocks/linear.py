@@ -1,33 +1,39 @@
 """Linear blocks: Gain, Sum, UnitDelay, ZeroOrderHold and LTI (a python-control system).
 
-Speed: for a single run every kernel here is plain Python float arithmetic. :class:`LTI` and :class:`Sum` generate
-their kernels once (at ``configure``/construction) as straight-line Python source with the coefficients written as
-float literals (``repr(float)`` round-trips exactly) and compile it. The source is built by this module from
-numbers only, never from user text, and is kept in ``generated_source`` for inspection. The ensemble kernels are
-the same expressions evaluated on numpy columns, term by term in the same order (no matrix product: BLAS may
-reorder sums or fuse multiply-adds), so member k of an ensemble is bit-identical to a single run.
+Every block is written once, as kernels over one member (the compiled contract of ``sim/block.py``); the
+coefficients are data in ``params()``, so a changed gain or system reuses the compiled code.
+
+:class:`LTI` evaluates ``x+ = A x + B u``, ``y = C x + D u`` term by term, left to right, state terms before input
+terms (no matrix product: BLAS may reorder sums or fuse multiply-adds). The general kernels loop over the non-zero
+coefficients of each row (a compressed row table in ``params()``: terms with a zero coefficient are left out). A
+single-input single-output system of order 1 to 3 (the common plants) has kernels written out term by term over
+every coefficient, so the interpreted run stays fast (the row table's loop costs some 8 us a tick interpreted at
+order 3, the written-out kernel 0.5 us); a zero coefficient's term there changes at most the sign of a zero
+result.
 """
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
-from sim.block import Block, MemberStreams, Port, check_choice, check_finite, check_int, check_vector
+from sim.block import Block, Port, check_choice, check_finite, check_int, check_vector, kernel_function
 
 __all__ = ["Gain", "Sum", "UnitDelay", "ZeroOrderHold", "LTI"]
 
 
-def _compile(source: str, filename: str) -> dict:
-    """Compile module-generated kernel source; returns its namespace (numpy is available as ``_np``)."""
-    namespace: dict = {"_np": np}
-    exec(compile(source, filename, "exec"), namespace)   # noqa: S102 - source built from numbers by this module
-    return namespace
+# ---------------------------------------------------------------------- Gain
+GainParams = namedtuple("GainParams", "k")
+
+
+def gain_output(t, x, p, u):
+    return p.k * u
 
 
 class Gain(Block):
     """Multiplies its input by a constant.
 
-    ``y_k = k * u_k``.
+    ``y_k = k * u_k``. No state.
 
     Parameters
     ----------
@@ -37,19 +43,57 @@ class Gain(Block):
 
     inputs = {"u": Port()}
     outputs = {"y": Port(feedthrough=("u",))}
+    state_names = ()
+    output_kernel = staticmethod(gain_output)
 
     def __init__(self, k: float = 1.0):
         self.k = check_finite(self, "k", k)
 
-    def output(self, t, x, u):
-        return self.k * u
+    def params(self):
+        return GainParams(k=self.k)
+
+
+# ---------------------------------------------------------------------- Sum
+#: neg1..neg3: whether the first three inputs are subtracted (the one- to three-input kernels); signs: every
+#: input's sign as +1.0/-1.0 (the kernel of any number of inputs)
+SumParams = namedtuple("SumParams", "neg1 neg2 neg3 signs")
+
+
+# "u1 or -u1, then y = y + u or y - u, left to right" (branches: faster interpreted than multiplying by +-1.0)
+def sum1_output(t, x, p, u1):
+    return -u1 if p.neg1 else u1
+
+
+def sum2_output(t, x, p, u1, u2):
+    y = -u1 if p.neg1 else u1
+    return y - u2 if p.neg2 else y + u2
+
+
+def sum3_output(t, x, p, u1, u2, u3):
+    y = -u1 if p.neg1 else u1
+    y = y - u2 if p.neg2 else y + u2
+    return y - u3 if p.neg3 else y + u3
+
+
+def sum_output(t, x, p, *u):
+    signs = p.signs
+    y = -u[0] if signs[0] < 0.0 else u[0]
+    for i in range(1, len(u)):
+        if signs[i] < 0.0:
+            y = y - u[i]
+        else:
+            y = y + u[i]
+    return y
+
+
+_SUM_KERNELS = {1: sum1_output, 2: sum2_output, 3: sum3_output}
 
 
 class Sum(Block):
     """Adds and subtracts its inputs.
 
     ``y_k = s_1 u1_k + s_2 u2_k + ... + s_n un_k``, evaluated left to right, with ``s_i`` the i-th character of
-    ``signs`` (``"+-"``: ``y = u1 - u2``). Inputs are ``u1`` .. ``un``, n = ``len(signs)``.
+    ``signs`` (``"+-"``: ``y = u1 - u2``). Inputs are ``u1`` .. ``un``, n = ``len(signs)``. No state.
 
     Parameters
     ----------
@@ -58,6 +102,7 @@ class Sum(Block):
     """
 
     outputs = {"y": Port()}
+    state_names = ()
 
     def __init__(self, signs: str | int = "++"):
         if isinstance(signs, (int, np.integer)) and not isinstance(signs, bool):
@@ -68,33 +113,41 @@ class Sum(Block):
         names = [f"u{i + 1}" for i in range(len(signs))]
         self.inputs = {nm: Port() for nm in names}
         self.outputs = {"y": Port(feedthrough=tuple(names))}
-        terms = []
-        for i, (s, nm) in enumerate(zip(signs, names)):
-            if i == 0:
-                terms.append(f"-{nm}" if s == "-" else (f"+{nm}" if len(signs) == 1 else nm))
-            else:
-                terms.append(f" {s} {nm}")
-        self.generated_source = f"def output(t, x, {', '.join(names)}):\n    return {''.join(terms)}\n"
-        self._build()
+        self.output_kernel = _SUM_KERNELS.get(len(signs), sum_output)
 
-    def _build(self):
-        self.output = _compile(self.generated_source, f"<Sum {self.signs!r}>")["output"]
+    def params(self):
+        neg = [ch == "-" for ch in self.signs[:3]] + [False] * 3
+        return SumParams(neg1=neg[0], neg2=neg[1], neg3=neg[2],
+                         signs=np.array([-1.0 if ch == "-" else 1.0 for ch in self.signs]))
 
-    def __getstate__(self):
-        state = dict(self.__dict__)
-        state.pop("output", None)
-        return state
 
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._build()
+# ---------------------------------------------------------------------- UnitDelay
+UnitDelayParams = namedtuple("UnitDelayParams", "m")
+
+
+def unit_delay_output(t, x, p, u):
+    return x[0]
+
+
+def unit_delay_update(t, x, p, u):
+    x[0] = u
+
+
+def unit_delay_vector_output(t, x, p, u):
+    return np.copy(x[0:p.m])       # a new array: the state row is the engine's
+
+
+def unit_delay_vector_update(t, x, p, u):
+    for i in range(p.m):
+        x[i] = float(u[i])
 
 
 class UnitDelay(Block):
     """Delays its input by one sample.
 
     ``y_k = x_k``, ``x_{k+1} = u_k``, ``x_0 = initial``; so ``y_k = u_{k-1}``, no feedthrough (it breaks
-    algebraic loops). A list ``initial`` makes ``u`` and ``y`` vector ports of that length.
+    algebraic loops). A list ``initial`` makes ``u`` and ``y`` vector ports of that length. State: ``x`` (the
+    stored sample), or ``x0`` .. ``x{m-1}`` for a vector of length m.
 
     Parameters
     ----------
@@ -102,40 +155,36 @@ class UnitDelay(Block):
         Output at the first tick, ``y_0``.
     """
 
+    output_kernel = staticmethod(unit_delay_output)
+    update_kernel = staticmethod(unit_delay_update)
+
     def __init__(self, initial: float | list = 0.0):
         if isinstance(initial, (list, tuple, np.ndarray)):
             self.initial = check_vector(self, "initial", initial)
             shape = self.initial.shape
+            self.state_names = tuple(f"x{i}" for i in range(shape[0]))
+            self.output_kernel = unit_delay_vector_output
+            self.update_kernel = unit_delay_vector_update
         else:
             self.initial = check_finite(self, "initial", initial)
             shape = ()
+            self.state_names = ("x",)
         self.inputs = {"u": Port(shape=shape)}
         self.outputs = {"y": Port(shape=shape, feedthrough=())}
-        if shape:
-            self.scalar_update = self._copy_update
 
-    def init(self, n, rng: MemberStreams):
-        if isinstance(self.initial, np.ndarray):
-            return self.initial.copy() if n == 1 else np.tile(self.initial, (n, 1))
-        return self.initial if n == 1 else np.full(n, self.initial)
+    def params(self):
+        return UnitDelayParams(m=len(self.state_names))
 
-    def scalar_output(self, t, x, u):
-        return x
+    def init(self, n, rng=None):
+        return np.tile(np.atleast_1d(np.asarray(self.initial, dtype=float)), (n, 1))
 
-    def scalar_update(self, t, x, u):
-        return u
 
-    def _copy_update(self, t, x, u):      # vector port, single run: keep a copy, not the upstream array
-        return np.array(u, dtype=float)
+# ---------------------------------------------------------------------- ZeroOrderHold
+ZeroOrderHoldParams = namedtuple("ZeroOrderHoldParams", "")
 
-    def output(self, t, x, u):
-        return x
 
-    def update(self, t, x, u):
-        # a fresh array: the output handed out this tick is the old state and must not change under a reader
-        if isinstance(u, np.ndarray) and u.shape == x.shape:
-            return u.astype(float)          # a copy
-        return np.array(np.broadcast_to(u, x.shape), dtype=float)
+def zoh_output(t, x, p, u):
+    return u
 
 
 class ZeroOrderHold(Block):
@@ -143,7 +192,7 @@ class ZeroOrderHold(Block):
 
     ``y_k = u_{k_j}`` with ``k_j`` the block's latest tick (``k_j = offset + j*period <= k``). The block itself is
     the identity; the hold between its ticks is the engine's (every slower block's outputs hold). Its rate comes
-    from its ``period`` and ``offset`` attributes, which these parameters set.
+    from its ``period`` and ``offset`` attributes, which these parameters set. No state.
 
     Parameters
     ----------
@@ -155,6 +204,8 @@ class ZeroOrderHold(Block):
 
     inputs = {"u": Port()}
     outputs = {"y": Port(feedthrough=("u",))}
+    state_names = ()
+    output_kernel = staticmethod(zoh_output)
 
     def __init__(self, period: int = 1, offset: int = 0):
         self.period = check_int(self, "period", period, minimum=1)
@@ -162,11 +213,8 @@ class ZeroOrderHold(Block):
         if self.offset >= self.period:
             raise self.error(f"offset must be < period, got {self.offset} >= {self.period}")
 
-    def scalar_output(self, t, x, u):
-        return u
-
-    def output(self, t, x, u):
-        return u.copy() if isinstance(u, np.ndarray) else u   # a held value must not alias the upstream buffer
+    def params(self):
+        return ZeroOrderHoldParams()
 
 
 # ---------------------------------------------------------------------- LTI
@@ -174,67 +222,160 @@ _METHODS = ("zoh", "foh", "tustin", "bilinear", "euler", "backward_diff")
 #: methods whose discrete D is non-zero for a strictly proper continuous system (C B != 0)
 _IMPLICIT = ("foh", "tustin", "bilinear", "backward_diff")
 
+#: the general kernels' data: row r of the table is x_r+ (r < nx) or y_{r-nx}; its terms are ptr[r]..ptr[r+1]-1,
+#: term k being coef[k] * (x[var[k]] if var[k] < nx else u[var[k] - nx]), the non-zero coefficients only, state
+#: terms first, each part in column order
+LTIParams = namedtuple("LTIParams", "nx ny ptr var coef")
+#: order 1, one input and one output, every coefficient: x+ = a x + b u, y = c x (+ d u)
+LTI1Params = namedtuple("LTI1Params", "a b c d")
+#: order 2, one input and one output, every coefficient: x+ = A x + B u, y = C x (+ d u)
+LTI2Params = namedtuple("LTI2Params", "a00 a01 a10 a11 b0 b1 c0 c1 d")
+#: order 3, one input and one output, every coefficient
+LTI3Params = namedtuple("LTI3Params", "a00 a01 a02 a10 a11 a12 a20 a21 a22 b0 b1 b2 c0 c1 c2 d")
 
-def _lti_kernels(A, B, C, D, scalar_in: bool, scalar_out: bool) -> str:
-    """Source of the four LTI kernels for ``x+ = A x + B u``, ``y = C x + D u``.
 
-    Terms with a zero coefficient are left out; every other term is ``coefficient*variable`` (never a bare
-    variable, so no output aliases the state). The scalar and array kernels share each expression verbatim.
-    """
-    nx, m, p = A.shape[0], B.shape[1], C.shape[0]
-    xs = [f"x{i}" for i in range(nx)]
-    us = [f"u{j}" for j in range(m)]
+@kernel_function
+def lti_row_scalar_input(x, p, r, u):
+    """Row ``r`` of the table for a scalar input ``u``: its terms summed left to right (0.0 if it has none)."""
+    ptr, var, coef, nx = p.ptr, p.var, p.coef, p.nx
+    start, stop = ptr[r], ptr[r + 1]
+    if start == stop:
+        return 0.0
+    j = var[start]
+    acc = coef[start] * (x[j] if j < nx else u)
+    for k in range(start + 1, stop):
+        j = var[k]
+        acc = acc + coef[k] * (x[j] if j < nx else u)
+    return float(acc)
 
-    def expr(coefs_x, coefs_u):
-        terms = [f"{float(c)!r}*{v}" for c, v in zip(coefs_x, xs) if c != 0.0]
-        terms += [f"{float(c)!r}*{v}" for c, v in zip(coefs_u, us) if c != 0.0]
-        return " + ".join(terms) if terms else "0.0"
 
-    xe = [expr(A[i], B[i]) for i in range(nx)]
-    ye = [expr(C[i], D[i]) for i in range(p)]
-    uarg = "u0" if scalar_in else "u"
-    lines = []
+@kernel_function
+def lti_row_vector_input(x, p, r, u):
+    """Row ``r`` of the table for a vector input ``u``."""
+    ptr, var, coef, nx = p.ptr, p.var, p.coef, p.nx
+    start, stop = ptr[r], ptr[r + 1]
+    if start == stop:
+        return 0.0
+    j = var[start]
+    acc = coef[start] * (x[j] if j < nx else u[j - nx])
+    for k in range(start + 1, stop):
+        j = var[k]
+        acc = acc + coef[k] * (x[j] if j < nx else u[j - nx])
+    return float(acc)
 
-    def unpack_scalar():
-        out = []
-        if nx:
-            out.append(f"    {', '.join(xs)}, = x")
-        if not scalar_in:
-            out.append(f"    {', '.join(us)}, = u")
-        return out
 
-    def unpack_array():
-        out = [f"    {v} = x[:, {i}]" for i, v in enumerate(xs)]
-        if not scalar_in:
-            out += [f"    {v} = u[..., {j}]" for j, v in enumerate(us)]
-        return out
+def lti_output_ss(t, x, p, u):
+    return lti_row_scalar_input(x, p, p.nx, u)
 
-    # single run: tuple state, Python floats
-    lines.append(f"def scalar_output(t, x, {uarg}):")
-    lines += unpack_scalar()
-    lines.append(f"    return {ye[0]}" if scalar_out else f"    return _np.array(({', '.join(ye)},))")
-    lines.append(f"def scalar_update(t, x, {uarg}):")
-    lines += unpack_scalar()
-    lines.append(f"    return ({''.join(e + ', ' for e in xe)})")
-    # ensemble: state array (n, nx), same expressions on columns
-    lines.append(f"def output(t, x, {uarg}):")
-    lines += unpack_array()
-    if scalar_out:   # an (n,) array even when y does not depend on the state (u may be a plain float)
-        lines.append(f"    return {ye[0]}" if np.any(C[0] != 0.0) else f"    return _np.full(x.shape[0], {ye[0]})")
-    else:
-        lines.append(f"    y = _np.empty((x.shape[0], {p}))")
-        lines += [f"    y[:, {i}] = {e}" for i, e in enumerate(ye)]
-        lines.append("    return y")
-    lines.append(f"def update(t, x, {uarg}):")
-    lines += unpack_array()
-    lines += [f"    n{i} = {e}" for i, e in enumerate(xe)]
-    lines += [f"    x[:, {i}] = n{i}" for i in range(nx)]
-    lines.append("    return x")
-    return "\n".join(lines) + "\n"
+
+def lti_output_vs(t, x, p, u):
+    return lti_row_vector_input(x, p, p.nx, u)
+
+
+def lti_output_sv(t, x, p, u):
+    nx = p.nx
+    y = np.empty(p.ny)
+    for i in range(p.ny):
+        y[i] = lti_row_scalar_input(x, p, nx + i, u)
+    return y
+
+
+def lti_output_vv(t, x, p, u):
+    nx = p.nx
+    y = np.empty(p.ny)
+    for i in range(p.ny):
+        y[i] = lti_row_vector_input(x, p, nx + i, u)
+    return y
+
+
+def lti_update_s(t, x, p, u):
+    """x+ into the scratch slots nx..2nx-1 (every row reads the old x), then copied back."""
+    nx = p.nx
+    for i in range(nx):
+        x[nx + i] = lti_row_scalar_input(x, p, i, u)
+    for i in range(nx):
+        x[i] = x[nx + i]
+
+
+def lti_update_v(t, x, p, u):
+    nx = p.nx
+    for i in range(nx):
+        x[nx + i] = lti_row_vector_input(x, p, i, u)
+    for i in range(nx):
+        x[i] = x[nx + i]
+
+
+def lti1_output(t, x, p, u):
+    return p.c * x[0]
+
+
+def lti1_output_d(t, x, p, u):
+    return p.c * x[0] + p.d * u
+
+
+def lti1_update(t, x, p, u):
+    x[0] = p.a * x[0] + p.b * u
+
+
+def lti2_output(t, x, p, u):
+    return p.c0 * x[0] + p.c1 * x[1]
+
+
+def lti2_output_d(t, x, p, u):
+    return p.c0 * x[0] + p.c1 * x[1] + p.d * u
+
+
+def lti2_update(t, x, p, u):
+    x0 = x[0]
+    x1 = x[1]
+    x[0] = p.a00 * x0 + p.a01 * x1 + p.b0 * u
+    x[1] = p.a10 * x0 + p.a11 * x1 + p.b1 * u
+
+
+def lti3_output(t, x, p, u):
+    return p.c0 * x[0] + p.c1 * x[1] + p.c2 * x[2]
+
+
+def lti3_output_d(t, x, p, u):
+    return p.c0 * x[0] + p.c1 * x[1] + p.c2 * x[2] + p.d * u
+
+
+def lti3_update(t, x, p, u):
+    x0 = x[0]
+    x1 = x[1]
+    x2 = x[2]
+    x[0] = p.a00 * x0 + p.a01 * x1 + p.a02 * x2 + p.b0 * u
+    x[1] = p.a10 * x0 + p.a11 * x1 + p.a12 * x2 + p.b1 * u
+    x[2] = p.a20 * x0 + p.a21 * x1 + p.a22 * x2 + p.b2 * u
+
+
+#: the written-out kernels of a single-input single-output system, by order: params, output (no D), output
+#: (with D), update
+_WRITTEN_OUT = {1: (LTI1Params, lti1_output, lti1_output_d, lti1_update),
+                2: (LTI2Params, lti2_output, lti2_output_d, lti2_update),
+                3: (LTI3Params, lti3_output, lti3_output_d, lti3_update)}
+
+
+def _lti_table(A, B, C, D) -> LTIParams:
+    """The general kernels' row table of (A, B, C, D) (see :data:`LTIParams`)."""
+    nx = A.shape[0]
+    ptr, var, coef = [0], [], []
+    for M, N in [(A[i], B[i]) for i in range(nx)] + [(C[i], D[i]) for i in range(C.shape[0])]:
+        for j, c in enumerate(M):
+            if c != 0.0:
+                var.append(j)
+                coef.append(float(c))
+        for j, c in enumerate(N):
+            if c != 0.0:
+                var.append(nx + j)
+                coef.append(float(c))
+        ptr.append(len(var))
+    return LTIParams(nx=int(nx), ny=int(C.shape[0]), ptr=np.array(ptr, dtype=np.int64),
+                     var=np.array(var, dtype=np.int64), coef=np.array(coef, dtype=np.float64))
 
 
 #: discretizations shared by every LTI block (key: :meth:`LTI._discretization_key`): a sweep reloads its diagram
-#: per point, and discretizing and compiling the same system again cost ~10 ms each time
+#: per point, and discretizing the same system again costs ~10 ms each time
 _DISCRETIZED: dict = {}
 _DISCRETIZED_MAX = 256
 
@@ -249,7 +390,12 @@ class LTI(Block):
     that realization's. ``y`` has feedthrough from ``u`` only if Dd can be non-zero (D != 0, or a method other
     than zoh/euler), so a loop through a strictly proper, zoh-discretized plant is not an algebraic loop.
     Single input/output: scalar ports ``u``, ``y``; m inputs or p outputs make them vector ports of that length.
-    After ``configure``, ``sysd`` is the discrete python-control StateSpace that runs.
+    After ``configure``, ``sysd`` is the discrete python-control StateSpace that runs and ``Ad``, ``Bd``, ``Cd``,
+    ``Dd`` its matrices.
+
+    State: ``x0`` .. ``x{n-1}``, the realization's state (n = its order). A system of order 1 to 3 with one
+    input and one output has just these; any other adds ``next_x0`` .. ``next_x{n-1}``, scratch slots where the
+    update puts x+ before copying it (every row reads the old x).
 
     YAML: ``sys: {tf: [[1], [1, 2, 1]]}``, ``{ss: [A, B, C, D]}``, ``{zpk: [zeros, poles, gain]}`` (complex
     roots as strings, ``"-1+2j"``), each with optional ``dt``: null or 0 = continuous (the default), a number in
@@ -296,9 +442,10 @@ class LTI(Block):
         self.inputs = {"u": Port(shape=ishape)}
         self.outputs = {"y": Port(shape=oshape, feedthrough=("u",) if feed else ())}
         self.sysd = None
-        self.generated_source = ""
-        # sample time -> discretized matrices and kernels; shared by the engine's per-compile copies of this block
+        self._params = None
+        # sample time -> discretized matrices and params; shared by the engine's per-compile copies of this block
         self._by_dt: dict = {}
+        self._choose_kernels()
 
     # ------------------------------------------------------------------ parameters
     def _parse(self, sys):
@@ -415,8 +562,28 @@ class LTI(Block):
         return A, B, C, D
 
     # ------------------------------------------------------------------ contract
-    _COMPILED = ("sysd", "Ad", "Bd", "Cd", "Dd", "generated_source", "scalar_output", "scalar_update", "output",
-                 "update")
+    _COMPILED = ("sysd", "Ad", "Bd", "Cd", "Dd", "_params")
+
+    def _choose_kernels(self):
+        """Kernels and state layout from the structure: order, port shapes, feedthrough."""
+        n, siso = self.order, self.n_inputs == 1 and self.n_outputs == 1
+        names = tuple(f"x{i}" for i in range(n))
+        if siso and n in _WRITTEN_OUT:
+            _, out, out_d, upd = _WRITTEN_OUT[n]
+            self.state_names = names
+            self.output_kernel = out_d if self.feedthrough else out
+            self.update_kernel = upd
+            return
+        self.state_names = names + tuple(f"next_x{i}" for i in range(n))
+        vin, vout = self.n_inputs != 1, self.n_outputs != 1
+        self.output_kernel = {(False, False): lti_output_ss, (True, False): lti_output_vs,
+                              (False, True): lti_output_sv, (True, True): lti_output_vv}[vin, vout]
+        self.update_kernel = None if n == 0 else (lti_update_v if vin else lti_update_s)
+
+    def _make_params(self, A, B, C, D):
+        if self.n_inputs == 1 and self.n_outputs == 1 and self.order in _WRITTEN_OUT:
+            return _WRITTEN_OUT[self.order][0](*(float(v) for v in (*A.ravel(), *B.ravel(), *C.ravel(), *D.ravel())))
+        return _lti_table(A, B, C, D)
 
     def configure(self, dt):
         cached = self._by_dt.get(dt)
@@ -424,7 +591,7 @@ class LTI(Block):
         if cached is None:               # the same system discretized by another LTI block (a sweep's reloads)
             key = self._discretization_key(dt)
             cached = _DISCRETIZED.get(key)
-        if cached is not None:           # compiled at this sample time before: the kernels are still valid
+        if cached is not None:           # discretized at this sample time before
             self.__dict__.update(cached)
             self._by_dt[dt] = cached
             return
@@ -446,43 +613,31 @@ class LTI(Block):
             raise self.error("internal: discretized D is non-zero but y was declared without feedthrough")
         self.sysd = sysd
         self.Ad, self.Bd, self.Cd, self.Dd = A, B, C, D
-        self.generated_source = _lti_kernels(A, B, C, D, self.n_inputs == 1, self.n_outputs == 1)
-        self._build()
+        self._params = self._make_params(A, B, C, D)
         self._by_dt[dt] = {k: self.__dict__[k] for k in self._COMPILED}
         _DISCRETIZED[key] = self._by_dt[dt]
         while len(_DISCRETIZED) > _DISCRETIZED_MAX:
             _DISCRETIZED.pop(next(iter(_DISCRETIZED)))
 
     def _discretization_key(self, dt) -> tuple:
-        """What the discretized matrices and kernels depend on: the system's exact bits, its dt, the method."""
+        """What the discretized matrices depend on: the system's exact bits, its dt, the method."""
         mats = tuple((M.shape, M.tobytes()) for M in
                      (np.asarray(X, dtype=float) for X in (self.sys.A, self.sys.B, self.sys.C, self.sys.D)))
         return (mats, self.sys_dt, self.method, dt)
 
-    def _build(self):
-        # the kernels are pure functions of the matrices (no block state), so blocks with one system share them
-        ns = _compile(self.generated_source, f"<LTI {self.name or ''} kernels>")
-        # instance attributes shadow the class's placeholders; kernels() picks them up
-        self.scalar_output, self.scalar_update = ns["scalar_output"], ns["scalar_update"]
-        self.output, self.update = ns["output"], ns["update"]
+    def params(self):
+        if self._params is None:
+            raise self.error("configure(dt) must be called before running the block")
+        return self._params
 
-    def init(self, n, rng: MemberStreams):
-        if n == 1:
-            return tuple(float(v) for v in self.x0)
-        return np.tile(self.x0, (n, 1))
+    def init(self, n, rng=None):
+        x = np.zeros((n, len(self.state_names)))
+        x[:, :self.order] = self.x0
+        return x
 
-    # placeholders until configure() generates the kernels (they also mark the block as stateful)
-    def output(self, t, x, u):
-        raise RuntimeError("LTI: configure(dt) must be called before running the block")
-
-    def update(self, t, x, u):
-        raise RuntimeError("LTI: configure(dt) must be called before running the block")
-
-    # pickling (process pools): generated functions and python-control objects travel as their numbers
+    # pickling (process pools): python-control objects travel as their numbers
     def __getstate__(self):
         state = dict(self.__dict__)
-        for k in ("scalar_output", "scalar_update", "output", "update"):
-            state.pop(k, None)
         state["_by_dt"] = {}
         for k in ("sys", "sysd"):
             s = state.get(k)
@@ -496,5 +651,3 @@ class LTI(Block):
             if state.get(k) is not None:
                 state[k] = control.ss(*state[k])
         self.__dict__.update(state)
-        if self.generated_source:
-            self._build()

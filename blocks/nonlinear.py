@@ -1,17 +1,28 @@
 """Nonlinear blocks: Saturation, Quantizer, DeadZone, RateLimiter, Switch, Abs, MinMax.
 
-Each block has a ``scalar_*`` kernel in plain Python float arithmetic (used for a single run) and an array kernel
-(numpy, for ensembles) that returns bit-identical values member by member: both select among the same exactly
-computed candidates (a bound, the input, ``x + step``), never different formulas.
+Every block is written once, as kernels over one member (the compiled contract of ``sim/block.py``): plain float
+arithmetic that selects among exactly computed candidates (a bound, the input, ``x + step``). Only the
+RateLimiter has state.
 """
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
-from sim.block import Block, MemberStreams, Port, check_choice, check_finite, check_int, check_positive
+from sim.block import Block, Port, check_choice, check_finite, check_int, check_positive
+
+#: floats at or beyond this magnitude are integers (the Quantizer's rounding leaves them as they are)
+_TWO52 = 4503599627370496.0
 
 __all__ = ["Saturation", "Quantizer", "DeadZone", "RateLimiter", "Switch", "Abs", "MinMax"]
+
+
+SaturationParams = namedtuple("SaturationParams", "lower upper")
+
+
+def saturation_output(t, x, p, u):
+    return p.lower if u < p.lower else (p.upper if u > p.upper else u)
 
 
 class Saturation(Block):
@@ -29,6 +40,8 @@ class Saturation(Block):
 
     inputs = {"u": Port()}
     outputs = {"y": Port(feedthrough=("u",))}
+    state_names = ()
+    output_kernel = staticmethod(saturation_output)
 
     def __init__(self, lower: float = -1.0, upper: float = 1.0):
         self.lower = check_finite(self, "lower", lower, allow_inf=True)
@@ -36,12 +49,25 @@ class Saturation(Block):
         if self.lower > self.upper:
             raise self.error(f"lower must be <= upper, got {self.lower:g} > {self.upper:g}")
 
-    def scalar_output(self, t, x, u):
-        lo, hi = self.lower, self.upper
-        return lo if u < lo else (hi if u > hi else u)
+    def params(self):
+        return SaturationParams(lower=self.lower, upper=self.upper)
 
-    def output(self, t, x, u):
-        return np.minimum(np.maximum(u, self.lower), self.upper)   # np.clip costs twice as much
+
+QuantizerParams = namedtuple("QuantizerParams", "interval origin")
+
+
+def quantizer_output(t, x, p, u):
+    origin, interval = p.origin, p.interval
+    v = (u - origin) / interval
+    if math.isnan(v) or math.isinf(v):
+        return u                     # inf or nan passes through (the engine's guard reports it)
+    if abs(v) >= _TWO52:
+        return origin + interval * v     # already an integer
+    r = float(math.floor(v))         # v - floor(v) is exact, so the tie test is exact
+    d = v - r
+    if d > 0.5 or (d == 0.5 and v > 0.0):
+        r = r + 1.0
+    return origin + interval * r
 
 
 class Quantizer(Block):
@@ -61,28 +87,26 @@ class Quantizer(Block):
 
     inputs = {"u": Port()}
     outputs = {"y": Port(feedthrough=("u",))}
+    state_names = ()
+    output_kernel = staticmethod(quantizer_output)
 
     def __init__(self, interval: float = 1.0, origin: float = 0.0):
         self.interval = check_positive(self, "interval", interval)
         self.origin = check_finite(self, "origin", origin)
 
-    def scalar_output(self, t, x, u):
-        v = (u - self.origin) / self.interval
-        try:
-            r = math.floor(v)        # v - floor(v) is exact, so the tie test is exact
-        except (OverflowError, ValueError):
-            return u                 # inf or nan passes through (the engine's guard reports it), as in numpy
-        d = v - r
-        if d > 0.5 or (d == 0.5 and v > 0.0):
-            r += 1
-        return self.origin + self.interval * float(r)
+    def params(self):
+        return QuantizerParams(interval=self.interval, origin=self.origin)
 
-    def output(self, t, x, u):
-        v = (u - self.origin) / self.interval
-        r = np.floor(v)
-        d = v - r
-        r = r + ((d > 0.5) | ((d == 0.5) & (v > 0.0)))
-        return self.origin + self.interval * r
+
+DeadZoneParams = namedtuple("DeadZoneParams", "lower upper")
+
+
+def dead_zone_output(t, x, p, u):
+    if u > p.upper:
+        return u - p.upper
+    if u < p.lower:
+        return u - p.lower
+    return 0.0
 
 
 class DeadZone(Block):
@@ -100,6 +124,8 @@ class DeadZone(Block):
 
     inputs = {"u": Port()}
     outputs = {"y": Port(feedthrough=("u",))}
+    state_names = ()
+    output_kernel = staticmethod(dead_zone_output)
 
     def __init__(self, lower: float = -0.5, upper: float = 0.5):
         self.lower = check_finite(self, "lower", lower)
@@ -107,15 +133,24 @@ class DeadZone(Block):
         if self.lower > self.upper:
             raise self.error(f"lower must be <= upper, got {self.lower:g} > {self.upper:g}")
 
-    def scalar_output(self, t, x, u):
-        if u > self.upper:
-            return u - self.upper
-        if u < self.lower:
-            return u - self.lower
-        return 0.0
+    def params(self):
+        return DeadZoneParams(lower=self.lower, upper=self.upper)
 
-    def output(self, t, x, u):
-        return np.where(u > self.upper, u - self.upper, np.where(u < self.lower, u - self.lower, 0.0))
+
+RateLimiterParams = namedtuple("RateLimiterParams", "up down")
+Y_PREV = 0
+
+
+def rate_limiter_output(t, x, p, u):
+    xp, up, down = x[Y_PREV], p.up, p.down
+    d = u - xp
+    return xp + down if d < down else (xp + up if d > up else u)
+
+
+def rate_limiter_update(t, x, p, u):
+    xp, up, down = x[Y_PREV], p.up, p.down
+    d = u - xp
+    x[Y_PREV] = xp + down if d < down else (xp + up if d > up else u)
 
 
 class RateLimiter(Block):
@@ -123,7 +158,7 @@ class RateLimiter(Block):
 
     With ``dt`` the block's sample time and ``x_k = y_{k-1}`` (``x_0 = initial``):
     ``y_k = x_k + falling*dt if u_k - x_k < falling*dt; x_k + rising*dt if u_k - x_k > rising*dt; else u_k``;
-    ``x_{k+1} = y_k``. Feedthrough from ``u``.
+    ``x_{k+1} = y_k``. Feedthrough from ``u``. State: ``y_prev`` (x_k).
 
     Parameters
     ----------
@@ -137,6 +172,9 @@ class RateLimiter(Block):
 
     inputs = {"u": Port()}
     outputs = {"y": Port(feedthrough=("u",))}
+    state_names = ("y_prev",)
+    output_kernel = staticmethod(rate_limiter_output)
+    update_kernel = staticmethod(rate_limiter_update)
 
     def __init__(self, rising: float = 1.0, falling: float = -1.0, initial: float = 0.0):
         self.rising = check_finite(self, "rising", rising, allow_inf=True)
@@ -152,20 +190,26 @@ class RateLimiter(Block):
         self._up = self.rising * dt
         self._down = self.falling * dt
 
-    def init(self, n, rng: MemberStreams):
-        return self.initial if n == 1 else np.full(n, self.initial)
+    def params(self):
+        if self._up is None:
+            raise self.error("configure(dt) must be called before running the block")
+        return RateLimiterParams(up=float(self._up), down=float(self._down))
 
-    def scalar_output(self, t, x, u):
-        d = u - x
-        return x + self._down if d < self._down else (x + self._up if d > self._up else u)
+    def init(self, n, rng=None):
+        return np.full((n, 1), self.initial)
 
-    scalar_update = scalar_output
 
-    def output(self, t, x, u):
-        d = u - x
-        return np.where(d < self._down, x + self._down, np.where(d > self._up, x + self._up, u))
+#: mode: the index of the criterion in Switch.CRITERIA
+SwitchParams = namedtuple("SwitchParams", "threshold mode")
 
-    update = output
+
+def switch_output(t, x, p, u1, control, u2):
+    m = p.mode
+    if m == 0:
+        return u1 if control >= p.threshold else u2
+    if m == 1:
+        return u1 if control > p.threshold else u2
+    return u1 if control != 0 else u2
 
 
 class Switch(Block):
@@ -184,6 +228,8 @@ class Switch(Block):
 
     inputs = {"u1": Port(), "control": Port(), "u2": Port()}
     outputs = {"y": Port(feedthrough=("u1", "control", "u2"))}
+    state_names = ()
+    output_kernel = staticmethod(switch_output)
     CRITERIA = ("control >= threshold", "control > threshold", "control != 0")
 
     def __init__(self, threshold: float = 0.0, criterion: str = "control >= threshold"):
@@ -191,20 +237,15 @@ class Switch(Block):
         self.criterion = check_choice(self, "criterion", criterion, self.CRITERIA)
         self._mode = self.CRITERIA.index(self.criterion)
 
-    def scalar_output(self, t, x, u1, control, u2):
-        m = self._mode
-        if m == 0:
-            return u1 if control >= self.threshold else u2
-        if m == 1:
-            return u1 if control > self.threshold else u2
-        return u1 if control != 0 else u2
+    def params(self):
+        return SwitchParams(threshold=self.threshold, mode=self._mode)
 
-    def output(self, t, x, u1, control, u2):
-        if not isinstance(control, np.ndarray):
-            return self.scalar_output(t, x, u1, control, u2)
-        m = self._mode
-        cond = control >= self.threshold if m == 0 else (control > self.threshold if m == 1 else control != 0)
-        return np.where(cond, u1, u2)
+
+AbsParams = namedtuple("AbsParams", "")
+
+
+def abs_output(t, x, p, u):
+    return abs(u)
 
 
 class Abs(Block):
@@ -215,15 +256,36 @@ class Abs(Block):
 
     inputs = {"u": Port()}
     outputs = {"y": Port(feedthrough=("u",))}
+    state_names = ()
+    output_kernel = staticmethod(abs_output)
 
     def __init__(self):
         pass
 
-    def scalar_output(self, t, x, u):
-        return abs(u)
+    def params(self):
+        return AbsParams()
 
-    def output(self, t, x, u):
-        return np.abs(u)
+
+MinMaxParams = namedtuple("MinMaxParams", "is_min")
+
+
+def minmax_output(t, x, p, *u):
+    y = u[0]
+    if p.is_min:
+        for i in range(1, len(u)):
+            if u[i] < y:
+                y = u[i]
+    else:
+        for i in range(1, len(u)):
+            if u[i] > y:
+                y = u[i]
+    return y
+
+
+def minmax2_output(t, x, p, u1, u2):
+    if p.is_min:
+        return u2 if u2 < u1 else u1
+    return u2 if u2 > u1 else u1
 
 
 class MinMax(Block):
@@ -240,6 +302,8 @@ class MinMax(Block):
     """
 
     outputs = {"y": Port()}
+    state_names = ()
+    output_kernel = staticmethod(minmax_output)
 
     def __init__(self, function: str = "min", n_inputs: int = 2):
         self.function = check_choice(self, "function", function, ("min", "max"))
@@ -248,21 +312,8 @@ class MinMax(Block):
         self.inputs = {nm: Port() for nm in names}
         self.outputs = {"y": Port(feedthrough=names)}
         self._lt = self.function == "min"
+        if self.n_inputs == 2:
+            self.output_kernel = minmax2_output
 
-    def scalar_output(self, t, x, *u):
-        y = u[0]
-        if self._lt:
-            for v in u[1:]:
-                if v < y:
-                    y = v
-        else:
-            for v in u[1:]:
-                if v > y:
-                    y = v
-        return y
-
-    def output(self, t, x, *u):
-        y = u[0]
-        for v in u[1:]:
-            y = np.where(v < y, v, y) if self._lt else np.where(v > y, v, y)
-        return y
+    def params(self):
+        return MinMaxParams(is_min=self._lt)

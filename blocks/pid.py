@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
@@ -13,7 +14,6 @@ __all__ = ["PID"]
 _METHODS = ("forward_euler", "backward_euler", "trapezoidal")
 #: share of the integration step taken on the current sample: I_k = x_k + beta*Ts*w_k
 _BETA = {"forward_euler": 0.0, "backward_euler": 1.0, "trapezoidal": 0.5}
-_UNSET = object()   # marks an empty stash (never ``is`` an input)
 
 
 class PID(Block):
@@ -121,6 +121,8 @@ class PID(Block):
         "track": Port(default=0.0, doc="tracking signal (tracking mode)"),
     }
     outputs = {"u": Port(feedthrough=None, doc="controller output (saturated)")}
+    state_names = ("x_I", "x_D", "u_prev", "next_I", "next_D", "next_u")
+    # output_kernel = pid_output, update_kernel = pid_update: set below the kernels' definitions
 
     def __init__(self, *, kp: float = 1.0, ki: float = 1.0, kd: float = 0.0, N: float | None = 100.0,
                  form: str = "parallel", integrator: str = "forward_euler", filter_method: str = "forward_euler",
@@ -191,143 +193,96 @@ class PID(Block):
                                  f"(N={N}, Ts={Ts}); lower N or use filter_method='backward_euler'")
             g = N / (1.0 + N * _BETA[self.filter_method] * Ts)
         has_lim = self.lower != -math.inf or self.upper != math.inf
-        self._k = (
-            self.kp, self.b, self.b != 1.0, self.c, self.c != 1.0, Kd, Kd != 0.0 or self.initial_derivative != 0.0, g, self.N is not None, Ts,
-            kiTs, kff, kff != 0.0, kst, kst != 0.0,
-            self.anti_windup == "clamping" and has_lim, self.lower, self.upper, has_lim,
-            self.anti_windup == "back_calculation" and has_lim, self.kb * Ts,
-            self.tracking, self.kt * Ts, self.reset_mode == "bumpless",
+        self._k = PIDParams(
+            kp=float(self.kp), b=float(self.b), has_b=self.b != 1.0, c=float(self.c), has_c=self.c != 1.0,
+            Kd=float(Kd), has_d=Kd != 0.0 or self.initial_derivative != 0.0, g=float(g), filt=self.N is not None,
+            Ts=float(Ts), kiTs=float(kiTs), kff=float(kff), has_ff=kff != 0.0, kst=float(kst), has_st=kst != 0.0,
+            clamp=self.anti_windup == "clamping" and has_lim, lo=float(self.lower), hi=float(self.upper),
+            has_lim=has_lim, backcalc=self.anti_windup == "back_calculation" and has_lim, kbTs=float(self.kb * Ts),
+            tracking=self.tracking, ktTs=float(self.kt * Ts), bumpless=self.reset_mode == "bumpless",
         )
 
-    def _consts(self):
+    def params(self) -> "PIDParams":
         if self._k is None:
             raise self.error("configure(dt) must be called before the block runs")
         return self._k
 
-    def init(self, n: int, rng=None):
-        """[x_I, x_D, u_prev] then a stash: the next state and the inputs it was computed from."""
-        u0 = min(max(self.initial_integrator, self.lower), self.upper)
-        if n == 1:
-            xi, xd = self.initial_integrator, self.initial_derivative
-        else:
-            xi = np.full(n, self.initial_integrator)
-            xd = np.full(n, self.initial_derivative)
-            u0 = np.full(n, u0)
-        return [xi, xd, u0, None, None, None, _UNSET, _UNSET, _UNSET, _UNSET]
+    def init(self, n: int, rng=None) -> np.ndarray:
+        """x_I, x_D, u_prev, then the scratch slots next_I, next_D, next_u the output leaves for the update."""
+        x = np.zeros((n, len(self.state_names)))
+        x[:, X_I] = self.initial_integrator
+        x[:, X_D] = self.initial_derivative
+        x[:, U_PREV] = min(max(self.initial_integrator, self.lower), self.upper)
+        return x
 
-    # ------------------------------------------------------------------ single run: Python floats
-    def scalar_output(self, t, x, r, y, reset, track):
-        (kp, b, has_b, c, has_c, Kd, has_d, g, filt, Ts, kiTs, kff, has_ff, kst, has_st,
-         clamp, lo, hi, has_lim, backcalc, kbTs, tracking, ktTs, bumpless) = self._k or self._consts()
-        xi, xd, up = x[0], x[1], x[2]
-        e = r - y
+
+# ---------------------------------------------------------------------- kernels (one member; see sim/block.py)
+X_I, X_D, U_PREV, NEXT_I, NEXT_D, NEXT_U = 0, 1, 2, 3, 4, 5
+
+PIDParams = namedtuple("PIDParams", "kp b has_b c has_c Kd has_d g filt Ts kiTs kff has_ff kst has_st clamp lo hi "
+                                    "has_lim backcalc kbTs tracking ktTs bumpless")
+
+
+def pid_output(t, x, p, r, y, reset, track):
+    """u_k from x-(t_k) and the inputs (the difference equations of the class docstring); leaves x_I+ and x_D+ in
+    the scratch slots for :func:`pid_update`."""
+    xi, xd, up = x[X_I], x[X_D], x[U_PREV]
+    e = r - y
+    if reset and not p.bumpless:
+        xi = 0.0
+    d = 0.0
+    kde = 0.0
+    if p.has_d:
+        kde = p.Kd * (p.c * r - y if p.has_c else e)
         if reset:
-            if not bumpless:
-                xi = 0.0
-        if has_d:
-            kde = Kd * (c * r - y if has_c else e)
-            if reset:
-                xd = kde
-            d = g * (kde - xd)
-        P = kp * (b * r - y if has_b else e)
-        if reset and bumpless:
-            v = up
-            I = (up - P) - d if has_d else up - P
-            ff = False
-        elif clamp:
-            I = xi
-            v = (P + I) + d if has_d else P + I
-            ff = has_ff
-        else:
-            I = xi + kff * e if has_ff else xi
-            v = (P + I) + d if has_d else P + I
-            ff = False
-        integrate = True
-        if clamp:
-            ie = kiTs * e
-            if (v >= hi and ie > 0.0) or (v <= lo and ie < 0.0):
-                integrate = False
-            elif ff:
-                I = xi + kff * e
-                v = (P + I) + d if has_d else P + I
-        u = v
-        if has_lim:
-            if v > hi:
-                u = hi
-            elif v < lo:
-                u = lo
-        xin = I + kst * e if (integrate and has_st) else I
-        if backcalc:
-            xin = xin + kbTs * (u - v)
-        if tracking:
-            xin = xin + ktTs * (track - u)
-        # stash: the next state and the inputs it was computed from (the update reuses it)
-        x[3:10] = (xin, (xd + Ts * d if filt else kde) if has_d else xd, u, r, y, reset, track)
-        return u
+            xd = kde
+        d = p.g * (kde - xd)
+    P = p.kp * (p.b * r - y if p.has_b else e)
+    ff = False
+    if reset and p.bumpless:
+        v = up
+        I = (up - P) - d if p.has_d else up - P
+    elif p.clamp:
+        I = xi
+        v = (P + I) + d if p.has_d else P + I
+        ff = p.has_ff
+    else:
+        I = xi + p.kff * e if p.has_ff else xi
+        v = (P + I) + d if p.has_d else P + I
+    integrate = True
+    if p.clamp:
+        ie = p.kiTs * e
+        if (v >= p.hi and ie > 0.0) or (v <= p.lo and ie < 0.0):
+            integrate = False
+        elif ff:
+            I = xi + p.kff * e
+            v = (P + I) + d if p.has_d else P + I
+    u = v
+    if p.has_lim:
+        if v > p.hi:
+            u = p.hi
+        elif v < p.lo:
+            u = p.lo
+    xin = I + p.kst * e if (integrate and p.has_st) else I
+    if p.backcalc:
+        xin = xin + p.kbTs * (u - v)
+    if p.tracking:
+        xin = xin + p.ktTs * (track - u)
+    x[NEXT_I] = xin
+    if p.has_d:
+        x[NEXT_D] = xd + p.Ts * d if p.filt else kde
+    else:
+        x[NEXT_D] = xd
+    x[NEXT_U] = u
+    return u
 
-    def scalar_update(self, t, x, r, y, reset, track):
-        if not (x[6] is r and x[7] is y and x[8] is reset and x[9] is track):
-            self.scalar_output(t, x, r, y, reset, track)
-        x[0] = x[3]
-        x[1] = x[4]
-        x[2] = x[5]
-        x[6] = _UNSET
-        return x
 
-    # ------------------------------------------------------------------ ensembles: numpy arrays of shape (n,)
-    def output(self, t, x, r, y, reset, track):
-        (kp, b, has_b, c, has_c, Kd, has_d, g, filt, Ts, kiTs, kff, has_ff, kst, has_st,
-         clamp, lo, hi, has_lim, backcalc, kbTs, tracking, ktTs, bumpless) = self._consts()
-        where = np.where
-        xi, xd, up = x[0], x[1], x[2]
-        any_reset = bool(np.any(reset))
-        e = r - y
-        if any_reset and not bumpless:
-            xi = where(reset, 0.0, xi)
-        if has_d:
-            kde = Kd * (c * r - y if has_c else e)
-            if any_reset:
-                xd = where(reset, kde, xd)
-            d = g * (kde - xd)
-        P = kp * (b * r - y if has_b else e)
-        I = xi + kff * e if (has_ff and not clamp) else xi
-        v = (P + I) + d if has_d else P + I
-        ff = has_ff and clamp
-        if any_reset and bumpless:
-            Ib = (up - P) - d if has_d else up - P
-            I = where(reset, Ib, I)
-            v = where(reset, up, v)
-            if ff:
-                ff = np.logical_not(reset)
-        integrate = True
-        if clamp:
-            ie = kiTs * e
-            stop = ((v >= hi) & (ie > 0.0)) | ((v <= lo) & (ie < 0.0))
-            integrate = np.logical_not(stop)
-            if has_ff:
-                add = integrate & ff
-                Iff = xi + kff * e
-                I = where(add, Iff, I)
-                v = where(add, (P + Iff) + d if has_d else P + Iff, v)
-        u = where(v > hi, hi, where(v < lo, lo, v)) if has_lim else v
-        if has_st:
-            xin = where(integrate, I + kst * e, I) if clamp else I + kst * e
-        else:
-            xin = I
-        if backcalc:
-            xin = xin + kbTs * (u - v)
-        if tracking:
-            xin = xin + ktTs * (track - u)
-        # stash: the next state and the inputs it was computed from (the update reuses it)
-        x[3:10] = (xin, (xd + Ts * d if filt else kde) if has_d else xd, u, r, y, reset, track)
-        return u
+def pid_update(t, x, p, r, y, reset, track):
+    """x+ from the scratch slots :func:`pid_output` wrote at this tick (the engine always calls it first)."""
+    x[X_I] = x[NEXT_I]
+    x[X_D] = x[NEXT_D]
+    x[U_PREV] = x[NEXT_U]
 
-    def update(self, t, x, r, y, reset, track):
-        if not (x[6] is r and x[7] is y and x[8] is reset and x[9] is track):
-            self.output(t, x, r, y, reset, track)
-        shape = np.shape(x[0])
-        x[0] = np.broadcast_to(x[3], shape).astype(float, copy=True) if np.shape(x[3]) != shape else x[3]
-        x[1] = np.broadcast_to(x[4], shape).astype(float, copy=True) if np.shape(x[4]) != shape else x[4]
-        x[2] = np.broadcast_to(x[5], shape).astype(float, copy=True) if np.shape(x[5]) != shape else x[5]
-        x[6] = _UNSET
-        return x
+
+PID.output_kernel = staticmethod(pid_output)
+PID.update_kernel = staticmethod(pid_update)

@@ -1,20 +1,21 @@
 """Sources: blocks with no inputs (Constant, Step, Ramp, Pulse, Noise).
 
 Every source has one output ``y`` and no feedthrough. The deterministic sources are functions of the tick time
-``t`` only and return Python floats (numpy broadcasting spreads a float over an ensemble). :class:`Noise` draws
-its values from the per-member random streams, so member ``k`` of an ensemble sees exactly the sequence it sees
-when run alone.
+``t`` only and return Python floats. :class:`Noise` takes one random draw per tick from the member's own stream
+(``draws_per_tick``, see ``sim/block.py``), so member ``k`` of an ensemble sees exactly the sequence it sees when
+run alone. All of them are written once, as kernels over one member (the compiled contract of ``sim/block.py``);
+none has state.
 
 Edges at a given time (Step, Pulse) happen at the first tick with ``t >= edge - 1e-6*dt``: ``t_k = k*dt`` carries
 round-off, and without that tolerance a step at 0.3 s with dt = 0.1 s could fire a tick late (``3*0.1 < 0.3``).
 """
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
-from sim.block import (Block, MemberStreams, Port, check_choice, check_finite, check_nonnegative, check_positive,
-                       check_vector)
+from sim.block import Block, Port, check_choice, check_finite, check_nonnegative, check_positive, check_vector
 
 __all__ = ["Constant", "Step", "Ramp", "Pulse", "Noise"]
 
@@ -22,10 +23,64 @@ __all__ = ["Constant", "Step", "Ramp", "Pulse", "Noise"]
 _EDGE_TOL = 1e-6
 
 
+# ---------------------------------------------------------------------- kernels (one member; see sim/block.py)
+ConstantParams = namedtuple("ConstantParams", "value")
+ConstantVectorParams = namedtuple("ConstantVectorParams", "value")
+
+
+def const_output(t, x, p):
+    return p.value
+
+
+def const_vector_output(t, x, p):
+    return p.value.copy()          # a vector output is a new array (the engine computes it once)
+
+
+StepParams = namedtuple("StepParams", "edge initial final")
+
+
+def step_output(t, x, p):
+    return p.final if t >= p.edge else p.initial
+
+
+RampParams = namedtuple("RampParams", "slope start_time initial")
+
+
+def ramp_output(t, x, p):
+    d = t - p.start_time
+    return p.initial + p.slope * d if d > 0.0 else p.initial
+
+
+PulseParams = namedtuple("PulseParams", "delay tol baseline high pulse_period width")
+
+
+def pulse_output(t, x, p):
+    tau = t - p.delay + p.tol
+    if tau < 0.0:
+        return p.baseline
+    phase = tau % p.pulse_period     # = math.fmod(tau, period) for tau >= 0 (numba compiles %, not fmod)
+    return p.high if phase < p.width else p.baseline
+
+
+NoiseParams = namedtuple("NoiseParams", "mean std")
+UniformNoiseParams = namedtuple("UniformNoiseParams", "mean low span")
+
+
+def noise_normal_output(t, x, p, w):
+    """y = mean + std*w, w ~ N(0, 1)."""
+    return p.mean + p.std * w[0]
+
+
+def noise_uniform_output(t, x, p, w):
+    """y = mean + (low + span*w), w ~ U[0, 1): numpy's ``Generator.uniform(low, high)`` formula, span = high - low."""
+    return p.mean + (p.low + p.span * w[0])
+
+
+# ---------------------------------------------------------------------- blocks
 class Constant(Block):
     """A constant signal.
 
-    ``y_k = value`` for every tick. A list gives a vector output port of that length.
+    ``y_k = value`` for every tick. A list gives a vector output port of that length. No state.
 
     Parameters
     ----------
@@ -35,26 +90,31 @@ class Constant(Block):
 
     inputs: dict = {}
     constant_output = True
+    state_names = ()
+    output_kernel = staticmethod(const_output)
 
     def __init__(self, value: float | list = 0.0):
         if isinstance(value, (list, tuple, np.ndarray)):
             arr = check_vector(self, "value", value)
-            arr.flags.writeable = False          # shared by every tick and member: nobody may write into it
+            arr.flags.writeable = False          # shared by every run: nobody may write into it
             self.value = arr
             self.outputs = {"y": Port(shape=arr.shape, feedthrough=())}
+            self.output_kernel = const_vector_output
         else:
             self.value = check_finite(self, "value", value)
             self.outputs = {"y": Port(feedthrough=())}
 
-    def output(self, t, x):
-        return self.value
+    def params(self):
+        if isinstance(self.value, np.ndarray):
+            return ConstantVectorParams(value=np.ascontiguousarray(self.value, dtype=np.float64))
+        return ConstantParams(value=float(self.value))
 
 
 class Step(Block):
     """A step.
 
     ``y_k = initial`` for ``t_k < step_time``, ``y_k = final`` for ``t_k >= step_time`` (see the module
-    docstring for the round-off tolerance).
+    docstring for the round-off tolerance). No state.
 
     Parameters
     ----------
@@ -68,6 +128,8 @@ class Step(Block):
 
     inputs: dict = {}
     outputs = {"y": Port(feedthrough=())}
+    state_names = ()
+    output_kernel = staticmethod(step_output)
 
     def __init__(self, step_time: float = 0.0, initial: float = 0.0, final: float = 1.0):
         self.step_time = check_finite(self, "step_time", step_time)
@@ -78,14 +140,14 @@ class Step(Block):
     def configure(self, dt):
         self._edge = self.step_time - _EDGE_TOL * dt
 
-    def output(self, t, x):
-        return self.final if t >= self._edge else self.initial
+    def params(self):
+        return StepParams(edge=float(self._edge), initial=self.initial, final=self.final)
 
 
 class Ramp(Block):
     """A ramp that starts at ``start_time``.
 
-    ``y_k = initial + slope * max(0, t_k - start_time)``.
+    ``y_k = initial + slope * max(0, t_k - start_time)``. No state.
 
     Parameters
     ----------
@@ -99,15 +161,16 @@ class Ramp(Block):
 
     inputs: dict = {}
     outputs = {"y": Port(feedthrough=())}
+    state_names = ()
+    output_kernel = staticmethod(ramp_output)
 
     def __init__(self, slope: float = 1.0, start_time: float = 0.0, initial: float = 0.0):
         self.slope = check_finite(self, "slope", slope)
         self.start_time = check_finite(self, "start_time", start_time)
         self.initial = check_finite(self, "initial", initial)
 
-    def output(self, t, x):
-        d = t - self.start_time
-        return self.initial + self.slope * d if d > 0.0 else self.initial
+    def params(self):
+        return RampParams(slope=self.slope, start_time=self.start_time, initial=self.initial)
 
 
 class Pulse(Block):
@@ -115,7 +178,7 @@ class Pulse(Block):
 
     With ``tau = t_k - delay``: ``y_k = baseline + amplitude`` if ``tau >= 0`` and ``tau mod pulse_period <
     width``, else ``y_k = baseline``. Edges fire at the first tick at or after the edge time (module docstring).
-    The high phase lasts ``width`` seconds, or ``duty * pulse_period`` when ``width`` is not given.
+    The high phase lasts ``width`` seconds, or ``duty * pulse_period`` when ``width`` is not given. No state.
 
     The period is named ``pulse_period`` because ``period`` is every block's sample time in base steps.
 
@@ -137,6 +200,8 @@ class Pulse(Block):
 
     inputs: dict = {}
     outputs = {"y": Port(feedthrough=())}
+    state_names = ()
+    output_kernel = staticmethod(pulse_output)
 
     def __init__(self, amplitude: float = 1.0, pulse_period: float = 1.0, width: float | None = None,
                  duty: float = 0.5, delay: float = 0.0, baseline: float = 0.0):
@@ -159,66 +224,19 @@ class Pulse(Block):
     def configure(self, dt):
         self._tol = _EDGE_TOL * dt
 
-    def output(self, t, x):
-        tau = t - self.delay + self._tol
-        if tau < 0.0:
-            return self.baseline
-        phase = math.fmod(tau, self.pulse_period)
-        return self._high if phase < self.width else self.baseline
-
-
-# ---------------------------------------------------------------------- noise
-class _ChunkedUniform:
-    """Per-tick U(low, high) noise for every member, drawn ``chunk`` ticks at a time from each member's stream
-    (same scheme as :class:`sim.block.ChunkedNormal`, so member k's sequence does not depend on n)."""
-
-    def __init__(self, generators, low, high, chunk=1024):
-        self.generators, self.low, self.high, self.chunk = generators, float(low), float(high), int(chunk)
-        self.i = self.chunk
-        self.buf = None
-
-    def next(self) -> np.ndarray:
-        if self.i >= self.chunk:
-            self.buf = np.stack([g.uniform(self.low, self.high, self.chunk) for g in self.generators], axis=1)
-            self.i = 0
-        v = self.buf[self.i]
-        self.i += 1
-        return v
-
-
-class _NoiseState:
-    """Noise state: the member streams and the value of the current tick (a float for a single run)."""
-
-    __slots__ = ("src", "cur", "vals", "j")
-
-    def __init__(self, src, scalar: bool):
-        self.src = src
-        self.vals: list = []
-        self.j = 0
-        self.cur = self.next_scalar() if scalar else src.next()
-
-    def next_scalar(self) -> float:
-        """Next value of a single run as a Python float: a whole chunk is converted to floats at once."""
-        if self.j >= len(self.vals):
-            src = self.src
-            first = src.next()                      # the source draws a new chunk when it is due
-            if hasattr(src, "buf") and hasattr(src, "i") and hasattr(src, "chunk"):
-                self.vals = src.buf[src.i - 1:, 0].tolist()   # the rest of its chunk, the same values next() gives
-                src.i = src.chunk
-            else:                                   # unknown source: one value at a time
-                self.vals = [float(first[0])]
-            self.j = 0
-        v = self.vals[self.j]
-        self.j += 1
-        return v
+    def params(self):
+        return PulseParams(delay=self.delay, tol=float(self._tol), baseline=self.baseline, high=float(self._high),
+                           pulse_period=self.pulse_period, width=float(self.width))
 
 
 class Noise(Block):
     """Discrete white noise, independent for every ensemble member.
 
     ``y_k = mean + std * w_k`` with ``w_k`` i.i.d. N(0, 1) (``kind: gaussian``) or uniform on
-    [-sqrt(3), sqrt(3)] (``kind: uniform``, the same standard deviation). One value per tick of the block; member
-    k's sequence depends only on the run's seed, the block's name and k (not on the ensemble size).
+    [-sqrt(3), sqrt(3)] (``kind: uniform``, the same standard deviation; computed as ``mean + (-a + 2a*v_k)``,
+    ``a = sqrt(3)*std``, ``v_k`` ~ U[0, 1)). One draw per tick of the block (``draws_per_tick = 1``), from the
+    member's own stream: member k's sequence depends only on the run's seed, the block's name and k (not on the
+    ensemble size or the backend). No state.
 
     Parameters
     ----------
@@ -233,30 +251,23 @@ class Noise(Block):
     inputs: dict = {}
     outputs = {"y": Port(feedthrough=())}
     KINDS = ("gaussian", "uniform")
+    state_names = ()
+    draws_per_tick = 1
+    output_kernel = staticmethod(noise_normal_output)
 
     def __init__(self, mean: float = 0.0, std: float = 1.0, kind: str = "gaussian"):
         self.mean = check_finite(self, "mean", mean)
         self.std = check_nonnegative(self, "std", std)
         self.kind = check_choice(self, "kind", kind, self.KINDS)
-
-    def init(self, n, rng: MemberStreams):
-        if self.kind == "gaussian":
-            src = rng.noise_source(self.std)
+        if self.kind == "uniform":
+            self.draw_kind = "uniform"
+            self.output_kernel = noise_uniform_output
         else:
+            self.draw_kind = "normal"
+
+    def params(self):
+        if self.kind == "uniform":
             a = math.sqrt(3.0) * self.std
-            src = _ChunkedUniform(rng.generators, -a, a)
-        return _NoiseState(src, scalar=(n == 1))
-
-    def scalar_output(self, t, x):
-        return self.mean + x.cur
-
-    def output(self, t, x):
-        return self.mean + x.cur
-
-    def scalar_update(self, t, x):
-        x.cur = x.next_scalar()
-        return x
-
-    def update(self, t, x):
-        x.cur = x.src.next()
-        return x
+            low, high = -a, a
+            return UniformNoiseParams(mean=self.mean, low=float(low), span=float(high - low))
+        return NoiseParams(mean=self.mean, std=self.std)

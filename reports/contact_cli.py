@@ -176,7 +176,7 @@ def cmd_detect(args) -> int:
         c = np.asarray(model.is_contact(data.E, data.L), dtype=bool)
     else:           # the detector block's own decision, so an offline run matches what a diagram's detector says
         from blocks.contact import ContactDetector
-        c = np.asarray(ContactDetector(model=model, side=args.side).output(0.0, None, data.E, data.L), dtype=bool)
+        c = np.asarray(ContactDetector(model=model, side=args.side).decide(data.E, data.L), dtype=bool)
     if args.latch:
         c = _latch(c, data.run)
     out = args.out

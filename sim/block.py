@@ -1,40 +1,87 @@
 """The block contract.
 
-A block is a *description*: its ports, its parameters and pure functions of (time, state, inputs). Its state lives
-outside it, in whatever ``init`` returns, so one block object can run any number of times, in ensembles, or be
-linearized around any state (the System/Context split of Drake).
+A block is a *description*: its ports, its parameters and pure functions of (time, state, parameters, inputs).
+Its state lives outside it, in arrays the engine owns, so one block object can run any number of times, in
+ensembles, or be linearized around any state (the System/Context split of Drake). The engine (``sim/engine.py``)
+states the tick semantics exactly; this module states how a block is written.
 
-Contract (the engine, ``sim/engine.py``, states the tick semantics exactly)::
+Writing a block (the compiled contract)
+---------------------------------------
+Every block of this project is written **once**, as scalar code over *one* ensemble member, in the subset of
+Python that numba compiles. The same two functions serve a single run, every member of an ensemble, the
+interpreted backend (plain CPython) and the compiled one (numba), so the backends agree bit for bit::
 
-    class Gain(Block):
+    X_INT, X_PREV = 0, 1                       # named state slots: module-level int constants
+
+    def _accumulate_output(t, x, p, u):        # -> outputs: one value, or a tuple in the order of ``outputs``
+        return x[X_INT] + p.gain * u
+
+    def _accumulate_update(t, x, p, u):        # writes x+ into x in place; returns nothing
+        x[X_PREV] = x[X_INT]
+        x[X_INT] = x[X_INT] + p.gain * u
+
+    AccumulatorParams = collections.namedtuple("AccumulatorParams", "gain")
+
+    class Accumulator(Block):
         inputs = {"u": Port()}
         outputs = {"y": Port(feedthrough=("u",))}
+        state_names = ("integral", "previous")  # one float64 slot per name, per member
+        output_kernel = staticmethod(_accumulate_output)
+        update_kernel = staticmethod(_accumulate_update)
 
-        def output(self, t, x, u):          # inputs arrive positionally, in the order of ``inputs``
-            return self.k * u               # one output: the value; several: a tuple in the order of ``outputs``
+        def __init__(self, gain=1.0):
+            self.gain = check_finite(self, "gain", gain)
 
-- ``configure(dt)`` is called once when a diagram is compiled, with the block's own sample time in seconds
-  (``period`` base steps); a block caches constants that depend on it (a discretized LTI, ``Ki*Ts``).
-- ``init(n, rng)`` returns the state for ``n`` ensemble members. ``rng`` is a :class:`MemberStreams`: one
-  independent random stream per member, so member k of an ensemble is bit-identical to member k run alone.
-- ``output(t, x, *inputs)`` computes the outputs from the state before the update, x-(t_k), and the inputs.
-- ``update(t, x, *inputs)`` returns x+(t_{k+1}). It may mutate ``x`` in place and return it: the engine computes
-  every output of the tick before any update and never reads x- again. A block that does not override ``update``
-  is stateless and its update is never called. The engine calls ``update`` with the very objects it passed to
-  ``output`` in the same tick, so ``output`` may leave intermediate results in a scratch part of ``x`` for
-  ``update`` to reuse (the PID does), provided the state proper is unchanged and ``update`` still gives the right
-  answer when called alone. Inputs are read-only: a block never writes into an input array.
+        def params(self):                      # numeric data for the kernels, after configure(dt)
+            return AccumulatorParams(gain=self.gain)
 
-Signals: a scalar port carries, for a single run (n = 1), a Python ``float``/``bool``; for an ensemble (n > 1) a
-numpy array of shape (n,). A vector port of shape (k,) carries a numpy array of shape (k,) or (n, k). Python floats
-keep a single run fast (a numpy call on a one-element array costs about 1 us, a float operation about 30 ns). Block
-code written with arithmetic works in both modes; a block whose code cannot (``min``/``max``, branches) defines
-``scalar_output``/``scalar_update`` (same signatures, used when n = 1) next to the array versions.
+The rules:
+
+- **Kernels** are plain module-level functions ``output_kernel(t, x, p, *inputs)`` and ``update_kernel(t, x, p,
+  *inputs)`` (a stateless block has no update kernel). ``t`` is the time in seconds (float), ``x`` one member's
+  state, ``p`` what ``params()`` returned, inputs positionally in the order of ``inputs``. Scalar ports carry a
+  float or a bool, vector ports a 1-D float64 (or bool) numpy array. A vector output is a new array (never ``x``
+  or an input). Inputs and ``p`` are read-only.
+- **State** is one float64 vector per member whose slots ``state_names`` names (set it in the constructor when
+  the layout depends on parameters). Counters, flags and phases are stored as floats (exact up to 2**53). In the
+  interpreted backend ``x`` is a Python list of floats (fast scalar access), in the compiled one a row of a numpy
+  array: index it one slot at a time (``x[I]``) or copy a range out (``np.copy(x[a:b])``), never call array
+  methods on ``x`` itself.
+- **init(n, rng)** returns the initial state of ``n`` members, a float64 array of shape (n, len(state_names))
+  (default: zeros). ``rng`` is a :class:`MemberStreams`; draws made here (an object's random pose, a random lock
+  position) are per member, so row k depends only on member k.
+- **params()** returns a ``collections.namedtuple`` of floats, ints, bools and contiguous numpy arrays: the
+  numbers the kernels use. Parameters are *data*: a changed value reuses the compiled code, so give every field a
+  fixed type (``float(v)``, not ``v``). Options that change behaviour are encoded as numbers (``p.mode == 1``) and
+  branched on at run time, or select a different kernel function (instance attributes ``output_kernel`` /
+  ``update_kernel``): a different function is a different structure and compiles once more.
+- **update after output.** At every tick where a block is due the engine calls ``output_kernel`` and then, after
+  every other output of the tick, ``update_kernel`` with the same ``x`` and inputs. So ``output_kernel`` may
+  write intermediate results into scratch slots of ``x`` for ``update_kernel`` to reuse (the PID does), provided
+  the outputs depend only on the state proper.
+- **Helpers** a kernel calls are module-level functions decorated with :func:`kernel_function` (plain Python in
+  the interpreted backend, compiled alongside the kernel in the compiled one). No objects, ``None``, dicts,
+  lists of mixed types, closures or exceptions with formatted messages inside kernels; ``math`` functions and
+  numpy on arrays are fine. A kernel may raise with a constant message (``raise ValueError("...")``).
+- **Per-tick randomness**: a block that needs fresh random numbers every tick sets ``draws_per_tick`` (and
+  ``draw_kind``, 'normal' for N(0, 1) or 'uniform' for U[0, 1)); its kernels then take ``w``, a float64 array of
+  that tick's draws, as the argument after ``p``: ``output_kernel(t, x, p, w, *inputs)``. Row k of member m comes
+  from member m's own stream, in tick order, whatever the backend and the chunking.
+- ``configure(dt)`` is called once before ``params()``, with the block's own sample time in seconds (``period``
+  base steps); a block computes constants that depend on it there (a discretized LTI, ``Ki*Ts``).
 
 Parameters are the constructor's keyword arguments. They are validated there with messages that name the block
 type and the parameter (``PID: kp must be finite, got nan``), through :func:`check_finite` and friends. The class
 docstring documents them numpy-style (``name : type`` then an indented description, with units); ``graspsim
 blocks`` prints that documentation and ``graspsim schema`` derives the JSON Schema from the signature.
+
+Interpreted-only blocks (plugins)
+---------------------------------
+A block that sets no ``state_names`` follows the older, interpreted-only contract: ``init(n, rng)`` returns any
+Python object, ``output(t, x, *inputs)`` returns the outputs, ``update(t, x, *inputs)`` returns x+ (it may mutate
+``x``). The engine always runs such a block one member at a time (n = 1: floats and bools on scalar ports), and a
+diagram that holds one runs on the interpreted backend; the run says so (``info["backend_reason"]``). A block
+that does not override ``update`` is stateless and its update is never called.
 """
 
 from __future__ import annotations
@@ -51,7 +98,7 @@ from .errors import ParameterError
 
 __all__ = [
     "Port", "Block", "MemberStreams", "check_finite", "check_positive", "check_nonnegative", "check_int",
-    "check_choice", "check_vector", "is_scalar_mode",
+    "check_choice", "check_vector", "is_scalar_mode", "kernel_function", "KERNEL_FUNCTIONS",
 ]
 
 
@@ -95,13 +142,38 @@ class Block:
     #: set by the diagram when the block is added; used in error messages and to key random streams
     name: str = ""
 
+    # ------------------------------------------------------------------ the compiled contract
+    #: names of one member's float64 state slots; ``None`` marks an interpreted-only block (older contract)
+    state_names: tuple | None = None
+    #: ``output_kernel(t, x, p, [w,] *inputs) -> outputs`` (a plain function; see the module docstring)
+    output_kernel = None
+    #: ``update_kernel(t, x, p, [w,] *inputs) -> None``, writing x+ into x; ``None``: stateless
+    update_kernel = None
+    #: random numbers the kernels need per tick (passed as ``w``); 0 for none
+    draws_per_tick: int = 0
+    #: 'normal' (standard normal) or 'uniform' (on [0, 1)): the distribution of ``w``
+    draw_kind: str = "normal"
+
     # ------------------------------------------------------------------ the contract
     def configure(self, dt: float) -> None:
         """Called once at compile time with this block's sample time in seconds."""
 
     def init(self, n: int, rng: "MemberStreams"):
-        """State for ``n`` ensemble members (default: stateless, ``None``)."""
-        return None
+        """State for ``n`` ensemble members: a float64 array (n, len(state_names)) of zeros for a kernel block,
+        ``None`` for an interpreted-only one."""
+        if self.state_names is None:
+            return None
+        return np.zeros((n, len(self.state_names)))
+
+    def params(self) -> tuple:
+        """The kernels' numeric data (a namedtuple; see the module docstring). Called after ``configure``."""
+        return ()
+
+    def draw_generators(self, rng: "MemberStreams") -> list:
+        """The generators of the per-tick draws ``w``, one per member (default: the members' streams, the same
+        ones ``init`` drew from). A block that keeps its per-tick noise on a stream of its own returns it here.
+        The engine calls this once per run, after ``init``."""
+        return rng.generators
 
     def output(self, t, x, *u):
         raise NotImplementedError(f"{type(self).__name__} does not define output()")
@@ -114,21 +186,40 @@ class Block:
     def type_name(cls) -> str:
         return cls.__name__
 
+    def is_kernel_block(self) -> bool:
+        """True for a block written to the compiled contract (kernels over one member's state)."""
+        return self.state_names is not None
+
     def is_stateless(self) -> bool:
+        if self.is_kernel_block():
+            return self.update_kernel is None
         return type(self).update is Block.update
+
+    def kernel_signature_extra(self) -> int:
+        """How many arguments a kernel takes before the inputs: t, x, p, and w when the block draws per tick."""
+        return 4 if self.draws_per_tick else 3
 
     def output_feedthrough(self, out: str) -> tuple:
         ft = self.outputs[out].feedthrough
         return tuple(self.inputs) if ft is None else tuple(ft)
 
-    def kernels(self, n: int):
-        """(output, update) callables for ``n`` members: the scalar forms when n = 1 and the block has them."""
-        out, upd = self.output, (None if self.is_stateless() else self.update)
-        if n == 1:
-            out = getattr(self, "scalar_output", out)
-            if upd is not None:
-                upd = getattr(self, "scalar_update", upd)
-        return out, upd
+    def kernels(self, n: int = 1):
+        """(output, update) callables of one member, in the older form ``output(t, x, *u)``, ``update(t, x, *u)
+        -> x+``, for tools that drive one block by hand (linearization, tests). A kernel block's are its kernels
+        with ``params()`` bound (call ``configure`` first); its state is one row, as a list: ``init(1, rng)[0]
+        .tolist()``. ``n`` is accepted for compatibility; a block always sees one member."""
+        if not self.is_kernel_block():
+            out, upd = self.output, (None if self.is_stateless() else self.update)
+            return getattr(self, "scalar_output", out), (None if upd is None else getattr(self, "scalar_update", upd))
+        p, fo, fu = self.params(), self.output_kernel, self.update_kernel
+
+        def output(t, x, *u):
+            return fo(t, x, p, *u)
+
+        def update(t, x, *u):
+            fu(t, x, p, *u)
+            return x
+        return (output if fo is not None else None), (update if fu is not None else None)
 
     def error(self, message: str) -> ParameterError:
         """A ParameterError prefixed with this block's type, for use in constructors."""
@@ -148,6 +239,17 @@ class Block:
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.name or '(unnamed)'}>"
+
+
+#: helpers registered by :func:`kernel_function`, compiled by the compiled backend before the kernels
+KERNEL_FUNCTIONS: list = []
+
+
+def kernel_function(func):
+    """Mark a module-level helper that block kernels call. It stays the plain Python function (no cost in the
+    interpreted backend); the compiled backend registers it with numba (``register_jitable``) before compiling."""
+    KERNEL_FUNCTIONS.append(func)
+    return func
 
 
 def _parse_param_docs(doc: str) -> dict[str, str]:

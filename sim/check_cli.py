@@ -27,6 +27,8 @@ def register(commands, reports) -> None:
     p.add_argument("--junit", metavar="FILE", help="also write JUnit XML (one test case per check)")
     p.add_argument("--workers", type=int, help="split an ensemble across this many local processes")
     p.add_argument("--scheduler", metavar="ADDRESS", help="split an ensemble over a Dask cluster at ADDRESS")
+    p.add_argument("--backend", choices=("auto", "interpreted", "compiled"), default="auto",
+                   help="how the runs' tick loops run (see graspsim run --help)")
     p.set_defaults(func=cmd_check)
 
     p = commands.add_parser(
@@ -39,6 +41,8 @@ def register(commands, reports) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS", help="run the points on a Dask cluster at ADDRESS")
     p.add_argument("--out", help="results folder (default sweeps/<sweep file name>)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--backend", choices=("auto", "interpreted", "compiled"), default="auto",
+                   help="how the points' tick loops run ('auto' compiles a sweep whose total work is large)")
     p.set_defaults(func=cmd_sweep)
 
 
@@ -60,7 +64,8 @@ def cmd_check(args) -> int:
                 print(f"{path}: no checks")
             continue
         rep = run_checks(path, args.set, ensemble=args.ensemble, seed=args.seed, members=args.member,
-                         workers=args.workers, scheduler=args.scheduler, progress=progress, diagram=d)
+                         workers=args.workers, scheduler=args.scheduler, progress=progress, diagram=d,
+                         backend=args.backend)
         reports.append(rep)
         if args.json:
             print(json.dumps(_strict_json(rep.to_json())))
@@ -153,7 +158,8 @@ def write_junit(reports, path) -> None:
 def cmd_sweep(args) -> int:
     from .sweep import run_sweep
     progress = sys.stderr.isatty() and not args.quiet
-    s = run_sweep(args.sweep, out=args.out, workers=args.workers, scheduler=args.scheduler, progress=progress)
+    s = run_sweep(args.sweep, out=args.out, workers=args.workers, scheduler=args.scheduler, progress=progress,
+                  backend=args.backend)
     if not args.quiet:
         resumed = f" ({s['resumed']} done before)" if s["resumed"] else ""
         print(f"{s['sweep']}: {s['points']} points{resumed}; {s['passed']} passed, {s['failed']} failed"

@@ -851,7 +851,7 @@ class FileReport:
 
 
 def run_checks(path, overrides=(), ensemble=None, seed=None, members=None, workers=None, scheduler=None,
-               progress=False, diagram=None) -> FileReport:
+               progress=False, diagram=None, backend="auto") -> FileReport:
     """Load a diagram file, run it (split across workers if asked) and evaluate its checks.
 
     A run that stops on a NaN or Inf fails every check (each says why); a bad file raises a UserError.
@@ -869,9 +869,10 @@ def run_checks(path, overrides=(), ensemble=None, seed=None, members=None, worke
                 raise UserError("--member runs one member alone; it does not combine with --workers/--scheduler")
             from .sweep import run_split
             result, _ = run_split(path, overrides, ensemble=ensemble, seed=seed, workers=workers,
-                                  scheduler=scheduler, progress=progress)
+                                  scheduler=scheduler, progress=progress, backend=backend)
         else:
-            result = run(diagram, ensemble=ensemble, seed=seed, members=members, progress=progress)
+            result = run(diagram, ensemble=ensemble, seed=seed, members=members, progress=progress,
+                         backend=backend)
     except SimulationError as e:
         if e.result is None:
             raise

@@ -38,9 +38,13 @@ def register(commands) -> None:
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--workers", type=int, help="split the ensemble across this many local processes")
     p.add_argument("--scheduler", metavar="ADDRESS", help="split the ensemble over a Dask cluster at ADDRESS")
+    p.add_argument("--backend", choices=("auto", "interpreted", "compiled"), default="auto",
+                   help="how the tick loop runs: 'auto' (compiled when its compilation is cached or the run is "
+                        "large, else interpreted), 'interpreted' or 'compiled' (numba; cached per user)")
     p.add_argument("--dump-loop", action="store_true",
                    help="print the generated step loop (Python source, one comment per block) and exit")
     p.set_defaults(func=cmd_run)
+    register_cache(commands)
 
     p = commands.add_parser("validate", help="check a diagram file without running it",
                             description="Load and check a diagram: YAML, keys, block types and parameters, wires, "
@@ -61,6 +65,28 @@ def register(commands) -> None:
     p.set_defaults(func=cmd_schema)
 
 
+def register_cache(commands) -> None:
+    p = commands.add_parser("cache", help="the compiled-code cache: where it is, what it holds, clear it",
+                            description="Compiled diagram loops are cached per user (GRASPSIM_CACHE_DIR, else "
+                                        "$XDG_CACHE_HOME/graspsim, else ~/.cache/graspsim).")
+    p.add_argument("action", choices=("info", "clear"), help="info: folder, entries and size; clear: delete them")
+    p.set_defaults(func=cmd_cache)
+
+
+def cmd_cache(args) -> int:
+    from .jit import cache_info, clear_cache
+    if args.action == "clear":
+        n, size = clear_cache()
+        print(f"removed {n} compiled loop{'s' if n != 1 else ''} ({size / 2**20:.1f} MiB)")
+        return 0
+    info = cache_info()
+    print(f"cache folder: {info['folder']}")
+    print(f"compiled loops: {info['loops']} ({info['bytes'] / 2**20:.1f} MiB in all)")
+    for title, when in info["entries"][:20]:
+        print(f"  {when}  {title}")
+    return 0
+
+
 def cmd_run(args) -> int:
     from .engine import run
     from .loader import load
@@ -73,8 +99,12 @@ def cmd_run(args) -> int:
         raise UserError(f"--duration must be a positive number of seconds, got {args.duration}")
     if args.dump_loop:
         from .engine import compile_diagram
-        n = len(args.member) if args.member else args.ensemble or diagram.ensemble
-        print(compile_diagram(diagram, n).source, end="")
+        compiled = compile_diagram(diagram)
+        if args.backend == "compiled":
+            from .compiled import loop_source
+            print(loop_source(compiled), end="")
+        else:
+            print(compiled.source, end="")
         return 0
     out = Path(args.out) if args.out else Path("runs") / _slug(diagram.title)
     progress = sys.stderr.isatty() and not args.quiet
@@ -84,10 +114,11 @@ def cmd_run(args) -> int:
                 raise UserError("--member runs members alone; it does not combine with --workers/--scheduler")
             from .sweep import run_split
             result, _ = run_split(path, args.set, ensemble=args.ensemble, seed=args.seed, duration=args.duration,
-                                  workers=args.workers, scheduler=args.scheduler, progress=progress)
+                                  workers=args.workers, scheduler=args.scheduler, progress=progress,
+                                  backend=args.backend)
         else:
             result = run(diagram, ensemble=args.ensemble, seed=args.seed, members=args.member,
-                         duration=args.duration, progress=progress)
+                         duration=args.duration, progress=progress, backend=args.backend)
     except SimulationError as e:
         if e.result is None:
             raise
@@ -100,7 +131,7 @@ def cmd_run(args) -> int:
         result.info["scopes"] = diagram.plot                         # the file's plot: section, for --plot
     result.save(out, plot=args.plot, compress=args.compress, log=None if args.quiet else sys.stderr)
     if not args.quiet:
-        _print_run_summary(diagram, result, out)
+        _print_run_summary(diagram, result, out, debug=getattr(args, "debug", False))
         if checks:
             print(checks)
     return 0
@@ -119,12 +150,17 @@ def _evaluate_checks(diagram, result, path, overrides) -> str:
             + (f" (failed: {', '.join(failed)}; graspsim check {path} shows why)" if failed else ""))
 
 
-def _print_run_summary(diagram, result, out) -> None:
+def _print_run_summary(diagram, result, out, debug=False) -> None:
     info = result.info
     n = result.n_members
     tm = info["timings"]
     print(f"{diagram.title}: {info['ticks']} ticks of {info['dt']:g} s, {n} member{'s' if n > 1 else ''}, "
           f"seed {info['seed']}; ran in {tm['run_s']:.3f} s ({tm['us_per_tick']:.2f} us/tick)")
+    if info.get("backend"):
+        compiled = f", compiled or loaded in {info['compile_s']:.1f} s" if info.get("compile_s") else ""
+        print(f"  backend: {info['backend']} ({info.get('backend_reason', '')}{compiled})")
+        if debug and info.get("loop_file"):
+            print(f"  compiled loop source: {info['loop_file']}")
     final = result.final_values()           # per component: hand.obj[0], hand.obj[1], ...
     for label, last in list(final.items())[:12]:
         if isinstance(last, float):

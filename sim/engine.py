@@ -24,12 +24,21 @@ plant) breaks a loop because its output at t_k depends on x-(t_k) only. Example,
 (initial 0) of the Sum's output gives y = 1, 2, 3, ... at ticks 0, 1, 2: the delay outputs 0 at tick 0 (its
 initial state), the Sum outputs 1 and the delay stores it for tick 1.
 
-Ensembles: the same loop runs on arrays with a leading member axis (see ``sim/block.py``); member k draws from its
-own random streams, so it is bit-identical to ``run(d, members=[k])``.
+Members: every block is written as kernels over one member (``sim/block.py``), so an ensemble is the same loop
+run member after member; member k draws from its own random streams, so it is bit-identical to
+``run(d, members=[k])``. Logged signals have shape (members, ticks, ...) in memory and come back with time last.
 
-Speed: the compiled loop is Python source generated once per run, with one local variable per signal and one call
-per block and tick, no dictionaries, graph walks or checks inside the loop (stateless blocks' updates are skipped).
-A single run packs its logged scalar signals into one row of bytes per tick (one ``struct.pack_into`` call per 200
+Backends (``run(..., backend=)``): **interpreted** runs the loop below as generated Python source, calling the
+kernels as plain Python (state a list of floats; interpreted-only blocks of the older contract run here too);
+**compiled** (``sim/compiled.py``) generates the same tick semantics as a numba function over every member, calls
+the kernels compiled by numba, and caches the machine code per user; **auto** compiles when the compilation is
+cached or the work is large (:func:`choose_backend`). Both give the same bits: numba's scalar arithmetic and
+``math`` functions equal CPython's, the loop evaluates the same kernels in the same order, and per-tick random
+draws come from the same per-member streams in tick order.
+
+Speed of the interpreted loop: Python source generated once per run, with one local variable per signal and one
+call per block and tick, no dictionaries, graph walks or checks inside the loop (stateless blocks' updates are
+skipped). Its logged scalar signals are packed into one row of bytes per tick (one ``struct.pack_into`` call per 200
 signals instead of one numpy store per signal); after each piece of at most ``LOG_ROWS`` ticks the rows are copied
 into the per-signal arrays and checked for NaN/Inf there, with one numpy call per signal instead of one addition
 per signal and tick.
@@ -154,10 +163,17 @@ class CompiledDiagram:
 
     def _generate(self) -> str:
         outs, upds, guards, constant_outs = [], [], [], []
+        draws = []
         for bi, path in enumerate(self.order):
             block = self.flat.blocks[path]
             note = self._note(f"{path} ({type(block).__name__})", f"block {path} ({type(block).__name__})")
-            args = ", ".join(["t", f"x{bi}"] + [self._input_expr(path, p, port) for p, port in block.inputs.items()])
+            head = ["t", f"x{bi}"]
+            if block.is_kernel_block():
+                head.append(f"p{bi}")
+                if block.draws_per_tick:
+                    head.append(f"w{bi}")
+                    draws.append(f"w{bi} = d{bi}()" + note)
+            args = ", ".join(head + [self._input_expr(path, p, port) for p, port in block.inputs.items()])
             ys = [self.var[f"{path}.{o}"] for o in block.outputs]
             due = None if block.period == 1 else f"k % {block.period} == {block.offset}"
             hoist = block.constant_output and not block.inputs and block.is_stateless()
@@ -169,7 +185,8 @@ class CompiledDiagram:
                 else:
                     outs.append(call if due is None else f"if {due} or k == 0:\n                {call}")
             if not block.is_stateless():
-                call = f"x{bi} = u{bi}({args}){note}"
+                # a kernel block's update writes x+ into its state row; an interpreted-only block returns x+
+                call = (f"u{bi}({args}){note}" if block.is_kernel_block() else f"x{bi} = u{bi}({args}){note}")
                 upds.append(call if due is None else f"if {due}:\n                {call}")
             for o, port in block.outputs.items():
                 v = self.var[f"{path}.{o}"]
@@ -210,6 +227,7 @@ class CompiledDiagram:
             "def _make_loop(F):",
             "    def _loop(k0, k1, dt, X, H, _B):",
             "        " + ", ".join([f"o{i}" for i in range(nb)] + [f"u{i}" for i in range(nb)]
+                           + [f"p{i}" for i in range(nb)] + [f"d{i}" for i in range(nb)]
                            + [f"L{i}" for i in range(len(self.log_names))]) + ", = F",
             f"        {state_unpack} = X" if nb else "        pass",
             f"        {held_unpack} = H" if held else "",
@@ -220,6 +238,7 @@ class CompiledDiagram:
             "        _o = 0" if self.pack_groups else "",
             "        for k in range(k0, k1):",
             "            t = k * dt",
+            ("            " + ind.join(draws)) if draws else "",
             ("            " + ind.join(outs)) if outs else "",
             ("            " + ind.join(logs)) if logs else "",
             "            " + guard,
@@ -259,12 +278,17 @@ class CompiledDiagram:
         return found
 
     # ------------------------------------------------------------------ running
-    def make_loop(self, buffers):
-        """``loop(k0, k1, dt, X, H)``: run ticks k0..k1-1; returns (k1, None), or (k, the values of every signal
-        at tick k) when a float signal is NaN or Inf at tick k (the first such tick). It runs the generated loop
-        a piece of ticks at a time and moves each piece's packed log into ``buffers``."""
-        kernels = [self.flat.blocks[p].kernels(self.n) for p in self.order]
-        step = self._loop_factory((*[k[0] for k in kernels], *[k[1] for k in kernels], *buffers))
+    def make_loop(self, buffers, draws=None):
+        """``loop(k0, k1, dt, X, H)``: run ticks k0..k1-1 of one member; returns (k1, None), or (k, the values of
+        every signal at tick k) when a float signal is NaN or Inf at tick k (the first such tick). It runs the
+        generated loop a piece of ticks at a time and moves each piece's packed log into ``buffers`` (one array
+        per logged signal, ticks first). ``draws``: per block, a callable giving that tick's random draws (blocks
+        with ``draws_per_tick``), else None."""
+        blocks = [self.flat.blocks[p] for p in self.order]
+        kernels = [(b.output_kernel, b.update_kernel) if b.is_kernel_block() else b.kernels(1) for b in blocks]
+        params = [b.params() if b.is_kernel_block() else None for b in blocks]
+        draws = draws or [None] * len(blocks)
+        step = self._loop_factory((*[k[0] for k in kernels], *[k[1] for k in kernels], *params, *draws, *buffers))
         log = _Log(self, buffers)
 
         def loop(k0, k1, dt, X, H):
@@ -373,7 +397,7 @@ def compile_diagram(diagram: Diagram, n: int = 1, log=None) -> CompiledDiagram:
 
 
 def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, members=None,
-        duration: float | None = None, log=None, progress: bool = False):
+        duration: float | None = None, log=None, progress: bool = False, backend: str = "auto"):
     """Simulate ``diagram`` and return a :class:`sim.results.RunResult`.
 
     diagram:  a :class:`sim.diagram.Diagram` (built in Python or by ``sim.load``).
@@ -386,66 +410,236 @@ def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, 
     log:      glob patterns of signals to record ('hand.E*'); default: the diagram's ``log``, else every
               top-level signal.
     progress: show a progress bar on stderr (used by the CLI on a terminal).
+    backend:  'interpreted' (the blocks' kernels as Python, one member after another), 'compiled' (the diagram's
+              loop compiled by numba, cached on disk; see ``sim/compiled.py``) or 'auto' (compiled when a
+              compilation is cached or the work is large, see :func:`choose_backend`). Both give the same bits.
+              ``result.info["backend"]`` says which ran and ``info["backend_reason"]`` why.
 
     Signals come back with time on the last axis; the ensemble axis comes first when more than one member runs.
     The run stops early, raising a :class:`sim.errors.SimulationError` whose ``result`` holds the ticks computed,
     when a float signal becomes NaN or Inf, when a block raises (:class:`~sim.errors.BlockFailure`, naming the
     block, tick and time), or on Ctrl-C in the main thread (:class:`~sim.errors.RunInterrupted`, at the end of
-    the current chunk of about ``CHUNK_SECONDS``; a second Ctrl-C interrupts at once).
+    the current chunk of about ``CHUNK_SECONDS``; a second Ctrl-C interrupts at once). In an ensemble the result
+    holds the ticks every member computed (members run one after another: on Ctrl-C, the members finished).
     """
-    from .results import RunResult
-
     t_start = time.perf_counter()
     if members is None:
         members = diagram.members
     ensemble, seed, duration, members, all_members = _run_settings(diagram, ensemble, seed, members, duration)
     n = len(members)
-    compiled = compile_diagram(diagram, n, log)
+    compiled = compile_diagram(diagram, 1, log)
     K = n_ticks(duration, diagram.dt)
     _check_log_memory(compiled, K, n)
-    try:
-        buffers = _log_buffers(compiled, K, n)
-        states = [compiled.flat.blocks[p].init(n, MemberStreams(seed, p, members)) for p in compiled.order]
-    except MemoryError:
-        raise UserError(f"not enough memory for {n} members over {K} ticks: run fewer members or a shorter "
-                        f"duration") from None
-    held: list = [None] * compiled.n_held     # last outputs of slower blocks, carried across chunks
-    loop = compiled.make_loop(buffers)
-    t_built = time.perf_counter()
-
-    k, bad, stop = _run_chunks(compiled, loop, K, states, held, _progress(K, diagram.title) if progress else None)
+    chosen, reason = choose_backend(compiled, backend, n, K)
+    bar = _progress(K * n, diagram.title) if progress else None
+    outcome = None
+    buffers = [None] * len(compiled.log_names)          # the compiled backend fills them with views of its log
+    if chosen == "compiled":
+        from .compiled import CompileFailure, run_compiled
+        try:
+            outcome = run_compiled(compiled, K, seed, members, buffers, bar)
+        except CompileFailure as e:           # a kernel outside the compiled subset: say so, run interpreted
+            if backend == "compiled":
+                raise UserError(f"--backend compiled: {e}") from None
+            chosen, reason = "interpreted", str(e)
+        else:
+            if outcome.kind == "compiled-raised":   # a kernel raised in compiled code: rerun interpreted to locate it
+                exc = outcome.exc
+                chosen, reason = "interpreted", (f"compiled code raised {type(exc).__name__}: {_one_line(exc)}; "
+                                                 f"rerun interpreted to locate it")
+                outcome = None
+    if outcome is None:
+        try:
+            buffers = _log_buffers(compiled, K, n)
+        except MemoryError:
+            raise UserError(f"not enough memory for {n} members over {K} ticks: run fewer members or a shorter "
+                            f"duration") from None
+        outcome = _run_interpreted(compiled, K, seed, members, buffers, bar)
     t_done = time.perf_counter()
+    if bar:
+        bar(None)
+    return _result(diagram, compiled, outcome, buffers, seed, ensemble, duration, members, all_members,
+                   {"backend": chosen, "backend_reason": reason, "t_start": t_start, "t_done": t_done,
+                    "t_built": outcome.t_built})
 
-    what, at = compiled.failure(stop) if stop is not None else (None, None)
-    if at is not None:      # stopped inside a chunk: ticks before ``at`` are complete
-        k = at
-    ticks = k + 1 if bad is not None else k
+
+class Outcome:
+    """How a run ended: ``ticks`` complete for every member, and why it stopped early (if it did).
+
+    kind: None (ran to the end), 'nonfinite' (``bad``: the signal values at tick ``at`` of member ``member``),
+    'raised' (``exc`` raised at tick ``at``, ``what`` the block), 'interrupted' (Ctrl-C; ``members_done``).
+    """
+
+    def __init__(self, ticks, t_built):
+        self.ticks, self.t_built = ticks, t_built
+        self.kind = self.bad = self.exc = self.what = self.member = None
+        self.at = None
+        self.members_done = None
+
+
+def choose_backend(compiled: "CompiledDiagram", backend: str, n: int, K: int) -> tuple[str, str]:
+    """(backend, why) for a run of ``n`` members over ``K`` ticks.
+
+    'auto' compiles when every block is written to the compiled contract, numba is installed, and either this
+    diagram's compilation is already cached or the work is large (members x ticks x blocks >= ``AUTO_WORK``, about
+    5 s interpreted); otherwise it interprets, so a small cold run starts at once.
+    """
+    if backend not in ("auto", "interpreted", "compiled"):
+        raise UserError(f"backend must be 'auto', 'interpreted' or 'compiled', got {backend!r}")
+    if backend == "interpreted":
+        return "interpreted", "asked for"
+    from . import compiled as comp
+    why_not = comp.why_not_compilable(compiled)
+    if why_not:
+        if backend == "compiled":
+            raise UserError(f"--backend compiled: {why_not}")
+        return "interpreted", why_not
+    if backend == "compiled":
+        return "compiled", "asked for"
+    if comp.is_cached(compiled):
+        return "compiled", "its compilation is cached"
+    work = n * K * max(len(compiled.order), 1)
+    if work >= AUTO_WORK:
+        return "compiled", f"large run: {n} members x {K} ticks x {len(compiled.order)} blocks"
+    return "interpreted", (f"small cold run: {n} member{'s' if n > 1 else ''} x {K} ticks x "
+                           f"{len(compiled.order)} blocks; --backend compiled compiles and caches it")
+
+
+#: members x ticks x blocks from which ``backend='auto'`` compiles a cold diagram (about 5 s interpreted)
+AUTO_WORK = 5_000_000
+
+
+def _kernel_states(compiled: "CompiledDiagram", seed: int, members: list) -> tuple[dict, dict]:
+    """The initial states (n, nx) of every kernel block, and the generators of the blocks' per-tick draws (one
+    per member, from ``draw_generators``; blocks that draw nothing have none)."""
+    states, streams = {}, {}
+    n = len(members)
+    for path in compiled.order:
+        block = compiled.flat.blocks[path]
+        if block.is_kernel_block():
+            s = MemberStreams(seed, path, members)
+            x = np.asarray(block.init(n, s), dtype=float)
+            if x.shape != (n, len(block.state_names)):
+                raise DiagramError(f"{path} ({type(block).__name__}): init returned state of shape {x.shape}, "
+                                   f"expected ({n}, {len(block.state_names)})")
+            states[path] = x
+            if block.draws_per_tick:
+                streams[path] = list(block.draw_generators(s))
+    return states, streams
+
+
+def member_states(compiled: "CompiledDiagram", seed: int, member: int) -> tuple[list, list]:
+    """(initial states, per-tick draw sources) of one member, as the interpreted loop takes them: a list per
+    kernel block, and per block the callable giving its draws of the next tick (None for blocks that draw none)."""
+    return _member_inputs(compiled, *_kernel_states(compiled, seed, [member]), seed, 0, member)
+
+
+def _member_inputs(compiled: "CompiledDiagram", kstates: dict, streams: dict, seed: int, i: int, m: int):
+    """Row ``i`` (member ``m``) of the kernel blocks' states as lists, an interpreted-only block's own init for
+    that member, and the member's draw sources: what the interpreted loop runs one member on."""
+    blocks = [compiled.flat.blocks[p] for p in compiled.order]
+    states = [kstates[p][i].tolist() if p in kstates else b.init(1, MemberStreams(seed, p, [m]))
+              for p, b in zip(compiled.order, blocks)]
+    draws = [_Draws(streams[p][i], b).next if p in streams else None for p, b in zip(compiled.order, blocks)]
+    return states, draws
+
+
+class _Draws:
+    """One member's per-tick random draws for one block, from that member's stream, a chunk of ticks at a time:
+    ``next()`` is the list of this tick's ``draws_per_tick`` values (row k of the stream = tick k)."""
+
+    def __init__(self, generator, block: Block, chunk: int = 1024):
+        self.g, self.count, self.normal, self.chunk = generator, block.draws_per_tick, block.draw_kind == "normal", chunk
+        self.rows, self.i = [], 0
+
+    def next(self) -> list:
+        if self.i >= len(self.rows):
+            shape = (self.chunk, self.count)
+            self.rows = (self.g.standard_normal(shape) if self.normal else self.g.random(shape)).tolist()
+            self.i = 0
+        row = self.rows[self.i]
+        self.i += 1
+        return row
+
+
+def _run_interpreted(compiled: "CompiledDiagram", K: int, seed: int, members: list, buffers, bar) -> Outcome:
+    """Every member in turn through the generated Python loop; stops where the first member stopped."""
+    kstates, streams = _kernel_states(compiled, seed, members)
+    outcome = Outcome(K, time.perf_counter())
+    done_ticks = 0
+    with _InterruptFlag() as interrupted:
+        for i, m in enumerate(members):
+            states, draws = _member_inputs(compiled, kstates, streams, seed, i, m)
+            loop = compiled.make_loop([buf[i] for buf in buffers], draws)
+            held: list = [None] * compiled.n_held
+            member_bar = (lambda k, base=done_ticks: bar(None if k is None else base + k)) if bar else None
+            k, bad, stop = _run_chunks(compiled, loop, outcome.ticks, states, held, member_bar, interrupted)
+            done_ticks += outcome.ticks
+            if isinstance(stop, KeyboardInterrupt):
+                outcome.kind, outcome.at = "interrupted", k
+                outcome.members_done = i
+                if i == 0:                  # nothing complete: the first member's ticks so far
+                    outcome.ticks = k
+                break
+            if bad is not None or stop is not None:
+                what, at = compiled.failure(stop) if stop is not None else (None, None)
+                if at is not None:      # stopped inside a chunk: ticks before ``at`` are complete
+                    k = at
+                ticks = k + 1 if bad is not None else k
+                if ticks < outcome.ticks or outcome.kind is None:
+                    outcome.ticks, outcome.at, outcome.member = ticks, k, m
+                    outcome.kind = "nonfinite" if bad is not None else "raised"
+                    outcome.bad, outcome.exc, outcome.what = bad, stop, what
+    return outcome
+
+
+def _result(diagram, compiled, outcome: Outcome, buffers, seed, ensemble, duration, members, all_members, timing):
+    """The RunResult of a run (raised inside a SimulationError when the run stopped early)."""
+    from .results import RunResult
+    ticks, n = outcome.ticks, len(members)
+    keep = n
+    if outcome.kind == "interrupted":          # members run one after another: those finished, else the first
+        keep = max(outcome.members_done, 1)
     signals = {}
     for name, buf in zip(compiled.log_names, buffers):
-        arr = buf[:ticks]
-        signals[name] = np.moveaxis(arr, 0, -1) if arr.ndim > 1 else arr   # a view: no copy
-    info = {"diagram": diagram.title, "seed": seed, "ensemble": ensemble, "members": None if all_members
-            else members, "dt": diagram.dt, "duration": duration, "ticks": ticks, "n_members": n, "stopped": None,
-            "timings": {"build_s": t_built - t_start, "run_s": t_done - t_built,
-                        "us_per_tick": 1e6 * (t_done - t_built) / max(ticks, 1)}}
+        arr = buf[:keep, :ticks]
+        if arr.ndim > 2:                                    # vectors: (members, components, time)
+            arr = np.moveaxis(arr, 1, -1)
+        signals[name] = arr[0] if n == 1 else arr          # a view: no copy
+    run_members = members[:keep]
+    info = {"diagram": diagram.title, "seed": seed, "ensemble": ensemble,
+            "members": None if (all_members and keep == n) else run_members, "dt": diagram.dt,
+            "duration": duration, "ticks": ticks, "n_members": len(run_members), "stopped": None,
+            "backend": timing["backend"], "backend_reason": timing["backend_reason"],
+            "compile_s": getattr(outcome, "compile_s", 0.0),       # compiling (or loading the cache) the loop
+            **({"loop_file": outcome.loop_file} if getattr(outcome, "loop_file", None) else {}),
+            "timings": {"build_s": timing["t_built"] - timing["t_start"], "run_s": timing["t_done"] - timing["t_built"],
+                        "us_per_tick": 1e6 * (timing["t_done"] - timing["t_built"]) / max(ticks, 1)}}
     config = None
     if diagram.source is not None:   # the configuration as run: rerunning it reproduces this run
         config = {**diagram.source, "seed": seed, "duration": duration, "ensemble": ensemble,
-                  "members": None if all_members else members}
+                  "members": info["members"]}
         if config["members"] is None:
             config.pop("members")
     result = RunResult(np.arange(ticks) * diagram.dt, signals, info, config=config)
-    if bad is not None:
-        ref, value = _first_nonfinite(compiled, bad, members)
+    k = outcome.at
+    if outcome.kind == "nonfinite":
+        ref, value = _first_nonfinite(compiled, outcome.bad, [outcome.member])
+        if n > 1:
+            ref += f" (member {outcome.member})"
         msg = f"{ref} became {value} at t = {k * diagram.dt:.6g} s (tick {k}); the run stopped there"
         result.info["stopped"] = msg
         raise SimulationError(msg, result=result)
-    if isinstance(stop, KeyboardInterrupt):
-        result.info["stopped"] = msg = f"interrupted at t = {k * diagram.dt:.6g} s (tick {k} of {K})"
+    if outcome.kind == "interrupted":
+        K = n_ticks(duration, diagram.dt)
+        where = f" (member {members[outcome.members_done]})" if n > 1 else ""
+        result.info["stopped"] = msg = f"interrupted at t = {k * diagram.dt:.6g} s (tick {k} of {K}){where}"
         raise RunInterrupted(msg, result=result)
-    if stop is not None:
-        result.info["stopped"] = msg = (f"{what or 'the step loop'} raised {type(stop).__name__}: "
-                                 f"{_one_line(stop)} at t = {k * diagram.dt:.6g} s (tick {k})")
+    if outcome.kind == "raised":
+        stop = outcome.exc
+        where = f" (member {outcome.member})" if n > 1 else ""
+        result.info["stopped"] = msg = (f"{outcome.what or 'the step loop'} raised {type(stop).__name__}: "
+                                        f"{_one_line(stop)} at t = {k * diagram.dt:.6g} s (tick {k}){where}")
         raise BlockFailure(msg, result=result) from stop
     return result
 
@@ -484,36 +678,32 @@ def _log_buffers(compiled: "CompiledDiagram", K: int, n: int) -> list:
     for name in compiled.log_names:
         block_path, _, port_name = compiled.resolve(name).rpartition(".")
         port = compiled.flat.blocks[block_path].outputs[port_name]
-        shape = (K,) + (() if n == 1 else (n,)) + tuple(port.shape)
-        buffers.append(np.zeros(shape, dtype=port.dtype))
+        buffers.append(np.zeros((n, K) + tuple(port.shape), dtype=port.dtype))
     return buffers
 
 
-def _run_chunks(compiled, loop, K: int, states, held, bar):
+def _run_chunks(compiled, loop, K: int, states, held, bar, interrupted=None):
     """Run ticks 0..K-1 in chunks of about CHUNK_SECONDS: (ticks done, non-finite signals or None, stop or None).
 
-    ``stop`` is the KeyboardInterrupt of a Ctrl-C (seen between chunks) or the exception a block raised.
+    ``stop`` is the KeyboardInterrupt of a Ctrl-C (seen between chunks, through the ``interrupted`` flag) or the
+    exception a block raised.
     """
     k, bad, stop, chunk = 0, None, None, 64
-    with _InterruptFlag() as interrupted:
-        try:
-            while k < K and bad is None:
-                t0 = time.perf_counter()
-                k, bad = loop(k, min(K, k + chunk), compiled.dt, states, held)
-                if bar:
-                    bar(k)
-                if interrupted.is_set() and k < K and bad is None:
-                    stop = KeyboardInterrupt()
-                    break
-                if time.perf_counter() - t0 < CHUNK_SECONDS / 2:
-                    chunk *= 2
-        except KeyboardInterrupt as e:      # the second Ctrl-C, inside a chunk: stop where the last one ended
-            stop = e
-        except Exception as e:              # a block failed: reported with its path, tick and time
-            stop = e
-        finally:
+    try:
+        while k < K and bad is None:
+            t0 = time.perf_counter()
+            k, bad = loop(k, min(K, k + chunk), compiled.dt, states, held)
             if bar:
-                bar(None)
+                bar(k)
+            if interrupted is not None and interrupted.is_set() and k < K and bad is None:
+                stop = KeyboardInterrupt()
+                break
+            if time.perf_counter() - t0 < CHUNK_SECONDS / 2:
+                chunk *= 2
+    except KeyboardInterrupt as e:      # the second Ctrl-C, inside a chunk: stop where the last one ended
+        stop = e
+    except Exception as e:              # a block failed: reported with its path, tick and time
+        stop = e
     return k, bad, stop
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections import namedtuple
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -139,10 +140,41 @@ def model_from_params(kind: str, params: dict, dt: float, source: str = "", fit=
 
 
 # ---------------------------------------------------------------------- the probe
+#: the probe's params: mode 0 = step (u0 until the edge t0 - 1e-6*dt, u0 + amp from it; before the edge the
+#: replayed ``before[round(t/dt)]`` when has_before), mode 1 = relay (u0 + amp*side, hysteresis eps)
+ProbeParams = namedtuple("ProbeParams", "mode u0 amp edge dt eps has_before before")
+SIDE = 0
+
+
+def probe_output(t, x, p, r, y, *rest):
+    if p.mode == 0:
+        if t >= p.edge:
+            return p.u0 + p.amp
+        if p.has_before:
+            return float(p.before[min(int(round(t / p.dt)), p.before.size - 1)])
+        return p.u0
+    e = r - y
+    side = 1.0 if e > p.eps else (-1.0 if e < -p.eps else x[SIDE])
+    return p.u0 + p.amp * side
+
+
+def probe_update(t, x, p, r, y, *rest):
+    e = r - y
+    if e > p.eps:
+        x[SIDE] = 1.0
+    elif e < -p.eps:
+        x[SIDE] = -1.0
+
+
 class _Probe(Block):
-    """Stands in for a PID block during an experiment: same inputs, output u from a step or a relay."""
+    """Stands in for a PID block during an experiment: same inputs, output u from a step or a relay.
+
+    State: ``side``, the relay's last side (+1 or -1; starts at +1)."""
 
     outputs = {"u": Port(feedthrough=("r", "y"))}
+    state_names = ("side",)
+    output_kernel = staticmethod(probe_output)
+    update_kernel = staticmethod(probe_update)
 
     def __init__(self, pid, mode: str, u0: float, amplitude: float, t0: float = 0.0, hysteresis: float = 0.0,
                  before=None):
@@ -151,35 +183,20 @@ class _Probe(Block):
         self.mode, self.u0, self.amp, self.t0, self.eps = mode, float(u0), float(amplitude), float(t0), \
             float(hysteresis)
         # the PID's own output, tick by tick, replayed before the step (the loop reaches its operating point)
-        self.before = None if before is None else np.asarray(before, float)
+        self.before = None if before is None else np.ascontiguousarray(before, dtype=np.float64)
+        self.dt = None
 
     def configure(self, dt):
         self.dt = dt
 
-    def init(self, n, rng):
-        return [1.0]                          # the relay's last side (+1 or -1)
+    def params(self):
+        dt = float(self.dt)
+        return ProbeParams(mode=0 if self.mode == "step" else 1, u0=self.u0, amp=self.amp,
+                           edge=self.t0 - 1e-6 * dt, dt=dt, eps=self.eps, has_before=self.before is not None,
+                           before=self.before if self.before is not None else np.zeros(0))
 
-    def scalar_output(self, t, x, r, y, *rest):
-        if self.mode == "step":
-            if t >= self.t0 - 1e-6 * self.dt:
-                return self.u0 + self.amp
-            if self.before is not None:
-                return float(self.before[min(int(round(t / self.dt)), self.before.size - 1)])
-            return self.u0
-        e = r - y
-        side = 1.0 if e > self.eps else (-1.0 if e < -self.eps else x[0])
-        return self.u0 + self.amp * side
-
-    def scalar_update(self, t, x, r, y, *rest):
-        e = r - y
-        if e > self.eps:
-            x[0] = 1.0
-        elif e < -self.eps:
-            x[0] = -1.0
-        return x
-
-    output = scalar_output
-    update = scalar_update
+    def init(self, n, rng=None):
+        return np.ones((n, 1))                # the relay's last side (+1 or -1)
 
 
 def replace_block(diagram: Diagram, path: str, new: Block) -> Diagram:

@@ -44,7 +44,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .block import MemberStreams
 from .diagram import Diagram, split_ref
 from .errors import DiagramError, UserError
 
@@ -159,7 +158,7 @@ def operating_point(diagram: Diagram, t: float | None = 0.0, seed: int | None = 
 
     ``t=None`` means the last tick of the diagram's duration (its end, usually a steady state).
     """
-    from .engine import CompiledDiagram, n_ticks
+    from .engine import CompiledDiagram, member_states, n_ticks
 
     flat = diagram.flatten()
     slow = [p for p, b in flat.blocks.items() if b.period != 1]
@@ -176,9 +175,9 @@ def operating_point(diagram: Diagram, t: float | None = 0.0, seed: int | None = 
         k = int(round(t / diagram.dt))
     compiled = CompiledDiagram(flat, diagram.dt, 1, [])
     seed = diagram.seed if seed is None else int(seed)
-    states = [flat.blocks[p].init(1, MemberStreams(seed, p, [0])) for p in compiled.order]
+    states, draws = member_states(compiled, seed, 0)
     if k > 0:
-        loop = compiled.make_loop([])
+        loop = compiled.make_loop([], draws)
         done, bad = loop(0, k, compiled.dt, states, [])
         if bad is not None:
             raise UserError(f"the run became non-finite before the operating point t = {k * diagram.dt:g} s")
@@ -359,8 +358,18 @@ def _flat_outputs(y, block) -> np.ndarray:
 def _fd_model(path: str, block, op: OperatingPoint) -> BlockModel:
     out, upd = block.kernels(1)
     x0 = op.states[path]
+    # a kernel block's state is one flat list of floats, however long: every finite slot is a state here
+    flat = block.is_kernel_block()
+
+    def leaves(x, acc):
+        for v in (x if flat else (x,)):
+            _leaves(v, acc)
+
+    def rebuild(values):
+        it = iter(values)
+        return [_rebuild(v, it, {}) for v in x0] if flat else _rebuild(x0, it, {})
     xv = []
-    _leaves(x0, xv)
+    leaves(x0, xv)
     xv = np.array(xv, dtype=float)
     inputs = op.inputs_of(path)
     fports = [i for i, (n, p) in enumerate(block.inputs.items()) if p.dtype is not bool]
@@ -368,7 +377,7 @@ def _fd_model(path: str, block, op: OperatingPoint) -> BlockModel:
     t = op.t
 
     def evaluate(xvec, uvec):
-        x = _rebuild(x0, iter(xvec), {})
+        x = rebuild(xvec)
         u = list(inputs)
         pos = 0
         for i in fports:
@@ -384,7 +393,7 @@ def _fd_model(path: str, block, op: OperatingPoint) -> BlockModel:
             return y, np.zeros(0)
         xn = upd(t, x, *u)
         xl = []
-        _leaves(xn, xl)
+        leaves(xn, xl)
         return y, np.array(xl, dtype=float)
 
     nx, nu = xv.size, uv.size

@@ -37,7 +37,7 @@ def hand_parameters(block=None) -> dict:
     if block is None:
         from .registry import lookup
         block = lookup("HandPlant")()
-    p = block.params                       # the block's validated parameters (HandParams)
+    p = block.config                       # the block's validated parameters (HandParams)
     deg = math.pi / 180.0
     rot = p.rotation
     return {

@@ -100,7 +100,8 @@ def _run_members(job: dict) -> dict:
     d = load(job["path"], overrides=job["overrides"])
     stopped = None
     try:
-        r = run(d, ensemble=job["ensemble"], seed=job["seed"], members=job["members"], duration=job["duration"])
+        r = run(d, ensemble=job["ensemble"], seed=job["seed"], members=job["members"], duration=job["duration"],
+                backend=job.get("backend", "auto"))
     except SimulationError as e:
         if e.result is None:
             raise
@@ -108,6 +109,16 @@ def _run_members(job: dict) -> dict:
     signals = {k: (v[None] if len(job["members"]) == 1 else v) for k, v in r.signals.items()}
     return {"signals": signals, "ticks": len(r.t), "stopped": stopped, "run_s": r.info["timings"]["run_s"],
             "cpu_s": time.process_time() - cpu0}
+
+
+def resolve_backend(diagram, backend: str, members: int, duration: float) -> str:
+    """The backend every job of a split run or a sweep uses: 'auto' is decided once, on the whole work
+    (``members`` runs in all), so the jobs compile once (the first compiles and caches, the rest load it)."""
+    if backend != "auto":
+        return backend
+    from .engine import choose_backend, compile_diagram, n_ticks
+    chosen, _ = choose_backend(compile_diagram(diagram), "auto", members, n_ticks(duration, diagram.dt))
+    return chosen
 
 
 def chunks(n: int, k: int) -> list[list[int]]:
@@ -118,7 +129,8 @@ def chunks(n: int, k: int) -> list[list[int]]:
 
 
 def run_split(path, overrides=(), ensemble: int | None = None, seed: int | None = None, duration=None,
-              workers: int | None = 2, scheduler: str | None = None, progress: bool = False):
+              workers: int | None = 2, scheduler: str | None = None, progress: bool = False,
+              backend: str = "auto"):
     """Run an ensemble in member chunks on local processes or a Dask cluster; gather ``(RunResult, Diagram)``.
 
     The gathered signals are bit-identical to ``sim.run(load(path), ensemble, seed)`` in one process: each member
@@ -136,10 +148,11 @@ def run_split(path, overrides=(), ensemble: int | None = None, seed: int | None 
     if ensemble < 1:
         raise UserError(f"ensemble must be >= 1, got {ensemble}")
     n_full = n_ticks(duration, diagram.dt)
+    backend = resolve_backend(diagram, backend, ensemble, duration)
     with Executor(workers, scheduler) as ex:
         parts = chunks(ensemble, ex.workers)
         jobs = [{"path": str(path), "overrides": list(overrides or ()), "ensemble": ensemble, "seed": seed,
-                 "duration": duration, "members": p} for p in parts]
+                 "duration": duration, "members": p, "backend": backend} for p in parts]
         bar = _bar(len(jobs), f"{diagram.title} ({ensemble} members)", "chunk") if progress else None
         out: dict[str, np.ndarray] = {}
         ticks, stops, run_s, cpu = [], [], 0.0, []
@@ -326,7 +339,7 @@ def run_point(job: dict) -> dict:
     row: dict = {"point": job["index"], **job["coords"], "seed": job["seed"]}
     try:
         d = load(job["path"], overrides=job["overrides"])
-        result = run(d, ensemble=job["ensemble"], seed=job["seed"])
+        result = run(d, ensemble=job["ensemble"], seed=job["seed"], backend=job.get("backend", "auto"))
         outcomes = evaluate(d.checks, result)
         row.update(point_columns(outcomes, job["ensemble"]))
         row["passed"] = all(o.ok for o in outcomes)
@@ -360,7 +373,7 @@ def point_columns(outcomes, ensemble: int) -> dict:
 
 # ---------------------------------------------------------------------- a whole sweep
 def run_sweep(path, out=None, workers: int | None = 1, scheduler: str | None = None, progress: bool = False,
-              log=None) -> dict:
+              log=None, backend: str = "auto") -> dict:
     """Run every point of a sweep file not already finished in ``out``; write the table and the plot.
 
     Each finished point is saved at once as ``out/points/NNNNN.json`` (atomically), keyed by a hash of the
@@ -377,13 +390,15 @@ def run_sweep(path, out=None, workers: int | None = 1, scheduler: str | None = N
     first = load(diagram_path, overrides=spec.set + [_override(k, v) for k, v in coords[0].items()])
     check_columns = [c.name for c in first.checks]
     text_hash = hashlib.sha256(diagram_path.read_bytes()).hexdigest()
+    # every point has the same structure: one decision (and one compilation) serves them all
+    backend = resolve_backend(first, backend, spec.ensemble * len(coords), first.duration)
     jobs = []
     for i, c in enumerate(coords):
         overrides = spec.set + [_override(k, v) for k, v in c.items()]
         seed = point_seed(spec.seed, c)
         key = hashlib.sha256(json.dumps([text_hash, overrides, seed, spec.ensemble]).encode()).hexdigest()[:16]
         jobs.append({"index": i, "coords": c, "overrides": overrides, "seed": seed, "ensemble": spec.ensemble,
-                     "path": str(diagram_path.resolve()), "key": key})
+                     "path": str(diagram_path.resolve()), "key": key, "backend": backend})
     pdir = out / "points"
     rows: dict[int, dict] = {}
     for job in jobs:

@@ -7,7 +7,8 @@ a smooth lock shift (tanh ramp of width
 offset, a random-walk drift, white noise and a hand vibration. E and L are quantised to ``res`` (0.01).
 ``touches`` adds half-sine fingertip forces (a "contact twice" run, Fig. 7).
 
-Nothing here is the code under test; it only makes data.
+Nothing here is the code under test; it only makes data (and :func:`brute_contact`, the contact tests' brute-force
+reference of a fitted model's decision).
 """
 
 from __future__ import annotations
@@ -73,3 +74,17 @@ def small_band(n=150, seed=0, width=0.05, shift_at=None, res=0.01, duplicates=0)
 
 def points(data) -> np.ndarray:
     return np.column_stack([data["E"], data["L"]])
+
+
+def brute_contact(m, qE, qL):
+    """contact <=> #{p in D : A^2 dIE^2 + B^2 dIL^2 <= R^2} < T for the fitted model ``m`` at the integer lattice
+    queries (qE, qL), in integers (base unit 0.01: A = B = 1 here)."""
+    R = round(m.t_eps_ / 0.01)
+    T = m.t_min_pts_                         # count rule ge_others: the other points, and a query is not in D
+    D = m.U_
+    out = []
+    for s in range(0, len(qE), 500):
+        d0 = D[None, :, 0] - qE[s:s + 500, None]
+        d1 = D[None, :, 1] - qL[s:s + 500, None]
+        out.append(((d0 * d0 + d1 * d1) <= R * R).sum(axis=1) < T)
+    return np.concatenate(out)

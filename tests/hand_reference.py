@@ -68,27 +68,81 @@ def drds(s, sl, finger=0):
 IN = ("u1", "u2", "u3", "ur1", "ur3", "Fx", "Fy", "touch1", "touch2", "touch3", "lift")
 
 
+class Members:
+    """The state of some members of one plant, as the engine keeps it: one state row per member (``rows``, (n,
+    nx)) and each member's per-tick draws (from ``HandPlant.draw_generators``, continued from call to call)."""
+
+    def __init__(self, plant, rng):
+        self.plant = plant
+        self.rows = np.asarray(plant.init(rng.n, rng), dtype=float)
+        self.draws = plant.draw_generators(rng)
+
+    @property
+    def n(self) -> int:
+        return self.rows.shape[0]
+
+    def get(self, group, name):
+        """One slot's values, (n,) (``group`` names the state group, for the reader)."""
+        return self.rows[:, self.plant.slot(name)].copy()
+
+    def set(self, group, name, value):
+        self.rows[:, self.plant.slot(name)] = value
+
+    def refresh(self):
+        """The kinematic map and contact forces recomputed after ``set``."""
+        for k in range(self.n):
+            row = self.rows[k].tolist()
+            self.plant.refresh(row)
+            self.rows[k] = row
+
+
 def make(n=1, seed=0, dt=1e-3, **kw):
     p = HandPlant(**kw)
     p.name = "hand"
     p.configure(dt)
-    return p, p.init(n, MemberStreams(seed, "hand", range(n)))
+    return p, Members(p, MemberStreams(seed, "hand", range(n)))
 
 
-def simulate(p, x, ticks, dt=1e-3, inputs=lambda k, t: {}, outs=("s1", "v1")):
-    """Run ``ticks`` steps; returns {port: array (ticks,) or (ticks, n)} of the outputs *before* each update."""
+def member(p, seed, k):
+    """Member ``k`` of ``p`` (a configured plant) alone."""
+    return Members(p, MemberStreams(seed, "hand", [k]))
+
+
+def simulate(p, x, ticks, dt=1e-3, inputs=lambda k, t: {}, outs=("s1", "v1"), backend="interpreted"):
+    """Run ``ticks`` steps of every member of ``x`` (one after another, as the engine does; ``inputs(k, t)`` may
+    give per-member arrays); returns ({port: array (ticks,) for one member, (ticks, n) for several; vector ports
+    with a trailing axis}, x), the outputs *before* each update. ``backend='compiled'`` runs the kernels compiled."""
     names = list(p.outputs)
     idx = [names.index(o) for o in outs]
-    rec = {o: [] for o in outs}
+    kp = p.params()
+    fo, fu = p.output_kernel, p.update_kernel
+    if backend == "compiled":
+        from sim.jit import jit_kernel
+        fo, fu = jit_kernel(fo), jit_kernel(fu)
+    rec = {o: [[] for _ in range(x.n)] for o in outs}
+    U = []
     for k in range(ticks):
-        t = k * dt
-        y = p.output(t, x)
-        for o, i in zip(outs, idx):
-            rec[o].append(np.array(y[i], dtype=float))
         u = {name: 0.0 for name in IN}
-        u.update(inputs(k, t))
-        x = p.update(t, x, *(u[name] for name in IN))
-    return {o: np.array(v) for o, v in rec.items()}, x
+        u.update(inputs(k, k * dt))
+        U.append(u)
+    for m in range(x.n):
+        W = x.draws[m].standard_normal((ticks, p.draws_per_tick))
+        row = x.rows[m].copy() if backend == "compiled" else x.rows[m].tolist()
+        if backend != "compiled":
+            W = W.tolist()
+        for k in range(ticks):
+            t = k * dt
+            args = [float(np.asarray(U[k][name]).reshape(-1)[m if np.ndim(U[k][name]) else 0]) for name in IN]
+            y = fo(t, row, kp, W[k], *args)
+            for o, i in zip(outs, idx):
+                rec[o][m].append(np.array(y[i], dtype=float))
+            fu(t, row, kp, W[k], *args)
+        x.rows[m] = row
+    out = {}
+    for o in outs:
+        a = np.array(rec[o])                        # (n, ticks, ...)
+        out[o] = a[0] if x.n == 1 else np.moveaxis(a, 0, 1)
+    return out, x
 
 
 QUIET = dict(deterministic=True, object=None)

@@ -13,6 +13,7 @@ import bands  # noqa: E402
 
 from blocks.contact import ContactDetector, ContactModel  # noqa: E402
 from sim.errors import DataError, ParameterError  # noqa: E402
+from sim.testing import drive_block  # noqa: E402
 
 
 def brute(model_params, D_int, qE, qL):
@@ -212,15 +213,15 @@ def test_block_ports_and_scalar_kernel(fitted, tmp_path):
     assert blk.is_stateless()
     out, upd = blk.kernels(1)
     assert upd is None
-    x = blk.init(1, None)
+    x = blk.init(1, None)[0].tolist()
     rng = np.random.default_rng(7)
     A, B, R, T = params(m)
     Q = D_int[rng.integers(0, len(D_int), 500)] + rng.integers(-25, 26, (500, 2))
     ref = brute((A, B, R, T), D_int, Q[:, 0], Q[:, 1])
     got = [out(0.0, x, float(a) * 0.01, float(b) * 0.01) for a, b in Q]
     assert got == ref.tolist()
-    # ensembles: arrays of shape (n,) in, bool array out
-    arr = blk.output(0.0, x, Q[:, 0] * 0.01, Q[:, 1] * 0.01)
+    # offline batches: arrays of shape (n,) in, bool array out
+    arr = blk.decide(Q[:, 0] * 0.01, Q[:, 1] * 0.01)
     assert isinstance(arr, np.ndarray) and arr.dtype == bool and np.array_equal(arr, ref)
     # from a path, and the grid index
     p = m.save(tmp_path / "m.npz")
@@ -235,15 +236,15 @@ def test_block_latch_and_reset(fitted):
     assert "reset" in blk.inputs and blk.inputs["reset"].default is False and not blk.is_stateless()
     e0, l0 = D_int[len(D_int) // 2] * 0.01
     assert not m.is_contact(e0, l0) and m.is_contact(e0, l0 + 3.0)
-    for n in (1, 3):
-        out, upd = blk.kernels(n)
-        x = blk.init(n, None)
-        f = (lambda v: v) if n == 1 else (lambda v: np.full(n, v))
-        seq = [(l0, False, False), (l0 + 3.0, False, True), (l0, False, True), (l0, True, False), (l0, False, False)]
-        for L, reset, want in seq:
-            y = out(0.0, x, f(e0), f(L), f(reset))
-            assert np.all(np.asarray(y) == want)
-            x = upd(0.0, x, f(e0), f(L), f(reset))
+    seq = [(l0, False, False), (l0 + 3.0, False, True), (l0, False, True), (l0, True, False), (l0, False, False)]
+    out, upd = blk.kernels(1)
+    x = blk.init(1, None)[0].tolist()
+    for L, reset, want in seq:
+        assert out(0.0, x, e0, L, reset) is want
+        x = upd(0.0, x, e0, L, reset)
+    for backend in ("interpreted", "compiled"):
+        outs, _ = drive_block(blk, [(e0, L, reset) for L, reset, _ in seq], backend=backend)
+        assert outs == [w for _, _, w in seq]
 
 
 def test_block_parameter_errors(tmp_path):
@@ -295,7 +296,7 @@ def test_absurd_finite_readings_are_contact_in_every_path(fitted, tmp_path):
     for E, L in ABSURD + [aliasing_reading(m)]:
         assert exact_contact(m, E, L)              # far from D: no neighbour at all
         assert m.is_contact(E, L) is True and m.is_contact(E, L, index="grid") is True, (E, L)
-        assert block.scalar_output(0.0, None, E, L) is True
+        assert block.output_kernel(0.0, [], block.params(), E, L) is True
         assert bool(m.is_contact(np.array([E]), np.array([L]))[0])
         assert bool(m.is_contact(np.array([E]), np.array([L]), index="grid")[0])
     counts = m.neighbour_counts(np.array([e for e, _ in ABSURD]), np.array([l for _, l in ABSURD]))
@@ -316,11 +317,11 @@ def test_property_any_reading_matches_the_exact_reference(fitted, E, L):
         assert (int(m.neighbour_counts(np.array([E]), np.array([L]))[0]) < T) is want
 
 
-def test_block_in_an_ensemble_with_one_input_shared_by_all_members(fitted):
-    # a source without randomness gives every member the same float: E is a float, L an array of members
+def test_block_decide_broadcasts_a_float_against_an_array(fitted):
+    # the offline batch helper: E a float, L an array of readings
     m, D_int = fitted
     block = ContactDetector(model=m)
     E, L = 12.34, np.array([D_int[0, 1] * 0.01, 1e6, -3.0, float("nan")])
-    got = block.output(0.0, None, E, L)
+    got = block.decide(E, L)
     want = [m.is_contact(E, float(v)) for v in L]
     assert got.dtype == bool and got.tolist() == want and want[1] and want[3]

@@ -23,19 +23,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TABLE_ARRAYS = ("keys", "bits", "self_counts")
 
 
-def brute(m, qE, qL):
-    """contact <=> #{p in D : A^2 dIE^2 + B^2 dIL^2 <= R^2} < T, in integers (base unit 0.01: A = B = 1 here)."""
-    R = round(m.t_eps_ / 0.01)
-    T = m.t_min_pts_                         # count rule ge_others: the other points, and a query is not in D
-    D = m.U_
-    out = []
-    for s in range(0, len(qE), 500):
-        d0 = D[None, :, 0] - qE[s:s + 500, None]
-        d1 = D[None, :, 1] - qL[s:s + 500, None]
-        out.append(((d0 * d0 + d1 * d1) <= R * R).sum(axis=1) < T)
-    return np.concatenate(out)
-
-
 @pytest.fixture(scope="module")
 def fitted():
     raw = bands.points(bands.make_bands(3, seed=5, e_max=25.0))
@@ -53,7 +40,7 @@ def queries(fitted):
     lo, hi = D.min(axis=0) - 3 * R, D.max(axis=0) + 3 * R
     wide = np.column_stack([rng.integers(lo[0], hi[0], 1000), rng.integers(lo[1], hi[1], 1000)])
     Q = np.vstack([near, wide])
-    return Q, brute(fitted, Q[:, 0], Q[:, 1])
+    return Q, bands.brute_contact(fitted, Q[:, 0], Q[:, 1])
 
 
 def arrays_of(path) -> dict:
@@ -220,7 +207,7 @@ def test_a_tampered_table_is_rebuilt_and_detects_the_same(fitted, queries, tmp_p
     assert_same_table(m.table_, LatticeTable(m.U_, m.lattice, m.R_, m.T_))
     if how in ("tMinPts changed", "D changed"):
         Q, _ = queries
-        assert np.array_equal(m.is_contact(Q[:, 0] * 0.01, Q[:, 1] * 0.01), brute(m, Q[:, 0], Q[:, 1]))
+        assert np.array_equal(m.is_contact(Q[:, 0] * 0.01, Q[:, 1] * 0.01), bands.brute_contact(m, Q[:, 0], Q[:, 1]))
     else:
         assert m.summary() == fitted.summary()
         assert_detects(m, *queries)
@@ -294,8 +281,8 @@ def test_detector_from_a_stored_and_a_rebuilt_table_agree(fitted, queries, tmp_p
     for model in (fitted, str(p), q):
         blk = ContactDetector(model=model, side=side, index=index)
         out, _ = blk.kernels(1)
-        outs.append(([out(0.0, None, float(e), float(l)) for e, l in zip(E[:600], L[:600])],
-                     blk.output(0.0, None, E, L).tolist()))
+        outs.append(([out(0.0, [], float(e), float(l)) for e, l in zip(E[:600], L[:600])],
+                     blk.decide(E, L).tolist()))
     assert ContactDetector(model=str(p)).model.table_source_ == "stored"
     assert ContactDetector(model=q).model.table_source_.startswith("rebuilt")
     assert outs[0] == outs[1] == outs[2]

@@ -21,6 +21,7 @@ import bands  # noqa: E402
 from blocks.contact import ContactDetector, ContactModel  # noqa: E402
 from sim.errors import ParameterError  # noqa: E402
 from sim.cli import main  # noqa: E402
+from sim.testing import drive_block  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -154,14 +155,15 @@ def test_scalar_and_ensemble_paths_equal_reference(fitted, index, side):
     assert blk.side == side
     out1, upd1 = blk.kernels(1)
     assert upd1 is None
-    scalar = np.array([out1(0.0, None, e, l) for e, l in zip(E.tolist(), L.tolist())])
+    scalar = np.array([out1(0.0, [], e, l) for e, l in zip(E.tolist(), L.tolist())])
     assert np.array_equal(scalar, ref)
-    outn, _ = blk.kernels(len(Q))
-    ens = outn(0.0, None, E, L)
+    # the compiled kernel (numba) decides as the interpreted one (tests/test_contact_kernels.py: bit for bit)
+    outs, _ = drive_block(blk, list(zip(E[::5].tolist(), L[::5].tolist())), backend="compiled")
+    assert outs == ref[::5].tolist()
+    # the offline batch helper, also with one input a float
+    ens = blk.decide(E, L)
     assert ens.dtype == bool and np.array_equal(ens, ref)
-    # the generic output() with scalars (an ensemble where one input is still a float) agrees too
-    assert [blk.output(0.0, None, e, l) for e, l in zip(E[::7].tolist(), L[::7].tolist())] == ref[::7].tolist()
-    assert np.array_equal(blk.output(0.0, None, E[:50], float(L[0])), ref_one_L(m, D, Q[:50, 0], Q[0, 1], side))
+    assert np.array_equal(blk.decide(E[:50], float(L[0])), ref_one_L(m, D, Q[:50, 0], Q[0, 1], side))
 
 
 def ref_one_L(m, D, qE, ql, side):
@@ -178,14 +180,14 @@ def test_both_is_the_paper_form_unchanged(fitted):
     default = ContactDetector(model=m)
     assert default.side == "both"
     out = default.kernels(1)[0]
-    assert [out(0.0, None, e, l) for e, l in zip(E.tolist(), L.tolist())] == both.tolist()
-    assert np.array_equal(default.output(0.0, None, E, L), both)
+    assert [out(0.0, [], e, l) for e, l in zip(E.tolist(), L.tolist())] == both.tolist()
+    assert np.array_equal(default.decide(E, L), both)
 
 
 @pytest.mark.parametrize("index", ["table", "grid"])
 @pytest.mark.parametrize("side", ["both", "above"])
 def test_latch_scalar_and_ensemble(fitted, index, side):
-    """Latched: contact_k = raw_k or (contact_{k-1} and not reset_k); a run alone equals its ensemble member."""
+    """Latched: contact_k = raw_k or (contact_{k-1} and not reset_k), interpreted and compiled."""
     m, D, Q, both, above = fitted
     raw = both if side == "both" else above
     rng = np.random.default_rng(5)
@@ -202,19 +204,15 @@ def test_latch_scalar_and_ensemble(fitted, index, side):
     blk = ContactDetector(model=m, index=index, side=side, latch=True)
     out, upd = blk.kernels(1)
     for i in range(n):
-        x = blk.init(1, None)
+        x = blk.init(1, None)[0].tolist()
         got = []
         for k in range(K):
             e, l, r = float(E[i, k]), float(L[i, k]), bool(reset[i, k])
-            got.append(bool(out(0.0, x, e, l, r)))
+            got.append(out(0.0, x, e, l, r))
             x = upd(0.0, x, e, l, r)
         assert got == ref[i].tolist()
-    out, upd = blk.kernels(n)
-    x = blk.init(n, None)
-    for k in range(K):
-        y = out(0.0, x, E[:, k], L[:, k], reset[:, k])
-        assert np.array_equal(y, ref[:, k]), k
-        x = upd(0.0, x, E[:, k], L[:, k], reset[:, k])
+    inputs = list(zip(E[0].tolist(), L[0].tolist(), reset[0].tolist()))
+    assert drive_block(blk, inputs, backend="compiled")[0] == ref[0].tolist()
 
 
 def test_fail_safe_readings_stay_contact(fitted):
@@ -223,8 +221,8 @@ def test_fail_safe_readings_stay_contact(fitted):
     for blk in detectors(m).values():
         out = blk.kernels(1)[0]
         for E, L in ((math.nan, l), (e, math.nan), (math.inf, l), (e, -math.inf), (e, -1e9), (e, 1e9), (1e9, l)):
-            assert out(0.0, None, E, L) is True
-            assert blk.output(0.0, None, np.array([E, e]), np.array([L, l]))[0]
+            assert out(0.0, [], E, L) is True
+            assert blk.decide(np.array([E, e]), np.array([L, l]))[0]
 
 
 def test_fail_safe_far_from_the_origin():
@@ -235,8 +233,9 @@ def test_fail_safe_far_from_the_origin():
     E = np.array([math.nan, e, 0.0, e, math.inf])
     L = np.array([l, math.nan, l, -1e9, l])
     for blk in detectors(m).values():
-        assert blk.output(0.0, None, E, L).all()
-        assert blk.kernels(5)[0](0.0, None, E, L).all()
+        assert blk.decide(E, L).all()
+        out = blk.kernels(1)[0]
+        assert all(out(0.0, [], e, l) for e, l in zip(E.tolist(), L.tolist()))
 
 
 def test_a_low_sample_on_a_shipped_model():
@@ -255,8 +254,8 @@ def test_a_low_sample_on_a_shipped_model():
     for (index, side), blk in detectors(m).items():
         ref = both if side == "both" else above
         out = blk.kernels(1)[0]
-        assert [out(0.0, None, e * 0.01, l * 0.01) for e, l in Q.tolist()] == ref.tolist(), (index, side)
-        assert np.array_equal(blk.kernels(4)[0](0.0, None, Q[:, 0] * 0.01, Q[:, 1] * 0.01), ref), (index, side)
+        assert [out(0.0, [], e * 0.01, l * 0.01) for e, l in Q.tolist()] == ref.tolist(), (index, side)
+        assert np.array_equal(blk.decide(Q[:, 0] * 0.01, Q[:, 1] * 0.01), ref), (index, side)
 
 
 def test_unequal_resolution_against_reference():
@@ -273,8 +272,8 @@ def test_unequal_resolution_against_reference():
     for (index, side), blk in detectors(m).items():
         ref = both if side == "both" else above
         out = blk.kernels(1)[0]
-        assert [out(0.0, None, e, l) for e, l in zip(E.tolist(), L.tolist())] == ref.tolist(), (index, side)
-        assert np.array_equal(blk.output(0.0, None, E, L), ref), (index, side)
+        assert [out(0.0, [], e, l) for e, l in zip(E.tolist(), L.tolist())] == ref.tolist(), (index, side)
+        assert np.array_equal(blk.decide(E, L), ref), (index, side)
 
 
 # ---------------------------------------------------------------------- bad values

@@ -3,6 +3,8 @@ semantics, multi-rate holds, ensembles and the NaN guard."""
 
 from pathlib import Path
 
+import math
+
 import numpy as np
 import pytest
 
@@ -166,14 +168,17 @@ wires: [ramp.y -> q.u, q.y -> big.u]
 def test_nan_guard_in_ensemble_names_member():
     d = Diagram("nan", dt=1.0, duration=5.0)
 
-    class Bad(Block):
+    class Bad(Block):          # interpreted-only: the state is the member's index
         outputs = {"y": Port()}
 
+        def init(self, n, rng):
+            return rng.members[0]
+
         def output(self, t, x):
-            v = np.zeros(4)
-            if t >= 2:
-                v[2] = np.nan
-            return v
+            return math.nan if t >= 2 and x == 2 else 0.0
+
+        def update(self, t, x):
+            return x
     d.add("b", Bad())
     with pytest.raises(SimulationError, match=r"b\.y \(member 2\) became NaN at t = 2 s"):
         sim.run(d, ensemble=4)
@@ -383,19 +388,19 @@ def test_chunked_run_with_progress_bar_is_bit_identical_to_one_chunk(monkeypatch
     calls = []
     real = engine._run_chunks
 
-    def one_chunk(compiled, loop, K, states, held, bar):
+    def one_chunk(compiled, loop, K, states, held, bar, interrupted=None):
         calls.append(("one", bar))
         k, bad = loop(0, K, compiled.dt, states, held)
         return k, bad, None
 
-    def counted(compiled, loop, K, states, held, bar):
+    def counted(compiled, loop, K, states, held, bar, interrupted=None):
         calls.append(("chunked", bar))
         sizes = []
 
         def counting(k0, k1, *rest):
             sizes.append(k1 - k0)
             return loop(k0, k1, *rest)
-        out = real(compiled, counting, K, states, held, bar)
+        out = real(compiled, counting, K, states, held, bar, interrupted)
         calls.append(sizes)
         return out
 
@@ -404,8 +409,9 @@ def test_chunked_run_with_progress_bar_is_bit_identical_to_one_chunk(monkeypatch
     monkeypatch.setattr(engine, "CHUNK_SECONDS", 0.0)      # never doubles: chunks of 64 ticks, the last partial
     monkeypatch.setattr(engine, "_run_chunks", counted)
     chunked = sim.run(d, ensemble=3, progress=True)
-    assert calls[0] == ("one", None) and calls[1][0] == "chunked" and calls[1][1] is not None
-    assert calls[2] == [64] * (1237 // 64) + [1237 % 64]
+    assert calls[:3] == [("one", None)] * 3                   # members run one after another
+    assert calls[3][0] == "chunked" and calls[3][1] is not None
+    assert calls[4] == [64] * (1237 // 64) + [1237 % 64]
     assert "tick" in capsys.readouterr().err                 # the tqdm bar was drawn on stderr
     for name in ("plant.y", "w.y", "pid.u", "hold.y"):
         assert whole[name].shape == (3, 1237)
@@ -477,29 +483,29 @@ log: [r.y, z.y, d.y]
 # ---------------------------------------------------------------------- the log and the guard, a piece at a time
 class _Turns(Block):
     """y = t, a (2,) vector (t, -t) and a flag t >= 2; y (and the vector's second element) become NaN from tick
-    ``at``; with ``fail`` the output (or, ``in_update``, the update) raises at tick ``fail``."""
+    ``at`` (in member ``member`` only, or in every member when None); with ``fail`` the output (or, ``in_update``,
+    the update) raises at tick ``fail``. An interpreted-only block: its state is (tick, member)."""
 
     inputs = {"u": Port(default=0.0)}
     outputs = {"y": Port(feedthrough=()), "v": Port(shape=(2,), feedthrough=()), "f": Port(dtype=bool,
                                                                                        feedthrough=())}
 
-    def __init__(self, at=None, fail=None, in_update=False, vector_at=None):
+    def __init__(self, at=None, fail=None, in_update=False, vector_at=None, member=None):
         self.at, self.fail, self.in_update, self.vector_at = at, fail, in_update, vector_at
+        self.member = member
 
     def init(self, n, rng):
-        return 0, n                                    # (tick, members)
+        return 0, rng.members[0]                       # (tick, member)
 
     def output(self, t, x, u):
-        k, n = x
+        k, m = x
         if self.fail is not None and k >= self.fail and not self.in_update:
             raise RuntimeError("boom")
+        if self.member is not None and m != self.member:
+            return float(t), np.array([t, -t]), t >= 2.0
         y = float("nan") if self.at is not None and k >= self.at else float(t)
         v = np.array([t, np.nan if self.vector_at is not None and k >= self.vector_at else -t])
-        if n == 1:
-            return y, v, t >= 2.0
-        ys, vs = np.full(n, float(t)), np.tile([t, -t], (n, 1))   # member 1 only turns NaN
-        ys[1], vs[1] = y, v
-        return ys, vs, np.full(n, t >= 2.0)
+        return y, v, t >= 2.0
 
     def update(self, t, x, u):
         if self.fail is not None and x[0] >= self.fail and self.in_update:
@@ -523,7 +529,7 @@ def test_nan_in_a_logged_signal_wins_over_a_later_failure(ensemble):
     """The run goes on past a NaN until the end of its piece of ticks, but reports what the per-tick guard would:
     the NaN at its tick, not the failure it caused two ticks later."""
     with pytest.raises(SimulationError) as exc:
-        sim.run(_turns(at=3, fail=5), ensemble=ensemble)
+        sim.run(_turns(at=3, fail=5, member=1 if ensemble > 1 else None), ensemble=ensemble)
     assert type(exc.value) is SimulationError
     assert str(exc.value).startswith("src.y" + (" (member 1)" if ensemble > 1 else "") + " became NaN at t = 3 s (tick 3)")
     r = exc.value.result
@@ -563,7 +569,7 @@ def test_first_nonfinite_in_evaluation_order_logged_or_not(log, first):
 @pytest.mark.parametrize("ensemble", [1, 2])
 def test_nan_in_a_logged_vector_names_its_port(ensemble):
     with pytest.raises(SimulationError) as exc:
-        sim.run(_turns(vector_at=12), ensemble=ensemble)
+        sim.run(_turns(vector_at=12, member=1 if ensemble > 1 else None), ensemble=ensemble)
     assert str(exc.value).startswith("src.v" + (" (member 1)" if ensemble > 1 else "") + " became NaN at t = 12 s")
     assert len(exc.value.result.t) == 13
 

@@ -78,18 +78,35 @@ def runs(model_path):
     return _Runs(model_path)
 
 
-def estimate_offline(block, run):
-    """Run an estimator over the recorded detector output and sensors (the engine's ensemble kernels)."""
-    C, L, E = run["det.contact"], run["hand.L1"], run["hand.E1"]
+def _offline(fo, fu, p, X, C, L, E, F, Lch):
+    """Every member through an estimator's kernels (compiled), tick by tick, as the engine calls them."""
     n, T = C.shape
-    out, upd = block.kernels(n)
-    x = block.init(n, None)
+    for m in range(n):
+        x = X[m]
+        for k in range(T):
+            o = fo(0.0, x, p, C[m, k], L[m, k], E[m, k], False)
+            F[m, k] = o[0]
+            Lch[m, k] = o[1]
+            fu(0.0, x, p, C[m, k], L[m, k], E[m, k], False)
+
+
+_OFFLINE = []
+
+
+def estimate_offline(block, run):
+    """Run an estimator over the recorded detector output and sensors, member by member: its kernels compiled by
+    numba inside one loop (the compiled backend gives the interpreted one's bits: tests/test_force.py)."""
+    from sim.jit import jit_kernel, numba
+    if not _OFFLINE:
+        _OFFLINE.append(numba().njit(_offline))
+    C = np.ascontiguousarray(run["det.contact"], dtype=bool)
+    L = np.ascontiguousarray(run["hand.L1"], dtype=float)
+    E = np.ascontiguousarray(run["hand.E1"], dtype=float)
+    n, T = C.shape
+    block.configure(1e-3)
+    X = block.init(n)
     F, Lch = np.empty((n, T)), np.empty((n, T))
-    no = np.zeros(n, dtype=bool)
-    for k in range(T):
-        o = out(0.0, x, C[:, k], L[:, k], E[:, k], no)
-        F[:, k], Lch[:, k] = o[0], o[1]
-        x = upd(0.0, x, C[:, k], L[:, k], E[:, k], no)
+    _OFFLINE[0](jit_kernel(block.output_kernel), jit_kernel(block.update_kernel), block.params(), X, C, L, E, F, Lch)
     return F, Lch
 
 

@@ -4,7 +4,9 @@ independent references.
 References written here, not taken from blocks/grasp.py: the virtual frame re-derived with plain vector algebra
 (centroid, projection, barycentric inside test, Lami's theorem through cross products), the hand plant's own
 fingertip ground truth for the forward kinematics, and plain state machines of the phase rules, the timer and
-the squeeze schedule.
+the squeeze schedule. The blocks are written once to the compiled contract (``sim/block.py``): they run here on the
+interpreted backend through ``sim.testing.drive_block``, and every block's kernels are checked to give the same
+bits compiled (``assert_backends_agree``) on inputs that cover every branch and option.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import pytest
 import sim
 from blocks.grasp import ForwardKinematics, OnDelay, PhaseLogic, PhaseSelect, SqueezeSchedule, VirtualFrame
 from sim.errors import ParameterError, UserError
+from sim.testing import assert_backends_agree, drive_block
 
 D2 = np.array([0.0, 1.0])
 
@@ -25,17 +28,35 @@ def cross(a, b):
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
+def _member(v, j):
+    """Member j's value of an input given for several members: a row of an (n, 2) array, an element of an (n,)
+    array; anything else is shared by every member."""
+    if isinstance(v, np.ndarray) and v.ndim == 2:
+        return v[j]
+    if isinstance(v, np.ndarray) and v.ndim == 1:
+        return bool(v[j]) if v.dtype == bool else float(v[j])
+    return v
+
+
+def _stack(values):
+    if isinstance(values[0], np.ndarray):
+        return np.stack(values)
+    return np.array(values, dtype=bool if isinstance(values[0], (bool, np.bool_)) else float)
+
+
 def run_block(block, inputs_per_tick, n):
-    """Drive a block tick by tick through its kernels; returns the list of output tuples per tick."""
-    block.configure(1e-3)
-    out, upd = block.kernels(n)
-    x = block.init(n, None)
+    """Drive a block tick by tick (interpreted backend); returns the list of outputs per tick. With ``n`` > 1 the
+    inputs hold n members ((n, 2) and (n,) arrays; other values are shared): each member is driven alone and each
+    output is stacked member-first. With ``n`` = 1 vector inputs are (2,) arrays."""
+    if n == 1:
+        return drive_block(block, inputs_per_tick, 1e-3)[0]
+    per_member = [drive_block(block, [tuple(_member(v, j) for v in u) for u in inputs_per_tick], 1e-3)[0]
+                  for j in range(n)]
     res = []
-    for k, u in enumerate(inputs_per_tick):
-        y = out(k * 1e-3, x, *u)
-        res.append(y)
-        if upd is not None:
-            x = upd(k * 1e-3, x, *u)
+    for k in range(len(inputs_per_tick)):
+        ys = [m[k] for m in per_member]
+        res.append(tuple(_stack([y[p] for y in ys]) for p in range(len(ys[0]))) if isinstance(ys[0], tuple)
+                   else _stack(ys))
     return res
 
 
@@ -205,64 +226,77 @@ def test_virtual_frame_angle_low_pass():
         assert filt[k][0] == plain[k][0]       # the forces use the unfiltered angles
 
 
+def vf_ticks(seed, K=600):
+    """Random fingertips (mostly outside any grasp), encoders and forces as ticks of one member, with the cases
+    that take every branch: all fingertips at one point, a fingertip at infinity or NaN, a NaN encoder, F2 = 0,
+    repeated ticks, and grasp-like triangles (valid in the checked modes)."""
+    rng = np.random.default_rng(seed)
+    G1, G2, G3, _ = random_geometries(K, seed + 1)
+    out = []
+    for k in range(K):
+        if k % 3 == 0:
+            X = [G1[k], G2[k], G3[k]]
+        else:
+            X = [rng.uniform([-60, -80], [60, 80]) for _ in range(3)]
+        a1, a3, F2 = float(rng.uniform(0, 100)), float(rng.uniform(0, 100)), float(rng.uniform(1, 15))
+        if k % 41 == 5:
+            X = [np.zeros(2)] * 3
+        if k % 43 == 6:
+            X[k % 3] = np.array([math.inf if k % 2 else math.nan, 1.0])
+        if k % 47 == 7:
+            a1 = math.nan
+        if k % 53 == 8:
+            F2 = 0.0
+        out.append((*X, a1, a3, F2))
+        if k % 11 == 9:
+            out.append(out[-1])
+    return out
+
+
 @pytest.mark.parametrize("angles", ["measured", "desired"])
 @pytest.mark.parametrize("projection", ["checked", "abs"])
 @pytest.mark.parametrize("convention", ["obtuse", "acute"])
-def test_virtual_frame_scalar_and_ensemble_paths_are_bit_identical(angles, projection, convention):
-    rng = np.random.default_rng(7)
-    n, K = 40, 25
-    Xs = [rng.uniform([-60, -80], [60, 80], (K, n, 2)) for _ in range(3)]
-    phis = rng.uniform(0, 100, (K, n, 2))
-    F2 = rng.uniform(1, 15, (K, n))
-    for x in Xs:                    # degenerate: all fingertips at one point (invalid in every mode)
-        x[3, :5] = 0.0
-
-    def ticks(sel):
-        out = []
-        for k in range(K):
-            X = [x[k][sel] for x in Xs]
-            a = [phis[k][sel, 0], phis[k][sel, 1]]
-            out.append((*X, *a, F2[k][sel]))
-        return out
-    make = lambda: VirtualFrame(angles=angles, projection=projection, convention=convention, angle_tau=0.02)  # noqa: E731
-    ens = run_block(make(), ticks(slice(None)), n)
-    for j in range(n):
-        single = run_block(make(), [tuple(float(v) if np.ndim(v) == 0 else v for v in t)
-                                    for t in ticks(j)], 1)
-        for k in range(K):
-            for p in range(7):
-                assert np.array_equal(np.asarray(single[k][p]), np.asarray(ens[k][p])[j]), (j, k, p)
-    assert any((~e[6]).any() for e in ens)
-    # acute angles inside the triangle always give negative targets, which the guard refuses
-    assert any(e[6].any() for e in ens) == (not (convention == "acute" and projection == "checked"
-                                                 and angles == "desired"))
+def test_virtual_frame_backends_agree(angles, projection, convention):
+    """The compiled kernels give the interpreted bits in every mode (one compilation: the options are data)."""
+    ticks = vf_ticks(7)
+    for tau in (0.0, 0.02):
+        out = assert_backends_agree(VirtualFrame(angles=angles, projection=projection, convention=convention,
+                                                 angle_tau=tau), ticks)
+        valid = [o[6] for o in out]
+        assert not all(valid)
+        # acute angles inside the triangle always give negative targets, which the guard refuses
+        assert any(valid) == (not (convention == "acute" and projection == "checked" and angles == "desired"))
 
 
-def test_single_run_reuses_outputs_only_when_inputs_repeat():
-    """The single-run kernels remember their last inputs (a resting finger repeats them): the values must be
-    those of a fresh evaluation, tick after tick, whether the inputs repeat or not."""
-    fk = ForwardKinematics()
+def test_outputs_are_new_arrays_whose_values_follow_the_inputs():
+    """Vector outputs are new arrays every tick (never an input, never shared between ticks), and repeated inputs
+    give the values of a fresh evaluation."""
     seq = [(30.0, 33.0, 41.0, 20.0, 25.0), (30.0, 33.0, 41.0, 20.0, 25.0), (30.0, 33.5, 41.0, 21.0, 25.0),
            (30.0, 33.5, 41.0, 20.0, 25.0), (30.0, 33.0, 41.0, 20.0, 25.0)]
-    got = run_block(fk, seq, 1)
+    got = run_block(ForwardKinematics(), seq, 1)
     for k, u in enumerate(seq):
         fresh = run_block(ForwardKinematics(), [u], 1)[0]
         for i in range(3):
+            assert type(got[k][i]) is np.ndarray and got[k][i].dtype == float and got[k][i].shape == (2,)
             assert np.array_equal(got[k][i], fresh[i])
-    assert got[1][0] is got[0][0] and got[3][0] is not got[2][0]
-    # the frame: the same fingertip objects, the angles changing, then an invalid sample, then repeats
+    assert len({id(X) for tick in got for X in tick}) == 15
+    # the frame: the same fingertips, the angles changing, then an invalid sample (held), then repeats
     X = got[0]
     Y = (np.array([-20.0, 0.0]), np.array([0.0, 50.0]), np.array([20.0, 0.0]))      # centroid behind finger 2
     ticks = [(*X, 20.0, 25.0, 10.0), (*X, 20.0, 25.0, 10.0), (*X, 20.0, 26.0, 10.0), (*Y, 20.0, 26.0, 10.0),
              (*Y, 20.0, 26.0, 10.0), (*X, 20.0, 26.0, 12.0), (*X, 20.0, 26.0, 12.0)]
     single = run_block(VirtualFrame(), ticks, 1)
-    two = [tuple(np.repeat(np.atleast_2d(v), 2, axis=0) if np.ndim(v) else np.array([v, v]) for v in t)
-           for t in ticks]
-    ens = run_block(VirtualFrame(), two, 2)
-    for k in range(len(ticks)):
-        for p in range(7):
-            assert np.array_equal(np.asarray(single[k][p]), np.asarray(ens[k][p])[0]), (k, p)
-    assert [bool(o[6]) for o in single] == [True, True, True, False, False, True, True]
+    assert [o[6] for o in single] == [True, True, True, False, False, True, True]
+    for k, o in enumerate(single):
+        assert all(o[5] is not v for v in ticks[k][:3]) and all(o[5] is not q[5] for q in single[:k])
+        if o[6]:
+            fresh = run_block(VirtualFrame(), [ticks[k]], 1)[0]
+            for p in range(7):
+                assert np.array_equal(np.asarray(o[p]), np.asarray(fresh[p])), (k, p)
+        else:
+            for p in range(6):
+                assert np.array_equal(np.asarray(o[p]), np.asarray(single[2][p])), (k, p)
+    assert_backends_agree(VirtualFrame(), ticks)
 
 
 def test_virtual_frame_parameter_errors():
@@ -298,20 +332,23 @@ def fk_truth():
     return sim.run(sim.loader.loads(FK_PLANT))
 
 
+def fk_samples(E1, E2, E3, A1, A3, backend="interpreted"):
+    """The stateless kinematics at every sample (one tick per sample): X1, X2, X3 as (samples, 2) arrays."""
+    ticks = [tuple(map(float, u)) for u in zip(E1, E2, E3, A1, A3)]
+    out, _ = drive_block(ForwardKinematics(), ticks, 1e-3, backend)
+    return [np.stack([o[i] for o in out]) for i in range(3)]
+
+
 def test_forward_kinematics_matches_the_plant_with_nominal_parameters(fk_truth):
     r = fk_truth
     assert (r["hand.lock1"] == 45.0).all()
     E = [r[f"hand.E{i}"] for i in (1, 2, 3)]
     A1, A3 = r["hand.A1"], r["hand.A3"]
     assert E[0].min() < 1 and E[0].max() > 55 and np.ptp(A1) > 20 and np.ptp(A3) > 20   # through the lock
-    fk = ForwardKinematics()
-    X = run_block(fk, [tuple(E[i][k] for i in range(3)) + (A1[k], A3[k]) for k in range(0, len(A1), 7)], 1)
-    Xens = run_block(ForwardKinematics(), [(E[0], E[1], E[2], A1, A3)], len(A1))[0]
+    X = fk_samples(E[0], E[1], E[2], A1, A3)
     for i in range(3):
         truth = r[f"hand.X{i + 1}"][:2].T          # results keep time on the last axis
-        np.testing.assert_allclose(Xens[i], truth, rtol=0, atol=1e-9)
-        scal = np.array([x[i] for x in X])
-        np.testing.assert_array_equal(scal, Xens[i][::7])          # scalar and ensemble paths: same bits
+        np.testing.assert_allclose(X[i], truth, rtol=0, atol=1e-9)
 
 
 def test_forward_kinematics_uses_the_nominal_lock_not_the_draw():
@@ -329,9 +366,9 @@ def test_forward_kinematics_uses_the_nominal_lock_not_the_draw():
 
 
 def test_forward_kinematics_same_bits_as_the_plant_kinematics_near_and_far_from_the_lock():
-    """Both paths against the plant's own ``finger_kinematics`` and ``headings`` (B_i + r h_i) to the bit, with the
-    screw positions far before the lock (where log(1 + exp(t)) = t is taken without the call), in the lock zone
-    and past it, members mixed or all alike, and the boundary of the shortcut itself."""
+    """Both backends against the plant's own ``finger_kinematics`` and ``headings`` (B_i + r h_i) to the bit, with
+    the screw positions far before the lock (where log(1 + exp(t)) = t is taken without the call), in the lock
+    zone and past it, and the boundary of the shortcut itself."""
     from blocks.hand.kinematics import FINGER_BASES, finger_kinematics, finger_reach, headings
     fk = ForwardKinematics()
     L = fk.link_lengths
@@ -343,41 +380,37 @@ def test_forward_kinematics_same_bits_as_the_plant_kinematics_near_and_far_from_
             "edge": edge + np.array([-3, -2, -1, 0, 1, 2, 3])[None, :] * 1e-13 + np.zeros((3, 1))}
     for name, E in sets.items():
         A1, A3 = rng.uniform(0.0, 100.0, E.shape[1]), rng.uniform(0.0, 100.0, E.shape[1])
-        got = run_block(ForwardKinematics(), [(E[0], E[1], E[2], A1, A3)], E.shape[1])[0]
+        got = fk_samples(E[0], E[1], E[2], A1, A3)
+        compiled = fk_samples(E[0], E[1], E[2], A1, A3, backend="compiled")
         for i, phi in ((0, A1), (1, np.zeros_like(A1)), (2, A3)):
             r = finger_kinematics(E[i], 45.0, L[i, 0], L[i, 1], fk._k1, fk._k2, w)[0]
             np.testing.assert_array_equal(finger_reach(E[i], 45.0, L[i, 0], L[i, 1], fk._k1, fk._k2, w), r)
             h, _ = headings(i + 1, phi * (math.pi / 180.0))
             want = np.asarray(FINGER_BASES[i]) + r[:, None] * h
             np.testing.assert_array_equal(got[i], want, err_msg=f"{name}: finger {i + 1}")
-        for k in range(0, E.shape[1], max(1, E.shape[1] // 40)):
-            one = run_block(ForwardKinematics(), [(float(E[0, k]), float(E[1, k]), float(E[2, k]), float(A1[k]),
-                                                   float(A3[k]))], 1)[0]
-            for i in range(3):
-                np.testing.assert_array_equal(one[i], got[i][k], err_msg=f"{name}: member {k}, finger {i + 1}")
+            np.testing.assert_array_equal(compiled[i], want, err_msg=f"{name}: finger {i + 1}, compiled")
+    # a lock per finger, and the exact lock position t = 0 (log 2 without the call)
+    ticks = [(44.0, 45.5, 46.0, 10.0, 80.0), (30.0, 45.5, 60.0, 0.0, 100.0)] + \
+        [tuple(map(float, u)) for u in zip(*rng.uniform(40.0, 50.0, (3, 50)), *rng.uniform(0, 100, (2, 50)))]
+    assert_backends_agree(ForwardKinematics(lock=[44.0, 45.5, 46.0]), ticks)
 
 
-def test_virtual_frame_same_bits_in_any_ensemble_size():
-    """The desired angles (atan2) and forces of a member do not depend on the ensemble around it: one member
-    alone, and ensembles of 2, 3, 8, 9 and 2000 (numpy's vectorized loops take different tails)."""
+def test_virtual_frame_same_bits_compiled_on_random_grasps():
+    """The desired angles (atan2) and forces of 2000 grasp geometries, one tick each: the compiled kernels give
+    the interpreted bits, and a geometry evaluated after the others gives the bits of the same geometry alone (a
+    valid sample without the angle filter does not depend on the state)."""
     X1, X2, X3, _ = random_geometries(2000, seed=31)
     F2 = np.random.default_rng(32).uniform(1.0, 20.0, len(X1))
     for angles in ("desired", "measured"):
         phi = np.random.default_rng(33).uniform(0.0, 100.0, (2, len(X1)))
-        full = run_block(VirtualFrame(angles=angles), [(X1, X2, X3, phi[0], phi[1], F2)], len(X1))[0]
-        assert full[6].any()
-        for m in (2, 3, 8, 9):
-            for start in (0, 11, 1000):
-                sl = slice(start, start + m)
-                part = run_block(VirtualFrame(angles=angles), [(X1[sl], X2[sl], X3[sl], phi[0][sl], phi[1][sl],
-                                                                F2[sl])], m)[0]
-                for p in range(7):
-                    np.testing.assert_array_equal(part[p], full[p][sl], err_msg=f"{angles} {m} {start} {p}")
+        ticks = [(X1[k], X2[k], X3[k], float(phi[0][k]), float(phi[1][k]), float(F2[k])) for k in range(len(X1))]
+        full = assert_backends_agree(VirtualFrame(angles=angles), ticks)
+        assert any(o[6] for o in full)
         for k in range(0, len(X1), 50):
-            one = run_block(VirtualFrame(angles=angles), [(X1[k], X2[k], X3[k], float(phi[0][k]),
-                                                           float(phi[1][k]), float(F2[k]))], 1)[0]
-            for p in range(7):
-                assert np.array_equal(np.asarray(one[p]), np.asarray(full[p])[k]), (angles, k, p)
+            if full[k][6]:
+                one = run_block(VirtualFrame(angles=angles), [ticks[k]], 1)[0]
+                for p in range(7):
+                    assert np.array_equal(np.asarray(one[p]), np.asarray(full[k][p])), (angles, k, p)
 
 
 @pytest.mark.parametrize("convention", ["obtuse", "acute"])
@@ -406,7 +439,8 @@ def test_virtual_frame_measured_forces_follow_eqs_9_10_on_random_encoders(conven
 @pytest.mark.parametrize("angles", ["measured", "desired"])
 @pytest.mark.parametrize("projection", ["checked", "abs"])
 def test_virtual_frame_non_finite_fingertips_are_invalid(angles, projection):
-    """A fingertip at infinity or NaN makes the sample invalid in every mode and both paths (the outputs hold)."""
+    """A fingertip at infinity or NaN makes the sample invalid in every mode and on both backends (the outputs
+    hold)."""
     X1, X2, X3, F2 = symmetric_135()
     bad = [((math.inf, X1[1]), X2, X3), ((X1[0], -math.inf), X2, X3), (X1, (math.nan, X2[1]), X3),
            (X1, X2, (X3[0], math.inf)), (X1, X2, (math.inf, math.inf))]
@@ -416,9 +450,8 @@ def test_virtual_frame_non_finite_fingertips_are_invalid(angles, projection):
         assert good[6] and not held[6]
         for p in range(6):
             assert np.array_equal(np.asarray(held[p]), np.asarray(good[p]))
-        two = [tuple(np.array([v, v]) if np.ndim(v) == 0 else np.stack([v, v]) for v in t) for t in ticks]
-        ens = run_block(VirtualFrame(angles=angles, projection=projection), two, 2)
-        assert ens[0][6].all() and not ens[1][6].any()
+        compiled = assert_backends_agree(VirtualFrame(angles=angles, projection=projection), ticks)
+        assert compiled[0][6] and not compiled[1][6]
 
 # ====================================================================== phase logic
 def reference_phases(contacts, E, resets):
@@ -478,7 +511,7 @@ def test_phase_logic_transitions():
     assert got[1][0:3] == (3.0, 3.0, 3.0) and all(got[1][9:13])
 
 
-def test_phase_logic_never_goes_backwards_and_paths_agree_on_random_sequences():
+def test_phase_logic_never_goes_backwards_and_backends_agree_on_random_sequences():
     rng = np.random.default_rng(11)
     n, K = 64, 120
     C = rng.random((K, n, 3)) < 0.03
@@ -498,6 +531,16 @@ def test_phase_logic_never_goes_backwards_and_paths_agree_on_random_sequences():
             if k and not rj[k]:
                 assert all(a >= b for a, b in zip(single[k][0:3], single[k - 1][0:3]))   # never backwards
     assert any(e[12].any() for e in ens)
+    # one long sequence (several grasps and resets, contacts dropping and coming back) on both backends
+    K = 3000
+    C = rng.random((K, 3)) < 0.02
+    R = rng.random(K) < 0.004
+    E = np.round(rng.uniform(0, 55, (K, 3)), 2)
+    ticks = phase_ticks([tuple(bool(v) for v in c) for c in C], [tuple(float(v) for v in e) for e in E],
+                        [bool(r) for r in R])
+    out = assert_backends_agree(PhaseLogic(), ticks)
+    check_phase_outputs(out, reference_phases([t[0:3] for t in ticks], [t[3:6] for t in ticks], [t[6] for t in ticks]))
+    assert sum(o[12] for o in out) > 3
 
 
 # ====================================================================== phase select
@@ -509,6 +552,13 @@ def test_phase_select():
     assert got == expect
     arr = run_block(PhaseSelect(n_inputs=3), [(np.array(phases), np.full(8, 10.0), np.full(8, 20.0), 30.0)], 8)[0]
     np.testing.assert_array_equal(arr, expect)
+    # the rounding boundaries, a NaN phase (u1), phases far out of range and infinite (clamped)
+    edges = [0.5, 0.49999999999999994, 1.5, 1.4999999999999998, 2.5, 2.4999999999999996, 3.5, 1e300, -1e300,
+             math.inf, -math.inf, math.nan]
+    want = [10.0, 10.0, 20.0, 10.0, 30.0, 20.0, 30.0, 30.0, 10.0, 30.0, 10.0, 10.0]
+    ticks = [(p, 10.0, 20.0, 30.0) for p in phases + edges]
+    assert assert_backends_agree(PhaseSelect(n_inputs=3), ticks) == expect + want
+    assert assert_backends_agree(PhaseSelect(n_inputs=1), [(p, 5.0) for p in phases + edges]) == [5.0] * 20
     with pytest.raises(ParameterError, match="n_inputs"):
         PhaseSelect(n_inputs=0)
 
@@ -534,6 +584,8 @@ def test_on_delay(latch):
         ens = run_block(OnDelay(delay=delay, threshold=2.5, latch=latch),
                         [(np.array([float(v), 0.0]),) for v in u], 2)
         assert [bool(e[0]) for e in ens] == got and not any(e[1] for e in ens)
+        assert assert_backends_agree(OnDelay(delay=delay, threshold=2.5, latch=latch),
+                                     [(float(v),) for v in u]) == got
     with pytest.raises(ParameterError, match="delay must be >= 0"):
         OnDelay(delay=-1)
     with pytest.raises(ParameterError, match="latch"):
@@ -580,7 +632,7 @@ def test_squeeze_schedule_against_a_plain_reference(hold, timeout, ramp):
     assert any(3.0 < F < 10.0 for F, _ in got) == (ramp > 0)           # ... through a ramp, or a step
 
 
-def test_squeeze_schedule_paths_agree_and_infinite_grip_is_the_step():
+def test_squeeze_schedule_members_and_backends_agree_and_infinite_grip_is_the_step():
     rng = np.random.default_rng(5)
     K, n = 90, 6
     members = [squeeze_ticks(rng, K, F2=float(f)) for f in (10.0, 2.0, 6.0, 10.0, 1.0, 8.0)]
@@ -590,6 +642,9 @@ def test_squeeze_schedule_paths_agree_and_infinite_grip_is_the_step():
         single = run_block(SqueezeSchedule(hold=0.01, timeout=0.03, ramp=0.02), members[j], 1)
         for k in range(K):
             assert single[k][0] == ens[k][0][j] and single[k][1] == bool(ens[k][1][j]), (j, k)
+        assert assert_backends_agree(SqueezeSchedule(hold=0.01, timeout=0.03, ramp=0.02), members[j]) == single
+    for kw in ({"grip": math.inf}, {"grip": 3.0, "ramp": 0.0}, {"hold": 0.0, "ramp": 0.004}):
+        assert_backends_agree(SqueezeSchedule(**kw), [t for m in members for t in m])
     step = run_block(SqueezeSchedule(grip=math.inf), members[0], 1)
     assert all(F == 10.0 for F, _ in step)               # the paper's step: F2 from the Phase 3 entry
     small = run_block(SqueezeSchedule(grip=3.0), members[4], 1)

@@ -162,3 +162,17 @@ def test_squeeze_lift_diagram_holds_and_drops():
     slid = sim.run(sim.load(path, overrides=log + ["blocks.hand.contact={mu: 0.1}"]))
     assert slid["hand.dropped"][-1] and slid["hand.slip"][-1] == 100.0 and np.asarray(slid["hand.obj"])[2, -1] == 100.0   # (x, y, z, theta) by time
     assert not slid["hand.dropped"][:2500].any()                     # held by the support until the lift
+
+
+def test_lock_draws_made_at_init_equal_drawing_at_each_bend():
+    """The kernels cannot draw, so the lock draws of the next re-bends are made at init: the same values, in the
+    same order, as drawing from the finger's lock stream at each bend (heavy truncation: many redraws)."""
+    from blocks.hand.draws import per_bend_draws, rebend_draws
+    from blocks.hand.params import parse
+    p = parse({"lock_sd": 0.6, "lock_clip": 0.5, "lock_step_sd": 0.3, "lock_step_clip": 0.1})
+    sl, lf = rebend_draws(p, 1, np.random.default_rng(9), 40)
+    g = np.random.default_rng(9)
+    for k in range(40):
+        a, b = per_bend_draws(p, 1, [g])
+        assert (sl[k], lf[k]) == (a[0], b[0]), k
+    assert len(set(sl)) == 40 and max(abs(v - 45.4) for v in sl) <= 0.5

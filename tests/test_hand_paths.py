@@ -1,9 +1,10 @@
-"""One description, two kernels: the single-run (float) and ensemble (numpy) paths of HandPlant give the same bits,
-and skipping the contact computation when the geometry rules contact out changes nothing.
+"""One kernel source, two backends: HandPlant's kernels give the same bits interpreted and compiled by numba, and
+skipping the contact computation when the geometry rules contact out changes nothing.
 
 Property test (hypothesis, derandomized): random parameter sets, objects, pushes, touches and motor commands; each
-member of a 3-member ensemble is compared with that member run alone, and with a run that takes the full contact
-path every step (``HandPlant.always_contact``), output by output, bit for bit (signs of zeros included).
+member of a 3-member ensemble run by the compiled kernels is compared with that member run interpreted, and with an
+interpreted run that takes the full contact path every step (``HandPlant.always_contact``), output by output, bit
+for bit (signs of zeros included). Every configuration shares one compilation (the parameters are data).
 """
 
 from __future__ import annotations
@@ -13,28 +14,24 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from blocks.hand import HandPlant
-from hand_reference import IN
+from hand_reference import Members, simulate
 from sim.block import MemberStreams
 
 TICKS = 200
-PORTS = None
 
 
-def run(kw, drive, members, n_ticks=TICKS, always=False, seed=7):
+def run(kw, drive, members, n_ticks=TICKS, always=False, seed=7, backend="interpreted"):
+    """[[outputs of member m at tick k, as arrays] per tick] per member, and the port names."""
     p = HandPlant(**kw)
     p.name = "hand"
     p.always_contact = always
     p.configure(1e-3)
-    x = p.init(len(members), MemberStreams(seed, "hand", members))
+    x = Members(p, MemberStreams(seed, "hand", members))
     names = list(p.outputs)
-    rec = []
-    for k in range(n_ticks):
-        t = k * 1e-3
-        y = p.output(t, x)
-        rec.append([np.array(v, dtype=float) for v in y])
-        u = drive(k, t, len(members))
-        x = p.update(t, x, *(u.get(name, 0.0) for name in IN))
-    return names, rec
+    out, _ = simulate(p, x, n_ticks, inputs=lambda k, t: drive(k, t, len(members)), outs=names, backend=backend)
+    n = len(members)
+    return names, [[[out[o][k] if n == 1 else out[o][k, m] for o in names] for k in range(n_ticks)]
+                   for m in range(n)]
 
 
 def same_bits(a, b):
@@ -95,15 +92,15 @@ def test_single_run_ensemble_and_contact_skip_agree_bit_for_bit(kw, u, ur, off, 
             d["lift"] = 1.0
         return d
 
-    names, ens = run(kw, drive, [0, 1, 2])
+    names, ens = run(kw, drive, [0, 1, 2], backend="compiled")
     for m in range(3):
         member_drive = lambda k, t, n, m=m: {key: (v[m] if isinstance(v, np.ndarray) else v)  # noqa: E731
                                              for key, v in drive(k, t, 3).items()}
-        _, alone = run(kw, member_drive, [m])
-        _, full = run(kw, member_drive, [m], always=True)
+        _, (alone,) = run(kw, member_drive, [m])
+        _, (full,) = run(kw, member_drive, [m], always=True)
         for k in range(TICKS):
             for j, name in enumerate(names):
-                e = ens[k][j][m]
+                e = ens[m][k][j]
                 assert same_bits(alone[k][j], e), (m, k, name, alone[k][j], e)
                 assert same_bits(full[k][j], alone[k][j]), ("skip", m, k, name, full[k][j], alone[k][j])
 
@@ -113,6 +110,6 @@ def test_the_property_test_exercises_contact_and_motion():
     kw = {"object": {"radius": 30.0, "spread": 3.0}, "support": {"remove_at": 0.2}, "s0": start_positions(30.0, 0.5),
           "disturbance": {"force": 10.0, "start": 0.05, "stop": 0.15, "ramp": 0.02}}
     names, rec = run(kw, lambda k, t, n: {"u1": 1.5, "u2": 1.5, "u3": 1.5, "ur1": 0.5}, [0, 1, 2])
-    fn2 = np.array([r[names.index("fn2")] for r in rec])
-    obj = np.array([r[names.index("obj")] for r in rec])
+    fn2 = np.array([[r[names.index("fn2")] for r in m] for m in rec])
+    obj = np.array([[r[names.index("obj")] for r in m] for m in rec])
     assert (fn2 > 0.5).any() and np.ptp(obj[:, :, 0]) > 0.1 and np.ptp(obj[:, :, 2]) > 0.1

@@ -15,11 +15,10 @@ from scipy import stats
 from scipy.integrate import solve_ivp
 
 from blocks.hand import HandPlant
-from sim.block import MemberStreams
 from sim.errors import ParameterError
 
-from hand_reference import (BEMF, DEG, FC0, G, GF, MEQ, MU, QUIET, drds, fgrav, make, per_finger, potential, simulate,
-                            smin, tip_rz)
+from hand_reference import (BEMF, DEG, FC0, G, GF, IN, MEQ, MU, QUIET, drds, fgrav, make, member, per_finger, potential,
+                            simulate, smin, tip_rz)
 
 
 # ---------------------------------------------------------------------- integrator against solve_ivp
@@ -71,7 +70,7 @@ def test_contact_spring_matches_solve_ivp():
     x.set("q", "yo", -90.0 + r0 + R + rt)
     x.set("q", "s_1", s_start)
     x.set("q", "v_1", 0.0)
-    p.refresh(x)
+    x.refresh()
     T = 0.3
     ticks = int(T / 1e-3)
     y0 = float(x.get("q", "yo")[0])
@@ -175,7 +174,7 @@ def test_support_friction_holds_a_light_push():
         p, x = make(s0=[0.0, 32.0, 0.0], **base)
         sl = float(x.get("d", "sL_1")[0])
         x.set("q", "yo", -90.0 + tip_rz(32.0, sl, 1)[0] + R + rt - 0.1)    # 0.1 mm pre-load: 0.5 N
-        p.refresh(x)
+        x.refresh()
         out, _ = simulate(p, x, 1000, inputs=lambda k, t, u=u: {"u2": u}, outs=("fn2", "obj", "s2"))
         res[u] = out
     weight_friction = 0.3 * 0.3 * G
@@ -251,27 +250,29 @@ def test_same_seed_same_bits_and_member_alone():
     p.name = "hand"
     p.configure(1e-3)
     for k in (0, 3):
-        x = p.init(1, MemberStreams(11, "hand", [k]))
-        alone, _ = simulate(p, x, 700, inputs=drive, outs=ports)
+        alone, _ = simulate(p, member(p, 11, k), 700, inputs=drive, outs=ports)
         for o in ports:
             assert np.array_equal(alone[o], a[o][:, k]), (k, o)
 
 
-def test_member_alone_equals_member_in_ensemble_while_grasping_and_pushed():
-    """The single-run float path of the contact sub-steps gives the bits of the ensemble's numpy path: three
-    fingers squeezing, the object pushed off its support and rotating, rotation motors driven."""
-    kw = dict(object={"radius": 30.0, "spread": 2.0}, s0=[40.8, 32.5, 40.8],
-              disturbance={"force": 12.0, "start": 0.3, "stop": 0.5})
-    ports = ("E1", "E2", "E3", "L1", "L2", "L3", "fn1", "fn2", "fn3", "obj", "A1", "A3", "X1", "push_angle")
+def test_compiled_ensemble_equals_members_alone_interpreted_while_grasping_and_pushed():
+    """The compiled kernels give the interpreted bits, and member k of an ensemble is member k alone: three
+    fingers squeezing, the object pushed off its support and rotating, rotation motors driven, a touch, the
+    self-locking joint option, the support removed."""
+    kw = dict(object={"radius": 30.0, "spread": 2.0}, s0=[40.8, 32.5, 40.8], rotation_self_lock=True,
+              disturbance={"force": 12.0, "start": 0.3, "stop": 0.5}, touches=[{"finger": 2, "at": 33.0}],
+              support={"remove_at": 0.45})
+    ports = ("E1", "E2", "E3", "L1", "L2", "L3", "fn1", "fn2", "fn3", "obj", "A1", "A3", "X1", "push_angle", "slip",
+             "touching2", "Ftip2")
     drive = lambda k, t: {"u1": 1.5, "u2": 1.5, "u3": 1.5, "ur1": -0.5, "ur3": 0.4}  # noqa: E731
     p, x = make(n=3, seed=4, **kw)
-    ens, _ = simulate(p, x, 600, inputs=drive, outs=ports)
+    ens, _ = simulate(p, x, 600, inputs=drive, outs=ports, backend="compiled")
     assert (ens["fn2"] > 1.0).any(axis=0).all()                 # every member is really in contact
     assert np.ptp(ens["obj"][:, :, 0], axis=0).max() > 0.1      # and its object really moves
+    assert (ens["slip"][-1] != 0.0).all() and ens["Ftip2"].max() > 1.0
     for k in range(3):
-        p, x = make(n=1, **kw)
-        x = p.init(1, MemberStreams(4, "hand", [k]))
-        alone, _ = simulate(p, x, 600, inputs=drive, outs=ports)
+        p, _ = make(n=1, **kw)
+        alone, _ = simulate(p, member(p, 4, k), 600, inputs=drive, outs=ports)
         for o in ports:
             a, b = alone[o], ens[o][:, k]
             assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b)), (k, o)
@@ -329,10 +330,29 @@ def test_deterministic_mode_and_quantization():
 def test_outputs_have_no_feedthrough_and_floats_for_single_runs():
     p, x = make()
     assert all(port.feedthrough == () for port in p.outputs.values())
-    y = p.output(0.0, x)
+    y = p.output_kernel(0.0, x.rows[0].tolist(), p.params(), [0.0] * p.draws_per_tick, *([0.0] * len(IN)))
     assert len(y) == len(p.outputs)
     assert all(type(v) is float for v in y[:8])
     assert y[list(p.outputs).index("X2")].shape == (3,)
+    assert all(type(y[k]) is bool for k, port in enumerate(p.outputs.values()) if port.dtype is bool)
+
+
+def test_parameters_are_data_one_kernel_for_every_configuration():
+    """Every numeric parameter reaches the kernels through params(): plants that differ in any parameter, object
+    size, friction, touch list or option share one kernel source and one params type (so one compilation)."""
+    import numba
+    configs = [{}, {"object": {"radius": 12.0, "mass": 0.1}, "contact": {"mu": 0.2}, "lock_mean": 44.0},
+               {"object": {"radius": 35.0}, "rotation_self_lock": True, "substeps": 5, "deterministic": True,
+                "touches": [{"finger": 2, "at": 30.0}, {"finger": 1}], "support": None,
+                "disturbance": {"force": 3.0}, "kappa1": 0.8, "link_lengths": [[60, 40], [61, 41], [62, 42]]}]
+    plants = [HandPlant(**kw) for kw in configs]
+    for p in plants:
+        p.configure(1e-3)
+    assert len({(p.output_kernel, p.update_kernel) for p in plants}) == 1
+    assert len({str(numba.typeof(p.params())) for p in plants}) == 1
+    src = "".join(plants[0].generated_source.values())
+    for value in ("0.6", "30.0", "44.6", "125.66"):              # no parameter value is written into the source
+        assert value not in src
 
 
 # ---------------------------------------------------------------------- parameter errors

@@ -1,5 +1,6 @@
 """Linear blocks against independent references: python-control's own simulation of the discretized system,
-closed-form responses, hand-written difference equations and the published numbers of the reference PID loop."""
+closed-form responses, hand-written difference equations and the published numbers of the reference PID loop; every
+kernel interpreted against compiled, bit for bit."""
 
 from __future__ import annotations
 
@@ -12,22 +13,13 @@ import numpy as np
 import pytest
 
 from blocks.linear import LTI, Gain, Sum, UnitDelay, ZeroOrderHold
-from sim.block import MemberStreams
 from sim.errors import ParameterError
+from sim.testing import assert_backends_agree, bits, drive_block
 
 
-def simulate(block, dt, inputs, n=1):
+def simulate(block, dt, inputs, backend="interpreted"):
     """Run a block alone: ``inputs`` is a list (one entry per input port) of per-tick sequences."""
-    block.configure(dt)
-    x = block.init(n, MemberStreams(0, "b", range(n)))
-    out, upd = block.kernels(n)
-    ys = []
-    for k in range(len(inputs[0]) if inputs else 0):
-        u = [seq[k] for seq in inputs]
-        ys.append(out(k * dt, x, *u))
-        if upd is not None:
-            x = upd(k * dt, x, *u)
-    return ys
+    return drive_block(block, list(zip(*inputs)), dt, backend)[0]
 
 
 def reference(sysd, u, x0=None):
@@ -159,8 +151,8 @@ def test_reference_pid_loop_through_the_block():
     Ts, Kp, Ki, Kd, N = 1e-3, 2.0, 1.0, 0.05, 100.0
     plant = LTI(sys={"tf": [[1], [1, 2, 1]]})
     plant.configure(Ts)
-    xp = plant.init(1, MemberStreams(0, "plant", [0]))
-    out, upd = plant.kernels(1)
+    xp = plant.init(1)[0].tolist()
+    out, upd = plant.kernels()
     xi = xf = 0.0
     ys = []
     for k in range(10000):
@@ -184,17 +176,45 @@ def test_reference_pid_loop_through_the_block():
     {"tf": [[1], [1, 2, 1]]},
     {"tf": [[0.5, 1.0, 2.0, 1.0], [1.0, 3.0, 3.5, 2.0]]},
     {"ss": [[[-1, 2, 0], [0, -3, 1], [1, 0, -2]], [[1], [0], [0.5]], [[1, -1, 2]], [[0.25]]]},
+    {"tf": [[0.5, 1.0, 2.0, 1.0, 3.0], [1.0, 4.0, 6.0, 4.0, 1.0]]},
 ])
 @pytest.mark.parametrize("method", ["zoh", "tustin"])
-def test_ensemble_member_is_bit_identical_to_single_run(sys, method):
-    dt, n, K = 1e-3, 5, 300
-    inputs = RNG.normal(size=(K, n))
-    ens = np.array(simulate(LTI(sys=sys, method=method), dt, [list(inputs)], n=n))
-    assert ens.shape == (K, n)
-    for k in range(n):
-        single = simulate(LTI(sys=sys, method=method), dt, [[float(v) for v in inputs[:, k]]])
-        assert all(type(v) is float for v in single)
-        assert np.array_equal(ens[:, k], np.array(single)), k
+def test_lti_kernels_agree_on_both_backends(sys, method):
+    # orders 2 and 3 (written-out kernels) and 4 (the row-table kernels), with and without feedthrough
+    inputs = [(float(v),) for v in RNG.normal(size=300)]
+    single = assert_backends_agree(LTI(sys=sys, method=method), inputs, dt=1e-3)
+    assert all(type(v) is float for v in single)
+
+
+def test_written_out_kernels_equal_the_row_table_kernels():
+    """The order-1 to 3 kernels take every coefficient, the row table only the non-zero ones: the same values (a zero
+    coefficient's term changes at most the sign of a zero result), and both agree with the old generated code."""
+    import blocks.linear as lin
+    for sys, method in (({"tf": [[1], [1, 2, 1]]}, "zoh"), ({"tf": [[2, 3], [1, 0.7, 4]]}, "tustin"),
+                        ({"tf": [[1], [1, 3]]}, "foh"), ({"ss": [[[0, 1], [-5, -2]], [[0], [1]], [[6, 0]], 0]}, "zoh"),
+                        ({"tf": [[0.5, 1.0, 2.0, 1.0], [1.0, 3.0, 3.5, 2.0]]}, "zoh"),
+                        ({"ss": [[[-1, 2, 0], [0, -3, 1], [1, 0, -2]], [[1], [0], [0.5]], [[1, 0, 2]], 0]}, "euler")):
+        b = LTI(sys=sys, method=method)
+        b.configure(1e-2)
+        table = lin._lti_table(b.Ad, b.Bd, b.Cd, b.Dd)
+        x, xt = b.init(1)[0].tolist(), b.init(1)[0].tolist() * 2
+        for u in U[:200]:
+            assert b.output_kernel(0.0, x, b.params(), u) == lin.lti_output_ss(0.0, xt, table, u)
+            b.update_kernel(0.0, x, b.params(), u)
+            lin.lti_update_s(0.0, xt, table, u)
+            assert x == xt[:len(x)]
+    # the reference plant, against its old generated kernels (coefficients as literals, zero terms left out)
+    b = LTI(sys={"tf": [[1], [1, 2, 1]]})
+    b.configure(1e-3)
+    assert np.count_nonzero(b.Cd) == 1 and b.Cd[0, 1] == 1.0 and np.all(b.Ad != 0.0) and np.all(b.Bd != 0.0)
+    (a00, a01), (a10, a11) = b.Ad.tolist()
+    b0, b1 = b.Bd[:, 0].tolist()
+    x0 = x1 = 0.0
+    ys = []
+    for u in U:
+        ys.append(1.0 * x1)
+        x0, x1 = a00 * x0 + a01 * x1 + b0 * u, a10 * x0 + a11 * x1 + b1 * u
+    assert bits(simulate(b, 1e-3, [U])) == bits(ys)
 
 
 def test_mimo_matches_python_control_and_is_bit_identical():
@@ -209,9 +229,14 @@ def test_mimo_matches_python_control_and_is_bit_identical():
     y = np.array(simulate(b, dt, [list(u)]))
     ref = reference(control.c2d(control.ss(A, B, C, D), dt), u)
     np.testing.assert_allclose(y, ref.T, atol=1e-10)
-    ens = np.array(simulate(LTI(sys={"ss": [A, B, C, D]}), dt, [[np.stack([r, 2 * r]) for r in u]], n=2))
-    assert ens.shape == (K, 2, 3)
-    assert np.array_equal(ens[:, 0, :], y)
+    assert bits(simulate(b, dt, [list(u)], "compiled")) == bits(simulate(b, dt, [list(u)]))
+    # one input, three outputs (with feedthrough), and two inputs, one output
+    for sys, ins in (({"ss": [A, [[0], [1]], C, [[0], [0], [1]]]}, [(float(r[0]),) for r in u]),
+                     ({"ss": [A, B, [[1, 0]], [[0, 0.5]]]}, [(r,) for r in u])):
+        blk = LTI(sys=sys)
+        ys = assert_backends_agree(blk, ins, dt)
+        ref = reference(control.c2d(control.ss(*sys["ss"]), dt), np.array([v[0] for v in ins]))
+        np.testing.assert_allclose(np.array(ys).reshape(K, -1).T, np.atleast_2d(ref), atol=1e-10)
 
 
 def test_feedthrough_declared_from_d():
@@ -229,26 +254,44 @@ def test_feedthrough_declared_from_d():
     assert LTI(sys={"tf": [[1, 0], [1, -0.5]], "dt": 0.1}).outputs["y"].feedthrough == ("u",)
 
 
-def test_lti_kernels_are_float_code_and_pickle():
+def test_lti_params_are_data_and_pickle():
+    import blocks.linear as lin
     b = LTI(sys={"tf": [[1], [1, 2, 1]]})
     b.configure(1e-3)
-    assert "@" not in b.generated_source and "dot" not in b.generated_source
-    assert not b.is_stateless()
-    out, upd = b.kernels(1)
-    x = b.init(1, MemberStreams(0, "p", [0]))
-    assert isinstance(x, tuple) and type(out(0.0, x, 1.0)) is float
+    assert not b.is_stateless() and b.state_names == ("x0", "x1")
+    assert (b.output_kernel, b.update_kernel) == (lin.lti2_output, lin.lti2_update)      # no D: y does not read u
+    assert b.params() == lin.LTI2Params(*(float(v) for v in (*b.Ad.ravel(), *b.Bd.ravel(), *b.Cd.ravel(), 0.0)))
+    # another system of the same structure: the same kernel functions (compiled once), other data
+    c = LTI(sys={"tf": [[3], [1, 0.5, 2]]})
+    c.configure(1e-3)
+    assert (c.output_kernel, c.update_kernel) == (b.output_kernel, b.update_kernel) and c.params() != b.params()
+    big = LTI(sys={"tf": [[0.5, 1.0, 2.0, 1.0, 3.0], [1.0, 4.0, 6.0, 4.0, 1.0]]})     # order 4: the row table
+    big.configure(1e-3)
+    assert big.state_names == ("x0", "x1", "x2", "x3", "next_x0", "next_x1", "next_x2", "next_x3")
+    assert (big.output_kernel, big.update_kernel) == (lin.lti_output_ss, lin.lti_update_s)
+    p = big.params()
+    assert (p.nx, p.ny) == (4, 1) and p.ptr.dtype == np.int64 and p.coef.dtype == np.float64
+    assert p.coef.size == np.count_nonzero(np.hstack([big.Ad, big.Bd])) + np.count_nonzero(np.hstack([big.Cd, big.Dd]))
+    out, upd = b.kernels()
+    x = b.init(1)[0].tolist()
+    assert type(out(0.0, x, 1.0)) is float
     x = upd(0.0, x, 1.0)
     assert all(type(v) is float for v in x)
-    for clone in (pickle.loads(pickle.dumps(b)), copy.deepcopy(b)):
-        assert clone.scalar_update(0.0, (0.1, 0.2), 1.0) == b.scalar_update(0.0, (0.1, 0.2), 1.0)
+    for blk in (b, big):
+        for clone in (pickle.loads(pickle.dumps(blk)), copy.deepcopy(blk)):
+            assert clone.params() == blk.params() if blk is b else np.array_equal(clone.params().coef, p.coef)
+            xa, xb = [0.1, 0.2] + [0.0] * (len(blk.state_names) - 2), [0.1, 0.2] + [0.0] * (len(blk.state_names) - 2)
+            blk.kernels()[1](0.0, xa, 1.0)
+            clone.kernels()[1](0.0, xb, 1.0)
+            assert xa == xb
 
 
 def test_static_gain_system():
     b = LTI(sys={"ss": [[], [], [], 2.5]})
     assert b.order == 0 and b.outputs["y"].feedthrough == ("u",)
     assert simulate(b, 0.1, [[1.0, -2.0]]) == [2.5, -5.0]
-    ens = simulate(LTI(sys={"ss": [[], [], [], 2.5]}), 0.1, [[np.ones(3)]], n=3)
-    assert np.array_equal(ens[0], np.full(3, 2.5))
+    assert b.is_stateless() and b.state_names == ()
+    assert simulate(b, 0.1, [[1.0, -2.0]], "compiled") == [2.5, -5.0]
 
 
 @pytest.mark.parametrize("kwargs,match", [
@@ -275,6 +318,7 @@ def test_lti_parameter_errors(kwargs, match):
 def test_gain():
     g = Gain(k=-2.5)
     assert simulate(g, 0.1, [[1.0, 0.2, -4.0]]) == [-2.5, -2.5 * 0.2, 10.0]
+    assert simulate(g, 0.1, [[1.0, 0.2, -4.0]], "compiled") == [-2.5, -2.5 * 0.2, 10.0]
     assert g.outputs["y"].feedthrough == ("u",)
     with pytest.raises(ParameterError, match="Gain: k must be finite, got inf"):
         Gain(k=float("inf"))
@@ -288,9 +332,19 @@ def test_sum():
     assert simulate(Sum(signs="--"), 1.0, [a, b]) == [-x - y for x, y in zip(a, b)]
     assert simulate(Sum(signs="-"), 1.0, [a]) == [-x for x in a]
     assert simulate(Sum(signs=3), 1.0, [a, b, c]) == [x + y + z for x, y, z in zip(a, b, c)]
-    arr = Sum(signs="+-").kernels(4)[0](0.0, None, np.arange(4.0), np.ones(4))
-    assert np.array_equal(arr, np.arange(4.0) - 1)
-    assert pickle.loads(pickle.dumps(s)).output(0, None, 1.0, 2.0, 3.0) == 2.0
+    assert pickle.loads(pickle.dumps(s)).kernels()[0](0, None, 1.0, 2.0, 3.0) == 2.0
+    # every arity (the 1-3 input kernels and the *u one) gives the bits of "u1 or -u1, then y +/- u, left to right"
+    rng = np.random.default_rng(7)
+    for signs in ("+", "-", "++", "+-", "-+", "--", "+-+", "--+", "+-+-", "-+-+-", "++++++-"):
+        ticks = [tuple(rng.normal(size=len(signs)) * 10.0 ** rng.integers(-3, 4, len(signs))) for _ in range(50)]
+        ticks.append(tuple([-0.0] * len(signs)))
+        ref = []
+        for us in ticks:
+            y = -us[0] if signs[0] == "-" else us[0]
+            for ch, v in zip(signs[1:], us[1:]):
+                y = y - v if ch == "-" else y + v
+            ref.append(float(y))
+        assert bits(assert_backends_agree(Sum(signs=signs), ticks)) == bits(ref), signs
     for bad in ("", "+*", "+ -", None):
         with pytest.raises(ParameterError, match="Sum: signs must be a non-empty string"):
             Sum(signs=bad)
@@ -301,18 +355,23 @@ def test_unit_delay():
     assert d.outputs["y"].feedthrough == () and not d.is_stateless()
     u = [1.0, 2.0, 3.0, 4.0]
     assert simulate(d, 0.1, [u]) == [0.5, 1.0, 2.0, 3.0]
-    ens = np.array(simulate(UnitDelay(initial=0.5), 0.1, [[np.full(3, v) for v in u]], n=3))
-    assert np.array_equal(ens, np.repeat([[0.5], [1.0], [2.0], [3.0]], 3, axis=1))
-    # the output handed out is never changed by the next update
-    d = UnitDelay(initial=0.0)
-    x = d.init(2, MemberStreams(0, "d", range(2)))
-    y0 = d.output(0.0, x, np.ones(2))
-    x = d.update(0.0, x, np.ones(2))
-    assert np.array_equal(y0, [0.0, 0.0])
+    assert simulate(d, 0.1, [u], "compiled") == [0.5, 1.0, 2.0, 3.0] and d.state_names == ("x",)
     v = UnitDelay(initial=[1.0, 2.0])
-    assert v.inputs["u"].shape == (2,) and v.outputs["y"].shape == (2,)
-    ys = simulate(v, 0.1, [[np.array([3.0, 4.0]), np.array([5.0, 6.0])]])
+    assert v.inputs["u"].shape == (2,) and v.outputs["y"].shape == (2,) and v.state_names == ("x0", "x1")
+    vin = [np.array([3.0, 4.0]), np.array([5.0, 6.0]), np.array([-1.0, 0.5])]
+    ys = simulate(v, 0.1, [vin])
     assert np.array_equal(ys[0], [1.0, 2.0]) and np.array_equal(ys[1], [3.0, 4.0])
+    assert_backends_agree(v, [(a,) for a in vin])
+    # the output handed out is a new array, never changed by the next update or by a reader
+    v.configure(0.1)
+    out, upd = v.kernels()
+    x = v.init(1)[0].tolist()
+    y0 = out(0.0, x, vin[0])
+    upd(0.0, x, vin[0])
+    assert np.array_equal(y0, [1.0, 2.0]) and x == [3.0, 4.0] and all(type(e) is float for e in x)
+    y1 = out(0.0, x, vin[1])
+    y1[0] = 99.0
+    assert x == [3.0, 4.0]
     with pytest.raises(ParameterError, match="UnitDelay: initial must be finite"):
         UnitDelay(initial=float("nan"))
 
@@ -321,10 +380,7 @@ def test_zero_order_hold():
     z = ZeroOrderHold(period=5, offset=2)
     assert (z.period, z.offset) == (5, 2) and z.is_stateless()
     assert simulate(z, 5e-3, [[1.0, 2.0]]) == [1.0, 2.0]
-    u = np.arange(3.0)
-    y = z.kernels(3)[0](0.0, None, u)
-    u[:] = 9.0
-    assert np.array_equal(y, [0.0, 1.0, 2.0])        # a copy: holding it is safe
+    assert simulate(z, 5e-3, [[1.0, 2.0]], "compiled") == [1.0, 2.0]
     with pytest.raises(ParameterError, match="ZeroOrderHold: offset must be < period, got 5 >= 5"):
         ZeroOrderHold(period=5, offset=5)
     with pytest.raises(ParameterError, match="ZeroOrderHold: period must be >= 1"):
@@ -406,11 +462,11 @@ def test_lti_blocks_with_one_system_share_its_discretization_and_others_do_not()
     a.configure(1e-3)
     b = LTI(sys={"tf": [[1.0], [1.0, 2.0, 1.0]]})
     b.configure(1e-3)
-    assert b.update is a.update and np.array_equal(b.Ad, a.Ad)
+    assert b.params() is a.params() and b.sysd is a.sysd and np.array_equal(b.Ad, a.Ad)
     for other, dt in ((LTI(sys={"tf": [[1.0], [1.0, 2.0, np.nextafter(1.0, 2.0)]]}), 1e-3),
                       (LTI(sys={"tf": [[1.0], [1.0, 2.0, 1.0]]}, method="tustin"), 1e-3),
                       (LTI(sys={"tf": [[1.0], [1.0, 2.0, 1.0]]}), 2e-3)):
         other.configure(dt)
-        assert other.update is not a.update
+        assert other.params() != a.params()
         ref = control.sample_system(other.sys, dt, method="bilinear" if other.method == "tustin" else "zoh")
         np.testing.assert_array_equal(other.Ad, np.asarray(ref.A))

@@ -1,4 +1,4 @@
-"""Nonlinear blocks against hand-written expressions; scalar kernels against array kernels, bit for bit."""
+"""Nonlinear blocks against hand-written expressions; their kernels interpreted against compiled, bit for bit."""
 
 from __future__ import annotations
 
@@ -11,26 +11,23 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from blocks.nonlinear import Abs, DeadZone, MinMax, Quantizer, RateLimiter, Saturation, Switch
-from sim.block import MemberStreams
 from sim.errors import ParameterError
+from sim.testing import bits, drive_block
 
 GRID = [-1e9, -7.5, -5.0, -1.0, -0.5, -0.25, -0.0, 0.0, 0.1, 0.5, 0.999, 1.0, 2.0, 5.0, 5.0000001, 1e12]
 floats = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 
 
 def both(block, *inputs):
-    """(scalar outputs, array output) for the same inputs; inputs are lists of equal length."""
-    block.configure(1e-3)
-    so, _ = block.kernels(1)
-    ao, _ = block.kernels(2)          # the ensemble kernel (any n > 1), here on len(inputs[0]) members
-    scal = [so(0.0, None, *vals) for vals in zip(*inputs)]
-    arr = ao(0.0, None, *[np.array(v, dtype=float) for v in inputs])
-    return scal, arr
+    """(interpreted outputs, compiled outputs) of a stateless block, one tick per entry; inputs are lists of equal
+    length, one per input port."""
+    ticks = list(zip(*inputs))
+    return drive_block(block, ticks)[0], drive_block(block, ticks, backend="compiled")[0]
 
 
-def assert_identical(scal, arr):
-    assert all(isinstance(v, float) for v in scal)
-    assert np.array_equal(np.array(scal), arr)
+def assert_identical(scal, comp):
+    assert all(type(v) is float for v in scal)
+    assert bits(scal) == bits(comp)
 
 
 def test_saturation():
@@ -93,11 +90,16 @@ def test_quantizer_property(us, interval):
         assert abs(j - round(j)) < 1e-6                 # on the grid
 
 
-def test_quantizer_passes_non_finite_through():
+def test_quantizer_passes_non_finite_through_and_keeps_huge_values():
     q = Quantizer(interval=0.1)
-    assert q.scalar_output(0.0, None, float("inf")) == float("inf")
-    assert math.isnan(q.scalar_output(0.0, None, float("nan")))
-    assert np.isinf(q.output(0.0, None, np.array([float("inf"), 0.0]))[0])
+    us = [float("inf"), float("-inf"), float("nan"), 0.0, 1e300, -3e17, 2.0 ** 60 + 0.25 * 2 ** 9]
+    scal, comp = both(q, us)
+    assert scal[:2] == [float("inf"), float("-inf")] and math.isnan(scal[2]) and scal[3] == 0.0
+    assert bits(scal) == bits(comp)
+    # |u/interval| >= 2**52 is an integer already: y = origin + interval*(u/interval), as the exact floor gives
+    assert scal[4:] == [0.1 * (u / 0.1) for u in us[4:]]
+    scal, comp = both(Quantizer(interval=1e-310), [1.0, -2.5])          # (u - origin)/interval overflows: u
+    assert scal == [1.0, -2.5] and bits(scal) == bits(comp)
 
 
 def test_quantizer_errors():
@@ -114,15 +116,8 @@ def test_dead_zone():
         DeadZone(lower=1, upper=0)
 
 
-def rate_limit_run(block, us, n=1):
-    block.configure(0.01)
-    x = block.init(n, MemberStreams(0, "r", range(n)))
-    out, upd = block.kernels(n)
-    ys = []
-    for u in us:
-        ys.append(out(0.0, x, u))
-        x = upd(0.0, x, u)
-    return ys
+def rate_limit_run(block, us, backend="interpreted"):
+    return drive_block(block, [(u,) for u in us], dt=0.01, backend=backend)[0]
 
 
 def test_rate_limiter_against_hand_loop():
@@ -136,16 +131,19 @@ def test_rate_limiter_against_hand_loop():
         prev = y
     assert ys == ref
     assert ys[:2] == [0.0, pytest.approx(0.2)] and ys[4] == pytest.approx(0.8) and ys[5] == pytest.approx(0.3)
-    # member k of an ensemble equals a single run
-    U = np.random.default_rng(0).normal(size=(50, 3))
-    ens = np.array(rate_limit_run(RateLimiter(rising=20.0, falling=-50.0, initial=0.1), list(U), n=3))
-    for k in range(3):
-        single = rate_limit_run(RateLimiter(rising=20.0, falling=-50.0, initial=0.1), [float(v) for v in U[:, k]])
-        assert np.array_equal(ens[:, k], single)
+    # the compiled kernels give the same bits, and so does the state the update leaves
+    U = [float(v) for v in np.random.default_rng(0).normal(size=200)]
+    b = RateLimiter(rising=20.0, falling=-50.0, initial=0.1)
+    assert b.state_names == ("y_prev",)
+    ys, x = drive_block(b, [(u,) for u in U], dt=0.01)
+    yc, xc = drive_block(b, [(u,) for u in U], dt=0.01, backend="compiled")
+    assert bits(ys) == bits(yc) and x.tobytes() == xc.tobytes() and x[0] == ys[-1]
 
 
 def test_rate_limiter_errors_and_unlimited():
-    assert rate_limit_run(RateLimiter(rising=float("inf"), falling=float("-inf")), [5.0, -5.0]) == [5.0, -5.0]
+    for backend in ("interpreted", "compiled"):
+        assert rate_limit_run(RateLimiter(rising=float("inf"), falling=float("-inf")), [5.0, -5.0],
+                              backend) == [5.0, -5.0]
     with pytest.raises(ParameterError, match=r"RateLimiter: falling must be <= 0 \(a negative slew rate"):
         RateLimiter(falling=2)
     with pytest.raises(ParameterError, match="RateLimiter: rising must be >= 0, got -1"):
@@ -165,7 +163,8 @@ def test_switch(criterion, passes):
     scal, arr = both(s, u1, cs, u2)
     assert scal == [a if passes(c) else b for a, c, b in zip(u1, cs, u2)]
     assert_identical(scal, arr)
-    assert s.scalar_output(0.0, None, 1.0, True, 2.0) == (1.0 if passes(1.0) else 2.0)   # a bool control
+    for backend in ("interpreted", "compiled"):                                           # a bool control
+        assert drive_block(s, [(1.0, True, 2.0)], backend=backend)[0] == [1.0 if passes(1.0) else 2.0]
 
 
 def test_switch_errors():
@@ -186,8 +185,20 @@ def test_abs_and_minmax():
     scal, arr = both(MinMax(function="max", n_inputs=3), a, b, c)
     assert scal == [max(x) for x in zip(a, b, c)]
     assert_identical(scal, arr)
+    for f, ref in (("min", min), ("max", max)):
+        for n, cols in ((1, [a]), (2, [a, b]), (4, [a, b, c, b])):          # the two-input kernel and *u
+            scal, arr = both(MinMax(function=f, n_inputs=n), *cols)
+            assert scal == [ref(x) for x in zip(*cols)]
+            assert_identical(scal, arr)
     with pytest.raises(ParameterError, match="MinMax: function must be one of 'min', 'max', got 'mean'"):
         MinMax(function="mean")
+
+
+def test_every_block_is_a_kernel_block():
+    for b in (Saturation(), Quantizer(), DeadZone(), Switch(), Abs(), MinMax()):
+        assert b.is_kernel_block() and b.is_stateless() and b.state_names == ()
+    r = RateLimiter()
+    assert r.is_kernel_block() and not r.is_stateless()
 
 
 def test_docstrings_document_parameters():

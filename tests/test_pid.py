@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings, strategies as st, HealthCheck
 
 from blocks.pid import PID
+from sim.testing import assert_backends_agree, drive_block
 from sim.errors import ParameterError
 
 TS = 1e-3
@@ -18,35 +19,28 @@ METHODS = ("forward_euler", "backward_euler", "trapezoidal")
 
 
 # ---------------------------------------------------------------------- helpers
-def run(pid, r, y, reset=None, track=None, ts=TS, with_output=True):
-    """Run the scalar kernels as the engine does: output, then update, every tick. Returns u as an array."""
+def run(pid, r, y, reset=None, track=None, ts=TS):
+    """Run the kernels as the engine does: output, then update, every tick. Returns u as an array, and x."""
     pid.configure(ts)
-    x = pid.init(1, None)
     n = len(y)
     r = [0.0] * n if r is None else [float(v) for v in r]
     reset = [False] * n if reset is None else [bool(v) for v in reset]
     track = [0.0] * n if track is None else [float(v) for v in track]
-    out = []
-    for k in range(n):
-        t = k * ts
-        args = (r[k], float(y[k]), reset[k], track[k])
-        if with_output:
-            out.append(pid.scalar_output(t, x, *args))
-        x = pid.scalar_update(t, x, *args)
+    out, x = drive_block(pid, list(zip(r, [float(v) for v in y], reset, track)), dt=ts)
     return np.array(out), x
 
 
-def run_ensemble(pid, R, Y, RESET, TRACK, ts=TS):
-    """Run the array kernels on inputs of shape (n, K) (a row may be replaced by a Python scalar per tick)."""
+def stepper(pid, ts=TS):
+    """(x, step) for driving the PID by hand: ``u = step(t, r, y, reset, track)`` runs output then update."""
     pid.configure(ts)
-    n, nk = Y.shape
-    x = pid.init(n, None)
-    out = np.empty((n, nk))
-    for k in range(nk):
-        args = (R[:, k].copy(), Y[:, k].copy(), RESET[:, k].copy(), TRACK[:, k].copy())
-        out[:, k] = pid.output(k * ts, x, *args)
-        x = pid.update(k * ts, x, *args)
-    return out, x
+    x = pid.init(1, None)[0].tolist()
+    out, upd = pid.kernels()
+
+    def step(t, *args):
+        u = out(t, x, *args)
+        upd(t, x, *args)
+        return u
+    return x, step
 
 
 def integ_tf(method, ts):
@@ -96,8 +90,7 @@ LINEAR_CASES = [(form, integ, filt) for form in ("parallel", "ideal") for integ 
 def test_reference_loop_numbers():
     """the reference loop 1: the closed loop with a ZOH plant reproduces the published samples."""
     pid = PID(kp=2, ki=1, kd=0.05, N=100)
-    pid.configure(TS)
-    x = pid.init(1, None)
+    x, step = stepper(pid)
     P = control.c2d(control.ss(control.tf([1], [1, 2, 1])), TS, "zoh")
     A, B, C = np.asarray(P.A), np.asarray(P.B).ravel(), np.asarray(P.C).ravel()
     xp = np.zeros(2)
@@ -105,8 +98,7 @@ def test_reference_loop_numbers():
     for k in range(10000):
         y = float(C @ xp)
         ys.append(y)
-        u = pid.scalar_output(k * TS, x, 1.0, y, False, 0.0)
-        x = pid.scalar_update(k * TS, x, 1.0, y, False, 0.0)
+        u = step(k * TS, 1.0, y, False, 0.0)
         xp = A @ xp + B * u
     assert ys[1] == pytest.approx(3.497667541e-06, rel=1e-9)
     assert ys[10] == pytest.approx(2.887189197e-04, rel=1e-9)
@@ -187,13 +179,11 @@ def test_infinite_N_is_no_filter():
 # ---------------------------------------------------------------------- anti-windup
 def first_order_plant_loop(pid, r, n, gain=4.0, reset0=True):
     """Closed loop with y+ = y + Ts*gain*u (a lead screw: position integrates the command)."""
-    pid.configure(TS)
-    x = pid.init(1, None)
+    x, step = stepper(pid)
     y, us, ys = 0.0, [], []
     for k in range(n):
         rs = reset0 and k == 0
-        u = pid.scalar_output(k * TS, x, r, y, rs, 0.0)
-        x = pid.scalar_update(k * TS, x, r, y, rs, 0.0)
+        u = step(k * TS, r, y, rs, 0.0)
         us.append(u)
         ys.append(y)
         y = y + TS * gain * u
@@ -434,55 +424,42 @@ def test_block_equals_documented_equations(p, seed):
     assert np.max(np.abs(u_blk - np.array(us))) < 1e-9 * scale
 
 
-# ---------------------------------------------------------------------- dual form
-@settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+# ---------------------------------------------------------------------- one source, two backends
+@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(p=config_st, seed=st.integers(0, 2**32 - 1))
-def test_scalar_and_ensemble_bit_identical(p, seed):
+def test_interpreted_and_compiled_bit_identical(p, seed):
+    """The kernels as Python (state a list of floats) and compiled by numba (state a float64 row) give the same
+    bits, outputs and final state, for every option: one compilation serves every configuration (params are data)."""
     rng = np.random.default_rng(seed)
-    n, nk = 4, 80
-    R = np.repeat(rng.normal(size=(n, 8)), 10, axis=1)
-    Y = rng.normal(scale=0.5, size=(n, nk))
-    RESET = rng.random((n, nk)) < 0.06
-    TRACK = rng.normal(size=(n, nk))
-    U, X = run_ensemble(PID(**p), R, Y, RESET, TRACK)
-    for m in range(n):
-        u, x = run(PID(**p), R[m], Y[m], RESET[m], TRACK[m])
-        assert np.array_equal(U[m], u), m
-        assert [X[i][m] for i in range(3)] == list(x[:3])
+    nk = 80
+    r = np.repeat(rng.normal(size=8), 10)
+    y = rng.normal(scale=0.5, size=nk)
+    reset = rng.random(nk) < 0.06
+    track = rng.normal(size=nk)
+    inputs = [(float(r[k]), float(y[k]), bool(reset[k]), float(track[k])) for k in range(nk)]
+    assert_backends_agree(PID(**p), inputs)
 
 
-def test_ensemble_accepts_scalar_defaults():
-    """The engine passes unconnected inputs as Python scalars (r=0.0, reset=False, track=0.0) in ensembles too."""
-    pid = PID(kp=1, ki=10, kd=0.05, lower=-1, upper=1, anti_windup="clamping", tracking=True)
-    pid.configure(TS)
-    rng = np.random.default_rng(0)
-    Y = rng.normal(size=(3, 50))
-    x = pid.init(3, None)
-    U = []
-    for k in range(50):
-        U.append(pid.output(k * TS, x, 0.0, Y[:, k], False, 0.0))
-        x = pid.update(k * TS, x, 0.0, Y[:, k], False, 0.0)
-        assert x[0].shape == (3,) and x[1].shape == (3,) and x[2].shape == (3,)
-    U = np.array(U).T
-    for m in range(3):
-        u, _ = run(PID(kp=1, ki=10, kd=0.05, lower=-1, upper=1, anti_windup="clamping", tracking=True), None, Y[m])
-        assert np.array_equal(U[m], u)
-
-
-def test_update_without_output_and_repeated_updates():
-    """update() does not rely on output() having run with the same inputs."""
+def test_output_leaves_the_state_proper_unchanged():
+    """output() writes only the scratch slots: calling it twice before the update changes nothing, and the update
+    after it advances once."""
     rng = np.random.default_rng(9)
     r, y = rng.normal(size=40), rng.normal(size=40)
-    kw = dict(kp=1, ki=20, kd=0.02, lower=-1, upper=1, anti_windup="back_calculation")
-    _, x_with = run(PID(**kw), r, y)
-    _, x_without = run(PID(**kw), r, y, with_output=False)
-    assert list(x_with[:3]) == list(x_without[:3])
-    pid = PID(kp=1, ki=20, kd=0)
+    pid = PID(kp=1, ki=20, kd=0.02, lower=-1, upper=1, anti_windup="back_calculation")
     pid.configure(TS)
-    x = pid.init(1, None)
-    pid.scalar_output(0.0, x, 1.0, 0.0, False, 0.0)
-    x = pid.scalar_update(0.0, x, 1.0, 0.0, False, 0.0)
-    x = pid.scalar_update(0.0, x, 1.0, 0.0, False, 0.0)      # a second update advances again
+    out, upd = pid.kernels()
+    x = pid.init(1, None)[0].tolist()
+    for k in range(40):
+        args = (float(r[k]), float(y[k]), False, 0.0)
+        before = x[:3]
+        u1 = out(k * TS, x, *args)
+        assert x[:3] == before
+        assert out(k * TS, x, *args) == u1
+        upd(k * TS, x, *args)
+    pid = PID(kp=1, ki=20, kd=0)
+    x, step = stepper(pid)
+    step(0.0, 1.0, 0.0, False, 0.0)
+    step(0.0, 1.0, 0.0, False, 0.0)
     assert x[0] == pytest.approx(2 * 20 * TS)
 
 
@@ -493,10 +470,8 @@ def test_kernels_and_contract():
     assert pid.inputs["y"].default is None and pid.inputs["reset"].dtype is bool
     assert pid.output_feedthrough("u") == ("r", "y", "reset", "track")
     assert not pid.is_stateless()
-    out, upd = pid.kernels(1)
-    assert out == pid.scalar_output and upd == pid.scalar_update
-    out, upd = pid.kernels(5)
-    assert out == pid.output and upd == pid.update
+    assert pid.is_kernel_block() and pid.state_names[:3] == ("x_I", "x_D", "u_prev")
+    assert pid.init(4, None).shape == (4, len(pid.state_names))
     docs = PID.parameter_docs()
     assert set(docs) == set(PID.parameters()), set(PID.parameters()) ^ set(docs)
 
@@ -537,6 +512,5 @@ def test_unstable_forward_euler_filter_rejected_at_configure():
 
 def test_run_before_configure_is_a_clear_error():
     pid = PID()
-    x = pid.init(1, None)
     with pytest.raises(ParameterError, match="configure"):
-        pid.scalar_output(0.0, x, 0.0, 0.0, False, 0.0)
+        pid.params()

@@ -1,5 +1,5 @@
 """Sources against hand-written expressions (integer tick arithmetic for the edges) and, for Noise, against the
-streams sim/block.py documents."""
+streams sim/block.py documents; every source's kernels on both backends, bit for bit."""
 
 from __future__ import annotations
 
@@ -10,36 +10,40 @@ import numpy as np
 import pytest
 
 from blocks.sources import Constant, Noise, Pulse, Ramp, Step
-from sim.block import MemberStreams
 from sim.errors import ParameterError
+from sim.testing import assert_backends_agree, drive_block
 
 
-def outputs(block, dt, K, n=1, seed=0, name="src", members=None):
-    block.configure(dt)
-    members = list(range(n)) if members is None else members
-    x = block.init(len(members), MemberStreams(seed, name, members))
-    out, upd = block.kernels(len(members))
-    ys = []
-    for k in range(K):
-        ys.append(out(k * dt, x))
-        if upd is not None:
-            x = upd(k * dt, x)
-    return ys
+def outputs(block, dt, K, seed=0, name="src", member=0):
+    """The block's outputs over K ticks (interpreted kernels), member ``member`` of block ``name``."""
+    block.name = name
+    return drive_block(block, [()] * K, dt, seed=seed, member=member)[0]
 
 
 def test_sources_have_no_inputs_and_no_feedthrough():
     for b in (Constant(), Constant(value=[1, 2]), Step(), Ramp(), Pulse(), Noise()):
         assert b.inputs == {} and b.outputs["y"].feedthrough == ()
         assert list(b.outputs) == ["y"]
+        assert b.is_kernel_block() and b.is_stateless() and b.state_names == ()
+
+
+def test_every_source_agrees_on_both_backends():
+    for b in (Constant(value=2.5), Constant(value=[1, 2, 3]), Step(step_time=0.0105, initial=-1.0, final=3.0),
+              Ramp(slope=2.0, start_time=0.005, initial=1.0), Pulse(amplitude=2.0, pulse_period=0.007, width=0.003,
+                                                                     delay=0.002, baseline=-0.5),
+              Noise(mean=0.2, std=0.3), Noise(mean=-1.0, std=2.0, kind="uniform")):
+        assert_backends_agree(b, [()] * 40, dt=1e-3, seed=4, member=2)
 
 
 def test_constant():
     assert outputs(Constant(value=2.5), 1e-3, 3) == [2.5, 2.5, 2.5]
     assert type(outputs(Constant(value=2), 1e-3, 1)[0]) is float
     v = Constant(value=[1, 2, 3])
-    assert v.outputs["y"].shape == (3,)
+    assert v.outputs["y"].shape == (3,) and v.constant_output
     y = outputs(v, 1e-3, 2)
-    assert np.array_equal(y[0], [1.0, 2.0, 3.0]) and not y[0].flags.writeable
+    assert np.array_equal(y[0], [1.0, 2.0, 3.0])
+    y[0][0] = 9.0                                   # a vector output is a new array: the parameter is untouched
+    assert np.array_equal(v.value, [1.0, 2.0, 3.0]) and not v.value.flags.writeable
     with pytest.raises(ParameterError, match="Constant: value must be finite, got nan"):
         Constant(value=float("nan"))
     with pytest.raises(ParameterError, match="Constant: value must be a number"):
@@ -75,6 +79,13 @@ def test_pulse_against_integer_tick_arithmetic(dt, per, width, delay):
     assert y == ref
 
 
+def test_pulse_phase_is_fmod():
+    # the kernel takes tau % period (numba compiles %, not math.fmod): for tau >= 0 they are the same number
+    rng = np.random.default_rng(3)
+    for tau, per in zip(rng.uniform(0, 1e4, 2000), rng.uniform(1e-3, 3, 2000)):
+        assert tau % per == math.fmod(tau, per)
+
+
 def test_pulse_duty_and_limits():
     dt = 0.01
     y = outputs(Pulse(pulse_period=0.1, duty=0.25), dt, 40)
@@ -90,25 +101,27 @@ def test_pulse_duty_and_limits():
 
 
 # ---------------------------------------------------------------------- Noise
-def test_noise_member_is_the_same_in_any_ensemble():
-    K = 2500                                  # more than two chunks of 1024
-    ens = np.array(outputs(Noise(mean=1.0, std=0.3), 1e-3, K, n=5, seed=11, name="noise"))
-    assert ens.shape == (K, 5)
-    for k in range(5):
-        alone = outputs(Noise(mean=1.0, std=0.3), 1e-3, K, seed=11, name="noise", members=[k])
-        assert all(type(v) is float for v in alone)
-        assert np.array_equal(np.array(alone), ens[:, k]), k
-    # members differ from each other
-    assert not np.array_equal(ens[:, 0], ens[:, 1])
+def _stream(seed, name, member):
+    """Member ``member``'s generator of block ``name`` (sim/block.py: SeedSequence(seed, (crc32(name), k)))."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(zlib.crc32(name.encode()),
+                                                                                         member))))
 
 
-def test_noise_follows_the_documented_stream():
-    # sim/block.py: member k of block `name` draws from SeedSequence(seed, spawn_key=(crc32(name), k))
-    seed, name, K = 3, "sensor.noise", 3000
-    y = np.array(outputs(Noise(mean=0.2, std=0.05), 1e-3, K, seed=seed, name=name, members=[4]))
-    g = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(zlib.crc32(name.encode()), 4))))
-    ref = 0.2 + g.standard_normal(K) * 0.05
-    np.testing.assert_allclose(y, ref, rtol=0, atol=1e-15)
+def test_noise_draws_one_number_per_tick():
+    g, u = Noise(), Noise(kind="uniform")
+    assert (g.draws_per_tick, g.draw_kind) == (1, "normal") and (u.draws_per_tick, u.draw_kind) == (1, "uniform")
+
+
+def test_noise_kernels_give_the_old_formulas_bits():
+    # gaussian: mean + std*w; uniform: numpy's Generator.uniform(-a, a) = -a + (a - -a)*v, plus the mean
+    K, seed, name = 3000, 3, "sensor.noise"
+    y = outputs(Noise(mean=0.2, std=0.05), 1e-3, K, seed=seed, name=name, member=4)
+    assert all(type(v) is float for v in y)
+    y = np.array(y)
+    assert y.tobytes() == (0.2 + _stream(seed, name, 4).standard_normal(K) * 0.05).tobytes()
+    y = np.array(outputs(Noise(mean=-0.4, std=0.7, kind="uniform"), 1e-3, K, seed=seed, name=name, member=1))
+    a = math.sqrt(3.0) * 0.7
+    assert y.tobytes() == (-0.4 + _stream(seed, name, 1).uniform(-a, a, K)).tobytes()
 
 
 @pytest.mark.parametrize("kind", ["gaussian", "uniform"])
@@ -121,19 +134,7 @@ def test_noise_statistics(kind):
     if kind == "uniform":
         half = math.sqrt(3) * std
         assert y.min() >= mean - half and y.max() <= mean + half
-    ens = np.array(outputs(Noise(mean=mean, std=std, kind=kind), 1e-3, 300, n=4, seed=5))
-    alone = np.array(outputs(Noise(mean=mean, std=std, kind=kind), 1e-3, 300, seed=5, members=[2]))
-    assert np.array_equal(ens[:, 2], alone)
-
-
-def test_noise_output_is_pure_and_ensemble_is_an_array():
-    b = Noise(std=1.0)
-    b.configure(1e-3)
-    x = b.init(3, MemberStreams(0, "n", range(3)))
-    y1, y2 = b.output(0.0, x), b.output(0.0, x)
-    assert y1.shape == (3,) and np.array_equal(y1, y2)      # output does not draw; update does
-    assert not np.array_equal(b.output(0.0, b.update(0.0, x)), y1)
-    assert outputs(Noise(mean=2.0, std=0.0), 1e-3, 5) == [2.0] * 5
+    assert outputs(Noise(mean=2.0, std=0.0, kind=kind), 1e-3, 5) == [2.0] * 5
 
 
 def test_noise_parameter_errors():
@@ -149,15 +150,22 @@ def test_noise_in_the_engine_member_alone_equals_member_in_ensemble():
     from blocks.linear import LTI
     d = Diagram("noisy", dt=1e-3, duration=1.5, seed=9)
     d.add("w", Noise(std=0.1))
+    d.add("v", Noise(mean=1.0, std=0.3, kind="uniform"))
     d.add("p", LTI(sys={"tf": [[1], [0.05, 1]]}))
     d.add("s", Step(step_time=0.5))
     d.connect("w.y", "p.u")
-    ens = engine.run(d, ensemble=4, log=["w.y", "p.y", "s.y"])
+    ens = engine.run(d, ensemble=4, log=["w.y", "v.y", "p.y", "s.y"])
     assert ens["p.y"].shape == (4, 1500)
     for k in range(4):
-        alone = engine.run(d, members=[k], log=["w.y", "p.y"])
-        assert np.array_equal(alone["w.y"], ens["w.y"][k]) and np.array_equal(alone["p.y"], ens["p.y"][k])
-    assert np.array_equal(ens["s.y"], np.tile((np.arange(1500) >= 500).astype(float), (4, 1)))  # float broadcast
+        alone = engine.run(d, members=[k], log=["w.y", "v.y", "p.y"])
+        for s in ("w.y", "v.y", "p.y"):
+            assert np.array_equal(alone[s], ens[s][k]), (s, k)
+        # the engine's draws are the documented stream, tick k = draw k
+        assert ens["w.y"][k].tobytes() == (0.0 + 0.1 * _stream(9, "w", k).standard_normal(1500)).tobytes()
+        a = math.sqrt(3.0) * 0.3
+        assert ens["v.y"][k].tobytes() == (1.0 + _stream(9, "v", k).uniform(-a, a, 1500)).tobytes()
+    assert not np.array_equal(ens["w.y"][0], ens["w.y"][1])       # members differ from each other
+    assert np.array_equal(ens["s.y"], np.tile((np.arange(1500) >= 500).astype(float), (4, 1)))
 
 
 def test_docstrings_document_parameters_and_module_exports_blocks():

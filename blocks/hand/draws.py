@@ -7,7 +7,10 @@ run below every training run of the contact model, which then flags a finger tha
 
 Streams (all from the member's own stream, so member k alone is bit-identical to member k of an ensemble): per
 member one ``init`` stream for the per-run draws, one per finger for the per-bend lock draws, one for the per-tick
-load-cell noise.
+load-cell noise (children 0-4 of the member's seed sequence). The kernels cannot draw: the per-bend draws of the
+first ``REBENDS`` re-bends of each finger are made at init (the same values, in the same order, that drawing at
+each re-bend gives: each finger's lock stream serves only them), and the per-tick noise comes in as the block's
+``w`` (``HandPlant.draw_generators`` names the noise stream).
 """
 
 from __future__ import annotations
@@ -17,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["TRUNC_SIGMA", "truncated_normals", "member_streams", "per_run_draws", "per_bend_draws"]
+__all__ = ["TRUNC_SIGMA", "truncated_normals", "member_streams", "noise_generator", "per_run_draws",
+           "per_bend_draws", "rebend_draws"]
 
 #: every per-run Gaussian draw without its own bound is truncated at +- this many standard deviations
 TRUNC_SIGMA = 3.0
@@ -30,13 +34,22 @@ class Streams:
     noise: np.random.Generator
 
 
+def _child(g: np.random.Generator, k: int) -> np.random.Generator:
+    """Child ``k`` of a generator's seed sequence: what the first ``g.spawn(n)`` gives as its k-th generator, but
+    without spawning (so it does not depend on how often the member's streams were spawned before)."""
+    ss = g.bit_generator.seed_seq
+    child = np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (k,), pool_size=ss.pool_size)
+    return np.random.Generator(type(g.bit_generator)(child))
+
+
 def member_streams(rng) -> list:
-    """Per member: the init, lock (one per finger) and noise streams, spawned from the member's stream."""
-    out = []
-    for g in rng.generators:
-        st = g.spawn(5)
-        out.append(Streams(st[0], [st[1], st[2], st[3]], st[4]))
-    return out
+    """Per member: the init, lock (one per finger) and noise streams, children 0-4 of the member's stream."""
+    return [Streams(_child(g, 0), [_child(g, 1), _child(g, 2), _child(g, 3)], _child(g, 4)) for g in rng.generators]
+
+
+def noise_generator(g: np.random.Generator) -> np.random.Generator:
+    """The per-tick load-cell noise stream of the member whose stream is ``g``."""
+    return _child(g, 4)
 
 
 def _bound(clip: float, sd: float) -> float:
@@ -96,3 +109,28 @@ def per_bend_draws(p, finger: int, gens: list):
     if p.deterministic:
         z[:] = 0.0
     return p.lock_mean[finger] + p.lock_sd * z[:, 0], p.lock_step[finger] * (1.0 + p.lock_step_sd * z[:, 1])
+
+
+def rebend_draws(p, finger: int, gen: np.random.Generator, count: int):
+    """The lock positions and lock steps of ``finger``'s (0-based) next ``count`` bends, from its lock stream
+    ``gen``: the values :func:`per_bend_draws` gives when called once per bend (the same normals, consumed in
+    the same order: each bend draws two, then redraws the out-of-range ones in order until both are in range)."""
+    bounds = (_bound(p.lock_clip, p.lock_sd), _bound(p.lock_step_clip, p.lock_step_sd))
+    buf = gen.standard_normal(2 * count + 16).tolist()
+    pos = 0
+    sL, lockf = [], []
+    for _ in range(count):
+        z = [0.0, 0.0]
+        todo = [0, 1]
+        while todo:
+            if pos + len(todo) > len(buf):
+                buf += gen.standard_normal(64).tolist()
+            for j in todo:
+                z[j] = buf[pos]
+                pos += 1
+            todo = [j for j in (0, 1) if abs(z[j]) > bounds[j]]
+        if p.deterministic:
+            z = [0.0, 0.0]
+        sL.append(p.lock_mean[finger] + p.lock_sd * z[0])
+        lockf.append(p.lock_step[finger] * (1.0 + p.lock_step_sd * z[1]))
+    return sL, lockf

@@ -1,27 +1,14 @@
-"""The plant's physics, written once: kinematics, the sub-stepped dynamics, the contact forces and the sensors.
+"""The plant's physics, written once: kinematics, the sub-stepped dynamics, the contact forces, the sensors.
 
-This is the single description of the equations of docs/model.md. ``codegen.py`` compiles each section into a
-scalar kernel (single runs, Python floats) and an ensemble kernel (numpy arrays, one value per member); see there
-for the conventions (``for i in FINGERS`` unrolled, ``x[i]`` -> ``x_i``, upper-case names are constants and flags,
-``WHERE``/``WHEN`` select per member). Units inside: mm, N, s, rad; N mm for torques.
-
-Named groups (the state layout, see ``state.py``): ``q`` the dynamic state, ``d`` the per-run and per-bend draws,
-``kin`` the kinematic map at the current state, ``inp`` one control step's inputs, ``sense`` the contact forces at
-the current state, ``noise`` the load cell's per-tick noise.
+This is the single description of the equations of docs/model.md. ``codegen.py`` rewrites each section into one
+scalar kernel function over one member's state (see there for the conventions: ``for i in FINGERS`` unrolled,
+``x[i]`` -> ``x_i``, upper-case names are the params fields, ``WHERE``/``WHEN`` select). Units inside: mm, N, s,
+rad; N mm for torques. The state groups (``q``, ``d``, ``kin``, ``sense``, ...) are laid out in ``state.py``.
 """
 
 from __future__ import annotations
 
-from .codegen import Section
-
-Q = ["s[*]", "v[*]", "phi[r]", "w[r]", "xo", "yo", "vxo", "vyo", "th", "om", "zo", "vz", "xit[*]", "xiz[*]",
-     "sup", "dropped", "zlift"]
-D = ["sL[*]", "lockf[*]", "ggain[*]", "o_run[*]", "s_home[*]", "vib_w", "vib_ph[*]", "dirx", "diry", "zc0", "pang"]
-KIN = ["r[*]", "z[*]", "drds[*]", "dzds[*]", "Fgrav[*]", "lam[*]", "smax[*]", "hx[*]", "hy[*]", "dhx[*]",
-       "dhy[*]", "X[*]", "Y[*]"]
-INP = ["u[*]", "ur[r]", "tch[*]", "fex", "fey"]
-SENSE = ["fn[*]", "fh[*]", "Fzo[*]", "tc[*]"]
-NOISE = ["white[*]", "drift[*]", "vib[*]"]
+from .codegen import Section, expand
 
 # ---------------------------------------------------------------------------------------------- kinematics
 # Finger chain in its bending plane: q1 = K1 smin(s, s_L), q12 = q1 + K2 (s - smin) with the softplus smooth
@@ -29,16 +16,16 @@ NOISE = ["white[*]", "drift[*]", "vib[*]"]
 # and its slope, the logistic sigmoid, from the same exponential); r = L1 sin q1 + L2 sin q12, z = L1 cos q1 +
 # L2 cos q12 (depth below the palm; cos x = sin(x + pi/2)); gravity on the screw by virtual work F_grav =
 # GA sin(q1) dq1/ds + GC sin(q12) dq12/ds; the lock engagement lam = (1 + tanh((s - s_L)/w_L))/2 =
-# 1 - 1/(1 + exp(2 (s - s_L)/w_L)); headings h_i(phi) and dh_i/dphi; fingertip X_i = B_i + r_i h_i.
-# Three numpy calls in all (numpy, not the math module, so both kernels give the same bits).
-KINEMATICS = Section("kinematics", {"q": Q, "d": D, "kin": KIN}, """
+# 1 - 1/(1 + exp(2 (s - s_L)/w_L)); headings h_i(phi) and dh_i/dphi (only when the joints moved: ROT, else the
+# previous ones stand); fingertip X_i = B_i + r_i h_i.
+KINEMATICS = Section("hand_kinematics", """
 for i in FINGERS:
     t[i] = (sL[i] - s[i]) * INV_WS
     at[i] = -ABS(t[i])
     g2[i] = (s[i] - sL[i]) * INV_WL2
-e[ALL], eg[ALL] = EXP(at[ALL], g2[ALL])
-l1p[ALL] = LOG1P(e[ALL])
-for i in FINGERS:
+    e[i] = EXP(at[i])
+    eg[i] = EXPC(g2[i])
+    l1p[i] = LOG1P(e[i])
     sp[i] = MAX(t[i], 0.0) + l1p[i]
     smin[i] = sL[i] - WS * sp[i]
     sig[i] = WHERE(t[i] >= 0.0, 1.0 / (1.0 + e[i]), e[i] / (1.0 + e[i]))
@@ -48,30 +35,35 @@ for i in FINGERS:
     q12[i] = q1[i] + K2 * smax[i]
     dq1[i] = K1 * sig[i]
     dq12[i] = K2 + (K1 - K2) * sig[i]
-    q1c[i] = q1[i] + HALF_PI
-    q12c[i] = q12[i] + HALF_PI
-if ROT:
-    for m, i in ROTS:
-        phic[m] = phi[m] + HALF_PI
-    s1[ALL], s12[ALL], sph[ROT], c1[ALL], c12[ALL], cph[ROT] = SIN(q1[ALL], q12[ALL], phi[ROT], q1c[ALL],
-                                                                  q12c[ALL], phic[ROT])
-else:
-    s1[ALL], s12[ALL], c1[ALL], c12[ALL] = SIN(q1[ALL], q12[ALL], q1c[ALL], q12c[ALL])
-for i in FINGERS:
+    s1[i] = SIN(q1[i])
+    s12[i] = SIN(q12[i])
+    c1[i] = SIN(q1[i] + HALF_PI)
+    c12[i] = SIN(q12[i] + HALF_PI)
     r[i] = L1[i] * s1[i] + L2[i] * s12[i]
     z[i] = L1[i] * c1[i] + L2[i] * c12[i]
     drds[i] = L1[i] * c1[i] * dq1[i] + L2[i] * c12[i] * dq12[i]
     dzds[i] = -(L1[i] * s1[i] * dq1[i] + L2[i] * s12[i] * dq12[i])
     Fgrav[i] = GA[i] * s1[i] * dq1[i] + GC * s12[i] * dq12[i]
-if ROT:                    # the headings change only with the joint angles: else the previous ones stand
-    hx[ALL] = FINGERWISE(sph[0], 0.0, -sph[1])
-    hy[ALL] = FINGERWISE(-cph[0], 1.0, -cph[1])
-    dhx[ALL] = FINGERWISE(cph[0], 0.0, -cph[1])
-    dhy[ALL] = FINGERWISE(sph[0], 0.0, sph[1])
+if ROT:
+    for m, i in ROTS:
+        sph[m] = SIN(phi[m])
+        cph[m] = SIN(phi[m] + HALF_PI)
+    hx[0] = sph[0]
+    hx[1] = 0.0
+    hx[2] = -sph[1]
+    hy[0] = -cph[0]
+    hy[1] = 1.0
+    hy[2] = -cph[1]
+    dhx[0] = cph[0]
+    dhx[1] = 0.0
+    dhx[2] = -cph[1]
+    dhy[0] = sph[0]
+    dhy[1] = 0.0
+    dhy[2] = sph[1]
 for i in FINGERS:
     X[i] = BX[i] + r[i] * hx[i]
     Y[i] = BY[i] + r[i] * hy[i]
-""", KIN)
+""", reads=("q", "d", "kin"), writes=("kin",), args=("ROT",))
 
 # ---------------------------------------------------------------------------------------------- contact
 # Per fingertip (centre (PX, PY) at depth PZ, velocity (VX, VY, VZ)) against the cylinder (centre (xo, yo), depth
@@ -79,7 +71,10 @@ for i in FINGERS:
 # tip's depth lies within the cylinder's height; normal force fn = max(0, k_c delta + c_c d(delta)/dt); bristle
 # friction (tangential t = (-ny, nx) and vertical) f = k_t xi + c_t v_rel, scaled back into the cone |f| <= mu fn,
 # the bristle integrating the relative velocity; Fp = force on the object in the plane, Fzo its vertical part.
-CONTACT = """
+_CONTACT_IN = ["PX[*]", "PY[*]", "PZ[*]", "VX[*]", "VY[*]", "VZ[*]", "xo", "yo", "zo", "vxo", "vyo", "om", "vz", "zc0",
+               "xit[*]", "xiz[*]"]
+_CONTACT_OUT = ["tc[*]", "fn[*]", "ft[*]", "xit_n[*]", "xiz_n[*]", "Fpx[*]", "Fpy[*]", "Fzo[*]"]
+CONTACT = Section("hand_contact", """
 zc = zc0 + zo
 for i in FINGERS:
     ddx[i] = xo - PX[i]
@@ -115,11 +110,24 @@ for i in FINGERS:
         Fpx[i] = 0.0
         Fpy[i] = 0.0
         Fzo[i] = 0.0
-"""
+""", signature=("p", *expand(_CONTACT_IN)), returns=_CONTACT_OUT)
+
+
+def _call(section: Section, inputs: list, outputs: list) -> str:
+    """A line of the description that calls another section's function: ``outputs = name(p, inputs)``."""
+    def sub(names):
+        return [f"{nm[:-3]}[{k}]" if nm.endswith("[*]") else nm for nm in names for k in
+                ((0, 1, 2) if nm.endswith("[*]") else (None,))]
+    return f"{', '.join(sub(outputs))} = {section.name}(p, {', '.join(sub(inputs))})"
+
+
+CONTACT_CALL = _call(CONTACT, _CONTACT_IN, _CONTACT_OUT)
 
 # the fingertips' velocities at the current state (screw and rotation joint along the step's Jacobians)
 _TIP_VELOCITY = """
-wf[ALL] = FINGERWISE(w[0], 0.0, w[1])
+wf[0] = w[0]
+wf[1] = 0.0
+wf[2] = w[1]
 for i in FINGERS:
     dv[i] = drds[i] * v[i]
     cw[i] = r[i] * wf[i]
@@ -127,6 +135,11 @@ for i in FINGERS:
     VY[i] = dv[i] * hy[i] + cw[i] * dhy[i]
     VZ[i] = dzds[i] * v[i]
 """
+
+
+def _indent(text: str, by: str) -> str:
+    return "\n".join(by + line if line else line for line in text.strip("\n").splitlines())
+
 
 # ---------------------------------------------------------------------------------------------- one control step
 # Inputs are held over the step; the kinematic map (kin) is the one at the step's start and the fingertips move
@@ -138,7 +151,9 @@ for i in FINGERS:
 #   self-lock option Karnopp friction mu_r |tau_c| + T_c0 against it, solved like the screw's;
 # - object: semi-implicit Euler of (x, y, theta, z) under the contact, external and weight forces; a support (or
 #   the floor) carries it while it rests, with implicit Coulomb friction mu N in the plane and mu N 2R/3 about z.
-STEP = Section("step", {"q": Q, "d": D, "kin": KIN, "inp": INP}, """
+# CONTACT (a fingertip may touch during the step), ROT (a joint may move) and OBJ (the object may move) skip what
+# cannot change; the tick logic (plant.py) decides them.
+STEP = Section("hand_step", """
 for i in FINGERS:
     s0[i] = s[i]
     GU[i] = GF * MIN(MAX(u[i], -UMAX), UMAX)
@@ -155,23 +170,25 @@ if ROT:
         tcm[m] = 0.0
 for _ in range(NSUB):
     if CONTACT:
-        dph[ALL] = FINGERWISE(phi[0] - phi0[0], 0.0, phi[1] - phi0[1])
+        dph[0] = phi[0] - phi0[0]
+        dph[1] = 0.0
+        dph[2] = phi[1] - phi0[1]
         for i in FINGERS:
             ds[i] = (s[i] - s0[i]) * drds[i]
             cr[i] = dph[i] * r[i]
             PX[i] = (X[i] + ds[i] * hx[i]) + cr[i] * dhx[i]
             PY[i] = (Y[i] + ds[i] * hy[i]) + cr[i] * dhy[i]
             PZ[i] = z[i] + (s[i] - s0[i]) * dzds[i]
-        TIP_VELOCITY
-        CONTACT_FORCES
+TIP_VELOCITY
+CONTACT_FORCES
         for i in FINGERS:
             Fl[i] = F0[i] + (drds[i] * (Fpx[i] * hx[i] + Fpy[i] * hy[i]) + dzds[i] * Fzo[i])
             cc[i] = WHERE(tc[i], GU[i] - Fl[i], cc0[i])
             Fm[i] = WHERE(tc[i], MU_SL * ABS(Fl[i]) + FC0, Fm0[i])
             tcf[i] = WHERE(tc[i], -(r[i] * (Fpx[i] * dhx[i] + Fpy[i] * dhy[i])), 0.0)
     for i in FINGERS:
-        p[i] = A_S * v[i] + cc[i]
-        v[i] = COPYSIGN(MAX(ABS(p[i]) - Fm[i], 0.0), p[i]) * INV_S
+        pm[i] = A_S * v[i] + cc[i]
+        v[i] = COPYSIGN(MAX(ABS(pm[i]) - Fm[i], 0.0), pm[i]) * INV_S
         s[i] = s[i] + H * v[i]
         v[i] = WHERE(s[i] < 0.0, MAX(v[i], 0.0), WHERE(s[i] > STROKE, MIN(v[i], 0.0), v[i]))
         s[i] = WHERE(s[i] < 0.0, 0.0, WHERE(s[i] > STROKE, STROKE, s[i]))
@@ -222,21 +239,25 @@ for _ in range(NSUB):
         xo = xo + H * vxo
         yo = yo + H * vyo
         th = th + H * om
-""".replace("TIP_VELOCITY", "\n        ".join(_TIP_VELOCITY.strip().splitlines()))
-    .replace("CONTACT_FORCES", "\n        ".join(CONTACT.strip().splitlines())), Q)
+""".replace("TIP_VELOCITY", _indent(_TIP_VELOCITY, " " * 8)).replace("CONTACT_FORCES", " " * 8 + CONTACT_CALL),
+    reads=("q", "d", "kin"), writes=("q",),
+    args=("CONTACT", "ROT", "OBJ", "u_0", "u_1", "u_2", "ur_0", "ur_1", "tch_0", "tch_1", "tch_2", "fex", "fey"))
 
 # ---------------------------------------------------------------------------------------------- forces at a state
 # The contact forces at the current state (end of a step), for the sensors and the ground truth: fn, the force
-# opposing each tip's motion fh = -F_on_finger . h = Fp . h, the vertical force Fzo, and touching.
-SENSE_FORCES = Section("sense", {"q": Q, "d": D, "kin": KIN}, (_TIP_VELOCITY + """
+# opposing each tip's motion fh = -F_on_finger . h = Fp . h, the vertical force Fzo, and touching; then the
+# dropped flag, latched once the object is unsupported and untouched.
+SENSE = Section("hand_sense", _TIP_VELOCITY + """
 for i in FINGERS:
     PX[i] = X[i]
     PY[i] = Y[i]
     PZ[i] = z[i]
-""" + CONTACT + """
+""" + CONTACT_CALL + """
 for i in FINGERS:
     fh[i] = Fpx[i] * hx[i] + Fpy[i] * hy[i]
-"""), SENSE)
+untouched = not ((tc[0] or tc[1]) or tc[2])
+dropped = dropped or ((not sup) and untouched)
+""", reads=("q", "d", "kin"), writes=("sense", "dropped"))
 
 # ---------------------------------------------------------------------------------------------- contact possible?
 # A bound on how far any fingertip can approach the cylinder during the next step, from the geometry: the tip
@@ -244,7 +265,7 @@ for i in FINGERS:
 # stays within max(|v|, G_F u_max/B_emf) and the joint speed within max(|w|, k_r u_r,max/b_r) (friction and the
 # self-lock only slow them; the load alone never drives a self-locking screw), and the object moves at most
 # |v_o| + dt |F_ext|/m_o in the plane. No contact is possible if every gap exceeds the travel.
-POSSIBLE = Section("possible", {"q": Q, "kin": KIN, "inp": INP}, """
+POSSIBLE = Section("hand_possible", """
 vmax = MAX(MAX(MAX(ABS(v[0]), ABS(v[1])), ABS(v[2])), VTERM)
 wmax = MAX(MAX(ABS(w[0]), ABS(w[1])), WTERM)
 reach = DT * (JR_MAX * vmax + RMAX * wmax + SQRT(vxo * vxo + vyo * vyo) + DT * SQRT(fex * fex + fey * fey) * INV_M)
@@ -254,15 +275,32 @@ for i in FINGERS:
     ddy[i] = yo - Y[i]
     near[i] = ddx[i] * ddx[i] + ddy[i] * ddy[i] < gap * gap
 pos = (near[0] or near[1]) or near[2]
-""", ["pos"])
+""", reads=("q", "kin"), args=("fex", "fey"), returns=["pos"])
 
 # ---------------------------------------------------------------------------------------------- sensors
+# The load cell's noise at this tick: white n = noise_sd wd[0:3] and the drift random walk d(t), whose increments
+# drift_step wd[3:6] are summed NOISE_CHUNK ticks at a time onto the drift at the chunk's start (nbase + ncsum; the
+# running sum within the chunk is ncsum; nrow the tick's row in its chunk); wd are the tick's N(0, 1) draws
+# (HandPlant.draws_per_tick), unused in deterministic mode. Vibration a_v sin(w_v t + ph_i).
 # L_true = g_i F_grav + lam (dL_lock + k_sp smax) + b_L v + split (dr/ds F_tip + dz/ds Fz), split = k_pre (1 - lam)
 # + k_post lam; L = Q_resL(sat(L_true + o_run + drift + white + vibration, +-L_range)); E = Q_resE(s - s_home);
 # A = Q_resA(phi in deg). F_tip = Fp.h + the touch force. The push's drawn direction (pang, deg from +y) is passed
 # through as ground truth.
-OUTPUTS = Section("outputs", {"q": Q, "d": D, "kin": KIN, "sense": SENSE, "noise": NOISE, "tch": ["tch[*]"]}, """
+NOISE = """
 for i in FINGERS:
+    white[i] = NOISE_SD * WHERE(DETERMINISTIC, 0.0, wd[i])
+    dinc[i] = DRIFT_STEP * WHERE(DETERMINISTIC, 0.0, wd[i + 3])
+    if nrow == 0.0:
+        base[i] = nbase[i] + ncsum[i]
+        csum[i] = dinc[i]
+    else:
+        base[i] = nbase[i]
+        csum[i] = ncsum[i] + dinc[i]
+"""
+OUTPUTS = Section("hand_output", NOISE + """
+for i in FINGERS:
+    drift[i] = base[i] + csum[i]
+    vib[i] = WHERE(A_V != 0.0, A_V * SIN(vib_w * t + vib_ph[i]), 0.0)
     eq[i] = (s[i] - s_home[i]) * INV_RES_E
     E[i] = RINT(eq[i]) * RES_E
     Lgrav[i] = ggain[i] * Fgrav[i]
@@ -275,14 +313,25 @@ for i in FINGERS:
     Lt[i] = (((Lgrav[i] + Llock[i]) + Ldrag[i]) + Lcontact[i]) + Lnoise[i]
     lq[i] = MIN(MAX(Lt[i], -L_RANGE), L_RANGE) * INV_RES_L
     L[i] = RINT(lq[i]) * RES_L
+    tip[i] = ARRAY(X[i], Y[i], z[i])
 for m, i in ROTS:
     phid[m] = phi[m] * INV_DEG
     aq[m] = phid[m] * INV_RES_A
     A[m] = RINT(aq[m]) * RES_A
-thd = th * INV_DEG
+pose = ARRAY(xo, yo, zo, th * INV_DEG)
 slip = WHERE(zlift != zlift, 0.0, zo - zlift)
-""", ["E[*]", "L[*]", "A[r]", "s[*]", "v[*]", "sL[*]", "lam[*]", "fn[*]", "Ftip[*]", "Lgrav[*]", "Llock[*]",
-      "Ldrag[*]", "Lcontact[*]", "Lnoise[*]", "phid[r]", "X[*]", "Y[*]", "z[*]", "xo", "yo", "zo", "thd", "slip",
-      "dropped", "tc[*]", "lockf[*]", "pang"])
+""", reads=("q", "d", "kin", "sense", "tch", "noise"),
+    raw=("wd",), signature=("t", "x", "p", "wd", "u1", "u2", "u3", "ur1", "ur3", "Fx", "Fy", "touch1", "touch2", "touch3", "lift"),
+    returns=["E[*]", "L[*]", "A[r]", "s[*]", "v[*]", "sL[*]", "lam[*]", "fn[*]", "Ftip[*]", "Lgrav[*]", "Llock[*]",
+             "Ldrag[*]", "Lcontact[*]", "Lnoise[*]", "phid[r]", "tip[*]", "pose", "slip", "dropped", "tc[*]",
+             "lockf[*]", "pang"])
 
-SECTIONS = {sec.name: sec for sec in (KINEMATICS, STEP, SENSE_FORCES, POSSIBLE, OUTPUTS)}
+#: the noise of a tick as the update commits it (the same statements as the output's)
+NOISE_ADVANCE = Section("hand_noise", NOISE + """
+nrow = WHERE(nrow < NOISE_CHUNK - 1.0, nrow + 1.0, 0.0)
+for i in FINGERS:
+    nbase[i] = base[i]
+    ncsum[i] = csum[i]
+""", reads=("noise",), writes=("noise",), args=("wd",), raw=("wd",))
+
+SECTIONS = (KINEMATICS, CONTACT, STEP, SENSE, POSSIBLE, OUTPUTS, NOISE_ADVANCE)

@@ -1,27 +1,36 @@
-"""The HandPlant block: ports, parameters, random draws and the tick logic around the generated physics kernels."""
+"""The HandPlant block: ports, parameters, random draws and the tick logic around the generated physics kernels.
+
+The output kernel (``hand_output``) and the physics helpers the update calls (``hand_kinematics``, ``hand_step``,
+``hand_sense``, ``hand_possible``, ``hand_noise``) are generated from ``physics.py`` (once per process, on the
+first HandPlant); the update kernel ``hand_update`` (the tick logic: touches, the push, the support, which parts
+of the step can change, bends) is written here. All of them are scalar code over one member's state, in the
+subset numba compiles, with every number read from ``params()``.
+"""
 
 from __future__ import annotations
 
 import inspect
 import math
+from collections import namedtuple
 
 import numpy as np
 
-from sim.block import Block, Port
+from sim.block import Block, Port, kernel_function
 from sim.errors import ParameterError
 
 from . import physics
-from .codegen import _fw, compile_kernel, generate
-from .draws import member_streams, per_bend_draws, per_run_draws
+from .codegen import compile_functions, generate, param_names, transform, unparse
+from .draws import member_streams, noise_generator, per_run_draws, rebend_draws
 from .kinematics import FINGER_BASES
 from .params import HandParams, parameters_doc, parse, signature_defaults
-from .state import LAYOUTS, HandState
+from .state import LAYOUT, REBENDS, TOUCH0, layout_for
 
 __all__ = ["HandPlant"]
 
 G = 9.81                                    # m/s^2
 DEG = math.pi / 180.0
-CHUNK = 1000                                # ticks of load-cell noise drawn at a time
+#: ticks of load-cell drift summed onto the drift at a chunk's start (the chunked random walk of docs/model.md)
+NOISE_CHUNK = 1000
 
 #: ground-truth per-finger ports, in output order (name, unit, doc)
 _TRUTH3 = (
@@ -68,395 +77,11 @@ def _outputs() -> dict:
     return out
 
 
-_N_PLAIN = 8 + 3 * len(_TRUTH3) + 2         # scalar outputs before the fingertip vectors
 
-
-class _Ops:
-    """The few per-member operations of the tick logic, for floats (single run) or arrays (ensemble)."""
-
-    def __init__(self, scalar: bool):
-        self.scalar = scalar
-
-    def where(self, c, a, b):
-        if self.scalar:
-            return a if c else b
-        return np.where(c, a, b)
-
-    def any(self, v) -> bool:
-        return bool(v) if self.scalar or not isinstance(v, np.ndarray) else bool(v.any())
-
-    def sin(self, values: list) -> list:
-        """numpy's sine in both modes (numpy and the math module may differ in the last bit)."""
-        if self.scalar:
-            return np.sin(values).tolist()
-        return [np.sin(v) for v in values]
-
-
-_SCALAR, _ENSEMBLE = _Ops(True), _Ops(False)
-
-
-class HandPlant(Block):
-    inputs = {
-        **{f"u{i}": Port(default=0.0, unit="V", doc=f"finger {i} lead-screw motor command") for i in (1, 2, 3)},
-        **{f"ur{m}": Port(default=0.0, unit="V", doc=f"finger {m} rotation motor command") for m in (1, 3)},
-        "Fx": Port(default=0.0, unit="N", doc="external force on the object centre, x"),
-        "Fy": Port(default=0.0, unit="N", doc="external force on the object centre, y"),
-        **{f"touch{i}": Port(default=0.0, unit="N", doc=f"force on fingertip {i} opposing its motion")
-           for i in (1, 2, 3)},
-        "lift": Port(default=0.0, doc="> 0.5 removes the object's support"),
-    }
-    outputs = _outputs()
-    #: True takes the full contact path every step (tests compare it with the geometric skip)
-    always_contact = False
-
-    def __init__(self, **params):
-        self.params: HandParams = parse(params)
-        p = self.params
-        self.has_obj = p.object is not None
-        self.touches = [(t.finger - 1, t.at, t.peak, t.duration) for t in p.touches]
-        self.dt = None
-        self._kernels: dict = {}
-        self.generated_source: dict = {}
-
-    # ------------------------------------------------------------------ compile time
-    def configure(self, dt: float) -> None:
-        if not (isinstance(dt, (int, float)) and dt > 0 and math.isfinite(dt)):
-            raise ParameterError(f"HandPlant: sample time must be > 0, got {dt!r}")
-        self.dt = float(dt)
-        self.consts = _constants(self.params, self.dt)
-        self._consts_key = repr(sorted(self.consts.items())) + repr(self.params.rotation_self_lock)
-        self._kernels.clear()
-        self.generated_source.clear()
-
-    def kernel(self, section: str, scalar: bool, CONTACT=False, ROT=False, OBJ=False):
-        """The compiled kernel of one physics section for one mode and flag set (generated on first use)."""
-        key = (section, scalar, CONTACT, ROT, OBJ)
-        fn = self._kernels.get(key)
-        if fn is None:
-            if self.dt is None:
-                self.configure(1e-3)
-            flags = {"SELF_LOCK": self.params.rotation_self_lock, "CONTACT": CONTACT, "ROT": ROT, "OBJ": OBJ}
-            tag = "".join(k[0] for k, v in sorted(flags.items()) if v)
-            fname = f"{section}_{'scalar' if scalar else 'ensemble'}_{tag or 'plain'}"
-            ckey = (fname, self._consts_key)
-            if ckey not in _COMPILED:                  # plants with equal constants share their kernels
-                src = generate(physics.SECTIONS[section], self.consts, flags, scalar, fname)
-                _COMPILED[ckey] = (src, compile_kernel(src, fname))
-            self.generated_source[fname], fn = _COMPILED[ckey]
-            self._kernels[key] = fn
-        return fn
-
-    # ------------------------------------------------------------------ state
-    def init(self, n, rng):
-        if self.dt is None:
-            self.configure(1e-3)
-        p = self.params
-        scalar = n == 1
-        streams = member_streams(rng)
-        run = per_run_draws(p, [st.init for st in streams])           # {name: (n,) or (n, 3)}
-        x = HandState(n=n, q=[], d=[])
-        x.lock_gen = [st.locks for st in streams]
-        x.noise_gen = [st.noise for st in streams]
-        el = {}
-        for name in ("sL", "lockf", "ggain", "o_run", "s_home", "vib_ph"):
-            for i in range(3):
-                el[f"{name}_{i}"] = run[name][:, i]
-        el.update({"vib_w": run["vib_w"], "dirx": run["dirx"], "diry": run["diry"], "zc0": np.zeros(n),
-                   "pang": run["push_angle"]})
-        x.d = x.layout("d").pack(el, n)
-        obj = p.object
-        sup = obj is not None and p.support is not None
-        xy = run["obj_xy"] if obj is not None else np.zeros((n, 2))
-        z = np.zeros(n)
-        el = {f"s_{i}": np.full(n, float(p.s0[i])) for i in range(3)}
-        el.update({f"v_{i}": z for i in range(3)})
-        el.update({f"phi_{m}": np.full(n, p.phi0[m] * DEG) for m in range(2)})
-        el.update({f"w_{m}": z for m in range(2)})
-        el.update({f"xit_{i}": z for i in range(3)})
-        el.update({f"xiz_{i}": z for i in range(3)})
-        el.update({"xo": xy[:, 0], "yo": xy[:, 1], "vxo": z, "vyo": z, "th": np.full(n, (obj.theta if obj else 0.0) * DEG),
-                   "om": z, "zo": z, "vz": z, "sup": np.full(n, sup), "dropped": np.zeros(n, dtype=bool),
-                   "zlift": np.full(n, math.nan if sup or obj is None else 0.0)})
-        x.q = x.layout("q").pack(el, n)
-        self.refresh(x, sense=False)
-        if obj is not None:
-            # each member's own fingertips (their depth depends on its lock draws)
-            z0 = [x.get("kin", f"z_{i}") for i in range(3)]
-            x.set("d", "zc0", ((z0[0] + z0[1]) + z0[2]) * (1.0 / 3.0) if obj.level is None else obj.level)
-        zero = 0.0 if scalar else np.zeros(n)
-        x.tch = [zero] * 3 if scalar else [np.zeros((3, n))]
-        x.was_high = [_mode(np.full(n, p.s0[i] >= p.rebend_below), scalar) for i in range(3)]
-        x.pending = [_mode(np.zeros(n, dtype=bool), scalar) for _ in range(3)]
-        x.touch_t0 = [_mode(np.full(n, math.nan), scalar) for _ in self.touches]
-        x.ni = CHUNK
-        x.noise = [0.0] * 6 if scalar else [np.zeros((3, n)), np.zeros((3, n))]
-        self._draw_noise(x)
-        self._sense(x)
-        return x
-
-    # ------------------------------------------------------------------ noise
-    def _draw_noise(self, x: HandState) -> None:
-        """Advance the load cell's per-tick noise: white n(t) and the drift random walk d(t), 3 fingers each.
-
-        Each member's standard normals come from its own noise stream in chunks of CHUNK ticks (3 white, 3 drift
-        increments per tick); the drift is the running sum of its increments."""
-        p = self.params
-        scalar = x.n == 1
-        if x.ni >= CHUNK:
-            W = np.stack([g.standard_normal((CHUNK, 6)) for g in x.noise_gen], axis=2)     # (CHUNK, 6, n)
-            if p.deterministic:
-                W[:] = 0.0
-            drift0 = np.array(x.noise[3:6])[:, None] if scalar else x.noise[1]                 # (3, n)
-            white = p.noise_sd * W[:, 0:3, :]
-            drift = drift0 + np.cumsum(p.drift_step * W[:, 3:6, :], axis=0)
-            buf = np.concatenate([white, drift], axis=1)                                     # (CHUNK, 6, n)
-            x.wbuf = buf[:, :, 0].tolist() if scalar else buf
-            x.ni = 0
-        row = x.wbuf[x.ni]
-        x.noise = row if scalar else [row[0:3], row[3:6]]
-        x.ni += 1
-
-    # ------------------------------------------------------------------ outputs
-    def output(self, t, x, *u):
-        scalar = x.n == 1
-        a_v = 0.0 if self.params.deterministic else self.params.vibration
-        d = x.d
-        if scalar:
-            noise = x.noise + (self._vibration(t, x, a_v) if a_v else [0.0, 0.0, 0.0])
-        else:
-            lay = x.layout("d")
-            vib = a_v * np.sin(lay.get(d, "vib_w") * t + d[lay.where["vib_ph_0"][0]]) if a_v else np.zeros((3, x.n))
-            noise = [x.noise[0], x.noise[1], vib]
-        y = (self._kernels.get(("outputs", scalar, False, False, False)) or self.kernel("outputs", scalar))(
-            x.q, d, x.kin, x.sense, noise, x.tch)
-        k = _N_PLAIN
-        if scalar:
-            array = np.array            # the fingertips (x, y, z) and the object pose
-            return (*y[:k], array((y[k], y[k + 3], y[k + 6])), array((y[k + 1], y[k + 4], y[k + 7])),
-                    array((y[k + 2], y[k + 5], y[k + 8])), array(y[k + 9:k + 13]), *y[k + 13:])
-        # ensemble: (3, n) arrays per per-finger output; the fingertips (x, y, z) as (n, 3) per finger
-        tips = np.stack(y[_OX:_OX + 3], axis=2)                                          # (3, n, 3)
-        obj = np.stack(y[_OX + 3:_OX + 7], axis=1)
-        lay = LAYOUTS["outputs", False]
-        return (*lay.unpack(y, 0, _OX), tips[0], tips[1], tips[2], obj, *lay.unpack(y, _OX + 7))
-
-    def _vibration(self, t, x: HandState, a_v: float) -> list:
-        """A single run's vibration a_v sin(w_v t + ph_i) of the three load cells at t.
-
-        The ticks t = k dt come in order, so the sines of CHUNK ticks are computed by one numpy call (the same
-        operations, element by element, as one call per tick: the same bits); a t off that table (a block
-        running at a multiple of the base step, a plant stepped by hand) is computed alone."""
-        i = x.vi
-        if i >= len(x.vib_t) or x.vib_t[i] != t:
-            k = round(t / self.dt)
-            T = np.arange(k, k + CHUNK) * self.dt
-            if T[0] != t:
-                T = np.array([t])
-            d = x.d
-            vw = d[_DI1["vib_w"]]
-            ph = np.array([d[_DI1["vib_ph_0"]], d[_DI1["vib_ph_1"]], d[_DI1["vib_ph_2"]]])
-            x.vib_rows = (a_v * np.sin(vw * T[:, None] + ph)).tolist()
-            x.vib_t = T.tolist()
-            i = 0
-        x.vi = i + 1
-        return x.vib_rows[i]
-
-    # ------------------------------------------------------------------ update
-    def update(self, t, x, u1, u2, u3, ur1, ur3, fx, fy, t1, t2, t3, lift):
-        scalar = x.n == 1
-        ops = _SCALAR if scalar else _ENSEMBLE
-        ql = LAYOUTS["q", scalar]
-        q = x.q
-        tch = [t1, t2, t3]
-        if self.touches:
-            tch = self._touch_events(t, x, tch, ops)
-        fex, fey = self._external_force(t, x, fx, fy)
-        if scalar:
-            x.tch = tch
-            inp = [u1, u2, u3, ur1, ur3, *tch, fex, fey]
-        else:
-            x.tch = [_fw(*tch)]
-            inp = [_fw(u1, u2, u3), _fw(ur1, ur3), x.tch[0], fex, fey]
-        contact = moving = False
-        if self.has_obj:
-            self._support(t, x, lift, ops)
-            # a fingertip touching now needs the contact path anyway; else the geometric bound decides
-            tc = x.sense[9:12] if scalar else x.sense[3]
-            contact = self.always_contact or (tc[0] or tc[1] or tc[2] if scalar else bool(tc.any())) or ops.any(
-                (self._kernels.get(("possible", scalar, False, False, False)) or self.kernel("possible", scalar))(
-                    q, x.kin, inp)[0])
-            # the object needs integrating unless it rests on its support, untouched and unpushed
-            if scalar:
-                iv = _QV[True]
-                moving = contact or fex != 0.0 or fey != 0.0 or not q[_QS[True]] or q[iv[0]] != 0.0 or \
-                    q[iv[1]] != 0.0 or q[iv[2]] != 0.0 or q[iv[3]] != 0.0 or q[iv[4]] != 0.0
-            else:
-                moving = contact or ops.any(fex != 0.0) or ops.any(fey != 0.0) or \
-                    ops.any(q[_QS[False]] ^ True) or any(ops.any(q[k] != 0.0) for k in _QV[False])
-        if scalar:
-            rot = contact or ur1 != 0.0 or ur3 != 0.0 or q[_W0] != 0.0 or q[_W1] != 0.0
-        else:
-            rot = contact or ops.any(ur1 != 0.0) or ops.any(ur3 != 0.0) or ops.any(q[_WE] != 0.0)
-        step = self._kernels.get(("step", scalar, contact, rot, moving)) or \
-            self.kernel("step", scalar, contact, rot, moving)
-        x.q = step(q, x.d, x.kin, inp)
-        if scalar and x.ni < CHUNK:        # the common case of _draw_noise, inline
-            x.noise = x.wbuf[x.ni]
-            x.ni += 1
-        else:
-            self._draw_noise(x)
-        self._bends(x, ops)
-        self.refresh(x, rotated=rot)
-        return x
-
-    def refresh(self, x: HandState, sense: bool = True, rotated: bool = True) -> HandState:
-        """Recompute the kinematic map (and the contact forces) from the state, e.g. after ``x.set``;
-        ``rotated=False`` keeps the fingers' headings (the joints did not move)."""
-        scalar = x.n == 1
-        if not x.kin:
-            rotated = True
-        x.kin = (self._kernels.get(("kinematics", scalar, False, rotated, False)) or
-                 self.kernel("kinematics", scalar, ROT=rotated))(x.q, x.d, x.kin or _NO_KIN[scalar])
-        if sense:
-            self._sense(x)
-        return x
-
-    def _sense(self, x: HandState) -> None:
-        """Contact forces at the current state, and the dropped flag (latched once unsupported and untouched)."""
-        scalar = x.n == 1
-        if not self.has_obj:
-            if scalar:
-                x.sense = [0.0] * 9 + [False] * 3
-            else:
-                x.sense = [np.zeros((3, x.n))] * 3 + [np.zeros((3, x.n), dtype=bool)]
-            return
-        x.sense = (self._kernels.get(("sense", scalar, False, False, False)) or self.kernel("sense", scalar))(
-            x.q, x.d, x.kin)
-        tc = x.sense[9:12] if scalar else x.sense[3]
-        q = x.q
-        untouched = (tc[0] | tc[1] | tc[2]) ^ True
-        qd, qs = _QD[scalar], _QS[scalar]
-        q[qd] = q[qd] | ((q[qs] ^ True) & untouched)
-
-    def _support(self, t, x, lift, ops) -> None:
-        sp = self.params.support
-        if sp is None:
-            return
-        q, sc = x.q, ops.scalar
-        sup = q[_QS[sc]]
-        off = sp.remove_at is not None and t >= sp.remove_at - 1e-6 * self.dt
-        new = sup & (not off) & ((lift > 0.5) ^ True)
-        removed = sup & (new ^ True)
-        if ops.any(removed):
-            q[_QZL[sc]] = ops.where(removed, q[_QZ[sc]], q[_QZL[sc]])
-        q[_QS[sc]] = new
-
-    def _external_force(self, t, x, fx, fy):
-        """The push of ``disturbance`` (ramp up, hold, ramp down, along the member's direction) plus Fx, Fy."""
-        dist = self.params.disturbance
-        if dist is None or not self.has_obj:
-            return fx, fy
-        t0, t1, rp = dist.start, dist.stop, dist.ramp
-        if rp > 0:
-            prof = min(max((t - t0) / rp, 0.0), 1.0) - min(max((t - t1) / rp, 0.0), 1.0)
-        else:
-            prof = float(t0 <= t < t1)
-        if prof == 0.0:
-            return fx, fy
-        F = dist.force * prof
-        sc = x.n == 1
-        return F * x.d[_DX[sc]] + fx, F * x.d[_DY[sc]] + fy
-
-    def _touch_events(self, t, x, tch, ops):
-        """Configured touches: a half-sine force opposing finger i's motion, from the first tick with s_i >= at."""
-        tch = list(tch)
-        ql = x.layout("q")
-        for j, (i, at, peak, dur) in enumerate(self.touches):
-            t0 = x.touch_t0[j]
-            trig = (t0 != t0) & (ql.get(x.q, f"s_{i}") >= at)
-            if ops.any(trig):
-                t0 = x.touch_t0[j] = ops.where(trig, t, t0)
-            tau = (t - t0) * (1.0 / dur)
-            act = (tau >= 0.0) & (tau <= 1.0)
-            if ops.any(act):
-                f = peak * np.sin(math.pi * ops.where(act, tau, 0.0))
-                f = ops.where(act, float(f) if ops.scalar else f, 0.0)
-                tch[i] = tch[i] + f
-        return tch
-
-    def _bends(self, x: HandState, ops) -> None:
-        """Per-bend lock draws: a bend starts when s rises again after having fallen below ``rebend_below``."""
-        p = self.params
-        rb = p.rebend_below
-        ql, dl = x.layout("q"), x.layout("d")
-        q = x.q
-        if ops.scalar:
-            if q[_S1[0]] >= rb and q[_S1[1]] >= rb and q[_S1[2]] >= rb:     # every finger is bending
-                x.was_high = [True] * 3
-                return
-        elif bool((q[_SE] >= rb).all()):       # every finger of every member is bending
-            x.was_high = [_TRUE] * 3
-            return
-        for i in range(3):
-            s = ql.get(x.q, f"s_{i}")
-            low = s < rb
-            if not ops.any(low):
-                x.was_high[i] = True if ops.scalar else np.ones(x.n, dtype=bool)
-                continue
-            fell = x.was_high[i] & low
-            x.pending[i] = x.pending[i] | fell
-            x.was_high[i] = x.was_high[i] & (fell ^ True)
-            start = x.pending[i] & (ql.get(x.q, f"v_{i}") > 0.0)
-            if ops.any(start):
-                members = [0] if ops.scalar else np.flatnonzero(start).tolist()
-                sL, lockf = per_bend_draws(p, i, [x.lock_gen[k][i] for k in members])
-                if ops.scalar:
-                    dl.set(x.d, f"sL_{i}", float(sL[0]))
-                    dl.set(x.d, f"lockf_{i}", float(lockf[0]))
-                else:
-                    a, b = dl.get(x.d, f"sL_{i}").copy(), dl.get(x.d, f"lockf_{i}").copy()
-                    a[members], b[members] = sL, lockf
-                    dl.set(x.d, f"sL_{i}", a)
-                    dl.set(x.d, f"lockf_{i}", b)
-                x.pending[i] = x.pending[i] & (start ^ True)
-            x.was_high[i] = x.was_high[i] | (low ^ True)
-
-
-#: generated kernels by (name, constants): (source, function)
-_COMPILED: dict = {}
-_W0, _W1 = LAYOUTS["q", True].where["w_0"][0], LAYOUTS["q", True].where["w_1"][0]
-_WE = LAYOUTS["q", False].where["w_0"][0]
-_SE = LAYOUTS["q", False].where["s_0"][0]
-_S1 = [LAYOUTS["q", True].where[f"s_{i}"][0] for i in range(3)]
-
-
-def _plain(group: str, name: str) -> tuple:
-    """(ensemble slot, single-run slot) of a group's plain element (one value per member in both modes), to be
-    indexed by ``scalar``."""
-    (k1, j1), (k2, j2) = LAYOUTS[group, True].where[name], LAYOUTS[group, False].where[name]
-    assert j1 is None and j2 is None, name
-    return k2, k1
-
-
-_QS, _QD, _QZ, _QZL = (_plain("q", nm) for nm in ("sup", "dropped", "zo", "zlift"))
-_QV = tuple(zip(*(_plain("q", nm) for nm in ("vxo", "vyo", "om", "vz", "zo"))))
-_DX, _DY = _plain("d", "dirx"), _plain("d", "diry")
-#: a placeholder kinematic map for the first evaluation (every slot computed)
-_NO_KIN = {True: [0.0] * LAYOUTS["kin", True].size, False: [0.0] * LAYOUTS["kin", False].size}
-_TRUE = True
-_DI1 = {nm: k for nm, (k, _) in LAYOUTS["d", True].where.items()}
-#: ensemble outputs kernel: index of its X slot (then Y, z, xo, yo, zo, thd)
-_OX = LAYOUTS["outputs", False].group.index("X[*]")
-
-
-def _mode(v: np.ndarray, scalar: bool):
-    """A (n,) array as the slot value of the mode: its one element as a Python scalar, or a contiguous copy."""
-    v = np.asarray(v)
-    return v.tolist()[0] if scalar else np.ascontiguousarray(v).copy()
-
-
+# ---------------------------------------------------------------------- the numbers (params)
 def _constants(p: HandParams, dt: float) -> dict:
-    """The constants the physics description names, from the parameters and the control step dt (s)."""
+    """The numbers the physics description names (per-finger ones as lists), from the parameters and the control
+    step dt (s)."""
     h = dt / p.substeps
     L1 = [ll[0] for ll in p.link_lengths]
     L2 = [ll[1] for ll in p.link_lengths]
@@ -475,10 +100,12 @@ def _constants(p: HandParams, dt: float) -> dict:
         "UMAX": p.u_max, "STROKE": p.stroke,
         "KR": kr, "URMAX": rot.u_max, "JH": J / h, "INV_R": 1.0 / (J / h + b), "HJ": h / J,
         "DAMP": 1.0 / (1.0 + h * b / J), "MU_R": rot.mu_sl, "TC0_R": rot.T_c0 * 1e3,
-        "PHI_LO": rot.lower * DEG, "PHI_HI": rot.upper * DEG,
+        "PHI_LO": rot.lower * DEG, "PHI_HI": rot.upper * DEG, "SELF_LOCK": bool(p.rotation_self_lock),
         "B_L": p.b_L, "KSP": list(p.k_sp), "KPRE": list(p.k_pre), "KPOST": list(p.k_post),
         "RES_E": p.res_E, "INV_RES_E": 1.0 / p.res_E, "RES_L": p.res_L, "INV_RES_L": 1.0 / p.res_L,
         "RES_A": p.res_A, "INV_RES_A": 1.0 / p.res_A, "L_RANGE": p.L_range, "INV_DEG": 1.0 / DEG,
+        "DETERMINISTIC": bool(p.deterministic), "NOISE_SD": p.noise_sd, "DRIFT_STEP": p.drift_step,
+        "A_V": 0.0 if p.deterministic else p.vibration, "NOISE_CHUNK": float(NOISE_CHUNK),
     }
     o, ct = p.object, p.contact
     R = o.radius if o else 1.0
@@ -498,6 +125,332 @@ def _constants(p: HandParams, dt: float) -> dict:
     return c
 
 
+def _flat(consts: dict) -> dict:
+    """Per-finger lists as one field per finger (``L1`` -> L1_0, L1_1, L1_2); ints, bools and floats typed."""
+    out = {}
+    for k, v in consts.items():
+        if isinstance(v, list):
+            out.update({f"{k}_{i}": float(e) for i, e in enumerate(v)})
+        elif isinstance(v, bool):
+            out[k] = v
+        elif isinstance(v, int):
+            out[k] = int(v)
+        else:
+            out[k] = float(v)
+    return out
+
+
+#: the tick logic's fields of params (after the physics constants)
+_TICK_FIELDS = ("has_obj", "has_support", "remove_t", "has_dist", "dist_start", "dist_stop", "dist_ramp",
+                "dist_force", "rebend_below", "always_contact", "n_touch", "touch_finger", "touch_at", "touch_peak",
+                "touch_inv_dur")
+
+
+# ---------------------------------------------------------------------- the generated functions
+_GEN: dict = {}
+_SOURCES: dict = {}
+HandParamsTuple = None          # the params namedtuple class (made with the generated functions)
+#: the generated functions the update kernel calls (module globals, set by _generated())
+hand_kinematics = hand_contact = hand_step = hand_sense = hand_possible = hand_noise = hand_output = None
+
+
+def _generated() -> dict:
+    """Generate and compile the physics functions (once per process); returns {name: function}."""
+    global HandParamsTuple
+    if _GEN:
+        return _GEN
+    bodies = {sec.name: unparse(transform(sec)) for sec in physics.SECTIONS}
+    known = set(_flat(_constants(HandParams(object={}), 1e-3)))
+    fields = []
+    for sec in physics.SECTIONS:                 # in order of first use: each function reads few slices
+        fields += [nm for nm in param_names(bodies[sec.name], known) if nm not in fields]
+    fields += sorted(known - set(fields)) + list(_TICK_FIELDS)
+    HandParamsTuple = namedtuple("HandParamsTuple", fields)
+    sources = {sec.name: generate(sec, bodies[sec.name], LAYOUT, fields) for sec in physics.SECTIONS}
+    funcs = compile_functions(sources)
+    for name, fn in funcs.items():
+        # an importable module (numba pickles a compiled function's environment by its module's name); the
+        # engine hashes each function's __graspsim_source__ on its own
+        fn.__module__ = "blocks.hand.codegen"
+        fn.__qualname__ = name
+        if name != "hand_output":
+            kernel_function(fn)
+        globals()[name] = fn
+    _SOURCES.update(sources)
+    _GEN.update(funcs)
+    return _GEN
+
+
+# ---------------------------------------------------------------------- the update kernel (tick logic)
+_I = LAYOUT.index
+S0, V0, W0 = _I["s_0"], _I["v_0"], _I["w_0"]
+VXO, VYO, OM, VZ, ZO, SUP, ZLIFT = (_I[k] for k in ("vxo", "vyo", "om", "vz", "zo", "sup", "zlift"))
+DIRX, DIRY = _I["dirx"], _I["diry"]
+SL0, LOCKF0, TC0, TCH0 = _I["sL_0"], _I["lockf_0"], _I["tc_0"], _I["tch_0"]
+WH0, PEND0, NB0 = _I["was_high_0"], _I["pending_0"], _I["nbend_0"]
+RB_SL, RB_LOCKF = _I["rb_sL_0_0"], _I["rb_lockf_0_0"]
+
+
+def hand_update(t, x, p, w, u1, u2, u3, ur1, ur3, fx, fy, touch1, touch2, touch3, lift):
+    """x+ of one member: configured touches, the push, the support, the sub-stepped step (skipping the contact,
+    the joints or the object when they cannot change), the load-cell drift, the per-bend lock draws, then the
+    kinematic map and the contact forces at the new state."""
+    # configured touches: a half-sine force opposing finger i's motion, from the first tick with s_i >= at
+    tch_0, tch_1, tch_2 = touch1, touch2, touch3
+    nt = p.n_touch
+    if nt > 0:
+        fingers, at, peak, inv_dur = p.touch_finger, p.touch_at, p.touch_peak, p.touch_inv_dur
+        for j in range(nt):
+            i = int(fingers[j])
+            t0 = x[TOUCH0 + j]
+            if t0 != t0 and x[S0 + i] >= float(at[j]):
+                t0 = t
+                x[TOUCH0 + j] = t
+            tau = (t - t0) * float(inv_dur[j])
+            if tau >= 0.0 and tau <= 1.0:
+                f = float(peak[j]) * math.sin(math.pi * tau)
+                if i == 0:
+                    tch_0 = tch_0 + f
+                elif i == 1:
+                    tch_1 = tch_1 + f
+                else:
+                    tch_2 = tch_2 + f
+    fex, fey = fx, fy
+    contact = moving = False
+    if p.has_obj:
+        # the push of ``disturbance``: ramp up, hold, ramp down, along the member's direction; plus Fx, Fy
+        if p.has_dist:
+            rp = p.dist_ramp
+            if rp > 0.0:
+                a = (t - p.dist_start) / rp
+                a = 0.0 if 0.0 > a else a
+                a = 1.0 if 1.0 < a else a
+                b = (t - p.dist_stop) / rp
+                b = 0.0 if 0.0 > b else b
+                b = 1.0 if 1.0 < b else b
+                prof = a - b
+            else:
+                prof = 1.0 if (p.dist_start <= t and t < p.dist_stop) else 0.0
+            if prof != 0.0:
+                F = p.dist_force * prof
+                fex = F * x[DIRX] + fx
+                fey = F * x[DIRY] + fy
+        # the support: removed at remove_at or by the lift input (the depth at the lift is kept for ``slip``)
+        if p.has_support:
+            sup = x[SUP] != 0.0
+            new = sup and not t >= p.remove_t and not lift > 0.5
+            if sup and not new:
+                x[ZLIFT] = x[ZO]
+            x[SUP] = 1.0 if new else 0.0
+        # a fingertip touching now needs the contact path anyway; else the geometric bound decides
+        contact = p.always_contact or x[TC0] != 0.0 or x[TC0 + 1] != 0.0 or x[TC0 + 2] != 0.0 or \
+            hand_possible(x, p, fex, fey)
+        # the object needs integrating unless it rests on its support, untouched and unpushed
+        moving = contact or fex != 0.0 or fey != 0.0 or x[SUP] == 0.0 or x[VXO] != 0.0 or x[VYO] != 0.0 or \
+            x[OM] != 0.0 or x[VZ] != 0.0 or x[ZO] != 0.0
+    rot = contact or ur1 != 0.0 or ur3 != 0.0 or x[W0] != 0.0 or x[W0 + 1] != 0.0
+    hand_step(x, p, contact, rot, moving, u1, u2, u3, ur1, ur3, tch_0, tch_1, tch_2, fex, fey)
+    hand_noise(x, p, w)
+    # per-bend lock draws: a bend starts when s rises again after having fallen below ``rebend_below``
+    rb = p.rebend_below
+    if x[S0] >= rb and x[S0 + 1] >= rb and x[S0 + 2] >= rb:      # every finger is bending
+        x[WH0] = 1.0
+        x[WH0 + 1] = 1.0
+        x[WH0 + 2] = 1.0
+    else:
+        for i in range(3):
+            if x[S0 + i] < rb:
+                if x[WH0 + i] != 0.0:
+                    x[PEND0 + i] = 1.0
+                    x[WH0 + i] = 0.0
+                if x[PEND0 + i] != 0.0 and x[V0 + i] > 0.0:
+                    k = i * REBENDS + int(x[NB0 + i]) % REBENDS
+                    x[SL0 + i] = x[RB_SL + k]
+                    x[LOCKF0 + i] = x[RB_LOCKF + k]
+                    x[NB0 + i] = x[NB0 + i] + 1.0
+                    x[PEND0 + i] = 0.0
+            else:
+                x[WH0 + i] = 1.0
+    hand_kinematics(x, p, rot)
+    if p.has_obj:
+        hand_sense(x, p)
+    x[TCH0] = tch_0
+    x[TCH0 + 1] = tch_1
+    x[TCH0 + 2] = tch_2
+
+
+# ---------------------------------------------------------------------- params() as both a method and the model
+class _ParamsAccess:
+    """``plant.params()`` is the kernels' params (the block contract); ``plant.params.<name>`` still reads the
+    validated parameter model (``plant.config``, a HandParams), for code written before the contract."""
+
+    __slots__ = ("_block",)
+
+    def __init__(self, block):
+        self._block = block
+
+    def __call__(self):
+        return self._block.kernel_params()
+
+    def __getattr__(self, name):
+        return getattr(self._block.config, name)
+
+
+class _ParamsDescriptor:
+    def __get__(self, obj, cls=None):
+        return self if obj is None else _ParamsAccess(obj)
+
+
+class HandPlant(Block):
+    inputs = {
+        **{f"u{i}": Port(default=0.0, unit="V", doc=f"finger {i} lead-screw motor command") for i in (1, 2, 3)},
+        **{f"ur{m}": Port(default=0.0, unit="V", doc=f"finger {m} rotation motor command") for m in (1, 3)},
+        "Fx": Port(default=0.0, unit="N", doc="external force on the object centre, x"),
+        "Fy": Port(default=0.0, unit="N", doc="external force on the object centre, y"),
+        **{f"touch{i}": Port(default=0.0, unit="N", doc=f"force on fingertip {i} opposing its motion")
+           for i in (1, 2, 3)},
+        "lift": Port(default=0.0, doc="> 0.5 removes the object's support"),
+    }
+    outputs = _outputs()
+    draws_per_tick = 6                  # per tick: the load cells' white noise (3) and drift increments (3)
+    draw_kind = "normal"
+    #: True takes the full contact path every step (tests compare it with the geometric skip)
+    always_contact = False
+    params = _ParamsDescriptor()
+
+    def __init__(self, **params):
+        self.config: HandParams = parse(params)
+        p = self.config
+        self.has_obj = p.object is not None
+        self.touches = [(t.finger - 1, t.at, t.peak, t.duration) for t in p.touches]
+        self.layout = layout_for(len(self.touches))
+        self.state_names = tuple(self.layout.names)
+        gen = _generated()
+        self.output_kernel = gen["hand_output"]
+        self.update_kernel = hand_update
+        self.dt = None
+        self._consts = None
+
+    @property
+    def generated_source(self) -> dict:
+        """The generated functions' source, by name."""
+        return dict(_SOURCES)
+
+    # ------------------------------------------------------------------ compile time
+    def configure(self, dt: float) -> None:
+        if not (isinstance(dt, (int, float)) and dt > 0 and math.isfinite(dt)):
+            raise ParameterError(f"HandPlant: sample time must be > 0, got {dt!r}")
+        self.dt = float(dt)
+        self._consts = _flat(_constants(self.config, self.dt))
+
+    def kernel_params(self):
+        """The kernels' numbers (a namedtuple: the physics constants, then the tick logic's)."""
+        if self._consts is None:
+            self.configure(1e-3)
+        p = self.config
+        sp, dist, obj = p.support, p.disturbance, p.object
+        tick = {
+            "has_obj": obj is not None, "has_support": obj is not None and sp is not None,
+            "remove_t": (sp.remove_at - 1e-6 * self.dt) if sp is not None and sp.remove_at is not None else math.inf,
+            "has_dist": dist is not None, "dist_start": dist.start if dist else 0.0,
+            "dist_stop": dist.stop if dist else 0.0, "dist_ramp": dist.ramp if dist else 0.0,
+            "dist_force": dist.force if dist else 0.0, "rebend_below": p.rebend_below,
+            "always_contact": bool(self.always_contact), "n_touch": len(self.touches),
+            "touch_finger": np.array([t[0] for t in self.touches], dtype=np.int64),
+            "touch_at": np.array([t[1] for t in self.touches], dtype=np.float64),
+            "touch_peak": np.array([t[2] for t in self.touches], dtype=np.float64),
+            "touch_inv_dur": np.array([1.0 / t[3] for t in self.touches], dtype=np.float64),
+        }
+        for k in ("remove_t", "dist_start", "dist_stop", "dist_ramp", "dist_force", "rebend_below"):
+            tick[k] = float(tick[k])
+        return HandParamsTuple(**self._consts, **tick)
+
+    # ------------------------------------------------------------------ state
+    def draw_generators(self, rng) -> list:
+        """The generators of the per-tick draws ``w``, one per member: each member's load-cell noise stream
+        (child 4 of its stream; ``draws.py``)."""
+        return [noise_generator(g) for g in rng.generators]
+
+    def init(self, n, rng):
+        """The state of ``n`` members (rows of ``state_names``): the per-run draws, the lock draws of the next
+        re-bends, the start pose, and the kinematic map and contact forces there."""
+        if self._consts is None:
+            self.configure(1e-3)
+        p = self.config
+        idx = self.layout.index
+        streams = member_streams(rng)
+        run = per_run_draws(p, [st.init for st in streams])           # {name: (n,) or (n, 3)}
+        x = np.zeros((n, self.layout.size))
+        for name in ("sL", "lockf", "ggain", "o_run", "s_home", "vib_ph"):
+            for i in range(3):
+                x[:, idx[f"{name}_{i}"]] = run[name][:, i]
+        x[:, idx["vib_w"]] = run["vib_w"]
+        x[:, idx["dirx"]] = run["dirx"]
+        x[:, idx["diry"]] = run["diry"]
+        x[:, idx["pang"]] = run["push_angle"]
+        obj = p.object
+        sup = obj is not None and p.support is not None
+        for i in range(3):
+            x[:, idx[f"s_{i}"]] = float(p.s0[i])
+            x[:, idx[f"was_high_{i}"]] = 1.0 if p.s0[i] >= p.rebend_below else 0.0
+        for m in range(2):
+            x[:, idx[f"phi_{m}"]] = p.phi0[m] * DEG
+        if obj is not None:
+            x[:, idx["xo"]] = run["obj_xy"][:, 0]
+            x[:, idx["yo"]] = run["obj_xy"][:, 1]
+        x[:, idx["th"]] = (obj.theta if obj else 0.0) * DEG
+        x[:, idx["sup"]] = 1.0 if sup else 0.0
+        x[:, idx["zlift"]] = math.nan if sup or obj is None else 0.0
+        for j in range(len(self.touches)):
+            x[:, idx[f"touch_t0_{j}"]] = math.nan
+        for k, st in enumerate(streams):
+            for i in range(3):
+                sl, lf = rebend_draws(p, i, st.locks[i], REBENDS)
+                x[k, RB_SL + i * REBENDS:RB_SL + (i + 1) * REBENDS] = sl
+                x[k, RB_LOCKF + i * REBENDS:RB_LOCKF + (i + 1) * REBENDS] = lf
+        kp = self.kernel_params()
+        gen = _generated()
+        rows = []
+        for k in range(n):
+            row = x[k].tolist()
+            gen["hand_kinematics"](row, kp, True)
+            if obj is not None:
+                # each member's own fingertips (their depth depends on its lock draws)
+                z = [row[idx[f"z_{i}"]] for i in range(3)]
+                row[idx["zc0"]] = ((z[0] + z[1]) + z[2]) * (1.0 / 3.0) if obj.level is None else float(obj.level)
+                gen["hand_sense"](row, kp)
+            rows.append(row)
+        return np.array(rows, dtype=float).reshape(n, self.layout.size)
+
+    def refresh(self, row) -> None:
+        """Recompute the kinematic map and the contact forces of one member's state row (a list or a float64
+        array), e.g. after setting a slot by hand."""
+        kp = self.kernel_params()
+        gen = _generated()
+        gen["hand_kinematics"](row, kp, True)
+        if self.has_obj:
+            gen["hand_sense"](row, kp)
+
+    def kernels(self, n: int = 1):
+        """(output, update) of one member in the older form ``output(t, x, *u)``, ``update(t, x, *u) -> x+`` (for
+        tools that drive the block by hand: linearization), with ``params()`` bound and the per-tick draws ``w``
+        all zero (the load cells' white noise and drift increments left out)."""
+        p, fo, fu = self.params(), self.output_kernel, self.update_kernel
+        w = [0.0] * self.draws_per_tick
+
+        def output(t, x, *u):
+            return fo(t, x, p, w, *u)
+
+        def update(t, x, *u):
+            fu(t, x, p, w, *u)
+            return x
+        return output, update
+
+    def slot(self, name: str) -> int:
+        """The index of a state slot by name (``state_names``)."""
+        return self.layout.index[name]
+
+
 def _signature():
     params = [inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD)]
     for name, default in signature_defaults().items():
@@ -506,6 +459,7 @@ def _signature():
 
 
 HandPlant.__init__.__signature__ = _signature()
+
 HandPlant.__doc__ = """The lumped Jinki hand: three self-locking lead-screw fingers, load cells, rotation joints, an object.
 
 Inputs (all default to 0, so a diagram wires only what it drives): ``u1, u2, u3`` lead-screw motor commands
@@ -532,7 +486,18 @@ fingers 1 and 3 are backdrivable (or self-locking). The object is a finite cylin
 contact springs with bristle friction; once unsupported it hangs on friction, may slip and is dropped to a floor.
 
 Per-finger parameters take one number (all fingers) or a list of three. The physics is one description
-(``blocks/hand/physics.py``) compiled into a float kernel for single runs and a numpy kernel for ensembles, bit for
-bit the same; ``generated_source`` holds the kernels.
+(``blocks/hand/physics.py``) rewritten into scalar kernel functions over one member (``blocks/hand/codegen.py``):
+the same code runs interpreted and compiled by numba, bit for bit alike, and every number is data (``params()``),
+so a changed parameter or object size reuses one compilation; ``generated_source`` holds the generated functions.
+
+State (``state_names``, one float64 vector per member; ``blocks/hand/state.py`` describes the groups): the dynamic
+state ``s_0..2 v_0..2 phi_0..1 w_0..1 xo yo vxo vyo th om zo vz xit_0..2 xiz_0..2 sup dropped zlift``; the per-run
+and per-bend draws ``sL_* lockf_* ggain_* o_run_* s_home_* vib_w vib_ph_* dirx diry zc0 pang``; the kinematic map
+``r z drds dzds Fgrav lam smax hx hy dhx dhy X Y`` (``_0..2`` each); the contact forces ``fn_* fh_* Fzo_* tc_*``;
+the touch forces ``tch_*``; the load-cell drift ``nbase_* ncsum_* nrow``; the bend bookkeeping ``was_high_*
+pending_* nbend_*``; the lock draws of the next re-bends ``rb_sL_<finger>_<k> rb_lockf_<finger>_<k>`` (k <
+REBENDS = 32, made at init; a finger's 33rd re-bend in one run reuses the first's draws, and so on); one
+``touch_t0_<j>`` per configured touch. Per tick the block draws 6 standard normals (``draws_per_tick``: the load
+cells' white noise and drift increments) from the member's noise stream (``draw_generators``).
 
 """ + parameters_doc()
