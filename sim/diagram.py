@@ -44,7 +44,25 @@ def _suggest(word: str, options) -> str:
 
 
 class Diagram(Block):
-    """Blocks plus wires. Also a block itself (a subsystem) through its exported ports."""
+    """Blocks plus wires. Also a block itself (a subsystem) through its exported ports.
+
+    name:     the diagram's title (``result.info["diagram"]``, the default folder of ``graspsim run``, messages).
+    dt:       base step, s: the engine's tick; blocks run every ``period`` ticks of it.
+    duration: simulated time of a run, s (``sim.run(d, duration=...)`` overrides it).
+    seed:     seed of a run (``sim.run(d, seed=...)`` overrides it).
+    ensemble: number of ensemble members a run simulates by default.
+    log:      glob patterns of the signals a run records (``["plant.y", "hand.E*"]``); ``None`` (default) records
+              every top-level signal and every subsystem output.
+
+    The numbers are converted with ``float``/``int`` (a value that is not a number raises ``TypeError`` or
+    ``ValueError``) and not checked here: :func:`sim.run` raises a :class:`~sim.errors.UserError` for a duration
+    that is not positive or an ensemble out of range. Further attributes a caller may set: ``members`` (run only
+    these ensemble members), ``checks`` (:class:`sim.checks.Check` entries, as the loader parses a file's
+    ``checks:``), ``plot`` (scope -> logged signal names). Used as a subsystem (``parent.add("loop", d)``), only
+    the diagram's blocks, wires and exported ports count, plus ``period``/``offset`` (inherited from
+    :class:`~sim.block.Block`: ``d.period = 10`` runs its blocks every 10 base steps of the parent); its ``dt``,
+    ``duration``, ``seed``, ``ensemble`` and ``log`` are not used (a run takes the top-level diagram's).
+    """
 
     def __init__(self, name: str = "diagram", dt: float = 1e-3, duration: float = 1.0, seed: int = 0,
                  ensemble: int = 1, log: list[str] | None = None):
@@ -68,6 +86,21 @@ class Diagram(Block):
 
     # ------------------------------------------------------------------ building
     def add(self, name: str, block: Block, where: str = "") -> Block:
+        """Add ``block`` under ``name``; its ports are then referred to as ``"name.port"``.
+
+        name:  a Python identifier (letters, digits, ``_``), unique in this diagram; in a subsystem added as
+               ``loop`` the block's signals are ``loop.<name>.<port>`` in the flat diagram and the results.
+        block: a :class:`~sim.block.Block` instance (``PID(kp=2)``) or a :class:`Diagram` (a subsystem). The same
+               object may be added under several names or to several diagrams: flattening copies it.
+        where: where the block was declared (``"file.yaml:12:3"``), prefixed to the messages about it; the
+               loader sets it, code usually leaves it empty.
+
+        Returns ``block`` itself (so ``pid = d.add("pid", PID())`` keeps a handle on it).
+
+        Raises :class:`~sim.errors.DiagramError` when ``name`` is not an identifier, is already used in this
+        diagram, or ``block`` is not a Block. Nothing else is checked here: the ports are checked by
+        :meth:`connect`'s wires when the diagram is flattened.
+        """
         if not isinstance(name, str) or not name.isidentifier():
             raise DiagramError(f"block name must be an identifier (letters, digits, _), got {name!r}", where or None)
         if name in self.blocks:
@@ -79,10 +112,37 @@ class Diagram(Block):
         return block
 
     def connect(self, src: str, dst: str, where: str = "") -> None:
+        """Wire output ``src`` to input ``dst``: from then on ``dst`` reads ``src``'s value at every tick.
+
+        src:   ``"block.port"``, an output of a block added to this diagram (for a subsystem, one of its exported
+               outputs: ``"loop.y"``; a subsystem's inner ports are not reachable from outside).
+        dst:   ``"block.port"``, an input of a block added to this diagram (for a subsystem, an exported input).
+        where: where the wire was declared (``"file.yaml:30:5"``), prefixed to the messages about it.
+
+        Returns None. The wire is only recorded: it is checked when the diagram is flattened
+        (:meth:`flatten`, which :func:`sim.run` and :func:`sim.engine.compile_diagram` call), and a block added
+        after the wire is fine. :meth:`flatten` then raises :class:`~sim.errors.DiagramError` when a reference is
+        not ``"block.port"``, names an unknown block or port (with the nearest name, and a note when an output is
+        wired as an input or the reverse), when ``dst`` is driven twice, when the shapes differ, or when a float
+        output drives a bool input.
+        """
         self.wires.append(Wire(src, dst, where))
 
     def export_input(self, name: str, targets, where: str = "") -> None:
-        """Expose input ``name`` of this diagram, driving one inner input or a list of them."""
+        """Give this diagram (as a subsystem) an input ``name`` that drives one inner input or several.
+
+        name:    the input's name: a parent wires to ``"<subsystem>.<name>"``.
+        targets: ``"block.port"`` of an input of a block of this diagram, or a list of them (all driven by the
+                 same wire of the parent).
+        where:   where the port was declared, prefixed to the messages about it.
+
+        Returns None. The new input takes the shape and dtype of the first target, and its default when every
+        target has one (an exported input without a default must be wired in the parent). Exporting a name again
+        replaces the earlier export.
+
+        Raises :class:`~sim.errors.DiagramError` at once when a target is not ``"block.port"`` or names an unknown
+        block or input (the block must be added first).
+        """
         targets = [targets] if isinstance(targets, str) else list(targets)
         ports = [self._port(t, "input", where) for t in targets]
         self.exported_inputs[name] = targets
@@ -90,6 +150,19 @@ class Diagram(Block):
                                  default=ports[0].default if all(p.default is not None for p in ports) else None)
 
     def export_output(self, name: str, source: str, where: str = "") -> None:
+        """Give this diagram (as a subsystem) an output ``name``: the value of the inner output ``source``.
+
+        name:   the output's name: a parent reads ``"<subsystem>.<name>"`` (wires, ``log``, results).
+        source: ``"block.port"`` of an output of a block of this diagram (an inner subsystem's exported output
+                too).
+        where:  where the port was declared, prefixed to the messages about it.
+
+        Returns None. The output takes the shape and dtype of ``source``; the results report its unit from the
+        inner port. Exporting a name again replaces the earlier export.
+
+        Raises :class:`~sim.errors.DiagramError` at once when ``source`` is not ``"block.port"`` or names an
+        unknown block or output (the block must be added first).
+        """
         port = self._port(source, "output", where)
         self.exported_outputs[name] = source
         self.outputs[name] = Port(shape=port.shape, dtype=port.dtype)
@@ -110,6 +183,12 @@ class Diagram(Block):
     # ------------------------------------------------------------------ flattening and checks
     def flatten(self) -> "FlatDiagram":
         """Every subsystem replaced by its blocks; all checks of the module docstring applied.
+
+        Returns a new :class:`FlatDiagram` (this diagram and its blocks are not changed). Raises
+        :class:`~sim.errors.DiagramError` for the first problem found: a block's ``period``/``offset`` out of
+        range, a wire naming an unknown block or port, an input driven twice, a shape or dtype mismatch on a wire,
+        an input neither wired nor with a default (named as the outermost subsystem input that feeds it), a
+        diagram without blocks, or an algebraic loop (the whole cycle, port by port).
 
         The leaves of the flat diagram are shallow copies of the blocks added, with ``name`` set to their dotted
         path and ``period``/``offset`` to their effective sample time, so compiling (``configure``) never changes
@@ -174,6 +253,8 @@ class FlatDiagram:
         self.exports: dict[str, list[str]] = {}   # exported subsystem input -> inner refs (maybe nested)
 
     def resolve_output(self, ref: str) -> str:
+        """The leaf output behind ``ref`` (a subsystem's exported output followed to its source); ``ref`` itself
+        if it is not an exported output. Never raises."""
         while ref in self.aliases:
             ref = self.aliases[ref]
         return ref
@@ -186,11 +267,20 @@ class FlatDiagram:
         return ref
 
     def resolve_inputs(self, ref: str) -> list[str]:
+        """The leaf inputs ``ref`` drives (a subsystem's exported input expanded to every inner input, nested
+        exports included); ``[ref]`` if it is not an exported input. Never raises."""
         if ref in self.exports:
             return [leaf for t in self.exports[ref] for leaf in self.resolve_inputs(t)]
         return [ref]
 
     def add_wire(self, src: str, dst: str, wire: Wire, sp: Port, dp: Port) -> None:
+        """Record that leaf output ``src`` drives leaf input ``dst`` (used by :meth:`Diagram.flatten`).
+
+        wire: the declared wire (for its refs and ``where`` in messages); sp, dp: the ports at its two ends as
+        declared (for an exported input, the subsystem's port). Returns None; raises
+        :class:`~sim.errors.DiagramError` when ``dst`` already has a driver, the shapes differ, or a float output
+        would drive a bool input.
+        """
         if dst in self.drivers:
             raise DiagramError(f"input {dst} is driven twice: by {self.drivers[dst]} and by {src}",
                                wire.where or None)
@@ -204,6 +294,9 @@ class FlatDiagram:
         self.driver_where[dst] = wire.where
 
     def check(self) -> None:
+        """Raise :class:`~sim.errors.DiagramError` when there are no blocks, an input is neither driven nor has a
+        default, or there is an algebraic loop (:meth:`find_algebraic_loop`, shortened to one line when long).
+        Returns None."""
         if not self.blocks:
             raise DiagramError("the diagram has no blocks")
         for path, block in self.blocks.items():
@@ -258,7 +351,8 @@ class FlatDiagram:
         """Leaf blocks in an order where every block's feedthrough inputs are computed before it.
 
         Depth-first from each block in declaration order (so declaration order is kept where dependencies allow),
-        with an explicit stack.
+        with an explicit stack. Returns the leaf paths; raises :class:`~sim.errors.DiagramError` when a block whose
+        outputs have different feedthrough sits inside a loop (it has to be split into two blocks).
         """
         deps: dict[str, list[str]] = {}
         for path, block in self.blocks.items():

@@ -81,6 +81,21 @@ class RunResult:
     def summary(self) -> dict:
         return {**self.info, "signals": list(self.signals), "final": self.final_values(), "versions": versions()}
 
+    # ------------------------------------------------------------------ the PyData stack
+    def to_pandas(self):
+        """A pandas DataFrame: a single run indexed by ``t`` (s), one column per component (``hand.obj[0]``); an
+        ensemble in long format (columns ``member``, ``t``, then the components). See :func:`sim.pydata.to_pandas`;
+        needs pandas (``pip install 'graspsim[pydata]'``)."""
+        from .pydata import to_pandas
+        return to_pandas(self)
+
+    def to_xarray(self):
+        """An xarray Dataset: dims ``member`` (length 1 for a single run) and ``time``, one variable per signal
+        (a vector one with a ``<signal>_component`` dim), units in its attrs, the run info in the Dataset's. See
+        :func:`sim.pydata.to_xarray`; needs xarray (``pip install 'graspsim[pydata]'``)."""
+        from .pydata import to_xarray
+        return to_xarray(self)
+
     # ------------------------------------------------------------------ files
     @property
     def nbytes(self) -> int:
