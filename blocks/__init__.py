@@ -16,8 +16,8 @@ source without importing it, then imports only the module that holds the name as
 ``__all__`` is not a literal list of strings (or grows by ``+=``) is imported to read it. When two modules list the
 same name, the later one in ``MODULES`` wins, as in the registry. ``blocks.pid`` (a module name) imports that
 module; ``dir(blocks)`` lists the modules and every public name; an unknown name raises AttributeError with the
-nearest known one. Block classes from other packages (the ``graspsim.blocks`` entry points) are not names of this package:
-``sim.registry.lookup(type_name)`` finds every registered type.
+nearest known one. Block classes from other packages (the ``graspsim.blocks`` entry points) are not names of this
+package: ``sim.registry.lookup(type_name)`` finds every registered type.
 """
 
 import pkgutil as _pkgutil
