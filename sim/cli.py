@@ -24,7 +24,7 @@ from .errors import UserError
 
 #: modules that add commands (imported only if present)
 EXTENSIONS = ("reports.contact_cli", "reports.hand_cli", "sim.check_cli", "reports.tune_cli", "reports.force_cli",
-              "reports.grasp_cli")
+              "reports.grasp_cli", "sim.graph_cli")
 
 
 def build_parser() -> argparse.ArgumentParser:
