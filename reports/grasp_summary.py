@@ -125,10 +125,13 @@ def format_single(m: dict) -> list[str]:
 
 
 def format_ensemble(ms: list[dict]) -> list[str]:
+    from sim.montecarlo import wilson_interval
     n = len(ms)
     held = sum(m["held"] for m in ms)
-    lines = [f"  held in {held} of {n} members ({100.0 * held / n:.1f} %); dropped in "
-             f"{sum(m['dropped'] for m in ms)}; Phase 3 reached in {sum(m['phase3'] is not None for m in ms)}"]
+    lo, hi = wilson_interval(held, n)
+    lines = [f"  held in {held} of {n} members ({100.0 * held / n:.1f} %, 95 % interval {100 * lo:.1f}-"
+             f"{100 * hi:.1f} %); dropped in {sum(m['dropped'] for m in ms)}; Phase 3 reached in "
+             f"{sum(m['phase3'] is not None for m in ms)}"]
     for i in range(3):
         dets = [m["fingers"][i] for m in ms if m["fingers"][i]["detected"] is not None]
         if dets:
@@ -152,11 +155,48 @@ def format_ensemble(ms: list[dict]) -> list[str]:
     return lines
 
 
+def member_metrics(result) -> list[dict] | None:
+    """:func:`grasp_metrics` of every member of ``result`` (a list of one for a single run), or None when the run
+    is not a stable grasp. What an ensemble reduces each chunk of members to (``sim.montecarlo``)."""
+    if not applies(result):
+        return None
+    if result.n_members == 1:
+        return [grasp_metrics(result)]
+    return [grasp_metrics(result, k) for k in range(result.n_members)]
+
+
+def columns(m: dict) -> dict:
+    """One member's metrics as flat columns (members.csv): ``held``, ``dropped``, ``slip`` (mm), ``phase3`` (s),
+    per finger ``fingerI.detected`` (s), ``.E`` (mm), ``.F_tip`` (N, true tip force at detection), ``.lag``
+    (samples), ``.moved`` (mm), then ``force_errorI.estimated`` / ``.true`` (RMS N after SETTLE s of Phase 3) and
+    the push's ``push.peak`` / ``push.after_3s`` (mm). Undefined values are None."""
+    out = {"held": bool(m["held"]), "dropped": bool(m["dropped"]), "slip": m["slip"], "phase3": m["phase3"]}
+    for f in m["fingers"]:
+        for key in ("detected", "E", "F_tip", "lag", "moved"):
+            out[f"finger{f['finger']}.{key}"] = f[key]
+    tr = m["tracking"]
+    for i in range(3):
+        out[f"force_error{i + 1}.estimated"] = None if tr is None else tr["estimated"][i]
+        out[f"force_error{i + 1}.true"] = None if tr is None else tr["true"][i]
+    p = m["push"]
+    out["push.peak"] = None if p is None else p["peak"]
+    out["push.after_3s"] = None if p is None else p["after_3s"]
+    return out
+
+
+#: the column ``sim.montecarlo`` reports first, as the ensemble's headline rate
+HEADLINE = ("held", "grasp success rate (object held)")
+
+
+def summarize_members(ms: list[dict]) -> str:
+    """The grasp summary of many members from their :func:`grasp_metrics`."""
+    return "\n".join(["grasp:"] + format_ensemble(ms))
+
+
 def summarize(diagram, result) -> str | None:
     """The grasp summary as text, or None when the run is not a stable grasp (see the module docstring)."""
     if not applies(result):
         return None
     if result.n_members == 1:
         return "\n".join(["grasp:"] + format_single(grasp_metrics(result)))
-    ms = [grasp_metrics(result, k) for k in range(result.n_members)]
-    return "\n".join(["grasp:"] + format_ensemble(ms))
+    return summarize_members(member_metrics(result))

@@ -25,8 +25,8 @@ def register(commands, reports) -> None:
                    help="override a value of the files, e.g. blocks.pid.kp=3 (repeatable)")
     p.add_argument("--json", action="store_true", help="print one JSON object per file instead of the table")
     p.add_argument("--junit", metavar="FILE", help="also write JUnit XML (one test case per check)")
-    p.add_argument("--workers", type=int, help="split an ensemble across this many local processes")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="split an ensemble over a Dask cluster at ADDRESS")
+    from .commands import add_ensemble_options
+    add_ensemble_options(p, keep=False)
     p.add_argument("--backend", choices=("auto", "interpreted", "compiled"), default="auto",
                    help="how the runs' tick loops run (see graspsim run --help)")
     p.set_defaults(func=cmd_check)
@@ -65,7 +65,7 @@ def cmd_check(args) -> int:
             continue
         rep = run_checks(path, args.set, ensemble=args.ensemble, seed=args.seed, members=args.member,
                          workers=args.workers, scheduler=args.scheduler, progress=progress, diagram=d,
-                         backend=args.backend)
+                         backend=args.backend, memory=args.memory)
         reports.append(rep)
         if args.json:
             print(json.dumps(_strict_json(rep.to_json())))
@@ -81,11 +81,15 @@ def cmd_check(args) -> int:
 
 
 def print_report(rep) -> None:
-    from .checks import format_table, table_rows
+    from .checks import format_table, table_rows, wilson_interval
     info = rep.info
     n = info.get("n_members", 1)
-    print(f"{rep.path}: {rep.diagram.title}, {info['ticks']} ticks of {info['dt']:g} s, {n} member"
+    print(f"{rep.path}: {rep.diagram.title}, {info['ticks']} ticks of {info['dt']:g} s, {n:,} member"
           f"{'s' if n > 1 else ''}, seed {info['seed']}")
+    mc = rep.ensemble
+    headline = mc.headline() if mc is not None else None
+    if headline:
+        print(f"  {headline}")
     if rep.stopped:
         print(f"  the run stopped: {rep.stopped}")
     print(format_table(table_rows(rep.outcomes)))
@@ -99,10 +103,15 @@ def print_report(rep) -> None:
         else:
             w = o.worst()
             verdict = "FAIL" if not o.ok else "note"
-            print(f"  {verdict} {o.check.name}: {o.passed.sum()} of {len(o.passed)} members pass "
-                  f"(need {o.check.spec.pass_rate:.0%}); worst member {o.members[w]}: "
+            lo, hi = wilson_interval(int(o.passed.sum()), len(o.passed))
+            print(f"  {verdict} {o.check.name}: {o.passed.sum():,} of {len(o.passed):,} members pass "
+                  f"({100 * o.pass_rate:.2f} %, 95 % interval {100 * lo:.2f}-{100 * hi:.2f} %; need "
+                  f"{o.check.spec.pass_rate:.0%}); worst member {o.members[w]}: "
                   f"{'; '.join(o.failures(w)) or o.notes[w]}")
             print(f"       rerun it alone: {rerun(int(o.members[w]))}")
+    if mc is not None:
+        for s in mc.stopped_members()[:5]:
+            print(f"  member {s['member']} stopped: {s['reason']}\n       rerun it alone: {s['command']}")
 
 
 def _strict_json(obj):

@@ -569,8 +569,9 @@ class Outcome:
     def ok(self) -> bool:
         return self.pass_rate >= self.check.spec.pass_rate - 1e-12
 
-    def worst(self) -> int:
-        """The row closest to failing (or failing worst): the smallest limit margin, relative to the limit."""
+    def margins(self) -> np.ndarray:
+        """Per row, the smallest limit margin relative to the limit (negative: failing; -inf: a limited metric is
+        undefined; +inf: no limits)."""
         margin = np.full(len(self.passed), np.inf)
         for metric, lim in self.check.limits.items():
             v = self.metrics[metric]
@@ -579,9 +580,18 @@ class Outcome:
                     scale = max(abs(lim[side]), 1e-12)
                     mg = sign * (lim[side] - v) / scale
                     margin = np.minimum(margin, np.where(np.isnan(v), -np.inf, mg))
+        return margin
+
+    def worst(self) -> int:
+        """The row closest to failing (or failing worst): the smallest limit margin, relative to the limit."""
+        return self.worst_rows(1)[0]
+
+    def worst_rows(self, k: int) -> list[int]:
+        """The ``k`` rows closest to failing (or failing worst), worst first; ties in row order."""
+        margin = self.margins()
         if not np.isfinite(margin).any() and not (margin == -np.inf).any():
-            return 0
-        return int(np.argmin(margin))
+            return list(range(min(k, len(margin))))
+        return [int(i) for i in np.argsort(margin, kind="stable")[:k]]
 
 
 def _undefined(metric: str) -> str:
@@ -608,7 +618,9 @@ def evaluate(checks: list[Check], result) -> list[Outcome]:
 def evaluate_one(check: Check, result) -> Outcome:
     n = result.n_members
     members = result.info.get("members") or list(range(n))
-    dt = float(result.info.get("dt") or (result.t[1] - result.t[0] if len(result.t) > 1 else 1.0))
+    # the logged step: a decimated result (log_every) holds every log_every-th tick
+    dt = float(result.info.get("log_dt") or result.info.get("dt")
+               or (result.t[1] - result.t[0] if len(result.t) > 1 else 1.0))
     K = len(result.t)
     base = np.zeros(n, dtype=int)
     notes = [""] * n
@@ -749,13 +761,39 @@ def outcome_json(o: Outcome, rerun=None) -> dict:
     out["metrics"] = {m: distribution(v) for m, v in o.metrics.items()}
     out["limits"] = c.limits
     out["pass_rate"] = o.pass_rate
-    w = o.worst()
-    member = int(o.members[w])
-    out["worst_member"] = {"member": member, "passed": bool(o.passed[w]),
-                           "metrics": {m: _num(v[w]) for m, v in o.metrics.items()},
-                           "failures": o.failures(w),
-                           "command": rerun(member) if rerun else None}
+    out["pass_rate_ci95"] = list(wilson_interval(int(o.passed.sum()), len(o.passed)))
+    out["members"] = len(o.passed)
+    out["failed_members"] = int((~o.passed).sum())
+    worst = [_member_json(o, w, rerun) for w in o.worst_rows(WORST_LISTED)]
+    out["worst_member"] = worst[0]
+    out["worst_members"] = worst
     return out
+
+
+def _member_json(o: Outcome, row: int, rerun=None) -> dict:
+    member = int(o.members[row])
+    return {"member": member, "passed": bool(o.passed[row]),
+            "metrics": {m: _num(v[row]) for m, v in o.metrics.items()},
+            "failures": o.failures(row) or ([o.notes[row]] if o.notes[row] else []),
+            "command": rerun(member) if rerun else None}
+
+
+#: the normal quantile of a two-sided 95 % interval
+Z95 = 1.959963984540054
+#: worst members listed per check in summary.json and on the terminal
+WORST_LISTED = 5
+
+
+def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """The Wilson score interval of a proportion: ``k`` successes in ``n`` trials, ``z`` the normal quantile
+    (default: 95 %, two-sided). Returns (low, high) in [0, 1]; (0, 1) for ``n = 0``."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = k / n
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def distribution(v: np.ndarray) -> dict:
@@ -813,6 +851,12 @@ def table_rows(outcomes: list[Outcome]) -> list[list[str]]:
             else:
                 verdict = ""
             rows.append([c.name if j == 0 else "", metric, value, limit, verdict])
+        if ens:                      # the check's own verdict over the members, with its 95 % interval
+            k, n = int(o.passed.sum()), len(o.passed)
+            lo, hi = wilson_interval(k, n)
+            rows.append(["", "pass rate", f"{k:,} of {n:,} ({100 * o.pass_rate:.1f} %)",
+                         f">= {100 * c.spec.pass_rate:.4g} %",
+                         f"{'pass' if o.ok else 'FAIL'}, 95 % interval {100 * lo:.1f}-{100 * hi:.1f} %"])
     return rows
 
 
@@ -836,6 +880,7 @@ class FileReport:
     info: dict
     overrides: list
     stopped: Optional[str] = None
+    ensemble: object = None        # the sim.montecarlo.EnsembleResult of an ensemble (rates, metrics, stopped)
 
     @property
     def passed(self) -> bool:
@@ -846,15 +891,23 @@ class FileReport:
 
     def to_json(self) -> dict:
         rerun = self.rerun() if self.info.get("n_members", 1) > 1 else None
-        return {"diagram": self.path, "passed": self.passed,
-                "checks": [outcome_json(o, rerun) for o in self.outcomes]}
+        out = {"diagram": self.path, "passed": self.passed,
+               "checks": [outcome_json(o, rerun) for o in self.outcomes]}
+        if self.ensemble is not None:
+            s = self.ensemble.summary_json()
+            out.update(members=s["members"], rates=s["rates"], metrics=s["metrics"],
+                       stopped_members=s["stopped_members"])
+        return out
 
 
 def run_checks(path, overrides=(), ensemble=None, seed=None, members=None, workers=None, scheduler=None,
-               progress=False, diagram=None, backend="auto") -> FileReport:
-    """Load a diagram file, run it (split across workers if asked) and evaluate its checks.
+               progress=False, diagram=None, backend="auto", memory=None) -> FileReport:
+    """Load a diagram file, run it and evaluate its checks; an ensemble runs in chunks within ``memory`` (bytes or
+    a size such as '1GiB'), in this process or on ``workers`` / a Dask ``scheduler``, each chunk reduced as it
+    finishes (:func:`sim.montecarlo.run_ensemble`).
 
-    A run that stops on a NaN or Inf fails every check (each says why); a bad file raises a UserError.
+    A single run that stops on a NaN or Inf fails every check (each says why); in an ensemble, the member that
+    stopped fails them. A bad file raises a UserError.
     """
     from .engine import run
     from .errors import SimulationError
@@ -862,17 +915,25 @@ def run_checks(path, overrides=(), ensemble=None, seed=None, members=None, worke
     overrides = list(overrides or ())
     if diagram is None:
         diagram = load(path, overrides=overrides)
+    n = len(members) if members else (ensemble if ensemble is not None else
+                                      (len(diagram.members) if diagram.members else diagram.ensemble))
+    if members and ((workers and workers > 1) or scheduler):
+        raise UserError("--member runs one member alone; it does not combine with --workers/--scheduler")
+    if n > 1 or (workers and workers > 1) or scheduler:       # chunked, reduced as it runs (sim.montecarlo)
+        from .montecarlo import run_ensemble
+        try:
+            mc = run_ensemble(path, overrides, diagram=diagram, ensemble=ensemble, seed=seed, members=members,
+                              memory=memory, keep=0, workers=workers, scheduler=scheduler, backend=backend,
+                              progress=progress, command="check")
+        except SimulationError as e:
+            if e.result is None:          # interrupted before a chunk finished
+                raise
+            mc = e.result
+            return FileReport(str(path), diagram, mc.outcomes, dict(mc.info), overrides, e.message, mc)
+        return FileReport(str(path), diagram, mc.outcomes, dict(mc.info), overrides, None, mc)
     stopped = None
     try:
-        if (workers and workers > 1) or scheduler:
-            if members:
-                raise UserError("--member runs one member alone; it does not combine with --workers/--scheduler")
-            from .sweep import run_split
-            result, _ = run_split(path, overrides, ensemble=ensemble, seed=seed, workers=workers,
-                                  scheduler=scheduler, progress=progress, backend=backend)
-        else:
-            result = run(diagram, ensemble=ensemble, seed=seed, members=members, progress=progress,
-                         backend=backend)
+        result = run(diagram, ensemble=ensemble, seed=seed, members=members, progress=progress, backend=backend)
     except SimulationError as e:
         if e.result is None:
             raise

@@ -36,8 +36,7 @@ def register(commands) -> None:
     p.add_argument("--compress", action="store_true",
                    help="deflate signals.npz (about 4x smaller, about 17x slower to write and 4-8x to read)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    p.add_argument("--workers", type=int, help="split the ensemble across this many local processes")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="split the ensemble over a Dask cluster at ADDRESS")
+    add_ensemble_options(p)
     p.add_argument("--backend", choices=("auto", "interpreted", "compiled"), default="auto",
                    help="how the tick loop runs: 'auto' (compiled when its compilation is cached or the run is "
                         "large, else interpreted), 'interpreted' or 'compiled' (numba; cached per user)")
@@ -63,6 +62,33 @@ def register(commands) -> None:
                             description="Print the JSON Schema of the diagram format (for editors).")
     p.add_argument("--out", help="write to this file instead of stdout")
     p.set_defaults(func=cmd_schema)
+
+
+def add_ensemble_options(p, keep: bool = True) -> None:
+    """The options of ``run`` and ``check`` that say how an ensemble runs (docs/guide/montecarlo.md); ``keep``:
+    with --keep and --log-every (what is saved: ``run`` only)."""
+    p.add_argument("--workers", type=int, help="run the ensemble's chunks on this many local processes")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run the ensemble's chunks on a Dask cluster at ADDRESS")
+    p.add_argument("--memory", metavar="SIZE", default=None,
+                   help="memory budget of one process, e.g. 1GiB (the default), 512MiB: members run in chunks "
+                        "that fit it")
+    if not keep:
+        return
+    p.add_argument("--keep", metavar="K", default=None,
+                   help="members whose signals are kept: a number, 'none' or 'all' (default: all when they take "
+                        "at most half the budget, else 10: the first, the failing and the worst by check margin)")
+    p.add_argument("--log-every", type=int, metavar="K", default=None,
+                   help="keep and save every K-th tick of the signals (the file's log_every; checks still see "
+                        "every tick)")
+
+
+def is_ensemble(args, diagram) -> bool:
+    """Does this run/check go through the chunked ensemble runner (more than one member, or workers)?"""
+    n = len(args.member) if args.member else (args.ensemble if args.ensemble is not None else
+                                              (len(diagram.members) if diagram.members else diagram.ensemble))
+    if args.member and ((args.workers or 0) > 1 or args.scheduler):
+        raise UserError("--member runs members alone; it does not combine with --workers/--scheduler")
+    return n > 1 or (args.workers or 0) > 1 or bool(args.scheduler)
 
 
 def register_cache(commands) -> None:
@@ -108,23 +134,20 @@ def cmd_run(args) -> int:
         return 0
     out = Path(args.out) if args.out else Path("runs") / _slug(diagram.title)
     progress = sys.stderr.isatty() and not args.quiet
+    if is_ensemble(args, diagram):
+        return _run_ensemble(args, path, diagram, out, progress)
+    log_every = args.log_every if args.log_every is not None else getattr(diagram, "log_every", 1)
     try:
-        if (args.workers or 0) > 1 or args.scheduler:    # members in chunks on processes or a cluster
-            if args.member:
-                raise UserError("--member runs members alone; it does not combine with --workers/--scheduler")
-            from .sweep import run_split
-            result, _ = run_split(path, args.set, ensemble=args.ensemble, seed=args.seed, duration=args.duration,
-                                  workers=args.workers, scheduler=args.scheduler, progress=progress,
-                                  backend=args.backend)
-        else:
-            result = run(diagram, ensemble=args.ensemble, seed=args.seed, members=args.member,
-                         duration=args.duration, progress=progress, backend=args.backend)
+        result = run(diagram, ensemble=args.ensemble, seed=args.seed, members=args.member,
+                     duration=args.duration, progress=progress, backend=args.backend)
     except SimulationError as e:
         if e.result is None:
             raise
         e.result.save(out, compress=args.compress)           # never lose what was computed
         raise type(e)(f"{e.message} (partial results in {out}/)", e.where, e.result) from e.__cause__
-    checks = _evaluate_checks(diagram, result, path, args.set)
+    checks = _evaluate_checks(diagram, result, path, args.set)    # on every tick, before any decimation
+    from .montecarlo import decimate
+    result = decimate(result, log_every)
     from .results import signal_units
     result.info["units"] = signal_units(diagram, result.names)      # y labels of --plot; kept in summary.json
     if diagram.plot:
@@ -135,6 +158,76 @@ def cmd_run(args) -> int:
         if checks:
             print(checks)
     return 0
+
+
+def _run_ensemble(args, path, diagram, out, progress) -> int:
+    """``graspsim run`` of an ensemble: chunked and reduced (sim.montecarlo); members.csv and the kept members."""
+    from .montecarlo import run_ensemble
+    try:
+        mc = run_ensemble(path, args.set, diagram=diagram, ensemble=args.ensemble, seed=args.seed,
+                          members=args.member, duration=args.duration, memory=args.memory, keep=args.keep,
+                          log_every=args.log_every, workers=args.workers, scheduler=args.scheduler,
+                          backend=args.backend, progress=progress, command="run")
+    except SimulationError as e:
+        if e.result is None:
+            raise
+        e.result.save(out, compress=args.compress)           # never lose what was computed
+        raise type(e)(f"{e.message} (partial results in {out}/)", e.where, e.result) from e.__cause__
+    if mc.kept is not None:
+        from .results import signal_units
+        mc.kept.info["units"] = signal_units(diagram, mc.kept.names)
+        if diagram.plot:
+            mc.kept.info["scopes"] = diagram.plot
+    mc.save(out, plot=args.plot, compress=args.compress, log=None if args.quiet else sys.stderr)
+    if not args.quiet:
+        print_ensemble_summary(mc, out)
+    return 0
+
+
+def print_ensemble_summary(mc, out=None) -> None:
+    """The terminal summary of a reduced ensemble: the headline rate first, each check's pass rate with its 95 %
+    interval and worst member, the domain summary, members that stopped, what was kept and where."""
+    info, plan = mc.info, mc.plan
+    print(f"{info['diagram']}: {mc.n_members:,} members x {info['ticks']:,} ticks of {info['dt']:g} s, seed "
+          f"{info['seed']}; {len(plan.chunks())} chunk{'s' if len(plan.chunks()) > 1 else ''} of up to "
+          f"{plan.chunk:,} members on {info['workers']} process{'es' if info['workers'] > 1 else ''}; ran in "
+          f"{info['timings']['run_s']:.1f} s")
+    if info.get("backend"):
+        print(f"  backend: {info['backend']} ({info.get('backend_reason') or ''})")
+    headline = mc.headline()
+    if headline:
+        print(headline)
+    for o in mc.outcomes:
+        lo, hi = _interval(o)
+        line = (f"  check {o.check.name}: {o.passed.sum():,} of {len(o.passed):,} pass ({100 * o.pass_rate:.2f} %, "
+                f"95 % interval {100 * lo:.2f}-{100 * hi:.2f} %; need {100 * o.check.spec.pass_rate:.0f} %)")
+        print(line)
+        if not o.passed.all():
+            w = o.worst()
+            print(f"    worst member {o.members[w]}: {'; '.join(o.failures(w)) or o.notes[w]}")
+            if mc.rerun:
+                print(f"    rerun it alone: {mc.rerun(int(o.members[w]))}")
+    if mc.outcomes:
+        failed = [o.check.name for o in mc.outcomes if not o.ok]
+        print(f"checks: {len(mc.outcomes) - len(failed)} of {len(mc.outcomes)} passed"
+              + (f" (failed: {', '.join(failed)})" if failed else ""))
+    text = mc.domain_text()
+    if text:
+        print(text)
+    for s in mc.stopped_members()[:5]:
+        print(f"  member {s['member']} stopped: {s['reason']}" + (f"\n    rerun it alone: {s['command']}"
+                                                                  if s["command"] else ""))
+    kept = mc.kept.info["members"] if mc.kept is not None else []
+    what = ("signals of every member" if len(kept) == mc.n_members else
+            f"signals of {len(kept)} member{'s' if len(kept) != 1 else ''}"
+            + (f" ({', '.join(map(str, kept[:12]))}{', ...' if len(kept) > 12 else ''})" if kept else ""))
+    if out is not None:
+        print(f"results in {out}/: members.csv (one row per member), summary.json, {what}")
+
+
+def _interval(o) -> tuple[float, float]:
+    from .checks import wilson_interval
+    return wilson_interval(int(o.passed.sum()), len(o.passed))
 
 
 def _evaluate_checks(diagram, result, path, overrides) -> str:

@@ -62,7 +62,8 @@ from .block import Block, MemberStreams
 from .diagram import Diagram, FlatDiagram, _suggest
 from .errors import BlockFailure, DiagramError, RunInterrupted, SimulationError, UserError
 
-__all__ = ["run", "compile_diagram", "CompiledDiagram", "MAX_ENSEMBLE", "MAX_TICKS", "MAX_LOG_BYTES"]
+__all__ = ["run", "compile_diagram", "CompiledDiagram", "log_bytes_per_member", "MAX_ENSEMBLE", "MAX_TICKS",
+           "MAX_LOG_BYTES"]
 
 #: the largest ensemble a run accepts
 MAX_ENSEMBLE = 1_000_000
@@ -610,7 +611,7 @@ def _result(diagram, compiled, outcome: Outcome, buffers, seed, ensemble, durati
     info = {"diagram": diagram.title, "seed": seed, "ensemble": ensemble,
             "members": None if (all_members and keep == n) else run_members, "dt": diagram.dt,
             "duration": duration, "ticks": ticks, "n_members": len(run_members), "stopped": None,
-            "backend": timing["backend"], "backend_reason": timing["backend_reason"],
+            "stopped_member": None, "backend": timing["backend"], "backend_reason": timing["backend_reason"],
             "compile_s": getattr(outcome, "compile_s", 0.0),       # compiling (or loading the cache) the loop
             **({"loop_file": outcome.loop_file} if getattr(outcome, "loop_file", None) else {}),
             "timings": {"build_s": timing["t_built"] - timing["t_start"], "run_s": timing["t_done"] - timing["t_built"],
@@ -628,7 +629,7 @@ def _result(diagram, compiled, outcome: Outcome, buffers, seed, ensemble, durati
         if n > 1:
             ref += f" (member {outcome.member})"
         msg = f"{ref} became {value} at t = {k * diagram.dt:.6g} s (tick {k}); the run stopped there"
-        result.info["stopped"] = msg
+        result.info["stopped"], result.info["stopped_member"] = msg, outcome.member
         raise SimulationError(msg, result=result)
     if outcome.kind == "interrupted":
         K = n_ticks(duration, diagram.dt)
@@ -638,6 +639,7 @@ def _result(diagram, compiled, outcome: Outcome, buffers, seed, ensemble, durati
     if outcome.kind == "raised":
         stop = outcome.exc
         where = f" (member {outcome.member})" if n > 1 else ""
+        result.info["stopped_member"] = outcome.member
         result.info["stopped"] = msg = (f"{outcome.what or 'the step loop'} raised {type(stop).__name__}: "
                                         f"{_one_line(stop)} at t = {k * diagram.dt:.6g} s (tick {k}){where}")
         raise BlockFailure(msg, result=result) from stop
@@ -732,12 +734,18 @@ def _one_line(exc: BaseException) -> str:
     return text[0] if text else "(no message)"
 
 
-def _check_log_memory(compiled: CompiledDiagram, K: int, n: int) -> None:
+def log_bytes_per_member(compiled: CompiledDiagram, K: int) -> int:
+    """Bytes one member's logged signals take over ``K`` ticks (what the run holds in memory per member)."""
     total = 0
     for name in compiled.log_names:
         block_path, _, port_name = compiled.resolve(name).rpartition(".")
         port = compiled.flat.blocks[block_path].outputs[port_name]
-        total += K * n * int(np.prod(port.shape, dtype=int)) * np.dtype(port.dtype).itemsize
+        total += K * int(np.prod(port.shape, dtype=int)) * np.dtype(port.dtype).itemsize
+    return total
+
+
+def _check_log_memory(compiled: CompiledDiagram, K: int, n: int) -> None:
+    total = n * log_bytes_per_member(compiled, K)
     if total > MAX_LOG_BYTES:
         raise UserError(f"logging {len(compiled.log_names)} signals over {K} ticks x {n} members needs "
                         f"{total / 2**30:.1f} GiB (limit {MAX_LOG_BYTES / 2**30:.0f} GiB): shorten duration, "

@@ -44,3 +44,50 @@ def atomic_writer(path, write) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def write_table(table: dict, columns: list[str], folder, stem: str) -> list[Path]:
+    """``folder/stem.csv`` (floats as their shortest round-trip text, NaN and None as empty cells) and, when pyarrow
+    is installed, ``folder/stem.parquet``. ``table``: column name -> values (one per row, every column as long);
+    ``columns``: which, in order. Returns the files written."""
+    import csv
+    import io
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for row in zip(*(table[c] for c in columns)):
+        w.writerow([_csv_cell(v) for v in row])
+    files = [atomic_write_text(Path(folder) / f"{stem}.csv", buf.getvalue())]
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return files
+    arrays = {}
+    for c in columns:
+        values = [_parquet_cell(v) for v in table[c]]
+        try:
+            arrays[c] = pa.array(values)
+        except (pa.ArrowInvalid, pa.ArrowTypeError):      # mixed types (a grid over strings and numbers)
+            arrays[c] = pa.array([None if x is None else str(x) for x in values])
+    files.append(atomic_writer(Path(folder) / f"{stem}.parquet", lambda tmp: pq.write_table(pa.table(arrays), tmp)))
+    return files
+
+
+def _csv_cell(v) -> str:
+    import json
+    import math
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(v)
+    if isinstance(v, (list, dict)):
+        return json.dumps(v)
+    return str(v)
+
+
+def _parquet_cell(v):
+    import json
+    if isinstance(v, (list, dict)):
+        return json.dumps(v)
+    return v

@@ -339,9 +339,19 @@ def run_point(job: dict) -> dict:
     row: dict = {"point": job["index"], **job["coords"], "seed": job["seed"]}
     try:
         d = load(job["path"], overrides=job["overrides"])
-        result = run(d, ensemble=job["ensemble"], seed=job["seed"], backend=job.get("backend", "auto"))
-        outcomes = evaluate(d.checks, result)
-        row.update(point_columns(outcomes, job["ensemble"]))
+        if job["ensemble"] > 1:      # reduced chunk by chunk, as graspsim check --ensemble does
+            from .montecarlo import run_ensemble
+            mc = run_ensemble(job["path"], job["overrides"], diagram=d, ensemble=job["ensemble"], seed=job["seed"],
+                              keep=0, backend=job.get("backend", "auto"), command="check")
+            outcomes = mc.outcomes
+            row.update(point_columns(outcomes, job["ensemble"]))
+            for name, r in mc.rates().items():       # the domain's rates (the grasp: held, dropped)
+                row[f"{name}.rate"] = r["rate"]
+                row[f"{name}.rate_ci95"] = r["ci95"]
+        else:
+            result = run(d, ensemble=1, seed=job["seed"], backend=job.get("backend", "auto"))
+            outcomes = evaluate(d.checks, result)
+            row.update(point_columns(outcomes, job["ensemble"]))
         row["passed"] = all(o.ok for o in outcomes)
         row["error"] = ""
     except UserError as e:     # a point whose values the diagram refuses, or a run that blew up: a failed point
@@ -362,8 +372,9 @@ def point_columns(outcomes, ensemble: int) -> dict:
             for m, v in o.metrics.items():
                 cols[f"{name}.{m}"] = float(v[0])
         else:
-            from .checks import distribution
+            from .checks import distribution, wilson_interval
             cols[f"{name}.pass_rate"] = o.pass_rate
+            cols[f"{name}.pass_rate_ci95"] = list(wilson_interval(int(o.passed.sum()), len(o.passed)))
             cols[f"{name}.passed"] = bool(o.ok)
             for m, v in o.metrics.items():
                 for stat, x in distribution(v).items():
@@ -461,46 +472,9 @@ def table_columns(table: list[dict], keys: list[str]) -> list[str]:
 
 def write_table(table: list[dict], out: Path, keys: list[str]) -> list[Path]:
     """results.csv (exact float text) and, when pyarrow is installed, results.parquet."""
-    import csv
-    import io
-    from .fileio import atomic_write_text, atomic_writer
+    from .fileio import write_table as write_columns
     cols = table_columns(table, keys)
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(cols)
-    for r in table:
-        w.writerow([_cell(r.get(c)) for c in cols])
-    files = [atomic_write_text(out / "results.csv", buf.getvalue())]
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:
-        return files
-    data = {c: [_parquet_cell(r.get(c)) for r in table] for c in cols}
-    arrays = {}
-    for c, v in data.items():
-        try:
-            arrays[c] = pa.array(v)
-        except (pa.ArrowInvalid, pa.ArrowTypeError):      # mixed types (a grid over strings and numbers)
-            arrays[c] = pa.array([None if x is None else str(x) for x in v])
-    files.append(atomic_writer(out / "results.parquet", lambda tmp: pq.write_table(pa.table(arrays), tmp)))
-    return files
-
-
-def _cell(v) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, float):
-        return "" if math.isnan(v) else repr(v)
-    if isinstance(v, (list, dict)):
-        return json.dumps(v)
-    return str(v)
-
-
-def _parquet_cell(v):
-    if isinstance(v, (list, dict)):
-        return json.dumps(v)
-    return v
+    return write_columns({c: [r.get(c) for r in table] for c in cols}, cols, out, "results")
 
 
 def _jsonable(row: dict) -> dict:

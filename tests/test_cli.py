@@ -169,7 +169,12 @@ def test_console_entry_point_prints_no_traceback(tmp_path):
     (["run", PID_STEP, "--ensemble", "2", "--member", "3"], "member 3 is outside the ensemble of 2"),
     (["run", PID_STEP, "--ensemble", "4", "--member", "-1"], "member -1 is outside the ensemble of 4"),
     (["run", PID_STEP, "--duration", "1e9"], "steps of dt = 0.001 s (at most 1,000,000,000)"),
-    (["run", PID_STEP, "--duration", "2000", "--ensemble", "1000"], "GiB (limit"),
+    (["run", PID_STEP, "--duration", "999999"], "GiB (limit"),
+    (["run", PID_STEP, "--duration", "2000", "--ensemble", "1000", "--memory", "16MiB"], "one member's log needs"),
+    (["run", PID_STEP, "--ensemble", "1000", "--memory", "16MiB", "--keep", "all"], "nothing was run"),
+    (["run", PID_STEP, "--ensemble", "10", "--memory", "lots"], "--memory: expected a size"),
+    (["run", PID_STEP, "--ensemble", "10", "--keep", "some"], "--keep: expected a number"),
+    (["run", PID_STEP, "--log-every", "0"], "log_every must be a whole number"),
     (["run", PID_STEP, "--set", "dt=0"], "--set dt: input should be greater than 0"),
 ])
 def test_bad_run_options_exit_2(capsys, tmp_path, argv, expect):

@@ -46,6 +46,7 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     d = Diagram(spec.name, dt=spec.dt, duration=spec.duration, seed=spec.seed, ensemble=spec.ensemble,
                 log=spec.log)
     d.members = spec.members
+    d.log_every = spec.log_every
     file_dir = base_dir          # include paths are relative to the file that names them
     if spec.base_dir is not None:
         base_dir = base_dir / spec.base_dir

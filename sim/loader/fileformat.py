@@ -79,6 +79,8 @@ class DiagramFile(Strict):
     wires: list[str] = Field(default_factory=list, description="'src.port -> dst.port', one per line")
     log: Optional[list[str]] = Field(None, description="glob patterns of signals to record, e.g. 'hand.E*'; "
                                                        "default: every top-level signal")
+    log_every: int = Field(1, ge=1, description="keep and save every log_every-th tick of the logged signals (long "
+                                                "runs, plots, kept ensemble members); checks still see every tick")
     plot: Optional[dict[str, Union[str, list[str]]]] = Field(
         None, description="scopes for --plot: scope name -> the logged signals (names or glob patterns, as in log) "
                           "drawn on one axis, e.g. {force-1: [vf.Fd1, finger1.F_est, hand.fn1]}; with it, --plot "
