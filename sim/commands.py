@@ -136,7 +136,7 @@ def cmd_run(args) -> int:
     progress = sys.stderr.isatty() and not args.quiet
     if is_ensemble(args, diagram):
         return _run_ensemble(args, path, diagram, out, progress)
-    log_every = args.log_every if args.log_every is not None else getattr(diagram, "log_every", 1)
+    log_every = args.log_every if args.log_every is not None else diagram.log_every
     try:
         result = run(diagram, ensemble=args.ensemble, seed=args.seed, members=args.member,
                      duration=args.duration, progress=progress, backend=args.backend)

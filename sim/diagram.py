@@ -73,6 +73,7 @@ class Diagram(Block):
         self.ensemble = int(ensemble)
         self.log = log
         self.members: list[int] | None = None   # run only these ensemble members (default: all)
+        self.log_every = 1                      # kept and saved signals hold every log_every-th tick
         self.blocks: dict[str, Block] = {}
         self.wires: list[Wire] = []
         self.inputs: dict[str, Port] = {}

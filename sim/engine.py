@@ -506,6 +506,13 @@ def choose_backend(compiled: "CompiledDiagram", backend: str, n: int, K: int) ->
                            f"{len(compiled.order)} blocks; --backend compiled compiles and caches it")
 
 
+def decide_backend(diagram: Diagram, backend: str, members: int, duration: float) -> tuple[str, str]:
+    """(backend, why) of work made of many runs of ``diagram`` (an ensemble in chunks, a sweep's points): 'auto'
+    is decided once on the whole work, ``members`` runs of ``duration`` s, so the runs compile once (the first
+    compiles and caches, the rest load it)."""
+    return choose_backend(compile_diagram(diagram), backend, members, n_ticks(duration, diagram.dt))
+
+
 #: members x ticks x blocks from which ``backend='auto'`` compiles a cold diagram (about 5 s interpreted)
 AUTO_WORK = 5_000_000
 

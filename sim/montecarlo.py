@@ -343,7 +343,8 @@ class EnsembleResult:
         for name, v in self.columns.items():
             if name in ("member", "stopped") or name.endswith(".passed") or name.startswith("final."):
                 continue
-            if v and all(isinstance(x, bool) for x in v if x is not None):
+            defined = [x for x in v if x is not None]
+            if defined and all(isinstance(x, bool) for x in defined):
                 k, n = sum(bool(x) for x in v if x is not None), sum(x is not None for x in v)
                 out[name] = {"rate": k / n if n else None, "count": k, "n": n, "ci95": list(wilson_interval(k, n))}
         return out
@@ -440,10 +441,10 @@ def run_ensemble(path=None, overrides=(), diagram=None, ensemble: int | None = N
     Ctrl-C raises RunInterrupted whose ``result`` is the EnsembleResult of the chunks finished.
     """
     from .checks import Outcome, rerun_command
-    from .engine import _run_settings
+    from .engine import _run_settings, decide_backend
     from .loader import load
     from .results import RunResult
-    from .sweep import Executor, resolve_backend
+    from .sweep import Executor
     t0 = time.perf_counter()
     overrides = list(overrides or ())
     if diagram is None:
@@ -452,10 +453,10 @@ def run_ensemble(path=None, overrides=(), diagram=None, ensemble: int | None = N
         members = diagram.members
     ensemble, seed, duration, members, all_members = _run_settings(diagram, ensemble, seed, members, duration)
     if log_every is None:
-        log_every = getattr(diagram, "log_every", 1) or 1
+        log_every = diagram.log_every
     with Executor(workers, scheduler) as ex:
         plan = plan_ensemble(diagram, members, duration, memory, keep, log_every, workers=ex.workers)
-        backend = resolve_backend(diagram, backend, len(members), duration)
+        backend, backend_reason = decide_backend(diagram, backend, len(members), duration)
         first = members[:min(FIRST_KEPT, plan.keep)]
         remote = ex.workers > 1 or scheduler
         base = {"ensemble": ensemble, "seed": seed, "duration": duration, "backend": backend, "log": diagram.log,
@@ -482,18 +483,18 @@ def run_ensemble(path=None, overrides=(), diagram=None, ensemble: int | None = N
             if not parts:
                 raise RunInterrupted("interrupted before any chunk finished") from None
             mc = _assemble(diagram, plan, parts, infos, seed, ensemble, duration, all_members, overrides, path,
-                           command, t0, ex.workers, scheduler)
+                           command, t0, ex.workers, scheduler, backend_reason)
             done = mc.n_members
             mc.info["stopped"] = msg = f"interrupted after {done:,} of {len(members):,} members"
             raise RunInterrupted(msg, result=mc) from None
         if bar:
             bar.close()
         return _assemble(diagram, plan, parts, infos, seed, ensemble, duration, all_members, overrides, path,
-                         command, t0, ex.workers, scheduler)
+                         command, t0, ex.workers, scheduler, backend_reason)
 
 
 def _assemble(diagram, plan, parts, infos, seed, ensemble, duration, all_members, overrides, path, command, t0,
-              workers, scheduler) -> EnsembleResult:
+              workers, scheduler, backend_reason) -> EnsembleResult:
     from .checks import Outcome, rerun_command
     from .results import RunResult
     part = _merge_parts(parts, plan.keep, plan.members)
@@ -507,7 +508,7 @@ def _assemble(diagram, plan, parts, infos, seed, ensemble, duration, all_members
     info = {"diagram": diagram.title, "seed": seed, "ensemble": ensemble,
             "members": None if all_members and len(members) == len(plan.members) else members, "dt": diagram.dt,
             "duration": duration, "ticks": plan.ticks, "n_members": len(members), "stopped": None,
-            "backend": first.get("backend"), "backend_reason": first.get("backend_reason"),
+            "backend": first.get("backend"), "backend_reason": backend_reason,
             "compile_s": max((x.get("compile_s") or 0.0) for x in infos) if infos else 0.0,
             "workers": workers, "scheduler": scheduler, "log_every": plan.log_every,
             "timings": {"build_s": 0.0, "run_s": wall, "us_per_tick": 1e6 * wall / max(plan.ticks, 1),

@@ -112,13 +112,9 @@ def _run_members(job: dict) -> dict:
 
 
 def resolve_backend(diagram, backend: str, members: int, duration: float) -> str:
-    """The backend every job of a split run or a sweep uses: 'auto' is decided once, on the whole work
-    (``members`` runs in all), so the jobs compile once (the first compiles and caches, the rest load it)."""
-    if backend != "auto":
-        return backend
-    from .engine import choose_backend, compile_diagram, n_ticks
-    chosen, _ = choose_backend(compile_diagram(diagram), "auto", members, n_ticks(duration, diagram.dt))
-    return chosen
+    """The backend every job of a split run or a sweep uses (:func:`sim.engine.decide_backend`)."""
+    from .engine import decide_backend
+    return decide_backend(diagram, backend, members, duration)[0]
 
 
 def chunks(n: int, k: int) -> list[list[int]]:
