@@ -14,6 +14,11 @@ view as an animated GIF (an MP4 as well when ffmpeg is installed). Tables: the g
 and the acceptance criteria of Figs. 22-24 with pass/fail (reports/grasp_criteria.py; the return after the push
 is a soft criterion, reported only).
 
+Of an ensemble's folder (``graspsim run ... --ensemble N``: members.csv, summary.json and the kept members'
+signals), :func:`build_ensemble_report`: the ensemble's distributions first (reports/ensemble_figures.py: the
+success rate, the checks' pass rates with their intervals, histograms of the summary metrics), then the report above
+of one kept member, ``--member`` naming the ensemble member.
+
 Conventions: palm-plane coordinates in mm (finger 2's base at y = -90 mm pushing toward +y, fingers 1 and 3 at
 y = +90 mm); forces in N; rotation angles phi in deg (a finger at rotation phi pushes at the force angle
 180 - phi); the virtual frame's P and desired directions are the controller's own (nominal kinematics), the
@@ -437,18 +442,59 @@ def build_report(result, out, animate=False, member=0, models=None, title=None, 
     ``animate`` animation.gif of at most ``frames`` frames; metrics.json: the numbers of the tables); returns the HTML path. ``models``: folder of the
     contact models (default: the repository's diagrams/models); ``where`` names the results in errors."""
     from reports.page import ReportPage
+    _check_run(result, where, frames)
+    if result.n_members > 1 and not 0 <= member < result.n_members:
+        raise DataError(f"--member {member}: the run has members 0..{result.n_members - 1}")
+    config = result.config or {}
+    page = ReportPage(title or f"Stable grasp: {config.get('name', 'run')}"
+                      + (f", member {member}" if result.n_members > 1 else ""))
+    metrics = add_run(page, result, out, member if result.n_members > 1 else None, animate, models, frames)
+    atomic_write_text(Path(out) / "metrics.json", json.dumps(_jsonable(metrics), indent=1))
+    return page.write(out)
+
+
+def build_ensemble_report(ensemble, result, out, member=None, animate=False, models=None, title=None,
+                          where="results", frames=MAX_FRAMES) -> Path:
+    """The report of an ensemble's results folder (``reports.ensemble_figures.load_ensemble``): its distributions
+    first (reports/ensemble_figures.py), then the per-run report of one kept member, ``member`` being the
+    ensemble's member index (default: the first kept); ``result``: the kept members' signals, None when none was
+    kept (the page is then the ensemble section alone, with a note on keeping members). metrics.json holds the
+    ensemble's numbers under ``ensemble`` and, with a member drawn, that member's as :func:`build_report`'s."""
+    from reports.ensemble_figures import (add_ensemble_section, ensemble_json, keep_command, keep_hint,
+                                          kept_row)
+    from reports.page import ReportPage
+    page = ReportPage(title or f"Stable grasp ensemble: {ensemble.name}, {ensemble.n_members:,} members")
+    add_ensemble_section(page, ensemble)
+    metrics = {"ensemble": ensemble_json(ensemble), "member": None}
+    if result is None:
+        if member is not None:
+            raise DataError(f"--member {member}: no member's signals were kept in {where} (no signals.npz); keep "
+                            f"some with {keep_command(ensemble)}")
+        page.text(keep_hint(ensemble))
+    else:
+        _check_run(result, where, frames)
+        member, row, kept = kept_row(result, member, ensemble)
+        page.text(f"Member {member}: the per-run report of one kept member (signals kept: member"
+                  f"{'s' if len(kept) > 1 else ''} {', '.join(map(str, kept))}; --member K draws another).")
+        metrics.update(add_run(page, result, out, row, animate, models, frames), member=member)
+    atomic_write_text(Path(out) / "metrics.json", json.dumps(_jsonable(metrics), indent=1))
+    return page.write(out)
+
+
+def _check_run(result, where, frames) -> None:
     check_signals(result, where)
     if frames < 2:
         raise DataError(f"--frames {frames}: an animation needs at least 2 frames")
-    if result.n_members > 1 and not 0 <= member < result.n_members:
-        raise DataError(f"--member {member}: the run has members 0..{result.n_members - 1}")
-    k = member if result.n_members > 1 else None
+
+
+def add_run(page, result, out, k, animate=False, models=None, frames=MAX_FRAMES) -> dict:
+    """Add the per-run report of row ``k`` of ``result`` (None: a single run) to ``page``: its summary, the Figs.
+    22-24 tables, the figures and with ``animate`` the animation (animation.mp4 written into ``out`` when ffmpeg
+    is installed); returns the numbers of the tables (metrics.json)."""
     g = crit.member_getter(result, k)
     t = np.asarray(result.t)
     config = result.config or {}
     k_lift = crit.first(g("lift.y") > 0.5) if "lift.y" in result else None
-    page = ReportPage(title or f"Stable grasp: {config.get('name', 'run')}"
-                      + (f", member {member}" if result.n_members > 1 else ""))
     m = grasp_metrics(result, k)
     state = "held" if m["held"] else ("dropped" if m["dropped"] else "not held")
     page.text(f"{t.size} ticks of {t[1] - t[0]:g} s, seed {config.get('seed', '-')}. Object {state}; slip "
@@ -491,11 +537,9 @@ def build_report(result, out, animate=False, member=0, models=None, title=None, 
         if "mp4" in media:
             atomic_write_bytes(Path(out) / "animation.mp4", media["mp4"])
             page.text("animation.mp4: the same animation as video.")
-    atomic_write_text(Path(out) / "metrics.json", json.dumps(_jsonable(
-        {"summary": m, "fig22": c["fig22"], "fig23": c["fig23"], "fig24": c["fig24"],
-         "criteria": {key: [{"criterion": r[0], "value": r[1], "limit": r[2], "passed": r[3]} for r in c[key]]
-                      for key in ("rows22", "rows23", "rows24") if key in c}}), indent=1))
-    return page.write(out)
+    return {"summary": m, "fig22": c["fig22"], "fig23": c["fig23"], "fig24": c["fig24"],
+            "criteria": {key: [{"criterion": r[0], "value": r[1], "limit": r[2], "passed": r[3]} for r in c[key]]
+                         for key in ("rows22", "rows23", "rows24") if key in c}}
 
 
 def _jsonable(v):
