@@ -761,6 +761,7 @@ def outcome_json(o: Outcome, rerun=None) -> dict:
     out["metrics"] = {m: distribution(v) for m, v in o.metrics.items()}
     out["limits"] = c.limits
     out["pass_rate"] = o.pass_rate
+    out["required_pass_rate"] = c.spec.pass_rate
     out["pass_rate_ci95"] = list(wilson_interval(int(o.passed.sum()), len(o.passed)))
     out["members"] = len(o.passed)
     out["failed_members"] = int((~o.passed).sum())

@@ -102,7 +102,7 @@ def test_json_ensemble_distribution_and_worst_member_rerun(capsys, noisy):
     obj = json.loads(out)
     c = {x["name"]: x for x in obj["checks"]}["rise"]
     assert set(c) == {"name", "kind", "signal", "passed", "metrics", "limits", "pass_rate", "pass_rate_ci95",
-                      "members", "failed_members", "worst_member", "worst_members"}
+                      "required_pass_rate", "members", "failed_members", "worst_member", "worst_members"}
     dist = c["metrics"]["overshoot"]
     assert list(dist) == ["min", "p05", "median", "p95", "max"]
     assert dist["min"] <= dist["p05"] <= dist["median"] <= dist["p95"] <= dist["max"]
