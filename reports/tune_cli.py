@@ -51,15 +51,23 @@ def register(commands, reports) -> None:
     p.add_argument("--u-max", type=float, default=None, metavar="U",
                    help="actuator limit of the margin design (default: the PID's limit or a Saturation it "
                         "drives; 0: none)")
-    p.add_argument("--step", type=float, default=1.0, metavar="SIZE",
-                   help="reference step for the actuator-limit check (default 1, measurement units)")
+    p.add_argument("--step", type=float, default=None, metavar="SIZE",
+                   help="reference step for the actuator-limit check, measurement units (default: the diagram's: "
+                        "its reference Step, or its step check's initial -> final, or a Constant reference against "
+                        "the measurement at t = 0; printed)")
+    p.add_argument("--reject", default=None, choices=("iae", "peak"),
+                   help="margin design target: the smallest IAE or peak deviation of a load step at the plant "
+                        "input (the phase margin searched over 30-75 deg, within --ms and the actuator limit) "
+                        "instead of --pm at the fastest crossover")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a value of the file, e.g. blocks.hand.deterministic=true (repeatable)")
     p.add_argument("--out", default=None, metavar="DIR", help="write the report (HTML + Markdown + PNG) here")
     p.add_argument("--json", action="store_true", help="print JSON: one object, or a list for --method all")
     p.add_argument("--write", action="store_true",
                    help="write the chosen gains (the recommended ones for --method all) back into the file, "
-                        "keeping its comments and layout")
+                        "keeping its comments and layout; refused (exit 1) when they fail a check of the file")
+    p.add_argument("--force", action="store_true",
+                   help="with --write: write the gains even when they fail a check of the file")
     p.set_defaults(func=cmd_tune)
 
 
@@ -105,9 +113,11 @@ def cmd_tune(args) -> int:
         find_targets(path, args.pid)
     kind = args.type or _default_kind(block)
     methods = list(METHODS) if args.method == "all" else [args.method]
+    if args.force and not args.write:
+        raise UserError("--force goes with --write (it writes gains that fail a check of the file)")
     results, loop, skipped = tune(diagram, args.pid, methods=methods, kind=kind, pm_deg=args.pm, wc=args.wc,
                                   source=args.model, ms_max=args.ms, u_max=args.u_max, step_size=args.step,
-                                  at=args.at, amplitude=args.amplitude)
+                                  at=args.at, amplitude=args.amplitude, reject=args.reject)
     if not results:
         raise UserError(f"no method gave a {kind} design: " + "; ".join(skipped))
     best, reason = recommend(results, args.ms)
@@ -124,12 +134,17 @@ def cmd_tune(args) -> int:
                                form=form, ms_max=args.ms, command="graspsim " + " ".join(sys.argv[1:]) if
                                Path(sys.argv[0]).name in ("graspsim", "cli.py", "__main__.py") else "",
                                timing=f"Tuned in {t_tuned - t_start:.2f} s.")
-    written = None
+    written = refused = None
     if args.write:
         if chosen is None:
-            raise UserError("--write: no design to write (none is stable)")
-        from reports.tune_write import write_gains
-        written = write_gains(path, args.pid, chosen.kp, chosen.ki, chosen.kd)
+            raise UserError("--write: no design to write (none is valid)")
+        if chosen.checks_passed is False and not args.force:
+            refused = WriteRefused(f"--write: not written: the {chosen.method} gains kp = {chosen.kp:.4g}, ki = "
+                                   f"{chosen.ki:.4g}, kd = {chosen.kd:.4g} fail the file's checks "
+                                   f"({'; '.join(chosen.failures())}); --force writes them anyway")
+        else:
+            from reports.tune_write import write_gains
+            written = write_gains(path, args.pid, chosen.kp, chosen.ki, chosen.kd)
     if args.json:
         objs = [r.as_json() for r in results]
         print(json.dumps(objs if args.method == "all" else objs[0]))
@@ -139,22 +154,39 @@ def cmd_tune(args) -> int:
         print(f"wrote {report}")
     if written and not args.json:
         print(written)
+    if refused is not None:
+        raise refused
     return 0
 
 
 def _print_text(results, loop, skipped, best, reason, all_methods) -> None:
-    from reports.tuning_report import _model_text, invalid_notes, methods_table
+    from reports.tuning_report import (_model_text, failing_notes, invalid_notes, methods_table, setup_lines,
+                                       skipped_notes)
     print(_model_text(loop))
-    header, rows = methods_table(results)
-    keep = [0, 2, 3, 4, 5, 6, 7, 8, 11, 12, 13, 14]
-    short = ["method", "kp", "ki", "kd", "GM dB", "PM deg", "wc", "Ms", "OS% lin", "Ts lin", "OS% nl", "Ts nl"]
-    widths = [max(len(short[j]), *(len(str(r[i])) for r in rows)) for j, i in enumerate(keep)]
-    print("  ".join(h.rjust(w) if j else h.ljust(w) for j, (h, w) in enumerate(zip(short, widths))))
-    for r in rows:
-        print("  ".join(str(r[i]).rjust(w) if j else str(r[i]).ljust(w) for j, (i, w) in enumerate(zip(keep, widths))))
-    for line in invalid_notes(results):
+    for line in setup_lines(loop):
         print(line)
-    for s in skipped:
+    header, rows = methods_table(results)
+    keep = [0, 2, 3, 4, 5, 6, 7, 8, 11, 12, 13, 14, 15]
+    short = ["method", "kp", "ki", "kd", "GM dB", "PM deg", "wc", "Ms", "OS% lin", "Ts lin", "OS% nl", "Ts nl",
+             "checks"]
+    widths = [max(len(short[j]), *(len(str(r[i])) for r in rows)) for j, i in enumerate(keep)]
+    last = len(keep) - 1
+
+    def line(cells):
+        return "  ".join(str(c).rjust(w) if 0 < j < last else str(c).ljust(w)
+                         for j, (c, w) in enumerate(zip(cells, widths))).rstrip()
+    print(line(short))
+    for r in rows:
+        print(line([r[i] for i in keep]))
+    for note in invalid_notes(results) + failing_notes(results):
+        print(note)
+    for s in skipped_notes(skipped):
         print(f"not computed: {s}")
     if all_methods:
         print(f"recommended: {reason}" if best is not None else f"no recommendation: {reason}")
+
+
+class WriteRefused(UserError):
+    """--write refused: the gains fail a check of the file (exit 1: the request was well formed, the answer no)."""
+
+    exit_code = 1

@@ -46,15 +46,65 @@ def _fmt(v, spec=".4g"):
 def methods_table(results) -> tuple[list, list]:
     header = ["method", "type", "kp", "ki", "kd", "GM dB", "PM deg", "wc rad/s", "Ms", "delay margin s",
               "bandwidth rad/s", "overshoot % (lin)", "settling s (lin)", "overshoot % (nonlin)",
-              "settling s (nonlin)"]
+              "settling s (nonlin)", "checks"]
     rows = []
     for r in results:
         a, nl = r.analysis, r.nonlinear.get("step", {})
         rows.append([r.method + ("" if r.valid else "*"), r.type, _fmt(r.kp), _fmt(r.ki), _fmt(r.kd), _fmt(a.gm_db, ".3g"),
                      _fmt(a.pm_deg, ".3g"), _fmt(a.wc), _fmt(a.ms, ".3g"), _fmt(a.delay_margin),
                      _fmt(a.bandwidth), _fmt(a.step.get("overshoot"), ".3g"), _fmt(a.step.get("settling_time")),
-                     _fmt(nl.get("overshoot"), ".3g"), _fmt(nl.get("settling_time"))])
+                     _fmt(nl.get("overshoot"), ".3g"), _fmt(nl.get("settling_time")), checks_cell(r)])
     return header, rows
+
+
+def checks_cell(r) -> str:
+    """The checks column: '-' (the file has none), 'pass', or 'FAIL' and the failing checks' names."""
+    if not r.checks:
+        return "-"
+    failing = [name for name, c in r.checks.items() if not c["passed"]]
+    return "pass" if not failing else "FAIL " + ",".join(failing)
+
+
+def skipped_notes(skipped) -> list[str]:
+    """The methods not computed, those with the same reason on one line ('zn-step, simc: skipped: ...')."""
+    by = {}
+    for s in skipped:
+        method, _, why = s.partition(": ")
+        by.setdefault(why, []).append(method)
+    return [f"{', '.join(m)}: {why}" for why, m in by.items()]
+
+
+def failing_notes(results) -> list[str]:
+    """One line per design that fails a check of the file: which check, and the metric against its limit."""
+    return [f"{r.method} fails {'; '.join(r.failures())}" for r in results if r.checks_passed is False]
+
+
+def setup_lines(loop) -> list[str]:
+    """What the tuner took from the diagram: the reference step, the checks it judges designs by, the load."""
+    s = loop.setup or {}
+    if not s:
+        return []
+    out = [f"Reference step for the actuator limit: {s['step_size']:g} ({s['step_source']})"
+           + (f", |u| <= {s['u_max']:g}." if s.get("u_max") is not None else ", no actuator limit.")]
+    checks = s.get("checks") or []
+    if checks:
+        sc, dc = s.get("step_check"), s.get("disturbance_check")
+        parts = []
+        for c in checks:
+            extra = ""
+            if c is sc:
+                stop = "the end" if c.spec.stop is None else f"{c.spec.stop:g} s"
+                st = c.spec.envelope.StepTime if c.spec.envelope is not None else c.spec.step_time
+                extra = f": the nonlinear step is judged in its window {st:g} s .. {stop}"
+            elif c is dc:
+                extra = f": the disturbance from {c.spec.start:g} s"
+            parts.append(f"{c.name} ({c.kind} on {c.signal}{extra})")
+        out.append("Checks of the file, evaluated on every design's nonlinear run: " + "; ".join(parts) + ".")
+    if s.get("reject"):
+        out.append(f"Margin design target: the smallest {'IAE' if s['reject'] == 'iae' else 'peak deviation'} of a "
+                   f"load step of {s['load']:g} at the plant input ({s['load_source']}), over "
+                   f"{s['load_horizon']:g} s.")
+    return out
 
 
 def invalid_notes(results) -> list[str]:
@@ -77,6 +127,10 @@ def _model_text(loop) -> str:
     f = loop.fopdt
     rules = f" Step-rule description ({f.kind}, fitted to the model's step response): {f.describe()}." \
         if loop.source == "linearize" and f is not None else ""
+    if loop.fit_rms is not None and loop.source == "linearize":
+        rules += f" Fit quality: relative RMS {loop.fit_rms:.3g}."
+    if loop.fit_warning:
+        rules += f" Warning: {loop.fit_warning}."
     ult = ""
     if loop.ultimate:
         ult = f" Ultimate point ({loop.ultimate[2]}): Ku = {loop.ultimate[0]:.4g}, wu = {loop.ultimate[1]:.4g} rad/s."
@@ -281,8 +335,11 @@ def _steps_figure(results, loop, closed):
     ax.set_ylabel(results[0].nonlinear.get("signal", "y") if results and results[0].nonlinear else "y")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
-    ax.set_title("the diagram's own step: nonlinear run (solid) against the linear loop's prediction (dashed)",
-                 fontsize=10)
+    win = results[0].nonlinear.get("window") if results and results[0].nonlinear else None
+    if win:
+        ax.axvspan(win[0], win[1], color="k", alpha=0.05, lw=0)
+    ax.set_title("the diagram's own step: nonlinear run (solid) against the linear loop's prediction (dashed); "
+                 "shaded: the window the step is judged in", fontsize=10)
     refs = [r.nonlinear["r"] for r in results if r.nonlinear]
     ys = [r.nonlinear["y"][r.nonlinear["k0"]] for r in results if r.nonlinear]
     if refs:                 # frame the reference and the start; unstable designs leave the frame
@@ -301,6 +358,8 @@ def tuning_report(results, loop, recommended, reason: str, out, title: str, note
     if command:
         page.text(f"Command: {command}")
     page.text(_model_text(loop))
+    for line in setup_lines(loop):
+        page.text(line)
     if loop.model is not None or (loop.fopdt is not None and loop.fopdt.fit):
         page.figure(_fit_figure(loop), "plant_fit",
                     caption="the plant's step response and the model fitted to it (least squares)", tight=False)
@@ -309,11 +368,15 @@ def tuning_report(results, loop, recommended, reason: str, out, title: str, note
     header, rows = methods_table(results)
     page.table(header, rows)
     page.text("The row 'current' is the diagram's own gains, analysed the same way.")
-    for line in invalid_notes(results):
+    for line in invalid_notes(results) + failing_notes(results):
         page.text(line)
-    for n in notes:
+    for n in skipped_notes(notes):
         page.text(f"Not computed: {n}")
-    if recommended is not None:
+    if recommended is not None and recommended.checks_passed is False:
+        page.text(f"Recommendation, FAILING the file's checks (no valid design passes them; this is the closest): "
+                  f"kp = {recommended.kp:.4g}, ki = {recommended.ki:.4g}, kd = {recommended.kd:.4g} "
+                  f"({recommended.method}, {recommended.type}). Why: {reason}.")
+    elif recommended is not None:
         page.text(f"Recommendation: kp = {recommended.kp:.4g}, ki = {recommended.ki:.4g}, kd = {recommended.kd:.4g} "
                   f"({recommended.method}, {recommended.type}). Why: {reason}.")
     else:

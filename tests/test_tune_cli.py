@@ -1,4 +1,7 @@
-"""graspsim tune: JSON fields, the report in a real browser, --write keeping the file's layout, every bad input."""
+"""graspsim tune: JSON fields, the report in a real browser, --write keeping the file's layout, every bad input.
+
+pid_step's designs fail its own checks (the margin PID overshoots 27 % where step-response allows 10 %), so the
+tests of the writer's mechanics pass --force (tests/test_tune_checks.py tests the refusal itself)."""
 
 import json
 import shutil
@@ -55,7 +58,9 @@ def test_method_all_gives_a_list_and_a_report(all_methods):
     for name in ("plant_fit", "bode", "nyquist", "pzmap", "steps", "relay"):
         assert (out / f"{name}.png").is_file()
         assert f"({name}.png)" in md
-    assert html.count("data:image/png;base64,") == md.count("](") and "Recommendation:" in html
+    assert html.count("data:image/png;base64,") == md.count("](") and "Recommendation" in html
+    # no design of pid_step passes its checks (its own gains do): the closest is recommended, named as failing
+    assert "Recommendation, FAILING the file's checks" in md and "envelope: rise_time = 1.517 s &gt; max 1.5" in html
     assert "<script" not in html and "src=\"http" not in html        # self-contained
     # pid_step's sampled ultimate point is the zero-order hold's: the ultimate-point rules are flagged, starred in
     # the table and never recommended
@@ -101,7 +106,7 @@ def test_write_keeps_comments_and_puts_gains_in_params(tmp_path, capsys):
     shutil.copy(PID_STEP, f)
     before = f.read_text()
     code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "margin", "--type", "PI",
-                             "--write")
+                             "--write", "--force")
     assert code == 0, err
     after = f.read_text()
     assert "params.kp" in out and "params.ki" in out and "params.kd" in out
@@ -120,7 +125,7 @@ def test_write_literal_gains_and_refuse_expressions(tmp_path, capsys):
     text = Path(PID_STEP).read_text().replace("kp: $kp", "kp: 2.0").replace("blocks:", "blocks:   # literal gain")
     f = tmp_path / "lit.yaml"
     f.write_text(text)
-    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--write")
+    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--write", "--force")
     assert code == 0, err
     after = f.read_text()
     assert "blocks.pid.kp" in out and "blocks:   # literal gain" in after
@@ -129,7 +134,7 @@ def test_write_literal_gains_and_refuse_expressions(tmp_path, capsys):
     assert len(text.splitlines()) == len(after.splitlines())
     g = tmp_path / "expr.yaml"
     g.write_text(Path(PID_STEP).read_text().replace("kp: $kp", "kp: '${2*kp}'"))
-    code, out, err = run_cli(capsys, "tune", str(g), "--pid", "pid", "--write")
+    code, out, err = run_cli(capsys, "tune", str(g), "--pid", "pid", "--write", "--force")
     assert code == 2 and "expression" in err and len(err.strip().splitlines()) == 1
 
 
@@ -299,7 +304,7 @@ def _pid_step_copy(tmp_path, name, old=None, new=None, newline="\n"):
 
 def _tuned(capsys, f, *argv):
     """(exit code, the tuner's own JSON design, stderr) of `tune f --pid pid ARGV --write --json`."""
-    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", *argv, "--write", "--json")
+    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", *argv, "--write", "--force", "--json")
     return code, (json.loads(out.splitlines()[-1]) if code == 0 else None), err
 
 
@@ -315,7 +320,7 @@ def test_write_refuses_two_gains_sharing_one_parameter_with_different_values(tmp
     f = _pid_step_copy(tmp_path, "shared.yaml", "kp: $kp, ki: $ki", "kp: $k, ki: $k")
     f.write_text(f.read_text().replace("  kp: 2.0\n", "  k: 2.0\n"))
     before = f.read_bytes()
-    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "imc", "--type", "PI", "--write")
+    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "imc", "--type", "PI", "--write", "--force")
     assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert f"{f}:9:3: params.k: --write: kp and ki of pid both come from params.k" in err
     obj = json.loads(run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "imc", "--type", "PI",
@@ -405,7 +410,7 @@ def test_write_refuses_a_gain_set_through_a_merge_key(tmp_path, capsys):
     f.write_text(f.read_text().replace(PID_LINE, "  pid:   {<<: *pid, integrator: forward_euler}"))
     before = f.read_bytes()
     line = 1 + f.read_text().splitlines().index("  pid:   {<<: *pid, integrator: forward_euler}")
-    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--write")
+    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--write", "--force")
     assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert f"kp of pid is set through the merge key `<<: *pid` at {f}:{line}" in err
     assert "edit the anchor &pid" in err and "write kp in the block" in err
