@@ -6,7 +6,12 @@
    fresh process (imports included), against a fresh process that only runs ``graspsim run`` on the same file.
 2. A relay identification on the hand (finger_bend.yaml, PID pid1; budget 10 s), against one plain run of the
    same diagram (the relay test runs it twice: once for the operating point's output, once with the relay).
-3. The margin design and the analysis of a PI loop with a 157-sample dead time (133.7 e^(-0.1571 s)/(2.752 s + 1),
+3. ``graspsim tune FILE --pid pid --method all`` on diagrams with ``checks:`` (pid_step and the two user diagrams of
+   tests/test_tune_checks.py: a DC motor's speed loop and a mass-spring-damper's position loop, each with a step
+   and a disturbance check), where every design is now run and judged against the file's checks (budget: 1.5x the
+   time before that). With ``--before DIR`` (a checkout of an earlier commit: ``git archive COMMIT | tar -x -C
+   DIR``) the same commands run on that tree in the same run, and the ratio after/before is printed.
+4. The margin design and the analysis of a PI loop with a 157-sample dead time (133.7 e^(-0.1571 s)/(2.752 s + 1),
    the size of the angle loop's first identified model), against the same on its delay-free rational part. With
    the delay realized as 157 states this took minutes; as the exact factor z^-d it costs a few times the
    delay-free loop.
@@ -14,6 +19,7 @@
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
 import tempfile
@@ -23,13 +29,48 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def timed(cmd) -> float:
+def timed(cmd, cwd=ROOT) -> float:
     t = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
+    subprocess.run(cmd, check=True, capture_output=True, cwd=cwd)
     return time.perf_counter() - t
 
 
+def checks_diagrams(tmp: str) -> dict:
+    """{name: path}: pid_step and the DC-motor and mass-spring-damper diagrams of tests/test_tune_checks.py."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_tune_checks import FIXTURES
+    out = {"pid_step": ROOT / "diagrams" / "pid_step.yaml"}
+    for name, text in FIXTURES.items():
+        (Path(tmp) / f"{name}.yaml").write_text(text)
+        out[name] = Path(tmp) / f"{name}.yaml"
+    return out
+
+
+def tune_with_checks(before: Path | None, repeat: int = 3) -> None:
+    """Section 3: best of ``repeat`` fresh processes per diagram, this tree and (``before``) an earlier one."""
+    py = sys.executable
+    print(f"graspsim tune FILE --pid pid --method all on diagrams with checks (best of {repeat}, fresh processes)")
+    print(f"{'diagram':12s} {'now [s]':>8s} {'before [s]':>11s} {'ratio':>7s} {'budget':>7s}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, path in checks_diagrams(tmp).items():
+            cmd = [py, "-m", "sim.cli", "tune", str(path), "--pid", "pid", "--method", "all"]
+            now = min(timed(cmd) for _ in range(repeat))
+            if before is None:
+                print(f"{name:12s} {now:8.2f} {'-':>11s} {'-':>7s} {1.5:6.1f}x")
+                continue
+            old = min(timed(cmd, cwd=before) for _ in range(repeat))
+            print(f"{name:12s} {now:8.2f} {old:11.2f} {now / old:6.2f}x {1.5:6.1f}x")
+
+
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--before", type=Path, default=None, metavar="DIR",
+                    help="an earlier tree to time section 3 against (ratio after/before)")
+    ap.add_argument("--checks-only", action="store_true", help="only section 3")
+    args = ap.parse_args()
+    tune_with_checks(args.before)
+    if args.checks_only:
+        return
     sys.path.insert(0, str(ROOT))
     py = sys.executable
     env_cmd = [py, "-m", "sim.cli"]

@@ -24,8 +24,8 @@ from sim import tune
 from sim.checks import run_checks
 from sim.cli import main
 
-DC_MOTOR = """# A DC motor's speed loop: PI on the speed (rad/s), a +/-12 V drive, a load torque (as volts at the motor's
-# input) from 3 s to 3.5 s. Motor: 2 rad/s per V, a 0.5 s mechanical and a 10 ms electrical time constant.
+DC_MOTOR = """# A DC motor's speed loop: PI on the speed (rad/s), a +/-12 V drive, a load torque (as volts at the
+# motor's input) from 3 s to 3.5 s. Motor: 2 rad/s per V, a 0.5 s mechanical and a 10 ms electrical time constant.
 name: dc-motor-speed
 dt: 1.0e-3
 duration: 5.0
@@ -318,7 +318,8 @@ def test_unusable_designs_are_starred_and_never_recommended(files):
     assert by["margin"].valid
     _, rows = methods_table(results)
     assert [row[0] for row in rows] == ["simc*", "amigo*", "imc*", "margin"]
-    assert any(n.startswith("* simc: not recommended, the linear closed loop is unstable") for n in invalid_notes(results))
+    notes = invalid_notes(results)
+    assert any(n.startswith("* simc: not recommended, the linear closed loop is unstable") for n in notes)
     assert tune.recommend(results)[0].method == "margin"
 
 

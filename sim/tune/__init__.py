@@ -1,4 +1,4 @@
-"""PID tuning for the PID block's exact discretization, analysed with python-control and judged against the file's checks.
+"""PID tuning for the PID block's exact discretization, analysed with python-control, judged by the file's checks.
 
     from sim.tune import tune
     results = tune(diagram, "pid", methods=["margin", "simc"], kind="PI")
@@ -15,9 +15,11 @@ Methods (``kind`` P, PI, PD or PID; a method without a rule for that kind is ski
   pidtune does: L(e^{j wc Ts}) = e^{j(PM - 180 deg)}, solved exactly for the block's discrete C(z) (its gains
   enter C linearly); a PID also keeps Ti = 4 Td. Without a given wc the fastest wc on a grid is chosen whose design
   is stable, has a single gain crossover, Ms <= ``ms_max`` and keeps the control effort of the linear loop's
-  response to a reference step of ``step_size`` (default 1, in the measurement's unit) within the actuator
-  limit ``u_max`` (default: the PID's own output limit, else that of a Saturation block it drives directly;
-  no limit, no constraint). A P controller places the phase margin only (wc follows from it).
+  response to a reference step of ``step_size`` (default: the diagram's own, :func:`reference_step`) within the
+  actuator limit ``u_max`` (default: the PID's own output limit, else that of a Saturation block it drives
+  directly; no limit, no constraint). A P controller places the phase margin only (wc follows from it). With
+  ``reject`` ``iae`` or ``peak`` the phase margin is searched too (30-75 deg) and the design with the smallest
+  IAE or peak deviation of a load step at the plant input wins (:func:`design_rejection`).
 - ``zn-step`` (Ziegler-Nichols 1942, reaction curve): a = K L / T; P kp = 1/a; PI kp = 0.9/a, Ti = 3L;
   PID kp = 1.2/a, Ti = 2L, Td = L/2.
 - ``zn-ultimate`` (Ziegler-Nichols 1942, ultimate cycle): P kp = 0.5 Ku; PI kp = 0.45 Ku, Ti = Tu/1.2;
@@ -43,7 +45,8 @@ Methods (``kind`` P, PI, PD or PID; a method without a rule for that kind is ski
 - ``relay`` (Tyreus and Luyben 1992, on the ultimate point of a relay test on the nonlinear diagram):
   PI kp = Ku/3.2, Ti = 2.2 Tu; PID kp = Ku/2.2, Ti = 2.2 Tu, Td = Tu/6.3.
 
-The step-response rules use a first-order-plus-dead-time (or integrating) description of the plant: the fitted
+The step-response rules use a first-order-plus-dead-time (or integrating) description of the plant (its fit
+quality in ``LoopModel.fit_rms`` and ``fit_warning``; on a resonant plant they are skipped with the reason): the fitted
 model itself, or, for a linearized plant, a fit of its own step response. Their dead time L gets half a sample
 added for the zero-order hold of the discrete loop (Skogestad's advice for sampled control): a sampled step
 response shows the continuous one exactly, so the fit cannot see that delay of the loop.
