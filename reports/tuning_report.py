@@ -338,8 +338,8 @@ def _steps_figure(results, loop, closed):
     win = results[0].nonlinear.get("window") if results and results[0].nonlinear else None
     if win:
         ax.axvspan(win[0], win[1], color="k", alpha=0.05, lw=0)
-    ax.set_title("the diagram's own step: nonlinear run (solid) against the linear loop's prediction (dashed); "
-                 "shaded: the window the step is judged in", fontsize=10)
+    ax.set_title("the diagram's own step: nonlinear run (solid), the linear loop's prediction (dashed); "
+                 "shaded: where it is judged", fontsize=9)
     refs = [r.nonlinear["r"] for r in results if r.nonlinear]
     ys = [r.nonlinear["y"][r.nonlinear["k0"]] for r in results if r.nonlinear]
     if refs:                 # frame the reference and the start; unstable designs leave the frame

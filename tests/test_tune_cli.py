@@ -122,7 +122,8 @@ def test_write_keeps_comments_and_puts_gains_in_params(tmp_path, capsys):
 
 
 def test_write_literal_gains_and_refuse_expressions(tmp_path, capsys):
-    text = Path(PID_STEP).read_text().replace("kp: $kp", "kp: 2.0").replace("blocks:", "blocks:   # literal gain")
+    text = Path(PID_STEP).read_text().replace(PARAM_LINES["kp"], "", 1)        # params.kp is no longer used
+    text = text.replace("kp: $kp", "kp: 2.0").replace("blocks:", "blocks:   # literal gain")
     f = tmp_path / "lit.yaml"
     f.write_text(text)
     code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--write", "--force")
@@ -292,8 +293,15 @@ def test_write_from_a_variant_goes_to_the_file_that_defines_the_value(tmp_path, 
 PID_LINE = "  pid:   {type: PID, kp: $kp, ki: $ki, kd: $kd, N: 100.0, integrator: forward_euler, filter_method: forward_euler}"
 
 
-def _pid_step_copy(tmp_path, name, old=None, new=None, newline="\n"):
+PARAM_LINES = {"kp": "  kp: 2.0\n", "ki": "  ki: 1.0\n", "kd": "  kd: 0.05\n"}
+
+
+def _pid_step_copy(tmp_path, name, old=None, new=None, newline="\n", drop=()):
+    """pid_step.yaml with ``old`` replaced by ``new`` and the parameters ``drop`` (no longer used) removed."""
     text = Path(PID_STEP).read_text()
+    for k in drop:
+        assert PARAM_LINES[k] in text
+        text = text.replace(PARAM_LINES[k], "", 1)
     if old is not None:
         assert old in text
         text = text.replace(old, new)
@@ -317,7 +325,7 @@ def test_write_refuses_two_gains_sharing_one_parameter_with_different_values(tmp
     """kp: $k, ki: $k on a PI: the tuned kp and ki differ, and one number cannot hold both. Refused with the
     place of params.k, both gains and their values named, the file untouched; the values are the ones the same
     design gives without --write."""
-    f = _pid_step_copy(tmp_path, "shared.yaml", "kp: $kp, ki: $ki", "kp: $k, ki: $k")
+    f = _pid_step_copy(tmp_path, "shared.yaml", "kp: $kp, ki: $ki", "kp: $k, ki: $k", drop=("ki",))
     f.write_text(f.read_text().replace("  kp: 2.0\n", "  k: 2.0\n"))
     before = f.read_bytes()
     code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "imc", "--type", "PI", "--write", "--force")
@@ -350,7 +358,7 @@ def test_write_gains_shared_by_two_gains_equal_to_the_written_precision(tmp_path
     1.2345674 both write 1.23457) go to params.k once; 1.2345 and 1.2346 are refused, located, nothing written."""
     from reports.tune_write import write_gains
     from sim.errors import UserError
-    f = _pid_step_copy(tmp_path, "shared.yaml", "kp: $kp, ki: $ki", "kp: $k, ki: $k")
+    f = _pid_step_copy(tmp_path, "shared.yaml", "kp: $kp, ki: $ki", "kp: $k, ki: $k", drop=("ki",))
     f.write_text(f.read_text().replace("  kp: 2.0\n", "  k: 2.0\n"))
     before = f.read_bytes()
     with pytest.raises(UserError) as e:
@@ -368,7 +376,7 @@ def test_write_gains_shared_by_two_gains_equal_to_the_written_precision(tmp_path
 def test_write_leaves_out_a_missing_gain_at_its_default_and_inserts_another(tmp_path, capsys):
     """kd not in the block: a PI's kd = 0 is the PID block's default, so only params.kp, ki change; a PID's kd is
     added to the block's flow mapping, or as a line of a block mapping, every comment kept."""
-    f = _pid_step_copy(tmp_path, "pi.yaml", " kd: $kd,", "")
+    f = _pid_step_copy(tmp_path, "pi.yaml", " kd: $kd,", "", drop=("kd",))
     before = f.read_text()
     code, obj, err = _tuned(capsys, f, "--type", "PI")
     assert code == 0, err
@@ -377,7 +385,7 @@ def test_write_leaves_out_a_missing_gain_at_its_default_and_inserts_another(tmp_
     assert [a.split(":")[0].strip() for a, _ in changed] == ["kp", "ki"]
     assert _gains(f) == (pytest.approx(obj["kp"], rel=1e-5), pytest.approx(obj["ki"], rel=1e-5), 0.0)
 
-    g = _pid_step_copy(tmp_path, "pid.yaml", " kd: $kd,", "")
+    g = _pid_step_copy(tmp_path, "pid.yaml", " kd: $kd,", "", drop=("kd",))
     before = g.read_text().splitlines()
     code, obj, err = _tuned(capsys, g, "--type", "PID")
     assert code == 0, err
@@ -392,7 +400,7 @@ def test_write_leaves_out_a_missing_gain_at_its_default_and_inserts_another(tmp_
 
     block = ("  pid:                 # the controller\n    type: PID         # parallel form\n    kp: $kp\n"
              "    ki: $ki\n    N: 100.0\n")
-    h = _pid_step_copy(tmp_path, "block.yaml", PID_LINE + "\n", block)
+    h = _pid_step_copy(tmp_path, "block.yaml", PID_LINE + "\n", block, drop=("kd",))
     before = h.read_text()
     code, obj, err = _tuned(capsys, h, "--type", "PID")
     assert code == 0, err
@@ -406,7 +414,7 @@ MERGED = "x-pid: &pid {type: PID, kp: 2.0, ki: 1.0, kd: 0.05, N: 100.0, filter_m
 
 
 def test_write_refuses_a_gain_set_through_a_merge_key(tmp_path, capsys):
-    f = _pid_step_copy(tmp_path, "merge.yaml", "blocks:\n", MERGED)
+    f = _pid_step_copy(tmp_path, "merge.yaml", "blocks:\n", MERGED, drop=("kp", "ki", "kd"))
     f.write_text(f.read_text().replace(PID_LINE, "  pid:   {<<: *pid, integrator: forward_euler}"))
     before = f.read_bytes()
     line = 1 + f.read_text().splitlines().index("  pid:   {<<: *pid, integrator: forward_euler}")
