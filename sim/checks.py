@@ -807,11 +807,14 @@ def distribution(v: np.ndarray) -> dict:
     return {"min": _num(v.min()), "p05": _num(q[0]), "median": _num(q[1]), "p95": _num(q[2]), "max": _num(v.max())}
 
 
-def rerun_command(path, ensemble: int, seed: int, overrides=(), command: str = "check"):
-    """``rerun(member)`` -> the exact command that reruns one member of this ensemble alone."""
+def rerun_command(path, ensemble: int, seed: int, overrides=(), command: str = "check", duration=None):
+    """``rerun(member)`` -> the exact command that reruns one member of this ensemble alone (``duration``: a
+    duration given on the command line, s, repeated in the command)."""
     def rerun(member: int) -> str:
         args = ["graspsim", command, str(path), "--ensemble", str(ensemble), "--seed", str(seed),
                 "--member", str(member)]
+        if duration is not None:
+            args += ["--duration", repr(float(duration))]
         for o in overrides or ():
             args += ["--set", o]
         return shlex.join(args)

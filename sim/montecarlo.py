@@ -87,11 +87,13 @@ def parse_keep(text) -> int | str | None:
     raise UserError(f"--keep: expected a number of members, 'none' or 'all', got {text!r}")
 
 
-def _size(b: float) -> str:
+def _size(b: float, up: bool = False) -> str:
+    """A byte count for people (``up``: rounded up, for a size to ask for: it must not fall short)."""
     for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
         if b >= scale:
-            return f"{b / scale:.1f} {unit}"
-    return f"{b:.0f} B"
+            v = math.ceil(b / scale * 10) / 10 if up else b / scale
+            return f"{v:.1f} {unit}"
+    return f"{math.ceil(b) if up else b:.0f} B"
 
 
 # ---------------------------------------------------------------------- the plan
@@ -143,10 +145,11 @@ def plan_ensemble(diagram, members: list, duration: float, memory=None, keep=Non
         want = n if keep == "all" else min(int(keep), n)
         if want * kept + chunk_cost > memory:
             fit = max(0, int((memory - chunk_cost) // max(kept, 1)))
+            need = _size(want * kept + chunk_cost, up=True).replace(" ", "")
             raise UserError(f"--keep {keep}: the signals of {want:,} members need {_size(want * kept)} "
                             f"({_size(kept)} each) and a chunk {_size(chunk_cost)}, more than --memory "
                             f"{_size(memory)}; nothing was run. Keep at most {fit:,} (--keep {fit}), raise --memory "
-                            f"to {_size(want * kept + chunk_cost)}, log fewer signals, or decimate (--log-every 10)")
+                            f"to {need}, log fewer signals, or decimate (--log-every 10)")
         keep = want
     elif keep is None:
         keep = n if n * kept <= memory / 2 else min(n, DEFAULT_KEEP)
@@ -177,7 +180,7 @@ def reduce_chunk(job: dict) -> dict:
     ``backend``, ``log``, ``log_every``, ``keep`` (most members of this chunk whose signals come back) and ``first``
     (the members kept first). Returns ``columns`` (name -> list, one entry per member, in member order), ``checks``
     (name -> metrics, passed, notes), ``summaries`` (the domain's per-member metrics or None), ``kept``
-    (member -> (priority, signals)), ``t`` (kept time vector) and ``info`` (backend, timings)."""
+    (member -> (priority, signals)) and ``info`` (backend, timings)."""
     from .engine import run
     from .loader import load
     t0 = time.perf_counter()
@@ -265,8 +268,7 @@ def _reduce(diagram, r, members: list, job: dict, stopped=None) -> dict:
             sig[name] = np.array(a[..., ::every])
         kept[key[2]] = (key, sig)
     return {"columns": cols, "checks": checks, "summaries": summaries if summaries is not None else
-            ([None] * len(picked) if domain is not None else None), "kept": kept,
-            "t": np.arange(K)[::every] * diagram.dt}
+            ([None] * len(picked) if domain is not None else None), "kept": kept}
 
 
 def _merge_parts(parts: list, keep: int, members: list) -> dict:
@@ -297,7 +299,7 @@ def _merge_parts(parts: list, keep: int, members: list) -> dict:
     for p in parts:
         kept.update(p["kept"])
     kept = dict(sorted(kept.items(), key=lambda kv: kv[1][0])[:keep])
-    return {"columns": columns, "checks": checks, "summaries": summaries, "kept": kept, "t": parts[0]["t"]}
+    return {"columns": columns, "checks": checks, "summaries": summaries, "kept": kept}
 
 
 def _trim_kept(parts: list, keep: int) -> None:
@@ -353,9 +355,9 @@ class EnsembleResult:
         """Every numeric summary column as min/p05/median/p95/max (over the members where it is defined)."""
         from .checks import distribution
         out = {}
-        checks = {c.check.name for c in self.outcomes}
+        checks = {f"{o.check.name}.{m}" for o in self.outcomes for m in list(o.metrics) + ["passed"]}
         for name, v in self.columns.items():
-            if name in ("member", "seed", "stopped") or name.split(".")[0] in checks or name.startswith("final."):
+            if name in ("member", "seed", "stopped") or name in checks or name.startswith("final."):
                 continue
             if any(isinstance(x, bool) for x in v):
                 continue
@@ -428,15 +430,16 @@ class EnsembleResult:
 
 def run_ensemble(path=None, overrides=(), diagram=None, ensemble: int | None = None, seed: int | None = None,
                  members=None, duration: float | None = None, memory=None, keep=None, log_every: int | None = None,
-                 workers: int | None = 1, scheduler: str | None = None, backend: str = "auto",
+                 workers: int | None = None, scheduler: str | None = None, backend: str = "auto",
                  progress: bool = False, command: str = "run") -> EnsembleResult:
     """Run an ensemble in memory-bounded chunks, in this process or on workers, and reduce it.
 
     path, overrides: the diagram file and its ``--set`` overrides (workers load it from there); diagram: the loaded
     Diagram (default: loaded from ``path``). ensemble, seed, members, duration: as :func:`sim.run`. memory, keep:
     see :func:`plan_ensemble`. log_every: kept signals hold every log_every-th tick (default: the file's
-    ``log_every``, else 1). workers: local processes (default 1: this process); scheduler: a Dask distributed
-    address (chunks go to its workers; the diagram file must be readable there). backend: as :func:`sim.run`,
+    ``log_every``, else 1). workers: local processes (default: this process alone, or with ``scheduler`` every
+    thread of the cluster); scheduler: a Dask distributed address (chunks go to its workers; the diagram file must
+    be readable there). backend: as :func:`sim.run`,
     decided once for the whole ensemble. command: 'run' or 'check', the command the rerun lines name.
     Ctrl-C raises RunInterrupted whose ``result`` is the EnsembleResult of the chunks finished.
     """
@@ -447,6 +450,7 @@ def run_ensemble(path=None, overrides=(), diagram=None, ensemble: int | None = N
     from .sweep import Executor
     t0 = time.perf_counter()
     overrides = list(overrides or ())
+    duration_arg = duration           # a duration given here is part of every rerun command
     if diagram is None:
         diagram = load(path, overrides=overrides)
     if members is None:
@@ -483,18 +487,18 @@ def run_ensemble(path=None, overrides=(), diagram=None, ensemble: int | None = N
             if not parts:
                 raise RunInterrupted("interrupted before any chunk finished") from None
             mc = _assemble(diagram, plan, parts, infos, seed, ensemble, duration, all_members, overrides, path,
-                           command, t0, ex.workers, scheduler, backend_reason)
+                           command, t0, ex.workers, scheduler, backend_reason, duration_arg)
             done = mc.n_members
             mc.info["stopped"] = msg = f"interrupted after {done:,} of {len(members):,} members"
             raise RunInterrupted(msg, result=mc) from None
         if bar:
             bar.close()
         return _assemble(diagram, plan, parts, infos, seed, ensemble, duration, all_members, overrides, path,
-                         command, t0, ex.workers, scheduler, backend_reason)
+                         command, t0, ex.workers, scheduler, backend_reason, duration_arg)
 
 
 def _assemble(diagram, plan, parts, infos, seed, ensemble, duration, all_members, overrides, path, command, t0,
-              workers, scheduler, backend_reason) -> EnsembleResult:
+              workers, scheduler, backend_reason, duration_arg=None) -> EnsembleResult:
     from .checks import Outcome, rerun_command
     from .results import RunResult
     part = _merge_parts(parts, plan.keep, plan.members)
@@ -528,8 +532,9 @@ def _assemble(diagram, plan, parts, infos, seed, ensemble, duration, all_members
         signals = {name: (sigs[0][name] if one else np.stack([s[name] for s in sigs])) for name in sigs[0]}
         kinfo = {k: v for k, v in info.items() if k != "config"}
         kinfo.update(members=order, n_members=len(order), log_dt=diagram.dt * plan.log_every)
-        kept = RunResult(part["t"], signals, kinfo, config=config)
-    rerun = rerun_command(path, ensemble, seed, overrides, command) if path is not None else None
+        kept = RunResult(np.arange(plan.ticks)[::plan.log_every] * diagram.dt, signals, kinfo, config=config)
+    rerun = (rerun_command(path, ensemble, seed, overrides, command, duration=duration_arg) if path is not None
+             else None)
     return EnsembleResult(diagram, plan, part["columns"], outcomes, part["summaries"], kept, info, rerun)
 
 

@@ -255,9 +255,6 @@ def test_identical_rows_on_a_dask_cluster(small, tmp_path, reference_60, dask_cl
     _same_as_reference(reference_60, mc, tmp_path / "dask")
 
 
-@pytest.mark.xfail(strict=True, reason="run_ensemble's default workers=1 reaches Executor(1, scheduler), whose "
-                                       "`workers or <cluster threads>` keeps 1: from Python, an ensemble that fits "
-                                       "the budget runs as one chunk on one Dask worker")
 def test_a_dask_ensemble_is_shared_among_the_clusters_workers(small, dask_cluster):
     mc = run_ensemble(small, ensemble=60, seed=9, keep=0, scheduler=dask_cluster.scheduler_address,
                       backend="interpreted")
@@ -308,9 +305,6 @@ def _peak_rss_kib(path, sizes, folder) -> list[int]:
     return peaks
 
 
-@pytest.mark.xfail(strict=True, reason="every chunk's reduced part keeps its own time vector (montecarlo.py "
-                                       "_reduce: 't': np.arange(K)[::every] * dt), and run_ensemble holds all "
-                                       "parts until the end: K*8 bytes per chunk, unbounded in N")
 def test_peak_memory_is_flat_in_the_number_of_members(compiled_small, tmp_path):
     """One member logs 4 signals x 30,000 ticks = 960 kB, so 2,000 members' logs are 1.9 GB; --memory 8MiB runs
     them 5 at a time. The interpreter with numpy, scipy and numba's LLVM resident takes about 260 MB, which a
@@ -393,9 +387,6 @@ def test_keep_all_refusal_suggests_a_keep_that_fits(capsys, small, tmp_path):
     assert plan.keep == fit
 
 
-@pytest.mark.xfail(strict=True, reason="montecarlo.py plan_ensemble's refusal prints the --memory it suggests "
-                                       "with _size (one decimal, rounded to nearest): 40 members need 1,062,400 "
-                                       "bytes, it says 'raise --memory to 1.0 MiB', which is the refused budget")
 def test_keep_all_refusal_suggests_a_memory_that_fits(capsys, small, tmp_path):
     code, _, err = cli(capsys, "run", small, "--ensemble", 40, "--keep", "all", "--memory", "1MiB", "--out",
                        tmp_path / "x", "--backend", "interpreted")
@@ -441,10 +432,6 @@ def test_a_members_rerun_command_reproduces_its_row(capsys, monkeypatch, small, 
         _assert_row_reproduced(rows[m], *_single_run_checks(tmp_path / "runs" / "mc-loop"))
 
 
-@pytest.mark.xfail(strict=True, reason="montecarlo.py _assemble builds the rerun command with "
-                                       "checks.rerun_command(path, ensemble, seed, overrides, command), which "
-                                       "drops --duration: a member of `run --duration 0.5` reruns over the file's "
-                                       "0.8 s and gets other metrics")
 def test_a_rerun_command_keeps_the_duration(capsys, monkeypatch, small, tmp_path):
     out = tmp_path / "ens"
     code, _, err = cli(capsys, "run", small, "--ensemble", 6, "--duration", 0.5, "--keep", "none", "--backend",
