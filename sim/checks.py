@@ -475,7 +475,8 @@ def step_metrics(Y, T, initial, final, rise=(0.1, 0.9), settling=0.02, band=None
         has_hi = c[rows, i_hi]
         rise_time = np.where(has_lo & has_hi, T[i_hi] - T[i_lo], np.nan)
 
-        outside = np.abs(d / D[:, None] - 1) >= settling if band is None else np.abs(d - D[:, None]) >= band
+        # "not inside" rather than ">=": a NaN sample is outside the band, never settled
+        outside = ~(np.abs(d / D[:, None] - 1) < settling) if band is None else ~(np.abs(d - D[:, None]) < band)
         last = L - 1 - outside[:, ::-1].argmax(axis=1)
         settled = np.where(outside[rows, last], last + 1, 0)
         settling_time = np.where(settled < L, T[np.minimum(settled, L - 1)], np.nan)
