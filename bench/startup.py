@@ -1,8 +1,19 @@
-"""Start-up cost of the contact models: ``ContactModel.load``, the lattice table build and ``sim.load`` of the grasp.
+"""Start-up cost of the CLI and of the contact models: ``graspsim --help``, ``validate`` and ``run`` in fresh
+processes; ``ContactModel.load``, the lattice table build and ``sim.load`` of the grasp.
 
-    python bench/startup.py [--repeat 3] [--cli]
+    python bench/startup.py [--repeat 3] [--cli] [--targets-only]
 
-Prints, best of ``--repeat`` (the first call too where it differs: it pays the imports):
+Prints first the CLI start-up targets, each a fresh process (``python -c "from sim.cli import main; ..."``, the
+console script's own code, so a pyenv shim's start-up is not counted), wall time best of ``--repeat`` and its ratio
+to ``python -c "import numpy"`` timed the same way in the same run (the floor of any command that touches an
+array; a loaded machine shifts both alike, so compare ratios across runs, not seconds):
+
+- ``graspsim --help`` (target <= 0.3 s: every subparser is built, no library is imported);
+- ``graspsim validate diagrams/pid_step.yaml`` (a small LTI diagram; target <= 0.8 s);
+- ``graspsim run diagrams/pid_step.yaml`` (into a temporary folder; target <= 1.2 s),
+
+and which of python-control, scipy.signal, matplotlib and numba each one imported. ``--targets-only`` stops there.
+Then, best of ``--repeat`` (the first call too where it differs: it pays the imports):
 
 - per shipped model (diagrams/models/finger1..3.npz): ``ContactModel.load`` as a whole, and its parts measured
   apart: reading the arrays, ordering D (``np.unique`` and the linear sortedness check that replaces it on a sorted
@@ -13,7 +24,7 @@ Prints, best of ``--repeat`` (the first call too where it differs: it pays the i
 - with ``--cli``: a whole ``graspsim run`` (no argument: the stable grasp) in a fresh process, wall and CPU time
   (the child's user + system time), output in a temporary folder.
 
-Every time is also given as a ratio to a reference measured in the same run, a plain Python loop of 1000 float
+Those times are also given as a ratio to a reference measured in the same run, a plain Python loop of 1000 float
 multiply-adds (best of 20), so a loaded machine shifts both alike: compare ratios across runs, not seconds.
 """
 
@@ -41,6 +52,48 @@ from grasp import reference_loop  # noqa: E402  (bench/grasp.py: 1000 float mult
 
 GRASP = ROOT / "diagrams" / "stable_grasp.yaml"
 MODELS = [ROOT / "diagrams" / "models" / f"finger{i}.npz" for i in (1, 2, 3)]
+SMALL_LTI = ROOT / "diagrams" / "pid_step.yaml"
+#: the libraries a command should import only where it uses them
+HEAVY = ("control", "scipy.signal", "matplotlib", "numba")
+#: (what, graspsim arguments, target s); "{tmp}" is a temporary folder
+TARGETS = [("graspsim --help", ["--help"], 0.3),
+           ("graspsim validate diagrams/pid_step.yaml", ["validate", str(SMALL_LTI)], 0.8),
+           ("graspsim run diagrams/pid_step.yaml", ["run", str(SMALL_LTI), "--quiet", "--out", "{tmp}/run"], 1.2)]
+_CLI = ("import sys\nfrom sim.cli import main\ntry:\n    code = main(sys.argv[1:])\nexcept SystemExit as e:\n"
+        "    code = e.code\nsys.stdout.flush()\nprint('HEAVY', *[m for m in {heavy!r} if m in sys.modules], "
+        "file=sys.stderr)\nsys.exit(code)")
+
+
+def fresh_wall(args, repeat: int, cwd) -> tuple[float, list[float], str]:
+    """(best wall s, every wall s, last stderr) of ``python args`` in fresh processes."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    times, err = [], ""
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        p = subprocess.run([sys.executable, *args], env=env, cwd=cwd, stdout=subprocess.DEVNULL,
+                           stderr=subprocess.PIPE, text=True)
+        times.append(time.perf_counter() - t0)
+        err = p.stderr
+        if p.returncode != 0:
+            raise SystemExit(f"python {' '.join(args)} failed (exit {p.returncode}):\n{p.stderr}")
+    return min(times), times, err
+
+
+def cli_targets(repeat: int) -> None:
+    """The CLI start-up targets, as ratios to ``python -c "import numpy"`` in the same run."""
+    with tempfile.TemporaryDirectory() as tmp:
+        ref, _, _ = fresh_wall(["-c", "import numpy"], repeat, tmp)
+        print(f"CLI start-up, fresh processes, wall best of {repeat}; reference python -c \"import numpy\": "
+              f"{ref:.3f} s")
+        print(f"  {'command':<44} {'wall s':>7} {'x numpy':>8} {'target s':>9}  imported")
+        for what, args, target in TARGETS:
+            args = [a.replace("{tmp}", tmp) for a in args]
+            t, times, err = fresh_wall(["-c", _CLI.format(heavy=HEAVY), *args], repeat, tmp)
+            heavy = next((ln.split()[1:] for ln in err.splitlines() if ln.startswith("HEAVY")), [])
+            verdict = "ok" if t <= target else "OVER"
+            print(f"  {what:<44} {t:7.3f} {t / ref:8.2f} {target:7.1f} {verdict:>2}  "
+                  f"{', '.join(heavy) or 'none of ' + ', '.join(HEAVY)}")
+            print(f"      all runs: {', '.join(f'{x:.3f}' for x in times)}")
 
 
 def best_of(fn, repeat: int):
@@ -88,8 +141,12 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--cli", action="store_true", help="also time a whole 'graspsim run' in a fresh process")
+    ap.add_argument("--targets-only", action="store_true", help="only the CLI start-up targets")
     args = ap.parse_args(argv)
     R = max(1, args.repeat)
+    cli_targets(R)
+    if args.targets_only:
+        return
     ref = reference_loop()
     print(f"reference: 1000 float multiply-adds in Python: {ref * 1e6:.1f} us (best of 20)")
     print(f"(times: best of {R}; x = ratio to the reference)")
