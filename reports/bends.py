@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reports.hand_cli import finger_signals
+from reports.bends_data import finger_signals
 
 SIGMA_N = 0.03       # N, the plant's default white-noise sd (Fig. 7's "10 sigma_n")
 GRID = np.round(np.arange(5.0, 52.0 + 1e-9, 0.1), 10)    # mm, E grid for mean curves

@@ -3,7 +3,7 @@
     from reports.contact import build_report
     build_report(model, data, "reports/finger1/", run=run_data)
 
-``data``/``run`` are :class:`reports.contact_cli.Data` objects or dicts with arrays ``E``, ``L`` (and ``run``).
+``data``/``run`` are :class:`reports.bends_data.Data` objects or dicts with arrays ``E``, ``L`` (and ``run``).
 """
 
 from __future__ import annotations

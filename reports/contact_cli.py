@@ -1,128 +1,18 @@
 """Commands ``graspsim learn-contact``, ``graspsim detect`` and ``graspsim report contact``.
 
 Data files: CSV with a header holding columns ``E`` (lead-screw position, mm) and ``L`` (load cell, N), optionally
-``run``; or .npz with arrays ``E``, ``L`` (and optionally ``run``). Bad data raises a DataError (one line, exit 2).
+``run``; or .npz with arrays ``E``, ``L`` (and optionally ``run``), read by :mod:`reports.bends_data`. Bad data
+raises a DataError (one line, exit 2). This module is imported by every ``graspsim`` call (the parsers): the
+libraries are imported inside the handlers.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import sys
-from pathlib import Path
 
-import numpy as np
-
-from sim.errors import DataError, UserError
-
-
-# ---------------------------------------------------------------------- data files
-class Data:
-    """E, L (float arrays), run (int array or None) and, for CSV, the header and raw rows (kept for ``detect``)."""
-
-    def __init__(self, E, L, run=None, header=None, rows=None, path=""):
-        self.E, self.L, self.run, self.header, self.rows, self.path = E, L, run, header, rows, path
-
-    def points(self) -> np.ndarray:
-        return np.column_stack([self.E, self.L])
-
-
-def read_data(path, min_points=2) -> Data:
-    """Read a bends file (.csv or .npz) with clear one-line errors."""
-    p = Path(path)
-    if not p.is_file():
-        raise DataError(f"{p}: file not found")
-    if p.suffix.lower() == ".npz":
-        data = _read_npz(p)
-    else:
-        data = _read_csv(p)
-    if data.E.size < min_points:
-        raise DataError(f"{p}: need at least {min_points} data points, got {data.E.size}")
-    return data
-
-
-def _read_npz(p: Path) -> Data:
-    try:
-        with np.load(p, allow_pickle=False) as z:
-            files = set(z.files)
-            missing = [c for c in ("E", "L") if c not in files]
-            if missing:
-                raise DataError(f"{p}: missing array {missing[0]!r} (arrays: {', '.join(sorted(files)) or 'none'})")
-            E, L = np.asarray(z["E"]), np.asarray(z["L"])
-            run = np.asarray(z["run"]) if "run" in files else None
-    except DataError:
-        raise
-    except Exception as e:
-        raise DataError(f"{p}: not a readable .npz file ({type(e).__name__})") from None
-    out = []
-    for name, a in (("E", E), ("L", L)):
-        if a.ndim != 1 or a.dtype.kind not in "iuf":
-            raise DataError(f"{p}: array {name!r} must be a 1-D numeric array, got {a.dtype} {a.shape}")
-        a = a.astype(float)
-        bad = ~np.isfinite(a)
-        if bad.any():
-            raise DataError(f"{p}: array {name!r} element {int(np.flatnonzero(bad)[0])} is not finite ({a[bad][0]})")
-        out.append(a)
-    if out[0].shape != out[1].shape:
-        raise DataError(f"{p}: arrays 'E' and 'L' differ in length ({out[0].size} vs {out[1].size})")
-    if run is not None:
-        if run.shape != out[0].shape or run.dtype.kind not in "iuf":
-            raise DataError(f"{p}: array 'run' must be numeric with the length of 'E'")
-        run = run.astype(np.int64)
-    return Data(out[0], out[1], run, path=str(p))
-
-
-def _read_csv(p: Path) -> Data:
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as e:
-        raise DataError(f"{p}: cannot read ({type(e).__name__})") from None
-    reader = csv.reader(io.StringIO(text))
-    try:
-        header = next(reader)
-    except StopIteration:
-        raise DataError(f"{p}: empty file (expected a header with columns E and L)") from None
-    except csv.Error as e:
-        raise DataError(f"{p}:1: malformed CSV ({e})") from None
-    names = [h.strip() for h in header]
-    for col in ("E", "L"):
-        if col not in names:
-            import difflib
-            near = difflib.get_close_matches(col, names, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near and near[0] != col else ""
-            raise DataError(f"{p}:1: missing column {col!r} (columns: {', '.join(names) or 'none'}){hint}")
-    iE, iL = names.index("E"), names.index("L")
-    iR = names.index("run") if "run" in names else None
-    rows, E, L, R = [], [], [], []
-    try:
-        for lineno, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
-            if len(row) < len(names):
-                raise DataError(f"{p}:{lineno}: expected {len(names)} columns, got {len(row)}")
-            vals = []
-            for col, i in (("E", iE), ("L", iL)):
-                try:
-                    v = float(row[i])
-                except ValueError:
-                    raise DataError(f"{p}:{lineno}: column {col}: {row[i].strip()!r} is not a number") from None
-                if not math.isfinite(v):
-                    raise DataError(f"{p}:{lineno}: column {col}: value {row[i].strip()!r} is not finite")
-                vals.append(v)
-            E.append(vals[0])
-            L.append(vals[1])
-            if iR is not None:
-                try:
-                    R.append(int(float(row[iR])))
-                except (ValueError, OverflowError):
-                    raise DataError(f"{p}:{lineno}: column run: {row[iR].strip()!r} is not an integer") from None
-            rows.append(row)
-    except csv.Error as e:
-        raise DataError(f"{p}: malformed CSV ({e})") from None
-    return Data(np.array(E, dtype=float), np.array(L, dtype=float), np.array(R, dtype=np.int64) if iR is not None
-                else None, header, rows, str(p))
+from sim.errors import UserError
 
 
 def load_model(path):
@@ -133,6 +23,7 @@ def load_model(path):
 # ---------------------------------------------------------------------- handlers
 def cmd_learn(args) -> int:
     from blocks.contact import ContactModel
+    from reports.bends_data import read_data
     if args.max_pts is not None and args.max_pts < 1:
         raise UserError(f"--max-pts must be >= 1, got {args.max_pts}")
     dE, dL = args.resolution
@@ -170,6 +61,8 @@ def cmd_learn(args) -> int:
 
 
 def cmd_detect(args) -> int:
+    import numpy as np
+    from reports.bends_data import flagged_csv, latch, read_data
     model = load_model(args.model)
     data = read_data(args.data, min_points=1)
     if args.side == "both":
@@ -178,24 +71,9 @@ def cmd_detect(args) -> int:
         from blocks.contact import ContactDetector
         c = np.asarray(ContactDetector(model=model, side=args.side).decide(data.E, data.L), dtype=bool)
     if args.latch:
-        c = _latch(c, data.run)
+        c = latch(c, data.run)
     out = args.out
-    if data.rows is not None:
-        lines = io.StringIO()
-        w = csv.writer(lines, lineterminator="\n")
-        w.writerow(list(data.header) + ["contact"])
-        for row, ci in zip(data.rows, c.tolist()):
-            w.writerow(list(row[:len(data.header)]) + [int(ci)])
-        text = lines.getvalue()
-    else:
-        lines = io.StringIO()
-        w = csv.writer(lines, lineterminator="\n")
-        cols = ["E", "L"] + (["run"] if data.run is not None else [])
-        w.writerow(cols + ["contact"])
-        for i in range(data.E.size):
-            w.writerow([repr(float(data.E[i])), repr(float(data.L[i]))]
-                       + ([int(data.run[i])] if data.run is not None else []) + [int(c[i])])
-        text = lines.getvalue()
+    text = flagged_csv(data, c)
     if out in (None, "-"):
         sys.stdout.write(text)
     else:
@@ -207,19 +85,8 @@ def cmd_detect(args) -> int:
     return 0
 
 
-def _latch(c: np.ndarray, run) -> np.ndarray:
-    """Once contact, stay contact until the run changes."""
-    if run is None:
-        return np.maximum.accumulate(c)
-    out = c.copy()
-    starts = np.flatnonzero(np.r_[True, run[1:] != run[:-1]])
-    ends = np.r_[starts[1:], c.size]
-    for s, e in zip(starts, ends):
-        out[s:e] = np.maximum.accumulate(c[s:e])
-    return out
-
-
 def cmd_report(args) -> int:
+    from reports.bends_data import read_data
     from reports.contact import build_report
     model = load_model(args.model)
     data = read_data(args.data)
@@ -229,8 +96,8 @@ def cmd_report(args) -> int:
     return 0
 
 
-# ---------------------------------------------------------------------- registration
-def register(commands, reports) -> None:
+# ---------------------------------------------------------------------- parsers (the table: sim.cli.COMMANDS)
+def add_learn_contact(commands):
     p = commands.add_parser(
         "learn-contact", help="learn a contact model (Algorithm 1) from non-contact bends",
         description="Tune DBSCAN's (Eps, MinPts) on non-contact finger-bending data (the paper's Algorithm 1) and "
@@ -249,8 +116,10 @@ def register(commands, reports) -> None:
     p.add_argument("--eps-max", type=float, default=None, help="stop with an error if Eps would exceed this")
     p.add_argument("--out", default=None, help="save the model here (.npz)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=cmd_learn)
+    return p
 
+
+def add_detect(commands):
     p = commands.add_parser(
         "detect", help="flag contact samples in a run (Algorithm 2)",
         description="Run the contact detector (the paper's Algorithm 2) over every row of a data file and write "
@@ -262,8 +131,10 @@ def register(commands, reports) -> None:
     p.add_argument("--side", choices=("both", "above"), default="both",
                    help="both (default, the paper's form): any reading outside the band is contact; above: a reading "
                         "below the band is not (a contact only raises L; the grasp diagrams' detectors use it)")
-    p.set_defaults(func=cmd_detect)
+    return p
 
+
+def add_report(reports):
     p = reports.add_parser(
         "contact", help="contact-model report (the paper's Figs. 8, 11, 13, 14)",
         description="Figures of a contact model and its data: bends, density, tuned clusters, a run with flags.")
@@ -272,4 +143,4 @@ def register(commands, reports) -> None:
     p.add_argument("--run", default=None, help="a run to flag (default: the first run of --data)")
     p.add_argument("--title", default=None, help="page title")
     p.add_argument("--out", required=True, help="output folder")
-    p.set_defaults(func=cmd_report)
+    return p

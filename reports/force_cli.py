@@ -6,14 +6,14 @@ from __future__ import annotations
 
 def cmd_report_force(args) -> int:
     from reports.force import build_report
-    from reports.hand_cli import load_results
+    from reports.bends_data import load_results
     r = load_results(args.results)
     path = build_report(r, args.out, finger=args.finger, member=args.member, title=args.title)
     print(f"wrote {path}")
     return 0
 
 
-def register(commands, reports) -> None:
+def add_report_force(reports):
     p = reports.add_parser(
         "force", help="force-estimation report (the paper's Figs. 15/16)",
         description="Load cell and its decomposition (gravity, lock, drag, contact, noise), each estimator's "
@@ -26,4 +26,4 @@ def register(commands, reports) -> None:
     p.add_argument("--member", type=int, default=0, help="ensemble member drawn in the figures (default 0)")
     p.add_argument("--title", default=None, help="page title")
     p.add_argument("--out", required=True, help="output folder")
-    p.set_defaults(func=cmd_report_force)
+    return p

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 BENDS_DIAGRAM = ROOT / "diagrams" / "finger_bend.yaml"
 MODELS_DIR = ROOT / "diagrams" / "models"
@@ -32,7 +30,8 @@ def run_bends(ensemble: int = SETTINGS["ensemble"], seed: int | None = None):
 
 def finger_points(result, finger: int) -> np.ndarray:
     """(n, 2) [E, L] of one finger after the paper's cleaning (what ``graspsim export`` writes)."""
-    from reports.hand_cli import clean_bends, finger_signals
+    import numpy as np      # here, not at the top: sim.cli reads SETTINGS and MODELS_DIR for graspsim models' parser
+    from reports.bends_data import clean_bends, finger_signals
     dE, dL = SETTINGS["resolution"]
     E, L = finger_signals(result, finger)
     iE, iL, _ = clean_bends(E, L, dE, dL, "all", members=result.info.get("members"))
@@ -52,7 +51,7 @@ def build_models(out=MODELS_DIR, bends=None, ensemble: int = SETTINGS["ensemble"
         echo(f"running {BENDS_DIAGRAM.name} with {ensemble} members ...")
         result = run_bends(ensemble, seed)
     else:
-        from reports.hand_cli import load_results
+        from reports.bends_data import load_results
         result = load_results(bends)
     paths = []
     for i in (1, 2, 3):
@@ -71,25 +70,3 @@ def _shown(path: Path) -> str:
         return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
     except ValueError:
         return str(path)
-
-
-def cmd_models(args) -> int:
-    from sim.errors import UserError
-    if args.ensemble < 2:
-        raise UserError(f"--ensemble must be >= 2 bends, got {args.ensemble}")
-    build_models(args.out, bends=args.bends, ensemble=args.ensemble, seed=args.seed)
-    return 0
-
-
-def register(commands) -> None:
-    p = commands.add_parser(
-        "models", help="learn the shipped contact models (diagrams/models/finger1..3.npz) from 200 bends",
-        description="Run diagrams/finger_bend.yaml as an ensemble of bends, clean each finger's samples as "
-                    "'graspsim export' does and learn one contact model per finger (Algorithm 1, MaxPts 20, "
-                    "FoS 1.5, lattice 0.01 mm x 0.01 N). Reproducible bit for bit.")
-    p.add_argument("--out", default=str(MODELS_DIR), help="output folder (default: diagrams/models)")
-    p.add_argument("--bends", default=None, metavar="RESULTS",
-                   help="use this finger_bend results folder instead of running the bends")
-    p.add_argument("--ensemble", type=int, default=SETTINGS["ensemble"], help="number of bends (default 200)")
-    p.add_argument("--seed", type=int, default=None, help="seed of the bends (default: the diagram's, 1)")
-    p.set_defaults(func=cmd_models)

@@ -11,7 +11,7 @@ from pathlib import Path
 def cmd_report_grasp(args) -> int:
     from reports.ensemble_figures import load_ensemble
     from reports.grasp_report import build_ensemble_report, build_report
-    from reports.hand_cli import load_results
+    from reports.bends_data import load_results
     ens = load_ensemble(args.results) if Path(args.results).is_dir() else None
     opts = dict(animate=args.animate, models=args.models, title=args.title, where=args.results, frames=args.frames)
     if ens is None:                 # a single run (or an ensemble of the plain runner): today's report
@@ -24,7 +24,7 @@ def cmd_report_grasp(args) -> int:
     return 0
 
 
-def register(commands, reports) -> None:
+def add_report_grasp(reports):
     p = reports.add_parser(
         "grasp", help="stable-grasp report (the paper's Figs. 21-24; an ensemble's distributions)",
         description="E-L curves over the contact model's band with the detected contacts, desired / estimated / "
@@ -46,4 +46,4 @@ def register(commands, reports) -> None:
                    help="folder of the contact models finger1..3.npz (default: the repository's diagrams/models)")
     p.add_argument("--title", default=None, help="page title")
     p.add_argument("--out", required=True, help="output folder")
-    p.set_defaults(func=cmd_report_grasp)
+    return p

@@ -4,102 +4,32 @@
 sensors already are), the runs concatenated in member order, duplicate (E, L) lattice points removed (``--unique
 all``: over all runs, the first occurrence kept; ``run``: within each run; ``none``: keep every sample), and a
 ``run`` column holding the ensemble member. One file per finger: ``finger1.csv`` ... with header ``E,L,run``;
-this is what ``graspsim learn-contact`` reads.
+this is what ``graspsim learn-contact`` reads. The cleaning and the files are :mod:`reports.bends_data`'s; this
+module is imported by every ``graspsim`` call (the parsers), its handlers import the libraries.
 """
 
 from __future__ import annotations
 
-import io
 import math
 from pathlib import Path
 
-import numpy as np
-
-from sim.errors import DataError, UserError
-from sim.fileio import atomic_write_text
+from sim.errors import UserError
 
 
-def load_results(folder):
-    """The results of a run folder (``sim.results.load``), with one-line errors."""
-    from sim import results
-    p = Path(folder)
-    if not p.exists():
-        raise DataError(f"{p}: no such results folder (write one with 'graspsim run ... --out {p}')")
-    return results.load(p)
+#: the bends-data functions this module held before reports.bends_data (``from reports.hand_cli import clean_bends``
+#: keeps working; imported on first use, so that building the parsers does not import numpy)
+_MOVED = ("load_results", "finger_signals", "clean_bends", "write_csv")
 
 
-def finger_signals(r, finger: int, names=("E", "L")) -> list[np.ndarray]:
-    """``hand.E<i>``, ``hand.L<i>`` (or other names) as (members, T) arrays; a single run becomes one member."""
-    out = []
-    for nm in names:
-        key = _find(r, f"{nm}{finger}")
-        a = np.asarray(r[key], dtype=float)
-        out.append(a[None, :] if a.ndim == 1 else a)
-    return out
-
-
-def _find(r, port: str) -> str:
-    hits = [k for k in r.names if k == port or k.endswith("." + port)]
-    if not hits:
-        import difflib
-        near = difflib.get_close_matches(f"hand.{port}", r.names, n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else f" (logged: {', '.join(r.names) or 'none'})"
-        raise DataError(f"no logged signal 'hand.{port}' in the results{hint}; log it with e.g. "
-                        f"'log: [hand.E*, hand.L*]'")
-    if len(hits) > 1 and f"hand.{port}" in hits:
-        return f"hand.{port}"
-    return hits[0]
-
-
-def _decimals(res: float) -> int:
-    """Decimals that write every multiple of ``res`` exactly (0.01 -> 2, 0.025 -> 3), at most 12."""
-    for d in range(13):
-        if abs(round(res, d) - res) <= 1e-12 * max(1.0, abs(res)):
-            return d
-    return 12
-
-
-def clean_bends(E: np.ndarray, L: np.ndarray, res_E=0.01, res_L=0.01, unique="all", members=None):
-    """(members, T) arrays -> integer lattice indices (iE, iL, run) after the paper's cleaning.
-
-    ``members`` labels the rows (the ensemble member each came from); default 0, 1, 2, ...
-    """
-    if E.shape != L.shape:
-        raise DataError(f"E and L differ in shape ({E.shape} vs {L.shape})")
-    if not (np.all(np.isfinite(E)) and np.all(np.isfinite(L))):
-        raise DataError("the results hold non-finite E or L values (did the run stop early?)")
-    iE = np.rint(E / res_E).astype(np.int64)
-    iL = np.rint(L / res_L).astype(np.int64)
-    labels = np.arange(E.shape[0]) if members is None else np.asarray(members, dtype=np.int64)
-    if labels.shape != (E.shape[0],):
-        raise DataError(f"the results name {labels.size} members but hold {E.shape[0]} runs")
-    run = np.broadcast_to(labels[:, None], E.shape)
-    iE, iL, run = iE.ravel(), iL.ravel(), run.ravel()
-    if unique == "none":
-        return iE, iL, run
-    if unique == "all":
-        key = np.stack([iE, iL], axis=1)
-    else:
-        key = np.stack([run, iE, iL], axis=1)
-    _, first = np.unique(key, axis=0, return_index=True)
-    keep = np.sort(first)
-    return iE[keep], iL[keep], run[keep]
-
-
-def write_csv(path, iE, iL, run, res_E=0.01, res_L=0.01) -> Path:
-    dE, dL = _decimals(res_E), _decimals(res_L)
-    buf = io.StringIO()
-    buf.write("E,L,run\n")
-    E = iE * res_E
-    L = iL * res_L
-    lines = [f"{e:.{dE}f},{l:.{dL}f},{k}" for e, l, k in zip(E.tolist(), L.tolist(), run.tolist())]
-    buf.write("\n".join(lines))
-    if lines:
-        buf.write("\n")
-    return atomic_write_text(path, buf.getvalue())
+def __getattr__(name):
+    if name in _MOVED:
+        from reports import bends_data
+        return getattr(bends_data, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def cmd_export(args) -> int:
+    from reports.bends_data import clean_bends, finger_signals, load_results, write_csv
     for res, nm in ((args.res_E, "--res-E"), (args.res_L, "--res-L")):
         if not (res > 0 and math.isfinite(res)):
             raise UserError(f"{nm} must be a positive resolution, got {res}")
@@ -128,6 +58,7 @@ def _parse_fingers(text: str) -> list[int]:
 
 def cmd_report_bends(args) -> int:
     from reports.bends import build_report
+    from reports.bends_data import load_results
     r = load_results(args.results)
     touch = load_results(args.touch) if args.touch else None
     path = build_report(r, args.out, touch=touch, finger=args.finger, title=args.title)
@@ -135,7 +66,8 @@ def cmd_report_bends(args) -> int:
     return 0
 
 
-def register(commands, reports) -> None:
+# ---------------------------------------------------------------------- parsers (the table: sim.cli.COMMANDS)
+def add_export(commands):
     p = commands.add_parser(
         "export", help="export finger-bend results as per-finger E, L, run CSV files",
         description="Write one CSV per finger (header E,L,run) from a results folder, cleaned as the paper does: "
@@ -151,8 +83,10 @@ def register(commands, reports) -> None:
     p.add_argument("--res-L", dest="res_L", type=float, default=0.01,
                    help="load-cell resolution, N (default 0.01)")
     p.add_argument("--prefix", default="finger", help="file name prefix (default 'finger')")
-    p.set_defaults(func=cmd_export)
+    return p
 
+
+def add_report_bends(reports):
     p = reports.add_parser(
         "bends", help="finger-bend report (the paper's Figs. 7, 8, 9)",
         description="Load cell against lead-screw position: one bend (Fig. 7, with the contact-twice run if "
@@ -163,4 +97,4 @@ def register(commands, reports) -> None:
     p.add_argument("--finger", type=int, default=1, choices=(1, 2, 3), help="finger of Fig. 7 (default 1)")
     p.add_argument("--title", default=None, help="page title")
     p.add_argument("--out", required=True, help="output folder")
-    p.set_defaults(func=cmd_report_bends)
+    return p

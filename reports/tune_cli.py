@@ -18,8 +18,8 @@ from pathlib import Path
 from sim.errors import UserError
 
 
-def register(commands, reports) -> None:
-    from sim.tune import KINDS, METHODS
+def add_tune(commands):
+    from sim.tune.rules import KINDS, METHODS      # sim.tune.rules: plain tuples (no numpy, no python-control)
     p = commands.add_parser(
         "tune", help="tune a PID block (margins, classic rules, relay) and report",
         description="Tune the gains of one PID block of a diagram for its exact discretization: a phase-margin "
@@ -68,7 +68,7 @@ def register(commands, reports) -> None:
                         "keeping its comments and layout; refused (exit 1) when they fail a check of the file")
     p.add_argument("--force", action="store_true",
                    help="with --write: write the gains even when they fail a check of the file")
-    p.set_defaults(func=cmd_tune)
+    return p
 
 
 def _default_kind(block) -> str:

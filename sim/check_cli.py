@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import json
 import sys
-import xml.etree.ElementTree as ET
 
+from .commands import add_ensemble_options
 from .errors import UserError
 
 
-def register(commands, reports) -> None:
+def add_check(commands):
     p = commands.add_parser(
         "check", help="run diagrams and evaluate their checks (exit 1 if one fails)",
         description="Run each diagram file, evaluate its checks: section and print a table (check, metric, value, "
@@ -25,12 +25,13 @@ def register(commands, reports) -> None:
                    help="override a value of the files, e.g. blocks.pid.kp=3 (repeatable)")
     p.add_argument("--json", action="store_true", help="print one JSON object per file instead of the table")
     p.add_argument("--junit", metavar="FILE", help="also write JUnit XML (one test case per check)")
-    from .commands import add_ensemble_options
     add_ensemble_options(p, keep=False)
     p.add_argument("--backend", choices=("auto", "interpreted", "compiled"), default="auto",
                    help="how the runs' tick loops run (see graspsim run --help)")
-    p.set_defaults(func=cmd_check)
+    return p
 
+
+def add_sweep(commands):
     p = commands.add_parser(
         "sweep", help="run a grid or Latin hypercube sweep of a diagram, with its checks",
         description="Run every point of a sweep file (a grid or a Latin hypercube sample over --set keys), each a "
@@ -43,7 +44,7 @@ def register(commands, reports) -> None:
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--backend", choices=("auto", "interpreted", "compiled"), default="auto",
                    help="how the points' tick loops run ('auto' compiles a sweep whose total work is large)")
-    p.set_defaults(func=cmd_sweep)
+    return p
 
 
 # ---------------------------------------------------------------------- check
@@ -128,6 +129,7 @@ def _strict_json(obj):
 
 def write_junit(reports, path) -> None:
     """JUnit XML: a <testsuite> per diagram file, a <testcase> per check, a <failure> naming metric, value, limit."""
+    import xml.etree.ElementTree as ET
     from .checks import format_table, table_rows
     from .fileio import atomic_write_text
     root = ET.Element("testsuites", name="graspsim check")

@@ -1,7 +1,8 @@
-"""The core commands: run, validate, blocks, schema.
+"""The core commands: run, cache, validate, blocks, schema (their rows in ``sim.cli.COMMANDS``).
 
 Each handler is a short list of steps: load (errors are UserErrors, printed as one line by ``sim.cli``), act,
-print a summary, return the exit code.
+print a summary, return the exit code. Every ``graspsim`` call imports this module to build the parsers, so it
+imports nothing heavy at the top: the handlers import the libraries they drive.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ DEFAULT_DIAGRAM = Path(__file__).resolve().parent.parent / "diagrams" / "stable_
 RUN_SUMMARIES = ("reports.grasp_summary",)
 
 
-def register(commands) -> None:
+def add_run(commands):
     p = commands.add_parser("run", help="simulate a diagram file and save its results",
                             description="Simulate a diagram file; save signals.npz/.csv, config.yaml, summary.json.")
     p.add_argument("diagram", nargs="?", default=None,
@@ -42,26 +43,31 @@ def register(commands) -> None:
                         "large, else interpreted), 'interpreted' or 'compiled' (numba; cached per user)")
     p.add_argument("--dump-loop", action="store_true",
                    help="print the generated step loop (Python source, one comment per block) and exit")
-    p.set_defaults(func=cmd_run)
-    register_cache(commands)
+    return p
 
+
+def add_validate(commands):
     p = commands.add_parser("validate", help="check a diagram file without running it",
                             description="Load and check a diagram: YAML, keys, block types and parameters, wires, "
                                         "shapes, unconnected inputs, algebraic loops.")
     p.add_argument("diagram", nargs="+")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    p.set_defaults(func=cmd_validate)
+    return p
 
+
+def add_blocks(commands):
     p = commands.add_parser("blocks", help="list block types, or document one",
                             description="Without NAME: one line per block type. With NAME: its ports, parameters "
                                         "(defaults, units) and documentation.")
     p.add_argument("name", nargs="?")
-    p.set_defaults(func=cmd_blocks)
+    return p
 
+
+def add_schema(commands):
     p = commands.add_parser("schema", help="print the JSON Schema of diagram files",
                             description="Print the JSON Schema of the diagram format (for editors).")
     p.add_argument("--out", help="write to this file instead of stdout")
-    p.set_defaults(func=cmd_schema)
+    return p
 
 
 def add_ensemble_options(p, keep: bool = True) -> None:
@@ -91,12 +97,12 @@ def is_ensemble(args, diagram) -> bool:
     return n > 1 or (args.workers or 0) > 1 or bool(args.scheduler)
 
 
-def register_cache(commands) -> None:
+def add_cache(commands):
     p = commands.add_parser("cache", help="the compiled-code cache: where it is, what it holds, clear it",
                             description="Compiled diagram loops are cached per user (GRASPSIM_CACHE_DIR, else "
                                         "$XDG_CACHE_HOME/graspsim, else ~/.cache/graspsim).")
     p.add_argument("action", choices=("info", "clear"), help="info: folder, entries and size; clear: delete them")
-    p.set_defaults(func=cmd_cache)
+    return p
 
 
 def cmd_cache(args) -> int:

@@ -12,7 +12,7 @@ from pathlib import Path
 from .errors import UserError
 
 
-def register(commands, reports) -> None:
+def add_graph(commands):
     p = commands.add_parser(
         "graph", help="draw a diagram file's blocks and wires with Graphviz (SVG, PNG or DOT)",
         description="Draw a diagram file with Graphviz: blocks with their ports, type and rate; subsystems as "
@@ -30,7 +30,7 @@ def register(commands, reports) -> None:
                         "top-level subsystem one box; default: all levels)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a value of the file, e.g. blocks.pid.kp=3 (repeatable)")
-    p.set_defaults(func=cmd_graph)
+    return p
 
 
 def cmd_graph(args) -> int:

@@ -77,21 +77,43 @@ the recommendation).
 
 from __future__ import annotations
 
-from .analysis import (MS_MAX_VALID, PM_MIN, STEP_KEYS, Analysis, _analysis_grid, _freq_grid, analyze, design_flaw,
-                       load_step_metrics, step_metrics)
-from .design import TuneResult, _ideal_for, _num, _ultimate, current_design, recommend, tune
-from .loop import LoopForm, _delay_of, closed_loop, simulate
-from .margin import REJECT_MEASURES, REJECT_PMS, design_margin, design_rejection
-from .plant import LoopModel, _fit_linear_step, _fopdt_view, _rule_inputs, fit_quality, plant_model, \
-    sampling_made_dead_time
-from .requirements import (actuator_limit, disturbance_check, file_checks, load_size, nonlinear_step,
-                           reference_step, step_check, with_gains)
-from .rules import (DELAY_RULES, KINDS, METHODS, RELAY_MIN_SAMPLES, STEP_RULES, ULTIMATE_RULES, Infeasible, NoRule,
-                    _ideal, _parallel, relay_cycle_too_short, rule_amigo, rule_cohen_coon, rule_imc, rule_simc,
-                    rule_tyreus_luyben, rule_zn_step, rule_zn_ultimate, simc_tau_c)
+#: every name this package offers -> its submodule; imported on first use (PEP 562), so that
+#: ``from sim.tune.rules import METHODS`` (graspsim's parser of ``tune``) does not import numpy and the
+#: analysis (python-control is imported by the functions that use it)
+_NAMES = {
+    "MS_MAX_VALID": "analysis", "PM_MIN": "analysis", "STEP_KEYS": "analysis", "Analysis": "analysis",
+    "_analysis_grid": "analysis", "_freq_grid": "analysis", "analyze": "analysis", "design_flaw": "analysis",
+    "load_step_metrics": "analysis", "step_metrics": "analysis", "TuneResult": "design", "_ideal_for": "design",
+    "_num": "design", "_ultimate": "design", "current_design": "design", "recommend": "design", "tune": "design",
+    "LoopForm": "loop", "_delay_of": "loop", "closed_loop": "loop", "simulate": "loop", "REJECT_MEASURES": "margin",
+    "REJECT_PMS": "margin", "design_margin": "margin", "design_rejection": "margin", "LoopModel": "plant",
+    "_fit_linear_step": "plant", "_fopdt_view": "plant", "_rule_inputs": "plant", "fit_quality": "plant",
+    "plant_model": "plant", "sampling_made_dead_time": "plant", "actuator_limit": "requirements",
+    "disturbance_check": "requirements", "file_checks": "requirements", "load_size": "requirements",
+    "nonlinear_step": "requirements", "reference_step": "requirements", "step_check": "requirements",
+    "with_gains": "requirements", "DELAY_RULES": "rules", "KINDS": "rules", "METHODS": "rules",
+    "RELAY_MIN_SAMPLES": "rules", "STEP_RULES": "rules", "ULTIMATE_RULES": "rules", "Infeasible": "rules",
+    "NoRule": "rules", "_ideal": "rules", "_parallel": "rules", "relay_cycle_too_short": "rules",
+    "rule_amigo": "rules", "rule_cohen_coon": "rules", "rule_imc": "rules", "rule_simc": "rules",
+    "rule_tyreus_luyben": "rules", "rule_zn_step": "rules", "rule_zn_ultimate": "rules", "simc_tau_c": "rules",
+}
 
 __all__ = ["METHODS", "KINDS", "TuneResult", "Infeasible", "LoopForm", "tune", "design_margin", "analyze",
            "step_metrics", "rule_zn_step", "rule_zn_ultimate", "rule_cohen_coon", "rule_simc", "rule_amigo",
            "rule_imc", "rule_tyreus_luyben", "simc_tau_c", "with_gains", "plant_model", "design_rejection",
            "current_design", "recommend", "closed_loop", "simulate", "nonlinear_step", "LoopModel", "NoRule",
            "reference_step", "fit_quality", "design_flaw", "load_step_metrics", "actuator_limit"]
+
+
+def __getattr__(name):
+    module = _NAMES.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_NAMES))
