@@ -75,6 +75,7 @@ nav:
       - Python: guide/python.md
       - Run folders: guide/results.md
       - Response checks and sweeps: guide/checks.md
+      - Monte Carlo ensembles: guide/montecarlo.md
       - Contact detection: guide/contact.md
       - Force estimation: guide/force.md
       - The stable grasp: guide/grasp.md

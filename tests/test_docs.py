@@ -44,6 +44,14 @@ def test_blocks_page_documents_every_library_block_as_graspsim_blocks_does():
     assert page.count("\n## ") == len(library)
 
 
+def test_reference_blocks_table_has_a_row_for_every_block():
+    text = (ROOT / "docs" / "reference.md").read_text(encoding="utf-8")
+    table = text[text.index("\n## Blocks\n"):]
+    rows = set(re.findall(r"^\| (\w+) \|", table, flags=re.M)) - {"Type"}
+    assert rows == set(docgen.library_blocks()), "docs/reference.md's blocks table: add or remove a row"
+    assert "](blocks.md)" in table
+
+
 def test_blocks_page_leaves_out_plugin_blocks(monkeypatch):
     from sim.block import Block
 
