@@ -11,11 +11,35 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 import time
 from pathlib import Path
 
 from sim.errors import UserError
+
+#: sim.tune's argument names (its errors and notes speak of them) -> this command's options
+OPTIONS = {"kind": "--type", "methods": "--method", "reject": "--reject", "measure": "--reject", "source": "--model",
+           "pm_deg": "--pm", "wc": "--wc", "ms_max": "--ms", "u_max": "--u-max", "step_size": "--step",
+           "amplitude": "--amplitude", "at": "--at"}
+_NAMES = "|".join(sorted(map(re.escape, OPTIONS), key=len, reverse=True))
+
+
+def as_options(text: str) -> str:
+    """A text of sim.tune in this command's words: an argument's name opening the message or a ``method: `` note
+    (``wc must lie ...``, ``at 12: ...``), a hint ``name='value'`` (``--model step``) or ``name=`` (``--type``)."""
+    text = re.sub(rf"(^|: )(?:({_NAMES}) (?=must |[-\d.'])|(at) (?=[-\d.]))",
+                  lambda m: f"{m[1]}{OPTIONS[m[2] or m[3]]} ", text)
+    text = re.sub(rf"\b({_NAMES})='([^']*)'", lambda m: f"{OPTIONS[m[1]]} {m[2]}", text)
+    return re.sub(rf"\b({_NAMES})=(?=[\s).,;]|$)", lambda m: OPTIONS[m[1]], text)
+
+
+def _in_options(e: UserError, pid: str) -> UserError:
+    """sim.tune's error as this command says it: options for argument names, ``--pid NAME`` for the PID's path."""
+    where = f"--pid {e.where}" if e.where == pid else e.where
+    err = type(e)(as_options(e.message), where)
+    err.__dict__.update({k: v for k, v in e.__dict__.items() if k not in ("message", "where")})
+    return err
 
 
 def add_tune(commands):
@@ -115,9 +139,14 @@ def cmd_tune(args) -> int:
     methods = list(METHODS) if args.method == "all" else [args.method]
     if args.force and not args.write:
         raise UserError("--force goes with --write (it writes gains that fail a check of the file)")
-    results, loop, skipped = tune(diagram, args.pid, methods=methods, kind=kind, pm_deg=args.pm, wc=args.wc,
-                                  source=args.model, ms_max=args.ms, u_max=args.u_max, step_size=args.step,
-                                  at=args.at, amplitude=args.amplitude, reject=args.reject)
+    try:
+        results, loop, skipped = tune(diagram, args.pid, methods=methods, kind=kind, pm_deg=args.pm, wc=args.wc,
+                                      source=args.model, ms_max=args.ms, u_max=args.u_max, step_size=args.step,
+                                      at=args.at, amplitude=args.amplitude, reject=args.reject)
+    except UserError as e:
+        raise _in_options(e, args.pid) from e.__cause__
+    skipped = [as_options(s) for s in skipped]
+    loop.setup["step_source"] = as_options(loop.setup["step_source"])
     if not results:
         raise UserError(f"no method gave a {kind} design: " + "; ".join(skipped))
     best, reason = recommend(results, args.ms)

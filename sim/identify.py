@@ -266,7 +266,7 @@ def step_test(diagram: Diagram, pid_path: str, amplitude: float | None = None, u
     before = None
     if at is not None:
         if not 0.0 < at < duration:
-            raise UserError(f"--at {at:g}: the step test's operating point must lie inside the run (0, {duration:g}) s")
+            raise UserError(f"at {at:g}: the step test's operating point must lie inside the run (0, {duration:g}) s")
         own = run(diagram, duration=duration, log=[f"{pid_path}.u"])
         before = np.asarray(own[f"{pid_path}.u"], float)
         t0 = float(at)

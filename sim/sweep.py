@@ -25,7 +25,7 @@ from typing import Annotated, Any, Optional, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .errors import SimulationError, UserError
+from .errors import SimulationError, UserError, did_you_mean
 
 
 # ---------------------------------------------------------------------- executors
@@ -247,7 +247,6 @@ class SweepFile(_Strict):
 
 def load_sweep(path) -> tuple[SweepFile, Path]:
     """Read and check a sweep file (errors located as file:line:col: key.path)."""
-    from .checks import _near
     from .loader import read_yaml
     src = read_yaml(path)
     try:
@@ -260,8 +259,8 @@ def load_sweep(path) -> tuple[SweepFile, Path]:
         loc = tuple(err["loc"])
         if err["type"] == "extra_forbidden" and len(loc) == 1:
             fields = list(SweepFile.model_fields)
-            raise UserError(f"unknown key{_near(loc[-1], fields)} (expected one of: {', '.join(fields)})",
-                            src.where(loc)) from None
+            raise UserError(f"unknown key{did_you_mean(loc[-1], fields, cutoff=0.5)} (expected one of: "
+                            f"{', '.join(fields)})", src.where(loc)) from None
         if err["type"] == "missing":
             raise UserError(f"missing required key {loc[-1]!r}", src.where(loc[:-1]) if loc[:-1]
                             else f"{src.path}:1:1") from None

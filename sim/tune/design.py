@@ -138,21 +138,20 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
     nonlinear run. What was taken from the diagram is in ``loop.setup``."""
     from ..linearize import find_block
     if kind not in KINDS:
-        raise UserError(f"--type must be one of {', '.join(KINDS)}, got {kind!r}")
+        raise UserError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
     for m in methods:
         if m not in METHODS:
             import difflib
             near = difflib.get_close_matches(m, METHODS, n=1)
-            raise UserError(f"--method {m!r} is not a method" + (f"; did you mean {near[0]!r}?" if near else
-                            f" (methods: {', '.join(METHODS)}, all)"))
+            raise UserError(f"methods {m!r}: not a method" + (f"; did you mean {near[0]!r}?" if near else
+                            f" (methods: {', '.join(METHODS)})"))
     if reject is not None and reject not in REJECT_MEASURES:
-        raise UserError(f"--reject must be one of {', '.join(REJECT_MEASURES)}, got {reject!r}")
+        raise UserError(f"reject must be one of {', '.join(REJECT_MEASURES)}, got {reject!r}")
     block = find_block(diagram, pid_path)
     if type(block).type_name() != "PID":
-        raise UserError(f"--pid {pid_path}: block is a {type(block).type_name()}, not a PID")
+        raise UserError(f"block is a {type(block).type_name()}, not a PID", pid_path)
     if block.period != 1:
-        raise UserError(f"--pid {pid_path}: the PID runs every {block.period} steps; tuning needs it at the "
-                        f"base step")
+        raise UserError(f"the PID runs every {block.period} steps; tuning needs it at the base step", pid_path)
     form = LoopForm.of(block, diagram.dt)
     if kind in ("PD", "PID") and form.N is not None and form.filter_method == "forward_euler" \
             and form.N * form.Ts >= 2:
@@ -161,7 +160,7 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
     if step_size is None:
         step_size, step_source = reference_step(diagram, pid_path, checks)
     else:
-        step_source = "--step"
+        step_source = "step_size="
     lm = loop or plant_model(diagram, pid_path, source, at, amplitude)
     if lm.fit_rms is None:
         from .plant import fit_quality

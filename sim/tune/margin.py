@@ -123,17 +123,17 @@ def design_margin(P, form: LoopForm, kind: str = "PI", pm_deg: float = 60.0, wc:
     reachable phase margin nearest to the target (a search over the margins, skipped by ``explain=False``)."""
     from ..linearize import freqresp
     if not 0 < pm_deg < 180:
-        raise UserError(f"--pm must lie between 0 and 180 deg, got {pm_deg:g}")
+        raise UserError(f"pm_deg must lie between 0 and 180 deg, got {pm_deg:g}")
     w = _analysis_grid(form.Ts, _delay_of(P))
     Pw = freqresp(P, w)
     if kind == "P":
         if wc is not None:
-            raise UserError("a P controller cannot place both the crossover and the phase margin; omit --wc")
+            raise UserError("a P controller cannot place both the crossover and the phase margin; omit wc=")
         cands = _p_design(P, form, pm_deg, ms_max, w, Pw)
     else:
         if wc is not None:
             if not (math.isfinite(wc) and 0 < wc < math.pi / form.Ts):
-                raise UserError(f"--wc must lie between 0 and the Nyquist frequency {math.pi / form.Ts:.4g} rad/s, "
+                raise UserError(f"wc must lie between 0 and the Nyquist frequency {math.pi / form.Ts:.4g} rad/s, "
                                 f"got {wc:g}")
             wcs = np.array([float(wc)])
         else:
@@ -149,7 +149,7 @@ def design_margin(P, form: LoopForm, kind: str = "PI", pm_deg: float = 60.0, wc:
         limits = f" with Ms <= {ms_max:g}" + (f" and |u| <= {u_max:g}" if u_max is not None else "")
         if best is None:
             raise Infeasible(f"cannot meet PM {pm_deg:g} deg{where}{limits} with a {kind} controller; no phase "
-                             f"margin is reachable (try another --type or relax --ms)")
+                             f"margin is reachable (try another kind= or relax ms_max=)")
         raise Infeasible(f"cannot meet PM {pm_deg:g} deg{where}{limits} with a {kind} controller; best is "
                          f"{best:.0f} deg")
     wc_, kp, Ki, Kd, ms = max(cands, key=lambda c: c[0])      # the fastest feasible crossover
@@ -214,7 +214,7 @@ def design_rejection(P, form: LoopForm, kind: str = "PI", measure: str = "iae", 
     :func:`design_margin` (Ms, one crossover, stability, the actuator limit on a reference step of ``step_size``)
     holds for the result."""
     if measure not in REJECT_MEASURES:
-        raise UserError(f"--reject must be one of {', '.join(REJECT_MEASURES)}, got {measure!r}")
+        raise UserError(f"measure must be one of {', '.join(REJECT_MEASURES)}, got {measure!r}")
     key = "iae" if measure == "iae" else "max_deviation"
     best = None
     for pm in REJECT_PMS:

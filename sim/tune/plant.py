@@ -44,15 +44,15 @@ def plant_model(diagram, pid_path: str, source: str = "linearize", at: float | N
     from ..linearize import find_block, freqresp, operating_point, plant_seen_by
     block = find_block(diagram, pid_path)
     if type(block).type_name() != "PID":
-        raise UserError(f"--pid {pid_path}: block is a {type(block).type_name()}, not a PID")
+        raise UserError(f"block is a {type(block).type_name()}, not a PID", pid_path)
     if source == "linearize":
         op = operating_point(diagram, at)
         P = plant_seen_by(diagram, pid_path, op=op)
         w = _freq_grid(diagram.dt, 400)
         if P.nstates == 0 or not np.any(np.abs(freqresp(P, w)) > 1e-12):
             raise UserError(f"the linearized loop of {pid_path} has zero gain at t = {op.t:g} s (the plant sticks, "
-                            f"saturates or quantizes small signals there); identify a model instead: --model step "
-                            f"or --model relay")
+                            f"saturates or quantizes small signals there); identify a model instead: source='step' "
+                            f"or source='relay'")
         lm = LoopModel(P, "linearize", op_time=op.t)
         lm.fopdt = _fit_linear_step(P, diagram.dt, diagram.duration)
         fit_quality(lm)
@@ -66,7 +66,7 @@ def plant_model(diagram, pid_path: str, source: str = "linearize", at: float | N
             lm.ultimate = (lm.relay.Ku, lm.relay.wu, "relay test")
         fit_quality(lm)
         return lm
-    raise UserError(f"--model must be linearize, step or relay, got {source!r}")
+    raise UserError(f"source must be linearize, step or relay, got {source!r}")
 
 
 def _fit_linear_step(P, dt, duration):

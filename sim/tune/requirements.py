@@ -84,7 +84,7 @@ def reference_step(diagram, pid_path: str, checks=None) -> tuple[float, str]:
             y0 = 0.0
         if math.isfinite(y0) and target != y0:
             return target - y0, f"{what} against the measurement's {y0:g} at t = 0"
-    return 1.0, "no reference step found in the diagram: 1 assumed (give --step)"
+    return 1.0, "no reference step found in the diagram: 1 assumed (give step_size=)"
 
 
 def load_size(diagram) -> tuple[float, str]:
