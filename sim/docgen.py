@@ -90,6 +90,7 @@ PAGES = {"blocks": blocks_page}
 _ROLE = re.compile(r":(?:py:)?(?:class|func|meth|mod|attr|data|obj|exc|const|ref|doc):`~?([^`]+)`")
 _CODE_SPAN = re.compile(r"(``.+?``|`[^`]+`)")
 _INTRAWORD_STAR = re.compile(r"(?<=[\w)\]'])(\*+)(?=[\w($('])")
+_EDGE_UNDERSCORE = re.compile(r"(?<=[^\s\w\\])_(?=\S)|(?<=\S)_(?=[^\s\w])")     # v^_k, E_{k-1}: not emphasis
 _LIST_ITEM = re.compile(r"^\s*(?:[-*+]|\d+[.)])\s+\S")
 
 
@@ -98,13 +99,18 @@ def _indent(line: str) -> int:
 
 
 def _inline(text: str) -> str:
-    """One line of prose: roles become code spans, a ``*`` between two operands (``k*dt``, ``10**3``) is escaped
-    so that it is not read as emphasis; code spans are left as they are."""
+    """One line of prose: roles become code spans; a ``*`` between two operands (``k*dt``, ``10**3``) and a ``_``
+    beside a symbol (``v^_k``, ``E_{k-m}``) are escaped so that they are not read as emphasis, and a line that
+    starts with ``>`` (``>= m``, continuing a sentence) is not a block quote; code spans are left as they are."""
     text = _ROLE.sub(r"`\1`", text)
     parts = _CODE_SPAN.split(text)
     for i in range(0, len(parts), 2):                    # the even parts are outside code spans
-        parts[i] = _INTRAWORD_STAR.sub(lambda m: "\\*" * len(m.group(1)), parts[i])
-    return "".join(parts)
+        part = _INTRAWORD_STAR.sub(lambda m: "\\*" * len(m.group(1)), parts[i])
+        parts[i] = _EDGE_UNDERSCORE.sub(r"\\_", part)
+    text = "".join(parts)
+    if text.lstrip().startswith(">"):
+        text = text.replace(">", "\\>", 1)
+    return text
 
 
 def rst_to_markdown(doc: str) -> str:
@@ -112,11 +118,18 @@ def rst_to_markdown(doc: str) -> str:
 
     Literal blocks (an indented block after a paragraph ending in ``::``, or after a blank line) stay verbatim;
     ``::`` ends its sentence with ``:``; a list that starts right after a line of text gets the blank line
-    Markdown needs. Everything else, numpydoc sections included, is left to griffe."""
+    Markdown needs; a paragraph of two or more ``name: text`` lines (the arguments of a function, aligned) becomes
+    a list. Everything else, numpydoc sections included, is left to griffe."""
     out: list[str] = []
+    code: list[bool] = []       # per line of out: inside a literal block
     code_indent = None          # the indentation of the paragraph a literal block belongs to
     shift = None                # spaces added to a literal block's lines so that Markdown sees code (4 deeper)
     prev = ""
+
+    def emit(text: str, is_code: bool = False) -> None:
+        out.append(text)
+        code.append(is_code)
+
     for line in doc.split("\n"):
         if code_indent is not None:
             if line.strip() and _indent(line) <= code_indent:
@@ -124,29 +137,65 @@ def rst_to_markdown(doc: str) -> str:
             else:
                 if line.strip() and shift is None:
                     shift = max(0, code_indent + 4 - _indent(line))
-                out.append(" " * (shift or 0) + line if line.strip() else line)
+                emit(" " * (shift or 0) + line if line.strip() else line, True)
                 prev = line
                 continue
         if line.rstrip().endswith("::"):
             head = line.rstrip()[:-2].rstrip()
             line = _inline(head) + ":" if head.strip() else ""
             code_indent = _indent(prev if not head.strip() else line)
-            out.append(line)
+            emit(line)
             if line:
-                out.append("")  # the literal block needs a blank line before it
+                emit("")        # the literal block needs a blank line before it
             prev = line
             continue
         if not prev.strip() and line.strip() and out and _indent(line) >= 4 + _indent_of_paragraph(out):
             code_indent = _indent_of_paragraph(out)         # an indented block after a blank line: code
-            out.append(line)
+            emit(line, True)
             prev = line
             continue
         if _LIST_ITEM.match(line) and prev.strip() and not _LIST_ITEM.match(prev) and _indent(prev) <= _indent(line):
-            out.append("")
+            emit("")
         line = _inline(line)
-        out.append(line)
+        emit(line)
         prev = line
-    return "\n".join(out)
+    return "\n".join(_field_lists(out, code))
+
+
+_FIELD = re.compile(r"^(\s*)([A-Za-z_]\w*):\s+(\S.*)$")
+
+
+def _field_lists(lines: list, code: list) -> list:
+    """Each paragraph (outside literal blocks) made of two or more ``name: text`` lines at one indentation, with
+    continuation lines indented deeper, as a Markdown list of ``- `name`: text`` items."""
+    out: list[str] = []
+    i = 0
+    while i < len(lines):
+        j = i
+        while j < len(lines) and lines[j].strip() and not code[j]:
+            j += 1
+        para = lines[i:j]
+        if not para:
+            out.append(lines[i])
+            i += 1
+            continue
+        first = _FIELD.match(para[0])
+        base = _indent(para[0])
+        items = [k for k, line in enumerate(para) if _indent(line) == base and _FIELD.match(line)]
+        rest_deeper = all(_indent(line) > base for k, line in enumerate(para) if k not in items)
+        if first and len(items) >= 2 and rest_deeper:
+            if out and out[-1].strip():
+                out.append("")
+            for k, line in enumerate(para):
+                m = _FIELD.match(line) if k in items else None
+                out.append(f"{' ' * base}- `{m.group(2)}`: {m.group(3)}" if m else
+                           f"{' ' * (base + 2)}{line.strip()}")
+            if j < len(lines) and lines[j].strip():
+                out.append("")
+        else:
+            out.extend(para)
+        i = j
+    return out
 
 
 def _indent_of_paragraph(lines: list) -> int:
