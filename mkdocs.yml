@@ -43,7 +43,11 @@ plugins:
         python:
           paths: [.]
           options:
-            extensions: ["sim.docgen:RstDocstrings"]    # the docstrings' reStructuredText habits, as Markdown
+            extensions:
+              # the docstrings' reStructuredText habits as Markdown; a docstring warning fails the build only in
+              # the modules listed (the others are written for `graspsim blocks` and help(), not for griffe)
+              - sim.docgen:RstDocstrings:
+                  strict: [sim.results, sim.diagram, sim.montecarlo, sim.graph, sim.pydata]
             docstring_style: numpy
             show_source: false
             show_root_heading: true

@@ -213,13 +213,26 @@ except ImportError:         # only the site build needs it
 
 if _griffe is not None:
     class RstDocstrings(_griffe.Extension):
-        """griffe extension (mkdocs.yml: ``extensions: [sim.docgen:RstDocstrings]``): every docstring through
-        ``rst_to_markdown`` before mkdocstrings parses it."""
+        """griffe extension (mkdocs.yml: ``extensions: [{sim.docgen:RstDocstrings: {strict: [...]}}]``): every
+        docstring through ``rst_to_markdown`` before mkdocstrings parses it.
+
+        ``strict`` names the modules whose docstrings must parse without a warning (a warning fails the strict
+        build); the parser's warnings are turned off for every other module's docstrings. mkdocstrings sets the
+        parser's options once per package it loads, so this is where they can differ by module."""
+
+        def __init__(self, strict=()) -> None:
+            super().__init__()
+            self.strict = tuple(strict)
 
         def on_object(self, *, obj, **kwargs) -> None:
-            if obj.docstring is not None and not getattr(obj.docstring, "_graspsim_markdown", False):
-                obj.docstring.value = rst_to_markdown(obj.docstring.value)
-                obj.docstring._graspsim_markdown = True
+            doc = obj.docstring
+            if doc is None or getattr(doc, "_graspsim_markdown", False):
+                return
+            doc.value = rst_to_markdown(doc.value)
+            doc._graspsim_markdown = True
+            module = obj.path if obj.is_module else obj.module.path
+            if not any(module == m or module.startswith(m + ".") for m in self.strict):
+                doc.parser_options = dict(doc.parser_options or {}, warnings=False)
 
 
 def on_page_markdown(markdown: str, page, config, files) -> str:

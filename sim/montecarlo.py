@@ -123,10 +123,31 @@ def plan_ensemble(diagram, members: list, duration: float, memory=None, keep=Non
                   log=None, workers: int = 1) -> EnsemblePlan:
     """Chunk size and kept count of an ensemble of ``members`` of ``diagram`` over ``duration`` s.
 
-    memory: the budget (bytes or a size text; default ``DEFAULT_MEMORY``). keep: None (the default rule, see the
-    module docstring), an int, or 'all' (refused, before anything runs, when the kept signals do not fit). workers:
-    chunks are at most an equal share of the members, so every worker gets work.
-    Raises UserError when one member alone does not fit the budget."""
+    Parameters
+    ----------
+    diagram
+        The loaded Diagram.
+    members
+        The members of the ensemble (indices).
+    duration
+        Simulated time, s.
+    memory
+        The budget (bytes or a size text; default ``DEFAULT_MEMORY``).
+    keep
+        None (the default rule, see the module docstring), an int, or 'all' (refused, before anything runs, when
+        the kept signals do not fit).
+    log_every
+        Kept signals hold every log_every-th tick.
+    log
+        Glob patterns of the logged signals (default: the diagram's own).
+    workers
+        Chunks are at most an equal share of the members, so every worker gets work.
+
+    Raises
+    ------
+    UserError
+        When one member alone does not fit the budget.
+    """
     from .engine import compile_diagram, log_bytes_per_member, n_ticks
     memory = DEFAULT_MEMORY if memory is None else parse_memory(memory)
     keep = parse_keep(keep)
@@ -434,13 +455,35 @@ def run_ensemble(path=None, overrides=(), diagram=None, ensemble: int | None = N
                  progress: bool = False, command: str = "run") -> EnsembleResult:
     """Run an ensemble in memory-bounded chunks, in this process or on workers, and reduce it.
 
-    path, overrides: the diagram file and its ``--set`` overrides (workers load it from there); diagram: the loaded
-    Diagram (default: loaded from ``path``). ensemble, seed, members, duration: as :func:`sim.run`. memory, keep:
-    see :func:`plan_ensemble`. log_every: kept signals hold every log_every-th tick (default: the file's
-    ``log_every``, else 1). workers: local processes (default: this process alone, or with ``scheduler`` every
-    thread of the cluster); scheduler: a Dask distributed address (chunks go to its workers; the diagram file must
-    be readable there). backend: as :func:`sim.run`,
-    decided once for the whole ensemble. command: 'run' or 'check', the command the rerun lines name.
+    Parameters
+    ----------
+    path, overrides
+        The diagram file and its ``--set`` overrides (workers load it from there).
+    diagram
+        The loaded Diagram (default: loaded from ``path``).
+    ensemble, seed, members, duration
+        As :func:`sim.run`.
+    memory, keep
+        See :func:`plan_ensemble`.
+    log_every
+        Kept signals hold every log_every-th tick (default: the file's ``log_every``, else 1).
+    workers
+        Local processes (default: this process alone, or with ``scheduler`` every thread of the cluster).
+    scheduler
+        A Dask distributed address (chunks go to its workers; the diagram file must be readable there).
+    backend
+        As :func:`sim.run`, decided once for the whole ensemble.
+    progress
+        Show a progress bar on stderr.
+    command
+        'run' or 'check', the command the rerun lines name.
+
+    Returns
+    -------
+    EnsembleResult
+        One row per member (``columns``), each check's outcome over every member (``outcomes``) and the kept
+        members' signals (``kept``).
+
     Ctrl-C raises RunInterrupted whose ``result`` is the EnsembleResult of the chunks finished.
     """
     from .checks import Outcome, rerun_command

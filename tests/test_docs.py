@@ -88,6 +88,25 @@ def test_rst_habits_become_markdown(rst, markdown):
     assert docgen.rst_to_markdown(rst) == markdown
 
 
+def test_docstring_warnings_only_in_the_strict_modules(tmp_path, caplog):
+    griffe = pytest.importorskip("griffe")
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    bad = 'def f(x):\n    """Do.\n\n    Parameters\n    ----------\n    y : int\n        Not a parameter.\n    """\n'
+    (pkg / "strict.py").write_text(bad)
+    (pkg / "lax.py").write_text(bad)
+    loader = griffe.GriffeLoader(extensions=griffe.load_extensions(docgen.RstDocstrings(strict=["pkg.strict"])),
+                                 search_paths=[str(tmp_path)], docstring_parser=griffe.Parser("numpy"))
+    package = loader.load("pkg")
+    with caplog.at_level("WARNING"):
+        package["lax.f"].docstring.parse()
+    assert "does not appear" not in caplog.text
+    with caplog.at_level("WARNING"):
+        package["strict.f"].docstring.parse()
+    assert "Parameter 'y' does not appear in the function signature" in caplog.text
+
+
 # ---------------------------------------------------------------------- the site
 
 def _need(module: str) -> None:
