@@ -55,10 +55,25 @@ MODELS = [ROOT / "diagrams" / "models" / f"finger{i}.npz" for i in (1, 2, 3)]
 SMALL_LTI = ROOT / "diagrams" / "pid_step.yaml"
 #: the libraries a command should import only where it uses them
 HEAVY = ("control", "scipy.signal", "matplotlib", "numba")
-#: (what, graspsim arguments, target s); "{tmp}" is a temporary folder
+#: (what, graspsim arguments, target s or None); "{tmp}" is a temporary folder. The last two have no target: the
+#: same loop without its LTI plant (a DiscreteIntegrator), which shows what the LTI block's python-control costs
 TARGETS = [("graspsim --help", ["--help"], 0.3),
            ("graspsim validate diagrams/pid_step.yaml", ["validate", str(SMALL_LTI)], 0.8),
-           ("graspsim run diagrams/pid_step.yaml", ["run", str(SMALL_LTI), "--quiet", "--out", "{tmp}/run"], 1.2)]
+           ("graspsim run diagrams/pid_step.yaml", ["run", str(SMALL_LTI), "--quiet", "--out", "{tmp}/run"], 1.2),
+           ("  validate, the loop without its LTI block", ["validate", "{tmp}/no_lti.yaml"], None),
+           ("  run, the loop without its LTI block", ["run", "{tmp}/no_lti.yaml", "--quiet", "--out", "{tmp}/run2"],
+            None)]
+NO_LTI = """name: no-lti
+dt: 1.0e-3
+duration: 10.0
+blocks:
+  ref:   {type: Constant, value: 1.0}
+  pid:   {type: PID, kp: 2.0, ki: 1.0, kd: 0.05, N: 100.0}
+  sat:   {type: Saturation, lower: -5.0, upper: 5.0}
+  plant: {type: DiscreteIntegrator}
+wires: [ref.y -> pid.r, plant.y -> pid.y, pid.u -> sat.u, sat.y -> plant.u]
+log: [plant.y, pid.u]
+"""
 _CLI = ("import sys\nfrom sim.cli import main\ntry:\n    code = main(sys.argv[1:])\nexcept SystemExit as e:\n"
         "    code = e.code\nsys.stdout.flush()\nprint('HEAVY', *[m for m in {heavy!r} if m in sys.modules], "
         "file=sys.stderr)\nsys.exit(code)")
@@ -82,6 +97,7 @@ def fresh_wall(args, repeat: int, cwd) -> tuple[float, list[float], str]:
 def cli_targets(repeat: int) -> None:
     """The CLI start-up targets, as ratios to ``python -c "import numpy"`` in the same run."""
     with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "no_lti.yaml").write_text(NO_LTI)
         ref, _, _ = fresh_wall(["-c", "import numpy"], repeat, tmp)
         print(f"CLI start-up, fresh processes, wall best of {repeat}; reference python -c \"import numpy\": "
               f"{ref:.3f} s")
@@ -90,8 +106,9 @@ def cli_targets(repeat: int) -> None:
             args = [a.replace("{tmp}", tmp) for a in args]
             t, times, err = fresh_wall(["-c", _CLI.format(heavy=HEAVY), *args], repeat, tmp)
             heavy = next((ln.split()[1:] for ln in err.splitlines() if ln.startswith("HEAVY")), [])
-            verdict = "ok" if t <= target else "OVER"
-            print(f"  {what:<44} {t:7.3f} {t / ref:8.2f} {target:7.1f} {verdict:>2}  "
+            verdict = "" if target is None else "ok" if t <= target else "OVER"
+            shown = "-" if target is None else f"{target:.1f}"
+            print(f"  {what:<44} {t:7.3f} {t / ref:8.2f} {shown:>7} {verdict:>4}  "
                   f"{', '.join(heavy) or 'none of ' + ', '.join(HEAVY)}")
             print(f"      all runs: {', '.join(f'{x:.3f}' for x in times)}")
 

@@ -26,6 +26,7 @@ diagram at once never see a half-written file and never change one another's fil
 
 from __future__ import annotations
 
+import glob
 import hashlib
 import importlib.util
 import inspect
@@ -35,6 +36,9 @@ import time
 
 import numpy as np
 
+from .block import KERNEL_FUNCTIONS
+from .engine import Outcome, _InterruptFlag, _kernel_states
+from .errors import UserError
 from .jit import cache_dir, jit_kernel, numba, numba_available
 
 __all__ = ["why_not_compilable", "is_cached", "loop_source", "run_compiled", "structure_key", "CompileNotice"]
@@ -225,7 +229,6 @@ def _code_text(func) -> str:
 def _dependencies(funcs: list) -> list:
     """The kernels and every kernel helper they reach (through the global names their code uses), in a fixed
     order: what the compiled code is made of."""
-    from .block import KERNEL_FUNCTIONS
     helpers = set(map(id, KERNEL_FUNCTIONS))
     seen, order, todo = set(), [], list(funcs)
     while todo:
@@ -368,7 +371,6 @@ def run_compiled(compiled, K: int, seed: int, members: list, buffers: list, bar,
     each logged signal, an array of shape (n, K, ...) (a view of the log's rows). Returns an :class:`sim.engine.Outcome`; its kind is 'compiled-raised' when a
     kernel raised inside compiled code (the caller reruns interpreted to say where). Raises CompileFailure when
     the loop cannot be compiled (or loaded)."""
-    from .engine import Outcome, _InterruptFlag, _kernel_states
     mod, key, cached = _load(compiled)
     plan = _Plan(compiled)          # this run's blocks: the loaded module may have been built from other ones
     n = len(members)
@@ -379,7 +381,6 @@ def run_compiled(compiled, K: int, seed: int, members: list, buffers: list, bar,
         LF = np.zeros((n, K, max(plan.n_float_columns, 1)))
         LB = np.zeros((n, K, max(plan.n_bool_columns, 1)), dtype=bool)
     except MemoryError:
-        from .errors import UserError
         raise UserError(f"not enough memory for {n} members over {K} ticks: run fewer members or a shorter "
                         f"duration") from None
     COL = np.full(len(plan.index), -1, dtype=np.int64)
@@ -516,8 +517,6 @@ def _one_line(exc) -> str:
 
 def _purge(key: str) -> None:
     """Remove numba's cache files of one loop (index and data), so the next dispatcher compiles afresh."""
-    import glob
-    from .jit import numba
     root = numba().config.CACHE_DIR or str(cache_dir() / "numba")
     for f in glob.glob(os.path.join(root, "**", f"loop_{key}.*"), recursive=True):
         try:

@@ -61,6 +61,7 @@ import numpy as np
 from .block import Block, MemberStreams
 from .diagram import Diagram, FlatDiagram, _suggest
 from .errors import BlockFailure, DiagramError, RunInterrupted, SimulationError, UserError
+from .results import RunResult
 
 __all__ = ["run", "compile_diagram", "CompiledDiagram", "log_bytes_per_member", "MAX_ENSEMBLE", "MAX_TICKS",
            "MAX_LOG_BYTES"]
@@ -603,7 +604,6 @@ def _run_interpreted(compiled: "CompiledDiagram", K: int, seed: int, members: li
 
 def _result(diagram, compiled, outcome: Outcome, buffers, seed, ensemble, duration, members, all_members, timing):
     """The RunResult of a run (raised inside a SimulationError when the run stopped early)."""
-    from .results import RunResult
     ticks, n = outcome.ticks, len(members)
     keep = n
     if outcome.kind == "interrupted":          # members run one after another: those finished, else the first

@@ -28,7 +28,9 @@ import numpy as np
 
 from .block import Block, Port
 from .diagram import Diagram
+from .engine import run
 from .errors import UserError
+from .linearize import Delayed, find_block, freqresp
 
 __all__ = ["PlantModel", "step_test", "fit_step", "relay_test", "RelayResult", "StepExperiment",
            "replace_block", "ultimate_point", "sampling_made_ultimate_point", "discrete_model", "DELAY_STATES_MAX",
@@ -116,7 +118,6 @@ def discrete_model(sysc, delay: float, dt: float, realize_up_to: float = math.in
     :class:`sim.linearize.Delayed` (the rational part and d): the same transfer function.
     """
     import control
-    from .linearize import Delayed
     P = Delayed(control.c2d(control.ss(sysc), dt, "zoh"), int(round(max(delay, 0.0) / dt)))
     return P.realization() if P.d <= realize_up_to else P
 
@@ -220,7 +221,6 @@ def replace_block(diagram: Diagram, path: str, new: Block) -> Diagram:
 
 
 def _pid_and_measurement(diagram: Diagram, pid_path: str):
-    from .linearize import find_block
     pid = find_block(diagram, pid_path)
     if type(pid).type_name() != "PID":
         raise UserError(f"block {pid_path!r} is a {type(pid).type_name()}, not a PID")
@@ -257,7 +257,6 @@ def step_test(diagram: Diagram, pid_path: str, amplitude: float | None = None, u
     diagram's own run gives the PID's output u(t), the probe replays it until ``at`` (so phases, contacts and
     states are those of the run) and then holds u0 = u(at) + amplitude; t0 = ``at``.
     """
-    from .engine import run
     pid, src, _ = _pid_and_measurement(diagram, pid_path)
     duration = diagram.duration if duration is None else float(duration)
     amplitude = _default_amplitude(pid, 1.0 / 3.0) if amplitude is None else float(amplitude)
@@ -459,7 +458,6 @@ def relay_test(diagram: Diagram, pid_path: str, relay: float | None = None, hyst
     over the second half of the relay's switchings: Tu is the mean time between upward switchings, a half the
     peak-to-peak of y over those whole periods.
     """
-    from .engine import run
     pid, src, rsrc = _pid_and_measurement(diagram, pid_path)
     d = _default_amplitude(pid, 1.0) if relay is None else float(relay)
     if not (math.isfinite(d) and d > 0):
@@ -514,7 +512,6 @@ def ultimate_point(sys, w_max: float | None = None, extra_delay: float = 0.0) ->
     if dt:
         w = w[w < math.pi / dt * (1 - 1e-9)]
 
-    from .linearize import Delayed, freqresp
     import control
     if not isinstance(sys, Delayed):
         sys = control.ss(sys)

@@ -39,12 +39,14 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import difflib
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .diagram import Diagram, split_ref
+from .engine import CompiledDiagram, member_states, n_ticks
 from .errors import DiagramError, UserError
 
 __all__ = ["freqresp", "Delayed", "as_delayed", "OperatingPoint", "operating_point", "linearize", "plant_seen_by", "pid_state_space", "find_block",
@@ -158,8 +160,6 @@ def operating_point(diagram: Diagram, t: float | None = 0.0, seed: int | None = 
 
     ``t=None`` means the last tick of the diagram's duration (its end, usually a steady state).
     """
-    from .engine import CompiledDiagram, member_states, n_ticks
-
     flat = diagram.flatten()
     slow = [p for p, b in flat.blocks.items() if b.period != 1]
     if slow:
@@ -454,7 +454,6 @@ def find_block(diagram: Diagram, path: str):
     flat = diagram.flatten()
     if path in flat.blocks:
         return flat.blocks[path]
-    import difflib
     near = difflib.get_close_matches(path, list(flat.blocks), n=1)
     hint = f"; did you mean {near[0]!r}?" if near else f" (blocks: {', '.join(sorted(flat.blocks))})"
     raise UserError(f"no block {path!r} in the diagram{hint}")

@@ -17,6 +17,7 @@ Every file is written atomically (temporary file, then rename).
 from __future__ import annotations
 
 import csv
+import difflib
 import fnmatch
 import io
 import json
@@ -43,7 +44,6 @@ class RunResult:
         try:
             return self.signals[name]
         except KeyError:
-            import difflib
             near = difflib.get_close_matches(name, list(self.signals), n=1)
             hint = f"; did you mean {near[0]!r}?" if near else f" (logged: {', '.join(self.signals)})"
             raise KeyError(f"no logged signal {name!r}{hint}") from None

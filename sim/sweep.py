@@ -11,6 +11,7 @@ and its coordinates, so results do not depend on where or in which order the wor
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import itertools
 import json
@@ -25,7 +26,15 @@ from typing import Annotated, Any, Optional, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from .checks import distribution, evaluate, wilson_interval
+from .engine import decide_backend, n_ticks, run
 from .errors import SimulationError, UserError, did_you_mean
+from .fileio import atomic_write_text, atomic_writer
+from .fileio import write_table as write_columns
+from .loader import compose, load, read_yaml
+from .loader.overrides import missing_key, no_key_message
+from .montecarlo import run_ensemble
+from .results import RunResult
 
 
 # ---------------------------------------------------------------------- executors
@@ -94,8 +103,6 @@ class Executor:
 # ---------------------------------------------------------------------- an ensemble split across workers
 def _run_members(job: dict) -> dict:
     """Worker: run some members of an ensemble; signals with the member axis always first."""
-    from .engine import run
-    from .loader import load
     cpu0 = time.process_time()
     d = load(job["path"], overrides=job["overrides"])
     stopped = None
@@ -113,7 +120,6 @@ def _run_members(job: dict) -> dict:
 
 def resolve_backend(diagram, backend: str, members: int, duration: float) -> str:
     """The backend every job of a split run or a sweep uses (:func:`sim.engine.decide_backend`)."""
-    from .engine import decide_backend
     return decide_backend(diagram, backend, members, duration)[0]
 
 
@@ -133,9 +139,6 @@ def run_split(path, overrides=(), ensemble: int | None = None, seed: int | None 
     draws only from its own streams. If a member's signal turns non-finite, every chunk is cut at the earliest
     stopping tick, which is where the one-process run stops, and a SimulationError carries the gathered result.
     """
-    from .engine import n_ticks
-    from .loader import load
-    from .results import RunResult
     t0 = time.perf_counter()
     diagram = load(path, overrides=overrides)
     ensemble = diagram.ensemble if ensemble is None else int(ensemble)
@@ -247,7 +250,6 @@ class SweepFile(_Strict):
 
 def load_sweep(path) -> tuple[SweepFile, Path]:
     """Read and check a sweep file (errors located as file:line:col: key.path)."""
-    from .loader import read_yaml
     src = read_yaml(path)
     try:
         spec = SweepFile.model_validate(src.data)
@@ -282,8 +284,6 @@ def load_sweep(path) -> tuple[SweepFile, Path]:
 def _keys_exist(spec: "SweepFile", diagram: Path, src) -> None:
     """A swept key must name a value already in the diagram as the loader composes it (its ``extends:`` base
     merged in; ``subsystems.NAME...`` in the file or library defining NAME): a typo would sweep nothing, silently."""
-    from .loader import compose
-    from .loader.overrides import missing_key, no_key_message
     top, defined = compose(diagram)
     section = "grid" if spec.grid is not None else "sample"
     for key in (spec.grid or spec.sample.ranges):
@@ -327,15 +327,11 @@ def _override(key: str, value) -> str:
 # ---------------------------------------------------------------------- one point
 def run_point(job: dict) -> dict:
     """Worker: run one sweep point (a run or an ensemble), evaluate its checks, return its table row."""
-    from .checks import evaluate
-    from .engine import run
-    from .loader import load
     t0, cpu0 = time.perf_counter(), time.process_time()
     row: dict = {"point": job["index"], **job["coords"], "seed": job["seed"]}
     try:
         d = load(job["path"], overrides=job["overrides"])
         if job["ensemble"] > 1:      # reduced chunk by chunk, as graspsim check --ensemble does
-            from .montecarlo import run_ensemble
             mc = run_ensemble(job["path"], job["overrides"], diagram=d, ensemble=job["ensemble"], seed=job["seed"],
                               keep=0, backend=job.get("backend", "auto"), command="check")
             outcomes = mc.outcomes
@@ -367,7 +363,6 @@ def point_columns(outcomes, ensemble: int) -> dict:
             for m, v in o.metrics.items():
                 cols[f"{name}.{m}"] = float(v[0])
         else:
-            from .checks import distribution, wilson_interval
             cols[f"{name}.pass_rate"] = o.pass_rate
             cols[f"{name}.pass_rate_ci95"] = list(wilson_interval(int(o.passed.sum()), len(o.passed)))
             cols[f"{name}.passed"] = bool(o.ok)
@@ -386,8 +381,6 @@ def run_sweep(path, out=None, workers: int | None = 1, scheduler: str | None = N
     diagram file's text and the point's overrides, seed and ensemble size: an interrupted sweep, rerun, skips
     the points whose key matches and redoes the rest. Returns a summary dict (counts, paths).
     """
-    from .fileio import atomic_write_text
-    from .loader import load
     spec, diagram_path = load_sweep(path)
     out = Path(out) if out else Path("sweeps") / Path(path).stem
     coords = points(spec)
@@ -467,7 +460,6 @@ def table_columns(table: list[dict], keys: list[str]) -> list[str]:
 
 def write_table(table: list[dict], out: Path, keys: list[str]) -> list[Path]:
     """results.csv (exact float text) and, when pyarrow is installed, results.parquet."""
-    from .fileio import write_table as write_columns
     cols = table_columns(table, keys)
     return write_columns({c: [r.get(c) for r in table] for c in cols}, cols, out, "results")
 
@@ -478,7 +470,6 @@ def _jsonable(row: dict) -> dict:
 
 def read_table(path) -> list[dict]:
     """results.csv back as rows of text (for tests and tools)."""
-    import csv
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
 
@@ -488,7 +479,6 @@ def plot_sweep(table: list[dict], keys: list[str], checks, path: Path) -> Path:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from .fileio import atomic_writer
     panels = []
     for c in checks:
         for m, lim in c.limits.items():

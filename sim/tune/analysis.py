@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..checks import step_metrics as checks_step_metrics
+from ..linearize import freqresp
 from .loop import LoopForm, _delay_of, closed_loop, simulate
 
 #: the step metrics tune reports (the linear loop's and the nonlinear run's)
@@ -34,7 +36,6 @@ def step_metrics(t, y, y0: float, target: float, rise=(0.1, 0.9), settling: floa
     t[0]. A level never reached, a response that never stays in the band, no step (target = y0) or a response
     that is not finite gives None.
     """
-    from ..checks import step_metrics as checks_step_metrics
     t, y = np.asarray(t, float), np.asarray(y, float)
     if y.size == 0 or not (math.isfinite(target - y0) and target != y0) or not np.all(np.isfinite(y)):
         return dict.fromkeys(STEP_KEYS)
@@ -91,7 +92,6 @@ class Analysis:
 
 def analyze(P, form: LoopForm, kp, Ki, Kd, horizon: float, with_step: bool = True) -> Analysis:
     import control
-    from ..linearize import freqresp
     C = form.controller(kp, Ki, Kd)
     d = _delay_of(P)
     w = _analysis_grid(form.Ts, d)

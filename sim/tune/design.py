@@ -4,14 +4,18 @@ usable, run on the nonlinear diagram and judged against the file's checks; the r
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass, field
 
+from .. import identify
 from ..errors import UserError
+from ..identify import sampling_made_ultimate_point, ultimate_point
+from ..linearize import find_block, pid_model_parameters
 from .analysis import Analysis, analyze, design_flaw
 from .loop import LoopForm
 from .margin import REJECT_MEASURES, design_margin, design_rejection
-from .plant import LoopModel, _fopdt_view, _rule_inputs, plant_model, sampling_made_dead_time
+from .plant import LoopModel, _fopdt_view, _rule_inputs, fit_quality, plant_model, sampling_made_dead_time
 from .requirements import (actuator_limit, disturbance_check, file_checks, load_size, nonlinear_step,
                            reference_step, step_check)
 from .rules import (DELAY_RULES, KINDS, METHODS, STEP_RULES, ULTIMATE_RULES, NoRule, _parallel,
@@ -111,14 +115,12 @@ def _ideal_for(method, kind, lm: LoopModel, pm_deg, diagram, pid_path, u_max=Non
         return rule_zn_ultimate(kind, Ku, 2 * math.pi / wu)
     if method == "relay":
         if lm.relay is None:
-            from .. import identify
             lm.relay = identify.relay_test(diagram, pid_path)
         return rule_tyreus_luyben(kind, lm.relay.Ku, lm.relay.Tu)
     raise UserError(f"unknown method {method!r}")
 
 
 def _ultimate(lm: LoopModel):
-    from ..identify import ultimate_point
     if lm.ultimate is None:
         Ku, wu = ultimate_point(lm.P)
         lm.ultimate = (Ku, wu, "model")
@@ -136,12 +138,10 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
     ``iae`` or ``peak``: the margin method minimizes that measure of a load step at the plant input instead of
     placing ``pm_deg`` at the fastest crossover; ``checks`` (default: the file's) are evaluated on every design's
     nonlinear run. What was taken from the diagram is in ``loop.setup``."""
-    from ..linearize import find_block
     if kind not in KINDS:
         raise UserError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
     for m in methods:
         if m not in METHODS:
-            import difflib
             near = difflib.get_close_matches(m, METHODS, n=1)
             raise UserError(f"methods {m!r}: not a method" + (f"; did you mean {near[0]!r}?" if near else
                             f" (methods: {', '.join(METHODS)})"))
@@ -163,7 +163,6 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
         step_source = "step_size="
     lm = loop or plant_model(diagram, pid_path, source, at, amplitude)
     if lm.fit_rms is None:
-        from .plant import fit_quality
         fit_quality(lm)
     if u_max is None:
         u_max = actuator_limit(diagram, pid_path)
@@ -216,7 +215,6 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
                 res.flag(invalid_delay)
         if method in ULTIMATE_RULES:
             if invalid_ultimate is None:
-                from ..identify import sampling_made_ultimate_point
                 invalid_ultimate = sampling_made_ultimate_point(lm.P) or ""
             if invalid_ultimate:
                 res.flag(invalid_ultimate)
@@ -235,7 +233,6 @@ def tune(diagram, pid_path: str, methods=("margin",), kind: str = "PI", pm_deg: 
 
 def current_design(diagram, pid_path: str, lm: LoopModel, kind: str, checks=None) -> TuneResult:
     """The gains the diagram has now, analysed and judged like a design (method 'current')."""
-    from ..linearize import find_block, pid_model_parameters
     block = find_block(diagram, pid_path)
     form = LoopForm.of(block, diagram.dt)
     p = pid_model_parameters(block)

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UserError
+from ..linearize import Delayed, pid_state_space
 
 
 # ---------------------------------------------------------------------- the PID block's discretization
@@ -32,7 +33,6 @@ class LoopForm:
                    block.lower, block.upper)
 
     def matrices(self, kp, Ki, Kd, inputs="e"):
-        from ..linearize import pid_state_space
         return pid_state_space(kp, Ki, Kd, self.N, self.Ts, self.integrator, self.filter_method, self.b, self.c,
                                inputs)
 
@@ -64,7 +64,6 @@ class LoopForm:
 
 
 def _delay_of(P) -> int:
-    from ..linearize import Delayed
     return P.d if isinstance(P, Delayed) else 0
 
 
@@ -74,7 +73,6 @@ def closed_loop(P, form: LoopForm, kp, Ki, Kd, input: str = "r"):
     ``input`` "r": from the reference r; "d": from a load d added to the plant's input (u + d drives the plant, r =
     0), the loop's disturbance response P S."""
     import control
-    from ..linearize import Delayed
     if isinstance(P, Delayed):
         P = P.realization()          # the delay inside the loop: its shift states are closed-loop states
     Ac, Bc, Cc, Dc = form.matrices(kp, Ki, Kd, inputs="ry")

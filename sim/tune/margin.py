@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from ..errors import UserError
+from ..linearize import freqresp
 from .analysis import _analysis_grid, load_step_metrics
 from .loop import LoopForm, _delay_of, closed_loop, simulate
 from .rules import Infeasible
@@ -77,7 +78,6 @@ def _stable(P, form, kp, Ki, Kd) -> bool:
 
 def _candidates(kind, P, form, pm_deg, wcs, ms_max, w, Pw):
     """Feasible (wc, kp, Ki, Kd, ms) at the target PM for each crossover in ``wcs``."""
-    from ..linearize import freqresp
     z = np.exp(1j * wcs * form.Ts)
     Pz = freqresp(P, wcs)
     out = []
@@ -98,7 +98,6 @@ def _candidates(kind, P, form, pm_deg, wcs, ms_max, w, Pw):
 
 def _p_design(P, form, pm_deg, ms_max, w, Pw):
     """P control: kp = 1/|P| at the frequency where arg P = PM - 180 deg (the first such frequency)."""
-    from ..linearize import freqresp
     ph = np.unwrap(np.angle(Pw))
     target = math.radians(pm_deg) - math.pi
     # allow for whole turns at low frequency (an integrator starts at -90 deg)
@@ -121,7 +120,6 @@ def design_margin(P, form: LoopForm, kind: str = "PI", pm_deg: float = 60.0, wc:
 
     Raises :class:`Infeasible` when no design meets the constraints; with ``explain`` its message names the
     reachable phase margin nearest to the target (a search over the margins, skipped by ``explain=False``)."""
-    from ..linearize import freqresp
     if not 0 < pm_deg < 180:
         raise UserError(f"pm_deg must lie between 0 and 180 deg, got {pm_deg:g}")
     w = _analysis_grid(form.Ts, _delay_of(P))

@@ -8,7 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import identify
 from ..errors import UserError
+from ..linearize import find_block, freqresp, operating_point, plant_seen_by
 from .analysis import _freq_grid
 from .loop import simulate
 
@@ -40,8 +42,6 @@ def plant_model(diagram, pid_path: str, source: str = "linearize", at: float | N
                 amplitude: float | None = None) -> LoopModel:
     """The loop's plant for tuning: linearized at ``at`` (None: the end of the run) or identified (a step test of
     ``amplitude`` from the operating point at ``at``, or from rest at a tenth of the run when ``at`` is None)."""
-    from .. import identify
-    from ..linearize import find_block, freqresp, operating_point, plant_seen_by
     block = find_block(diagram, pid_path)
     if type(block).type_name() != "PID":
         raise UserError(f"block is a {type(block).type_name()}, not a PID", pid_path)
@@ -71,7 +71,6 @@ def plant_model(diagram, pid_path: str, source: str = "linearize", at: float | N
 
 def _fit_linear_step(P, dt, duration):
     """A step-rule description of a linear model: its own step response fitted like an experiment."""
-    from .. import identify
     horizon = duration
     n = max(int(round(horizon / dt)), 50)
     t = np.arange(n) * dt

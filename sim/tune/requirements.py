@@ -19,6 +19,11 @@ import math
 
 import numpy as np
 
+from ..checks import evaluate, stopped_outcome, tick_of
+from ..engine import run
+from ..errors import SimulationError
+from ..identify import replace_block
+from ..linearize import find_block, operating_point
 from .analysis import STEP_KEYS, _defined, step_metrics
 
 
@@ -77,7 +82,6 @@ def reference_step(diagram, pid_path: str, checks=None) -> tuple[float, str]:
     elif sc is not None and _step_of(sc)[2] is not None:
         target, what = float(_step_of(sc)[2]), f"the step check {sc.name}'s final {_step_of(sc)[2]:g}"
     if target is not None:
-        from ..linearize import operating_point
         try:
             y0 = float(np.ravel(operating_point(diagram, 0.0).signals[_measurement(diagram, pid_path)])[0])
         except Exception:            # noqa: BLE001 - a diagram that cannot give t = 0: from 0
@@ -106,7 +110,6 @@ def _disturbance_starts(diagram, checks) -> list[float]:
 
 def actuator_limit(diagram, pid_path: str) -> float | None:
     """The loop's actuator limit: the PID's own output limit, else that of a Saturation it drives directly."""
-    from ..linearize import find_block
     pid = find_block(diagram, pid_path)
     lim = min(abs(pid.lower), abs(pid.upper))
     if math.isfinite(lim):
@@ -124,8 +127,6 @@ def actuator_limit(diagram, pid_path: str) -> float | None:
 
 def with_gains(diagram, pid_path: str, kp: float, ki: float, kd: float):
     """A copy of ``diagram`` whose PID block at ``pid_path`` has these gains (in the block's form)."""
-    from ..identify import replace_block
-    from ..linearize import find_block
     pid = copy.copy(find_block(diagram, pid_path))
     pid.kp, pid.ki, pid.kd = float(kp), float(ki), float(kd)
     pid._k = None
@@ -143,9 +144,6 @@ def nonlinear_step(diagram, pid_path: str, kp, ki, kd, checks=None) -> dict:
     name to {"passed", "metrics", "failures", "margin"} (``margin``: the smallest limit margin relative to the
     limit, negative when failing, :meth:`sim.checks.Outcome.margins`).
     """
-    from ..checks import evaluate, stopped_outcome, tick_of
-    from ..engine import run
-    from ..errors import SimulationError
     checks = file_checks(diagram) if checks is None else list(checks)
     flat = diagram.flatten()
     ysrc = flat.drivers[f"{pid_path}.y"]
