@@ -10,7 +10,8 @@ array; a loaded machine shifts both alike, so compare ratios across runs, not se
 
 - ``graspsim --help`` (target <= 0.3 s: every subparser is built, no library is imported);
 - ``graspsim validate diagrams/pid_step.yaml`` (a small LTI diagram; target <= 0.8 s);
-- ``graspsim run diagrams/pid_step.yaml`` (into a temporary folder; target <= 1.2 s),
+- ``graspsim run diagrams/pid_step.yaml`` (into a temporary folder, with an empty compiled-code cache, so the
+  small run is interpreted; target <= 1.2 s),
 
 and which of python-control, scipy.signal, matplotlib and numba each one imported. ``--targets-only`` stops there.
 Then, best of ``--repeat`` (the first call too where it differs: it pays the imports):
@@ -80,8 +81,10 @@ _CLI = ("import sys\nfrom sim.cli import main\ntry:\n    code = main(sys.argv[1:
 
 
 def fresh_wall(args, repeat: int, cwd) -> tuple[float, list[float], str]:
-    """(best wall s, every wall s, last stderr) of ``python args`` in fresh processes."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    """(best wall s, every wall s, last stderr) of ``python args`` in fresh processes, with an empty compiled-code
+    cache of their own (``GRASPSIM_CACHE_DIR`` in ``cwd``): ``run --backend auto`` interprets a small diagram as on
+    its first run, whatever the user's cache holds."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "GRASPSIM_CACHE_DIR": str(Path(cwd) / "cache")}
     times, err = [], ""
     for _ in range(repeat):
         t0 = time.perf_counter()

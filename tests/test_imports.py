@@ -43,29 +43,29 @@ def _is_type_checking(test: ast.expr) -> bool:
         (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
 
 
+def imported(name: str, path: Path, node: ast.Import | ast.ImportFrom) -> set[str]:
+    """What one import statement of module ``name`` (file ``path``) imports: ``from pkg import x`` is ``pkg.x``
+    when that is a module, else ``pkg``; relative imports resolved."""
+    if isinstance(node, ast.Import):
+        return {a.name for a in node.names}
+    prefix = node.module or ""
+    if node.level:
+        base = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+        base = base[:len(base) - (node.level - 1)]
+        prefix = ".".join(base + ([node.module] if node.module else []))
+    return {f"{prefix}.{a.name}" if f"{prefix}.{a.name}" in MODULES else prefix for a in node.names}
+
+
 def module_level_imports(name: str, path: Path) -> set[str]:
     """The project modules ``name`` imports while it is being imported."""
-    is_package = path.name == "__init__.py"
     found: set[str] = set()
-
-    def target(module: str | None, level: int, alias: str) -> str:
-        if level:
-            base = name.split(".") if is_package else name.split(".")[:-1]
-            base = base[:len(base) - (level - 1)]
-            prefix = ".".join(base + ([module] if module else []))
-        else:
-            prefix = module or ""
-        full = f"{prefix}.{alias}"
-        return full if full in MODULES else prefix
 
     def visit(body) -> None:
         for node in body:
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 continue                           # runs when called, not when imported
-            if isinstance(node, ast.Import):
-                found.update(a.name for a in node.names)
-            elif isinstance(node, ast.ImportFrom):
-                found.update(target(node.module, node.level, a.name) for a in node.names)
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                found.update(imported(name, path, node))
             elif isinstance(node, ast.If):
                 if not _is_type_checking(node.test):
                     visit(node.body)
@@ -265,18 +265,9 @@ KNOWN_LIBRARY_TO_CLI = {
 def all_imports(name: str, path: Path) -> set[str]:
     """The project modules ``name`` imports anywhere, inside functions too."""
     found = set()
-    is_package = path.name == "__init__.py"
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
-        if isinstance(node, ast.Import):
-            found.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = name.split(".") if is_package else name.split(".")[:-1]
-                base = base[:len(base) - (node.level - 1)]
-                prefix = ".".join(base + ([node.module] if node.module else []))
-            else:
-                prefix = node.module or ""
-            found.update(f"{prefix}.{a.name}" if f"{prefix}.{a.name}" in MODULES else prefix for a in node.names)
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            found.update(imported(name, path, node))
     return {m for m in found if m in MODULES and m != name}
 
 
