@@ -64,9 +64,13 @@ def cmd_check(args) -> int:
             if not args.json:
                 print(f"{path}: no checks")
             continue
-        rep = run_checks(path, args.set, ensemble=args.ensemble, seed=args.seed, members=args.member,
-                         workers=args.workers, scheduler=args.scheduler, progress=progress, diagram=d,
-                         backend=args.backend, memory=args.memory)
+        try:
+            rep = run_checks(path, args.set, ensemble=args.ensemble, seed=args.seed, members=args.member,
+                             workers=args.workers, scheduler=args.scheduler, progress=progress, diagram=d,
+                             backend=args.backend, memory=args.memory)
+        except UserError as e:
+            from .commands import as_option
+            raise as_option(e) from None
         reports.append(rep)
         if args.json:
             print(json.dumps(_strict_json(rep.to_json())))

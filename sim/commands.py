@@ -166,6 +166,20 @@ def cmd_run(args) -> int:
     return 0
 
 
+#: library arguments (a UserError's ``where``) -> the options of run/check that set them
+ENSEMBLE_OPTIONS = {"memory": "--memory", "keep": "--keep", "log_every": "--log-every"}
+
+
+def as_option(e: UserError) -> UserError:
+    """The error of an ensemble argument, located at its command-line option (``keep: ...`` -> ``--keep: ...``)."""
+    name, _, value = (e.where or "").partition(" ")           # 'keep all' -> '--keep all'
+    if name in ENSEMBLE_OPTIONS:
+        err = type(e)(e.message, f"{ENSEMBLE_OPTIONS[name]} {value}".rstrip())
+        err.__dict__.update({k: v for k, v in e.__dict__.items() if k not in ("message", "where")})
+        return err
+    return e
+
+
 def _run_ensemble(args, path, diagram, out, progress) -> int:
     """``graspsim run`` of an ensemble: chunked and reduced (sim.montecarlo); members.csv and the kept members."""
     from .montecarlo import run_ensemble
@@ -179,6 +193,8 @@ def _run_ensemble(args, path, diagram, out, progress) -> int:
             raise
         e.result.save(out, compress=args.compress)           # never lose what was computed
         raise type(e)(f"{e.message} (partial results in {out}/)", e.where, e.result) from e.__cause__
+    except UserError as e:
+        raise as_option(e) from None
     if mc.kept is not None:
         from .results import signal_units
         mc.kept.info["units"] = signal_units(diagram, mc.kept.names)

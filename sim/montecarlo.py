@@ -65,11 +65,11 @@ def parse_memory(text) -> int:
     else:
         m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*([A-Za-z]*)\s*", str(text))
         if not m or m.group(2).lower() not in _UNITS:
-            raise UserError(f"--memory: expected a size such as 1GiB, 512MiB or 2G, got {text!r}")
+            raise UserError(f"expected a size such as 1GiB, 512MiB or 2G, got {text!r}", "memory")
         value, unit = float(m.group(1)), m.group(2).lower()
     size = value * _UNITS[unit]
     if not (math.isfinite(size) and size >= 2**20):
-        raise UserError(f"--memory: expected at least 1 MiB, got {text!r}")
+        raise UserError(f"expected at least 1 MiB, got {text!r}", "memory")
     return int(size)
 
 
@@ -77,14 +77,14 @@ def parse_keep(text) -> int | str | None:
     """``--keep``: a number of members, ``none`` (0) or ``all``; None stays None (the default rule)."""
     if text is None or isinstance(text, int) and not isinstance(text, bool):
         if text is not None and text < 0:
-            raise UserError(f"--keep: expected a number of members >= 0, 'none' or 'all', got {text}")
+            raise UserError(f"expected a number of members >= 0, 'none' or 'all', got {text}", "keep")
         return text
     t = str(text).strip().lower()
     if t in ("none", "all"):
         return 0 if t == "none" else "all"
     if t.isdigit():
         return int(t)
-    raise UserError(f"--keep: expected a number of members, 'none' or 'all', got {text!r}")
+    raise UserError(f"expected a number of members, 'none' or 'all', got {text!r}", "keep")
 
 
 def _size(b: float, up: bool = False) -> str:
@@ -160,17 +160,17 @@ def plan_ensemble(diagram, members: list, duration: float, memory=None, keep=Non
     chunk_cost = full * WORKING_FACTOR
     if chunk_cost > memory:
         raise UserError(f"one member's log needs {_size(chunk_cost)} ({len(compiled.log_names)} signals over {K:,} "
-                        f"ticks, with working space) > --memory {_size(memory)}: raise --memory, log fewer "
-                        f"signals (log: in the file) or shorten the run")
+                        f"ticks, with working space), more than the budget of {_size(memory)}: raise it, log fewer "
+                        f"signals (log: in the file) or shorten the run", "memory")
     if keep == "all" or (isinstance(keep, int) and keep > 0):
         want = n if keep == "all" else min(int(keep), n)
         if want * kept + chunk_cost > memory:
             fit = max(0, int((memory - chunk_cost) // max(kept, 1)))
             need = _size(want * kept + chunk_cost, up=True).replace(" ", "")
-            raise UserError(f"--keep {keep}: the signals of {want:,} members need {_size(want * kept)} "
-                            f"({_size(kept)} each) and a chunk {_size(chunk_cost)}, more than --memory "
-                            f"{_size(memory)}; nothing was run. Keep at most {fit:,} (--keep {fit}), raise --memory "
-                            f"to {need}, log fewer signals, or decimate (--log-every 10)")
+            raise UserError(f"the signals of {want:,} members need {_size(want * kept)} ({_size(kept)} each) and "
+                            f"a chunk {_size(chunk_cost)}, more than the memory budget of {_size(memory)}; nothing "
+                            f"was run. Keep at most {fit:,} members, raise the memory budget to {need}, log fewer "
+                            f"signals, or keep every 10th tick (log_every)", f"keep {keep}")
         keep = want
     elif keep is None:
         keep = n if n * kept <= memory / 2 else min(n, DEFAULT_KEEP)
