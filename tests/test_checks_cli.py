@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 import sim
-from sim.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 PID_STEP = str(ROOT / "diagrams" / "pid_step.yaml")
@@ -39,12 +38,6 @@ checks:
 """
 
 
-def cli(capsys, *argv):
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
 @pytest.fixture
 def noisy(tmp_path):
     p = tmp_path / "noisy.yaml"
@@ -52,8 +45,8 @@ def noisy(tmp_path):
     return p
 
 
-def test_shipped_pid_step_passes_with_a_table(capsys):
-    code, out, err = cli(capsys, "check", PID_STEP)
+def test_shipped_pid_step_passes_with_a_table(run_cli):
+    code, out, err = run_cli("check", PID_STEP)
     assert code == 0, err
     lines = out.splitlines()
     assert lines[1].split() == ["check", "metric", "value", "limit", "pass"]
@@ -62,8 +55,8 @@ def test_shipped_pid_step_passes_with_a_table(capsys):
     assert out.strip().endswith("all 2 checks passed")
 
 
-def test_failing_check_exits_1_and_says_why(capsys):
-    code, out, err = cli(capsys, "check", PID_STEP, "--set", "blocks.pid.kp=8")
+def test_failing_check_exits_1_and_says_why(run_cli):
+    code, out, err = run_cli("check", PID_STEP, "--set", "blocks.pid.kp=8")
     assert code == 1, err
     assert "FAIL step-response" in out and "overshoot = " in out and "> max 10" in out
 
@@ -74,13 +67,13 @@ def test_failing_check_exits_1_and_says_why(capsys):
     (["check", PID_STEP, "--ensemble", "0"], "--ensemble must be >= 1"),
     (["check", str(ROOT / "diagrams" / "finger_touch.yaml")], "no checks"),
 ])
-def test_bad_input_exits_2_with_one_line(capsys, argv, message):
-    code, out, err = cli(capsys, *argv)
+def test_bad_input_exits_2_with_one_line(run_cli, argv, message):
+    code, out, err = run_cli(*argv)
     assert code == 2 and message in err and err.count("\n") == 1 and "Traceback" not in err
 
 
-def test_json_single_run_shape(capsys):
-    code, out, _ = cli(capsys, "check", PID_STEP, "--json")
+def test_json_single_run_shape(run_cli):
+    code, out, _ = run_cli("check", PID_STEP, "--json")
     assert code == 0
     (line,) = out.splitlines()
     obj = json.loads(line)
@@ -97,8 +90,8 @@ def test_json_single_run_shape(capsys):
     assert c["metrics"]["steady_state_error"] == pytest.approx(abs(1.0 - r["plant.y"][-1]), abs=1e-15)
 
 
-def test_json_ensemble_distribution_and_worst_member_rerun(capsys, noisy):
-    code, out, _ = cli(capsys, "check", noisy, "--ensemble", "8", "--seed", "4", "--json")
+def test_json_ensemble_distribution_and_worst_member_rerun(run_cli, noisy):
+    code, out, _ = run_cli("check", noisy, "--ensemble", "8", "--seed", "4", "--json")
     obj = json.loads(out)
     c = {x["name"]: x for x in obj["checks"]}["rise"]
     assert set(c) == {"name", "kind", "signal", "passed", "metrics", "limits", "pass_rate", "pass_rate_ci95",
@@ -119,7 +112,7 @@ def test_json_ensemble_distribution_and_worst_member_rerun(capsys, noisy):
     w = c["worst_member"]
     assert w["command"] == (f"graspsim check {noisy} --ensemble 8 --seed 4 --member {w['member']}")
     # the command reruns that member alone, with the same metrics
-    code2, out2, _ = cli(capsys, *shlex.split(w["command"])[1:], "--json")
+    code2, out2, _ = run_cli(*shlex.split(w["command"])[1:], "--json")
     alone = {x["name"]: x for x in json.loads(out2)["checks"]}["rise"]
     assert alone["metrics"] == w["metrics"]
 
@@ -129,8 +122,8 @@ def _rise(y, t):
     return t[np.argmax(y >= 0.9)] - t[np.argmax(y >= 0.1)]
 
 
-def test_worst_member_is_the_one_furthest_past_its_limit(capsys, noisy):
-    code, out, _ = cli(capsys, "check", noisy, "--ensemble", "6", "--set", "params.kp=6", "--json")
+def test_worst_member_is_the_one_furthest_past_its_limit(run_cli, noisy):
+    code, out, _ = run_cli("check", noisy, "--ensemble", "6", "--set", "params.kp=6", "--json")
     assert code == 1
     c = {x["name"]: x for x in json.loads(out)["checks"]}["rise"]
     r = sim.run(sim.load(noisy, overrides=["params.kp=6"]), ensemble=6)
@@ -140,9 +133,9 @@ def test_worst_member_is_the_one_furthest_past_its_limit(capsys, noisy):
     assert "--set params.kp=6" in c["worst_member"]["command"]
 
 
-def test_junit_xml_parses_with_one_case_per_check(capsys, tmp_path, noisy):
+def test_junit_xml_parses_with_one_case_per_check(run_cli, tmp_path, noisy):
     junit = tmp_path / "checks.xml"
-    code, out, _ = cli(capsys, "check", PID_STEP, noisy, "--set", "params.kp=6", "--junit", junit)
+    code, out, _ = run_cli("check", PID_STEP, noisy, "--set", "params.kp=6", "--junit", junit)
     assert code == 1
     root = ET.parse(junit).getroot()
     assert root.tag == "testsuites" and root.get("tests") == "4"
@@ -157,24 +150,24 @@ def test_junit_xml_parses_with_one_case_per_check(capsys, tmp_path, noisy):
     assert int(root.get("failures")) == sum(len(s.findall("testcase/failure")) for s in suites)
 
 
-def test_run_records_checks_in_summary(capsys, tmp_path, noisy):
+def test_run_records_checks_in_summary(run_cli, tmp_path, noisy):
     out = tmp_path / "r"
-    code, text, err = cli(capsys, "run", noisy, "--out", out, "--ensemble", "3")
+    code, text, err = run_cli("run", noisy, "--out", out, "--ensemble", "3")
     assert code == 0, err
     assert "checks: " in text
     s = json.loads((out / "summary.json").read_text())
     assert set(s["checks"]) == {"passed", "checks"}
     names = [c["name"] for c in s["checks"]["checks"]]
     assert names == ["rise", "effort"] and "worst_member" in s["checks"]["checks"][0]
-    code, text, err = cli(capsys, "run", PID_STEP, "--out", out / "single")
+    code, text, err = run_cli("run", PID_STEP, "--out", out / "single")
     s = json.loads((out / "single" / "summary.json").read_text())
     assert s["checks"]["passed"] is True and s["checks"]["checks"][0]["metrics"]["rise_time"] < 1.5
 
 
-def test_a_run_that_blows_up_fails_its_checks(capsys, tmp_path):
+def test_a_run_that_blows_up_fails_its_checks(run_cli, tmp_path):
     p = tmp_path / "unstable.yaml"
     p.write_text(NOISY.replace("value: 1.0}", "value: 1.0e300}").replace("duration: 4.0", "duration: 1.0"))
-    code, out, err = cli(capsys, "check", p, "--json")
+    code, out, err = run_cli("check", p, "--json")
     assert code == 1
     obj = json.loads(out)
     assert obj["passed"] is False and all(not c["passed"] for c in obj["checks"])

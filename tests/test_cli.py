@@ -9,21 +9,14 @@ import numpy as np
 import pytest
 
 import sim
-from sim.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 PID_STEP = str(ROOT / "diagrams" / "pid_step.yaml")
 
 
-def run_cli(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def test_run_saves_results_that_load_back(tmp_path, capsys):
+def test_run_saves_results_that_load_back(tmp_path, run_cli):
     out = tmp_path / "pid"
-    code, text, err = run_cli(capsys, "run", PID_STEP, "--out", str(out), "--set", "blocks.pid.kp=3")
+    code, text, err = run_cli("run", PID_STEP, "--out", str(out), "--set", "blocks.pid.kp=3")
     assert code == 0, err
     assert "pid-step: 10000 ticks" in text and "plant.y" in text
     r = sim.results.load(out)
@@ -39,9 +32,9 @@ def test_run_saves_results_that_load_back(tmp_path, capsys):
     assert header == "t,plant.y,pid.u,ref.y,sat.y"        # the log: order
 
 
-def test_run_ensemble_with_plot(tmp_path, capsys):
+def test_run_ensemble_with_plot(tmp_path, run_cli):
     out = tmp_path / "ens"
-    code, text, err = run_cli(capsys, "run", PID_STEP, "--out", str(out), "--ensemble", "3", "--plot",
+    code, text, err = run_cli("run", PID_STEP, "--out", str(out), "--ensemble", "3", "--plot",
                               "--duration", "1")
     assert code == 0, err
     r = sim.results.load(out)
@@ -51,25 +44,25 @@ def test_run_ensemble_with_plot(tmp_path, capsys):
     assert not (out / "signals.csv").exists()
 
 
-def test_validate_blocks_schema(capsys, tmp_path):
-    code, text, _ = run_cli(capsys, "validate", PID_STEP)
+def test_validate_blocks_schema(run_cli, tmp_path):
+    code, text, _ = run_cli("validate", PID_STEP)
     assert code == 0 and "ok (4 blocks" in text
-    code, text, _ = run_cli(capsys, "blocks")
+    code, text, _ = run_cli("blocks")
     assert code == 0 and "PID" in text and "LTI" in text
-    code, text, _ = run_cli(capsys, "blocks", "PID")
+    code, text, _ = run_cli("blocks", "PID")
     assert code == 0 and "Inputs:" in text and "reset" in text and "kp" in text
-    code, text, _ = run_cli(capsys, "schema")
+    code, text, _ = run_cli("schema")
     schema = json.loads(text)
     assert "blocks" in schema["properties"] and "duration" in schema["required"]
     titles = {v.get("title") for v in schema["properties"]["blocks"]["additionalProperties"]["oneOf"]}
     assert {"PID", "LTI", "Saturation"} <= titles
 
 
-def test_schema_accepts_the_shipped_diagrams(capsys):
+def test_schema_accepts_the_shipped_diagrams(run_cli):
     jsonschema = pytest.importorskip("jsonschema")
     import yaml
-    run_cli(capsys, "schema")
-    code, text, _ = run_cli(capsys, "schema")
+    run_cli("schema")
+    code, text, _ = run_cli("schema")
     schema = json.loads(text)
     for path in sorted((ROOT / "diagrams").glob("*.yaml")):
         data = yaml.safe_load(path.read_text())
@@ -111,12 +104,12 @@ wires:
     (GOOD.replace("dt: 1.0e-3", "dt: -1"), r"d.yaml:1:1: dt: input should be greater than 0"),
     (GOOD.replace("k: 2.0", "k: 2.0, period: 0"), r"blocks.g.period: period must be an integer >= 1"),
 ])
-def test_bad_diagram_exits_2_with_one_line(tmp_path, capsys, text, expect):
+def test_bad_diagram_exits_2_with_one_line(tmp_path, run_cli, text, expect):
     import re
     path = _write(tmp_path, text)
     for cmd in ("validate", "run"):
-        code, out, err = run_cli(capsys, cmd, path, "--out", str(tmp_path / "o")) if cmd == "run" else \
-            run_cli(capsys, cmd, path)
+        code, out, err = run_cli(cmd, path, "--out", str(tmp_path / "o")) if cmd == "run" else \
+            run_cli(cmd, path)
         assert code == 2, (cmd, err)
         assert len(err.strip().splitlines()) == 1, err
         assert re.search(expect, err), err
@@ -132,12 +125,12 @@ def test_bad_diagram_exits_2_with_one_line(tmp_path, capsys, text, expect):
     (["blocks", "PDI"], "unknown block type 'PDI'; did you mean PID"),
     (["validate", str(ROOT / "diagrams")], "is a folder"),
 ])
-def test_bad_command_line_exits_2(capsys, tmp_path, argv, expect):
-    code, out, err = run_cli(capsys, *argv)
+def test_bad_command_line_exits_2(run_cli, tmp_path, argv, expect):
+    code, out, err = run_cli(*argv)
     assert code == 2 and expect in err and len(err.strip().splitlines()) == 1, err
 
 
-def test_nan_during_run_keeps_partial_results(tmp_path, capsys):
+def test_nan_during_run_keeps_partial_results(tmp_path, run_cli):
     text = """dt: 0.01
 duration: 1.0
 blocks:
@@ -149,7 +142,7 @@ wires: [ramp.y -> g.u]
     path = _write(tmp_path, text.replace("ramp.y -> g.u]", "ramp.y -> g.u, g.y -> h.u]").replace(
         "wires", "  h:    {type: Gain, k: 100.0}\nwires"))
     out = tmp_path / "partial"
-    code, _, err = run_cli(capsys, "run", path, "--out", str(out))
+    code, _, err = run_cli("run", path, "--out", str(out))
     assert code == 2 and "h.y became inf at t = 0.02 s" in err and "partial results" in err
     assert len(sim.results.load(out).t) == 3
 
@@ -177,21 +170,21 @@ def test_console_entry_point_prints_no_traceback(tmp_path):
     (["run", PID_STEP, "--log-every", "0"], "log_every must be a whole number"),
     (["run", PID_STEP, "--set", "dt=0"], "--set dt: input should be greater than 0"),
 ])
-def test_bad_run_options_exit_2(capsys, tmp_path, argv, expect):
-    code, out, err = run_cli(capsys, *argv, "--out", str(tmp_path / "o"))
+def test_bad_run_options_exit_2(run_cli, tmp_path, argv, expect):
+    code, out, err = run_cli(*argv, "--out", str(tmp_path / "o"))
     assert code == 2 and expect in err and len(err.strip().splitlines()) == 1, err
 
 
-def test_unwritable_output_exits_2(capsys, tmp_path):
+def test_unwritable_output_exits_2(run_cli, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
-    code, out, err = run_cli(capsys, "run", PID_STEP, "--out", str(blocker / "sub"), "--duration", "0.01")
+    code, out, err = run_cli("run", PID_STEP, "--out", str(blocker / "sub"), "--duration", "0.01")
     assert code == 2 and "graspsim: error:" in err and len(err.strip().splitlines()) == 1, err
 
 
-def test_config_records_command_line_seed_duration_and_member(capsys, tmp_path):
+def test_config_records_command_line_seed_duration_and_member(run_cli, tmp_path):
     out = tmp_path / "r"
-    code, _, err = run_cli(capsys, "run", str(ROOT / "diagrams" / "finger_touch.yaml"), "--seed", "5",
+    code, _, err = run_cli("run", str(ROOT / "diagrams" / "finger_touch.yaml"), "--seed", "5",
                            "--duration", "0.3", "--ensemble", "4", "--member", "2", "--out", str(out))
     assert code == 0, err
     r = sim.results.load(out)
@@ -260,9 +253,9 @@ wires: [src.y -> w.u]
 """)
 
 
-def test_ctrl_c_stops_at_the_next_chunk_saves_and_exits_130(capsys, tmp_path, test_blocks):
+def test_ctrl_c_stops_at_the_next_chunk_saves_and_exits_130(run_cli, tmp_path, test_blocks):
     path = _loop_diagram(tmp_path, "{type: Interrupter, at_time: 0.5}")
-    code, out, err = run_cli(capsys, "run", str(path), "--out", str(tmp_path / "r"))
+    code, out, err = run_cli("run", str(path), "--out", str(tmp_path / "r"))
     assert code == 130 and out == "", err
     assert len(err.strip().splitlines()) == 1
     assert err.startswith("graspsim: error: interrupted at t = ") and f"(partial results in {tmp_path / 'r'}/)" in err
@@ -275,23 +268,23 @@ def test_ctrl_c_stops_at_the_next_chunk_saves_and_exits_130(capsys, tmp_path, te
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler     # the handler is restored
 
 
-def test_block_exception_is_one_line_with_block_path_tick_and_time(capsys, tmp_path, test_blocks):
+def test_block_exception_is_one_line_with_block_path_tick_and_time(run_cli, tmp_path, test_blocks):
     path = _loop_diagram(tmp_path, "{type: Exploder, at_time: 0.004}", duration=0.01)
-    code, out, err = run_cli(capsys, "run", str(path), "--out", str(tmp_path / "r"))
+    code, out, err = run_cli("run", str(path), "--out", str(tmp_path / "r"))
     assert code == 2 and len(err.strip().splitlines()) == 1, err
     assert ("block w.b (Exploder) raised ValueError: the model table has no row for this input at "
             "t = 0.004 s (tick 4)") in err
     r = sim.results.load(tmp_path / "r")
     assert len(r.t) == 4                                  # ticks 0..3 were complete
-    code, out, err = run_cli(capsys, "--debug", "run", str(path), "--out", str(tmp_path / "r2"))
+    code, out, err = run_cli("--debug", "run", str(path), "--out", str(tmp_path / "r2"))
     assert code == 2 and "Traceback" in err and "# w.b (Exploder)" in err     # the loop's own line, annotated
     assert err.strip().splitlines()[-1].startswith("graspsim: error: block w.b (Exploder) raised ValueError")
-    code, _, err2 = run_cli(capsys, "run", str(path), "--out", str(tmp_path / "r3"), "--debug")
+    code, _, err2 = run_cli("run", str(path), "--out", str(tmp_path / "r3"), "--debug")
     assert code == 2 and "Traceback" in err2
 
 
-def test_dump_loop_prints_the_generated_source_with_block_comments(capsys):
-    code, out, err = run_cli(capsys, "run", PID_STEP, "--dump-loop")
+def test_dump_loop_prints_the_generated_source_with_block_comments(run_cli):
+    code, out, err = run_cli("run", PID_STEP, "--dump-loop")
     assert code == 0 and err == ""
     assert out.startswith("def _make_loop(F):")
     for comment in ("# pid (PID)", "# plant (LTI)", "# sat (Saturation)", "# log plant.y"):
@@ -312,7 +305,7 @@ def test_version_help_and_broken_pipe():
 
 
 # ---------------------------------------------------------------------- reruns, permissions
-def test_config_yaml_reruns_bit_for_bit_with_relative_model_paths_and_members(capsys, tmp_path):
+def test_config_yaml_reruns_bit_for_bit_with_relative_model_paths_and_members(run_cli, tmp_path):
     sys.path.insert(0, str(Path(__file__).parent))
     import bands
     from blocks.contact import ContactModel
@@ -332,9 +325,9 @@ blocks:
 wires: [e.y -> det.E, l.y -> det.L, e.y -> sum.u1, l.y -> sum.u2]
 """, name="touch.yaml")
     first, again = tmp_path / "runs" / "a", tmp_path / "elsewhere" / "b"
-    code, _, err = run_cli(capsys, "run", str(diagram), "--out", str(first), "--member", "3", "--member", "1")
+    code, _, err = run_cli("run", str(diagram), "--out", str(first), "--member", "3", "--member", "1")
     assert code == 0, err
-    code, _, err = run_cli(capsys, "run", str(first / "config.yaml"), "--out", str(again))   # the file alone
+    code, _, err = run_cli("run", str(first / "config.yaml"), "--out", str(again))   # the file alone
     assert code == 0, err
     a, b = sim.results.load(first), sim.results.load(again)
     assert a.info["members"] == b.info["members"] == [3, 1] and a["l.y"].shape == (2, 50)
@@ -343,11 +336,11 @@ wires: [e.y -> det.E, l.y -> det.L, e.y -> sum.u1, l.y -> sum.u2]
     assert not np.array_equal(a["l.y"][0], a["l.y"][1])          # the members differ: the test can fail
 
 
-def test_output_files_honour_the_umask(capsys, tmp_path):
+def test_output_files_honour_the_umask(run_cli, tmp_path):
     import os
     old = os.umask(0o022)
     try:
-        code, _, err = run_cli(capsys, "run", PID_STEP, "--out", str(tmp_path / "r"), "--duration", "0.01")
+        code, _, err = run_cli("run", PID_STEP, "--out", str(tmp_path / "r"), "--duration", "0.01")
     finally:
         os.umask(old)
     assert code == 0, err

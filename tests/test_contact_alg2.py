@@ -48,10 +48,8 @@ def lattice_ring(R, A=1, B=1):
 
 
 @pytest.fixture(scope="module")
-def fitted():
-    d = bands.make_bands(3, seed=11, e_max=30.0)
-    raw = bands.points(d)
-    m = ContactModel(max_pts=20, fos=1.5).fit(raw)
+def fitted(band_model):
+    m, raw = band_model                       # fitted once per session (conftest.py; test_contact_side uses it too)
     D_int = np.unique(np.rint(raw / 0.01).astype(np.int64), axis=0)
     return m, D_int
 

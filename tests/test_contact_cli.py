@@ -34,17 +34,11 @@ def files(tmp_path_factory):
     return d, bends, run, f_touch
 
 
-def run_cli(argv, capsys):
-    code = main(argv)
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def test_learn_json_detect_report(files, capsys):
+def test_learn_json_detect_report(files, run_cli):
     d, bends, run, f_touch = files
     model = str(d / "f1.npz")
     code, out, err = run_cli(["learn-contact", bends, "--max-pts", "20", "--fos", "1.5", "--resolution", "0.01",
-                              "0.01", "--out", model, "--json"], capsys)
+                              "0.01", "--out", model, "--json"])
     assert code == 0, err
     s = json.loads(out)
     for k in ("eps", "min_pts", "t_eps", "t_min_pts", "n_points", "n_checks"):
@@ -54,18 +48,18 @@ def test_learn_json_detect_report(files, capsys):
     m = ContactModel.load(model)       # the leave-one-out diagnostic is a count, recomputed here from D itself
     others = m.neighbour_counts(m.points()[:, 0], m.points()[:, 1]) - 1
     assert s["loo_contact_count"] == int((others < m.T_).sum())
-    code, text, _ = run_cli(["learn-contact", bends, "--max-pts", "20", "--fos", "1.5"], capsys)
+    code, text, _ = run_cli(["learn-contact", bends, "--max-pts", "20", "--fos", "1.5"])
     assert f"leave-one-out: {s['loo_contact_count']:,} of {s['n_points']:,} points of D read as contact" in text
     # the npz input gives the same model; literal gives the same numbers
-    code, out2, _ = run_cli(["learn-contact", str(d / "bends.npz"), "--json"], capsys)
+    code, out2, _ = run_cli(["learn-contact", str(d / "bends.npz"), "--json"])
     s2 = json.loads(out2)
     assert (s2["eps"], s2["min_pts"], s2["n_checks"]) == (s["eps"], s["min_pts"], s["n_checks"])
-    code, out3, _ = run_cli(["learn-contact", bends, "--fos-eps", "2", "--fos-pts", "1", "--json"], capsys)
+    code, out3, _ = run_cli(["learn-contact", bends, "--fos-eps", "2", "--fos-pts", "1", "--json"])
     s3 = json.loads(out3)
     assert s3["min_pts"] == s["min_pts"] and s3["t_min_pts"] == s["min_pts"]
 
     flagged = str(d / "flagged.csv")
-    code, out, err = run_cli(["detect", model, run, "--out", flagged], capsys)
+    code, out, err = run_cli(["detect", model, run, "--out", flagged])
     assert code == 0, err
     assert "flagged" in out
     with open(flagged) as f:
@@ -76,19 +70,18 @@ def test_learn_json_detect_report(files, capsys):
     assert c[f_touch > 1.0].mean() > 0.9        # the touch is flagged
 
     out_dir = d / "rep"
-    code, out, err = run_cli(["report", "contact", model, "--data", bends, "--run", run, "--out", str(out_dir)],
-                             capsys)
+    code, out, err = run_cli(["report", "contact", model, "--data", bends, "--run", run, "--out", str(out_dir)])
     assert code == 0, err
     for f in ("index.html", "report.md", "bends.png", "density.png", "clusters.png", "run.png"):
         assert (out_dir / f).exists()
 
 
-def test_literal_method_cli(tmp_path, capsys):
+def test_literal_method_cli(tmp_path, run_cli):
     P = bands.small_band(120, seed=1)
     path = write_csv(tmp_path / "b.csv", ["E", "L"], [[f"{e:.2f}", f"{l:.2f}"] for e, l in P])
     outs = []
     for method in ("fast", "literal"):
-        code, out, err = run_cli(["learn-contact", path, "--max-pts", "5", "--method", method, "--json"], capsys)
+        code, out, err = run_cli(["learn-contact", path, "--max-pts", "5", "--method", method, "--json"])
         assert code == 0, err
         outs.append(json.loads(out))
     keys = ("eps", "min_pts", "t_eps", "t_min_pts", "n_points", "n_checks")
@@ -106,10 +99,10 @@ BAD = {
 
 
 @pytest.mark.parametrize("case", sorted(BAD))
-def test_bad_data_one_line_exit_2(case, tmp_path, capsys):
+def test_bad_data_one_line_exit_2(case, tmp_path, run_cli):
     cols, rows, msg = BAD[case]
     path = write_csv(tmp_path / "bad.csv", cols, rows)
-    code, out, err = run_cli(["learn-contact", path], capsys)
+    code, out, err = run_cli(["learn-contact", path])
     assert code == 2
     assert msg in err and err.count("\n") == 1 and "Traceback" not in err
 
@@ -118,47 +111,47 @@ def test_bad_data_one_line_exit_2(case, tmp_path, capsys):
     (["--resolution", "0", "0.01"], "resolution"), (["--resolution", "0.01", "-1"], "resolution"),
     (["--max-pts", "0"], "max-pts"), (["--fos", "-1"], "fos"),
 ])
-def test_bad_options_exit_2(argv, msg, tmp_path, capsys):
+def test_bad_options_exit_2(argv, msg, tmp_path, run_cli):
     path = write_csv(tmp_path / "b.csv", ["E", "L"], [["0", "0"], ["0.01", "0.02"], ["0.02", "0.01"]])
-    code, out, err = run_cli(["learn-contact", path] + argv, capsys)
+    code, out, err = run_cli(["learn-contact", path] + argv)
     assert code == 2 and msg in err and err.count("\n") == 1
 
 
-def test_missing_files_exit_2(tmp_path, capsys):
-    code, _, err = run_cli(["learn-contact", str(tmp_path / "none.csv")], capsys)
+def test_missing_files_exit_2(tmp_path, run_cli):
+    code, _, err = run_cli(["learn-contact", str(tmp_path / "none.csv")])
     assert code == 2 and "not found" in err
     path = write_csv(tmp_path / "b.csv", ["E", "L"], [["0", "0"], ["0.01", "0.02"]])
-    code, _, err = run_cli(["detect", str(tmp_path / "none.npz"), path], capsys)
+    code, _, err = run_cli(["detect", str(tmp_path / "none.npz"), path])
     assert code == 2 and "not found" in err
     (tmp_path / "junk.npz").write_bytes(b"junk")
-    code, _, err = run_cli(["detect", str(tmp_path / "junk.npz"), path], capsys)
+    code, _, err = run_cli(["detect", str(tmp_path / "junk.npz"), path])
     assert code == 2 and "not a contact model" in err
     np.savez(tmp_path / "noL.npz", E=np.arange(3.0))
-    code, _, err = run_cli(["learn-contact", str(tmp_path / "noL.npz")], capsys)
+    code, _, err = run_cli(["learn-contact", str(tmp_path / "noL.npz")])
     assert code == 2 and "missing array 'L'" in err
 
 
-def test_detect_latch_and_stdout(tmp_path, capsys):
+def test_detect_latch_and_stdout(tmp_path, capsys, run_cli):
     P = np.array([[i * 0.01, 0.0] for i in range(50)])
     bends = write_csv(tmp_path / "b.csv", ["E", "L"], [[f"{e:.2f}", f"{l:.2f}"] for e, l in P])
     model = str(tmp_path / "m.npz")
-    assert run_cli(["learn-contact", bends, "--max-pts", "2", "--fos", "1", "--out", model], capsys)[0] == 0
+    assert run_cli(["learn-contact", bends, "--max-pts", "2", "--fos", "1", "--out", model])[0] == 0
     run = write_csv(tmp_path / "r.csv", ["E", "L", "run"],
                     [["0.10", "0.00", 0], ["0.11", "2.00", 0], ["0.12", "0.00", 0], ["0.13", "0.00", 1]])
-    code, out, _ = run_cli(["detect", model, run], capsys)
+    code, out, _ = run_cli(["detect", model, run])
     assert [r.split(",")[-1] for r in out.strip().splitlines()[1:]] == ["0", "1", "0", "0"]
-    code, out, _ = run_cli(["detect", model, run, "--latch"], capsys)
+    code, out, _ = run_cli(["detect", model, run, "--latch"])
     assert [r.split(",")[-1] for r in out.strip().splitlines()[1:]] == ["0", "1", "1", "0"]
     # a band along L = E (N, mm): at E = 0.50 a reading of 0.30 N lies below the band (inside the box of D), 0.80 N
     # above it; two-sided both are contact, with --side above only the high one
     P2 = [[i * 0.01, i * 0.01] for i in range(100)]
     bends2 = write_csv(tmp_path / "b2.csv", ["E", "L"], [[f"{e:.2f}", f"{l:.2f}"] for e, l in P2])
     model2 = str(tmp_path / "m2.npz")
-    assert run_cli(["learn-contact", bends2, "--max-pts", "2", "--fos", "1", "--out", model2], capsys)[0] == 0
+    assert run_cli(["learn-contact", bends2, "--max-pts", "2", "--fos", "1", "--out", model2])[0] == 0
     low = write_csv(tmp_path / "low.csv", ["E", "L"], [["0.50", "0.30"], ["0.50", "0.80"], ["0.50", "0.50"]])
-    code, out, _ = run_cli(["detect", model2, low], capsys)
+    code, out, _ = run_cli(["detect", model2, low])
     assert [r.split(",")[-1] for r in out.strip().splitlines()[1:]] == ["1", "1", "0"]
-    code, out, _ = run_cli(["detect", model2, low, "--side", "above"], capsys)
+    code, out, _ = run_cli(["detect", model2, low, "--side", "above"])
     assert [r.split(",")[-1] for r in out.strip().splitlines()[1:]] == ["0", "1", "0"]
     with pytest.raises(SystemExit) as exit_:         # argparse's one line, exit code 2
         main(["detect", model2, low, "--side", "below"])
@@ -166,10 +159,10 @@ def test_detect_latch_and_stdout(tmp_path, capsys):
     assert exit_.value.code == 2 and "--side" in err and "Traceback" not in err
 
 
-def test_diagram_model_path_is_relative_to_the_diagram_file(files, capsys, tmp_path, monkeypatch):
+def test_diagram_model_path_is_relative_to_the_diagram_file(files, run_cli, tmp_path, monkeypatch):
     """`model: f1.npz` in a diagram file means the file beside the diagram, whatever the current folder."""
     d, bends, run, f_touch = files
-    assert run_cli(["learn-contact", bends, "--out", str(d / "rel.npz")], capsys)[0] == 0
+    assert run_cli(["learn-contact", bends, "--out", str(d / "rel.npz")])[0] == 0
     (d / "detect.yaml").write_text("""dt: 1.0e-3
 duration: 0.01
 blocks:
@@ -179,8 +172,8 @@ blocks:
 wires: [E.y -> det.E, L.y -> det.L]
 """)
     monkeypatch.chdir(tmp_path)
-    code, out, err = run_cli(["run", str(d / "detect.yaml"), "--out", str(tmp_path / "o")], capsys)
+    code, out, err = run_cli(["run", str(d / "detect.yaml"), "--out", str(tmp_path / "o")])
     assert code == 0, err
     (d / "missing.yaml").write_text((d / "detect.yaml").read_text().replace("rel.npz", "nope.npz"))
-    code, out, err = run_cli(["validate", str(d / "missing.yaml")], capsys)
+    code, out, err = run_cli(["validate", str(d / "missing.yaml")])
     assert code == 2 and "blocks.det.model" in err and "nope.npz" in err and len(err.strip().splitlines()) == 1

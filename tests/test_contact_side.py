@@ -115,10 +115,8 @@ def make_queries(m, D, n, rng):
 
 # ---------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
-def fitted():
-    d = bands.make_bands(3, seed=11, e_max=30.0)
-    raw = bands.points(d)
-    m = ContactModel(max_pts=20, fos=1.5).fit(raw)
+def fitted(band_model):
+    m, raw = band_model                       # fitted once per session (conftest.py; test_contact_alg2 uses it too)
     D = np.unique(np.rint(raw / 0.01).astype(np.int64), axis=0)
     Q = make_queries(m, D, 3000, np.random.default_rng(0))
     both, above = reference(m, D, Q)

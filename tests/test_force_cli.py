@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from reports.force import detection, touch_figures
-from sim.cli import main
 from sim.results import RunResult
 
 T = 3000
@@ -53,16 +52,10 @@ def test_touch_figures_against_hand_computed_values():
     assert detection(c, ft) == (3, 5, "early")
 
 
-def run_cli(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def test_report_force_writes_the_page(tmp_path, capsys):
+def test_report_force_writes_the_page(tmp_path, run_cli):
     res = tmp_path / "run"
     synthetic_results().save(res)
-    code, out, err = run_cli(capsys, "report", "force", str(res), "--out", str(tmp_path / "rep"), "--member", "1")
+    code, out, err = run_cli("report", "force", str(res), "--out", str(tmp_path / "rep"), "--member", "1")
     assert code == 0, err
     assert "wrote" in out
     md = (tmp_path / "rep" / "report.md").read_text()
@@ -79,16 +72,16 @@ def test_report_force_writes_the_page(tmp_path, capsys):
     ([], ["--member", "5"], "--member 5 is out of range"),
     ([], ["--finger", "2"], "the results lack hand.L2"),
 ])
-def test_report_force_bad_input_is_one_line(tmp_path, capsys, drop, extra, expect):
+def test_report_force_bad_input_is_one_line(tmp_path, run_cli, drop, extra, expect):
     r = synthetic_results()
     for k in drop:
         del r.signals[k]
     res = tmp_path / "run"
     r.save(res)
-    code, out, err = run_cli(capsys, "report", "force", str(res), "--out", str(tmp_path / "rep"), *extra)
+    code, out, err = run_cli("report", "force", str(res), "--out", str(tmp_path / "rep"), *extra)
     assert code == 2 and expect in err and err.count("\n") == 1 and "Traceback" not in err, err
 
 
-def test_report_force_missing_folder(tmp_path, capsys):
-    code, _, err = run_cli(capsys, "report", "force", str(tmp_path / "nope"), "--out", str(tmp_path / "rep"))
+def test_report_force_missing_folder(tmp_path, run_cli):
+    code, _, err = run_cli("report", "force", str(tmp_path / "nope"), "--out", str(tmp_path / "rep"))
     assert code == 2 and "no such results folder" in err and err.count("\n") == 1

@@ -12,7 +12,6 @@ pytest.importorskip("graphviz")
 
 import sim
 from sim import registry
-from sim.cli import main
 from sim.diagram import Diagram
 from sim.errors import DiagramError, UserError
 from sim.graph import LOOP_COLOR, load_drawable, render, to_dot
@@ -99,12 +98,6 @@ def reaches(flat, start, goal):
             seen.add(b)
             todo += succ.get(b, ())
     return False
-
-
-def run_cli(capsys, *argv):
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def red(label_or_attrs):
@@ -232,14 +225,14 @@ wires:
 """
 
 
-def test_graph_of_a_file_with_an_algebraic_loop_warns_as_validate_and_draws(tmp_path, capsys):
+def test_graph_of_a_file_with_an_algebraic_loop_warns_as_validate_and_draws(tmp_path, run_cli):
     f = tmp_path / "loopy.yaml"
     f.write_text(LOOP_FILE)
-    code, _, err = run_cli(capsys, "validate", f)
+    code, _, err = run_cli("validate", f)
     assert code == 2 and err.startswith("graspsim: error: ")
     message = err.removeprefix("graspsim: error: ")
     out = tmp_path / "loopy.dot"
-    code, text, err = run_cli(capsys, "graph", f, "--out", out)
+    code, text, err = run_cli("graph", f, "--out", out)
     assert code == 0
     assert err == "graspsim: warning: " + message                 # the same one line, as a warning
     nodes, edges, _ = parse(out.read_text())
@@ -255,31 +248,31 @@ def test_graph_of_a_file_with_an_algebraic_loop_warns_as_validate_and_draws(tmp_
 
 
 # ---------------------------------------------------------------------- the command
-def test_cli_writes_dot_to_a_file_and_to_stdout(tmp_path, capsys):
+def test_cli_writes_dot_to_a_file_and_to_stdout(tmp_path, run_cli):
     out = tmp_path / "pid.dot"
-    code, text, err = run_cli(capsys, "graph", PID_STEP, "--out", out, "--set", "blocks.pid.kp=3")
+    code, text, err = run_cli("graph", PID_STEP, "--out", out, "--set", "blocks.pid.kp=3")
     assert code == 0 and err == "" and text == f"wrote {out}\n"
     assert out.read_text() == to_dot(sim.load(PID_STEP))
-    code, text, err = run_cli(capsys, "graph", PID_STEP, "--out", "-")
+    code, text, err = run_cli("graph", PID_STEP, "--out", "-")
     assert code == 0 and err == "" and text == out.read_text()
 
 
 @pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz's dot is not installed (apt-get install graphviz)")
-def test_cli_draws_svg_and_png_default_name_in_the_current_folder(tmp_path, capsys, monkeypatch):
+def test_cli_draws_svg_and_png_default_name_in_the_current_folder(tmp_path, run_cli, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    code, text, err = run_cli(capsys, "graph", PID_STEP)
+    code, text, err = run_cli("graph", PID_STEP)
     assert code == 0 and err == "" and text == "wrote pid_step.svg\n"
     svg = (tmp_path / "pid_step.svg").read_text()
     assert svg.lstrip().startswith("<?xml") and "<svg" in svg
     for block in ("ref", "pid", "sat", "plant"):
         assert f"<title>{block}</title>" in svg
-    code, _, err = run_cli(capsys, "graph", PID_STEP, "--out", "sub/p.png")
+    code, _, err = run_cli("graph", PID_STEP, "--out", "sub/p.png")
     assert code == 0 and (tmp_path / "sub" / "p.png").read_bytes().startswith(b"\x89PNG")
 
 
-def test_without_the_dot_program_the_dot_source_is_written_with_a_hint(tmp_path, capsys, monkeypatch):
+def test_without_the_dot_program_the_dot_source_is_written_with_a_hint(tmp_path, run_cli, monkeypatch):
     monkeypatch.setenv("PATH", str(tmp_path / "empty"))          # no dot on PATH
-    code, text, err = run_cli(capsys, "graph", PID_STEP, "--out", tmp_path / "pic.svg")
+    code, text, err = run_cli("graph", PID_STEP, "--out", tmp_path / "pic.svg")
     assert code == 0
     assert not (tmp_path / "pic.svg").exists()
     assert (tmp_path / "pic.dot").read_text() == to_dot(sim.load(PID_STEP))
@@ -289,7 +282,7 @@ def test_without_the_dot_program_the_dot_source_is_written_with_a_hint(tmp_path,
         render("digraph {}", tmp_path / "x.png")
 
 
-def test_stable_grasp_draws(tmp_path, capsys):
+def test_stable_grasp_draws(tmp_path, run_cli):
     d = sim.load(STABLE_GRASP)
     flat = d.flatten()
     nodes, edges, clusters = parse(to_dot(d))
@@ -297,7 +290,7 @@ def test_stable_grasp_draws(tmp_path, capsys):
     assert set(edges) == {(src, dst) for dst, src in flat.drivers.items()}
     assert not any(red(a) for a in edges.values())
     target = tmp_path / ("grasp.svg" if shutil.which("dot") else "grasp.dot")
-    code, text, err = run_cli(capsys, "graph", STABLE_GRASP, "--depth", "0", "--out", target)
+    code, text, err = run_cli("graph", STABLE_GRASP, "--depth", "0", "--out", target)
     assert code == 0 and err == "" and target.stat().st_size > 1000
 
 
@@ -309,9 +302,9 @@ def test_stable_grasp_draws(tmp_path, capsys):
     ([PID_STEP, "--out", "pid"], "pid: unknown picture type '(none)'"),
     ([PID_STEP, "--set", "blocks.pid.nosuch=1"], "blocks.pid.nosuch: unknown parameter of PID"),
 ])
-def test_bad_input_is_one_located_line_and_exit_2(argv, message, tmp_path, capsys, monkeypatch):
+def test_bad_input_is_one_located_line_and_exit_2(argv, message, tmp_path, run_cli, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    code, text, err = run_cli(capsys, "graph", *argv)
+    code, text, err = run_cli("graph", *argv)
     assert code == 2 and text == ""
     assert err.count("\n") == 1 and err.startswith("graspsim: error: ") and message in err, err
     assert list(tmp_path.iterdir()) == []

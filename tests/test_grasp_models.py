@@ -44,8 +44,8 @@ def test_shipped_models_are_reproducible(request, tmp_path_factory):
     key = pipeline_digest()
     cached = request.config.cache.get(CACHE_KEY, None)
     if cached == {"key": key, "models": have} and not os.environ.get("GRASPSIM_REBUILD_MODELS"):
-        print("\nthe shipped models were rebuilt bit for bit by this code in an earlier session")
-        return
+        pytest.skip("the shipped models were rebuilt bit for bit by this code in an earlier session "
+                    "(GRASPSIM_REBUILD_MODELS=1 rebuilds them)")
     out = tmp_path_factory.mktemp("models")
     grasp_models.build_models(out, echo=lambda text: None)
     rebuilt = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(out.glob("finger*.npz"))}

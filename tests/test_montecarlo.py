@@ -22,7 +22,6 @@ import pytest
 
 import sim
 from sim.checks import evaluate, wilson_interval
-from sim.cli import main
 from sim.errors import SimulationError, UserError
 from sim.montecarlo import FIRST_KEPT, WORKING_FACTOR, decimate, plan_ensemble, run_ensemble
 
@@ -91,12 +90,6 @@ def full(small):
             cache[key] = (r, evaluate(d.checks, r))
         return cache[key]
     return get
-
-
-def cli(capsys, *argv):
-    code = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def memory_for(path, n, chunk, keep=0):
@@ -355,7 +348,7 @@ def test_wilson_interval_against_statsmodels(k, n):
 
 
 # ---------------------------------------------------------------------- 5. --keep all over budget
-def test_keep_all_over_budget_is_refused_before_anything_runs(capsys, monkeypatch, small, tmp_path):
+def test_keep_all_over_budget_is_refused_before_anything_runs(run_cli, monkeypatch, small, tmp_path):
     import sim.engine
 
     def no_run(*a, **k):
@@ -363,8 +356,8 @@ def test_keep_all_over_budget_is_refused_before_anything_runs(capsys, monkeypatc
     monkeypatch.setattr(sim.engine, "run", no_run)
     out = tmp_path / "never"
     t0 = time.perf_counter()
-    code, text, err = cli(capsys, "run", small, "--ensemble", 200, "--keep", "all", "--memory", "1MiB", "--out",
-                          out, "--backend", "interpreted")
+    code, text, err = run_cli("run", small, "--ensemble", 200, "--keep", "all", "--memory", "1MiB", "--out",
+                              out, "--backend", "interpreted")
     assert time.perf_counter() - t0 < 5
     assert code == 2 and err.count("\n") == 1 and "Traceback" not in err and text == ""
     # 200 members x 25,600 bytes = 5,120,000 bytes = 4.9 MiB, more than the 1 MiB budget
@@ -376,9 +369,9 @@ def test_keep_all_over_budget_is_refused_before_anything_runs(capsys, monkeypatc
         run_ensemble(small, ensemble=200, keep="all", memory="1MiB", backend="interpreted")
 
 
-def test_keep_all_refusal_suggests_a_keep_that_fits(capsys, small, tmp_path):
-    code, _, err = cli(capsys, "run", small, "--ensemble", 200, "--keep", "all", "--memory", "1MiB", "--out",
-                       tmp_path / "x", "--backend", "interpreted")
+def test_keep_all_refusal_suggests_a_keep_that_fits(run_cli, small, tmp_path):
+    code, _, err = run_cli("run", small, "--ensemble", 200, "--keep", "all", "--memory", "1MiB", "--out",
+                           tmp_path / "x", "--backend", "interpreted")
     assert code == 2
     fit = int(err.split("(--keep ")[1].split(")")[0])
     # (1 MiB - one chunk of 1.5 x 25,600 bytes) / 25,600 bytes per kept member = 39.46
@@ -387,9 +380,9 @@ def test_keep_all_refusal_suggests_a_keep_that_fits(capsys, small, tmp_path):
     assert plan.keep == fit
 
 
-def test_keep_all_refusal_suggests_a_memory_that_fits(capsys, small, tmp_path):
-    code, _, err = cli(capsys, "run", small, "--ensemble", 40, "--keep", "all", "--memory", "1MiB", "--out",
-                       tmp_path / "x", "--backend", "interpreted")
+def test_keep_all_refusal_suggests_a_memory_that_fits(run_cli, small, tmp_path):
+    code, _, err = run_cli("run", small, "--ensemble", 40, "--keep", "all", "--memory", "1MiB", "--out",
+                           tmp_path / "x", "--backend", "interpreted")
     assert code == 2
     suggested = err.split("raise --memory to ")[1].split(",")[0].replace(" ", "")
     plan_ensemble(sim.load(small), list(range(40)), 0.8, memory=suggested, keep="all")     # accepted
@@ -411,10 +404,10 @@ def _assert_row_reproduced(row: dict, checks: dict, final: dict):
         assert num(row[f"final.{label}"]) == v, label
 
 
-def test_a_members_rerun_command_reproduces_its_row(capsys, monkeypatch, small, tmp_path):
+def test_a_members_rerun_command_reproduces_its_row(run_cli, monkeypatch, small, tmp_path):
     out = tmp_path / "ens"
-    code, text, err = cli(capsys, "run", small, "--ensemble", 40, "--seed", 3, "--set", "params.kp=4.5", "--keep",
-                          2, "--memory", memory_for(small, 40, 27, 2), "--backend", "interpreted", "--out", out)
+    code, text, err = run_cli("run", small, "--ensemble", 40, "--seed", 3, "--set", "params.kp=4.5", "--keep",
+                              2, "--memory", memory_for(small, 40, 27, 2), "--backend", "interpreted", "--out", out)
     assert code == 0, err
     rows = read_csv(out / "members.csv")
     assert [int(r["member"]) for r in rows] == list(range(40)) and {r["seed"] for r in rows} == {"3"}
@@ -427,21 +420,21 @@ def test_a_members_rerun_command_reproduces_its_row(capsys, monkeypatch, small, 
             cmd.endswith(" --set params.kp=4.5")
     monkeypatch.chdir(tmp_path)                     # the command writes runs/<diagram name>/ where it runs
     for m in sorted(commands)[:3]:
-        code, _, err = cli(capsys, *shlex.split(commands[m])[1:])
+        code, _, err = run_cli(*shlex.split(commands[m])[1:])
         assert code == 0, err
         _assert_row_reproduced(rows[m], *_single_run_checks(tmp_path / "runs" / "mc-loop"))
 
 
-def test_a_rerun_command_keeps_the_duration(capsys, monkeypatch, small, tmp_path):
+def test_a_rerun_command_keeps_the_duration(run_cli, monkeypatch, small, tmp_path):
     out = tmp_path / "ens"
-    code, _, err = cli(capsys, "run", small, "--ensemble", 6, "--duration", 0.5, "--keep", "none", "--backend",
-                       "interpreted", "--out", out)
+    code, _, err = run_cli("run", small, "--ensemble", 6, "--duration", 0.5, "--keep", "none", "--backend",
+                           "interpreted", "--out", out)
     assert code == 0, err
     rows = read_csv(out / "members.csv")
     summary = json.loads((out / "summary.json").read_text())["ensemble_summary"]
     w = summary["checks"][0]["worst_member"]
     monkeypatch.chdir(tmp_path)
-    code, _, err = cli(capsys, *shlex.split(w["command"])[1:])
+    code, _, err = run_cli(*shlex.split(w["command"])[1:])
     assert code == 0, err
     _assert_row_reproduced(rows[w["member"]], *_single_run_checks(tmp_path / "runs" / "mc-loop"))
 
@@ -501,17 +494,17 @@ def test_a_member_that_stops_fails_alone(stopping, full, chunk):
         assert np.isnan(kept[m, tick + 1:]).all() and kept.shape[-1] == len(r.t)
 
 
-def test_a_stopped_members_rerun_command_stops_the_same_way(capsys, monkeypatch, stopping, tmp_path):
+def test_a_stopped_members_rerun_command_stops_the_same_way(run_cli, monkeypatch, stopping, tmp_path):
     path, m, tick = stopping
-    code, text, err = cli(capsys, "run", path, "--ensemble", 40, "--keep", "none", "--backend", "interpreted",
-                          "--out", tmp_path / "ens")
+    code, text, err = run_cli("run", path, "--ensemble", 40, "--keep", "none", "--backend", "interpreted",
+                              "--out", tmp_path / "ens")
     assert code == 0, err
     s = json.loads((tmp_path / "ens" / "summary.json").read_text())["ensemble_summary"]
     (stopped,) = s["stopped_members"]
     assert stopped["member"] == m and f"member {m} stopped: {stopped['reason']}" in text
     assert f"rerun it alone: {stopped['command']}" in text
     monkeypatch.chdir(tmp_path)
-    code, _, err = cli(capsys, *shlex.split(stopped["command"])[1:])
+    code, _, err = run_cli(*shlex.split(stopped["command"])[1:])
     assert code == 2 and stopped["reason"].replace(f" (member {m})", "") in err
 
 
@@ -549,10 +542,10 @@ def test_kept_members_follow_an_explicit_member_list(small, full):
 
 
 # ---------------------------------------------------------------------- 9. the command line
-def test_run_ensemble_writes_members_and_the_ensemble_summary(capsys, small, full, tmp_path):
+def test_run_ensemble_writes_members_and_the_ensemble_summary(run_cli, small, full, tmp_path):
     out = tmp_path / "r"
-    code, text, err = cli(capsys, "run", small, "--ensemble", 50, "--keep", 4, "--backend", "interpreted", "--out",
-                          out)
+    code, text, err = run_cli("run", small, "--ensemble", 50, "--keep", 4, "--backend", "interpreted", "--out",
+                              out)
     assert code == 0, err
     r, outcomes = full(50)
     rows = read_csv(out / "members.csv")
@@ -593,14 +586,14 @@ def test_run_ensemble_writes_members_and_the_ensemble_summary(capsys, small, ful
     assert np.load(out / "signals.npz")["plant.y"].shape == (4, 800)
 
 
-def test_run_ensemble_of_the_grasp_reports_rates_and_metric_distributions(capsys, tmp_path):
+def test_run_ensemble_of_the_grasp_reports_rates_and_metric_distributions(run_cli, tmp_path):
     """The grasp's own columns (reports.grasp_summary), its boolean rates and numeric distributions; 4.5 s of the
     stable grasp (Phase 3 starts near 3.9 s), 2 members."""
     from reports.grasp_summary import columns, member_metrics
     path = ROOT / "diagrams" / "stable_grasp.yaml"
     out = tmp_path / "g"
-    code, text, err = cli(capsys, "run", path, "--ensemble", 2, "--seed", 2, "--duration", 4.5, "--keep", "none",
-                          "--backend", "interpreted", "--out", out)
+    code, text, err = run_cli("run", path, "--ensemble", 2, "--seed", 2, "--duration", 4.5, "--keep", "none",
+                              "--backend", "interpreted", "--out", out)
     assert code == 0, err
     r = sim.run(sim.load(path), ensemble=2, seed=2, duration=4.5, backend="interpreted")
     want = [columns(m) for m in member_metrics(r)]
@@ -624,9 +617,9 @@ def test_run_ensemble_of_the_grasp_reports_rates_and_metric_distributions(capsys
     assert "grasp success rate (object held)" in text
 
 
-def test_check_ensemble_json_gives_the_pass_rate_interval(capsys, small, full):
-    code, out, err = cli(capsys, "check", small, "--ensemble", 50, "--json", "--backend", "interpreted",
-                         "--memory", memory_for(small, 50, 27))
+def test_check_ensemble_json_gives_the_pass_rate_interval(run_cli, small, full):
+    code, out, err = run_cli("check", small, "--ensemble", 50, "--json", "--backend", "interpreted",
+                             "--memory", memory_for(small, 50, 27))
     obj = json.loads(out)
     _, outcomes = full(50)
     assert code == (0 if all(o.ok for o in outcomes) else 1)
@@ -637,11 +630,11 @@ def test_check_ensemble_json_gives_the_pass_rate_interval(capsys, small, full):
         assert c["pass_rate_ci95"] == pytest.approx(wilson_by_hand(k, 50), rel=1e-12)
 
 
-def test_log_every_decimates_the_kept_signals_not_the_checks(capsys, folder, small, full, tmp_path):
+def test_log_every_decimates_the_kept_signals_not_the_checks(run_cli, folder, small, full, tmp_path):
     r, outcomes = full(12)
     out = tmp_path / "k"
-    code, _, err = cli(capsys, "run", small, "--ensemble", 12, "--keep", "all", "--log-every", 7, "--backend",
-                       "interpreted", "--out", out)
+    code, _, err = run_cli("run", small, "--ensemble", 12, "--keep", "all", "--log-every", 7, "--backend",
+                           "interpreted", "--out", out)
     assert code == 0, err
     saved = np.load(out / "signals.npz")
     assert np.array_equal(saved["t"], r.t[::7]) and len(saved["t"]) == 115
@@ -659,17 +652,17 @@ def test_log_every_decimates_the_kept_signals_not_the_checks(capsys, folder, sma
     assert same([num(x["final.plant.y"]) for x in rows], r["plant.y"][:, -1])
     # the file's log_every: the same
     (folder / "every7.yaml").write_text(SMALL.replace("log: [", "log_every: 7\nlog: ["))
-    code, _, err = cli(capsys, "run", folder / "every7.yaml", "--ensemble", 12, "--keep", "all", "--backend",
-                       "interpreted", "--out", tmp_path / "f")
+    code, _, err = run_cli("run", folder / "every7.yaml", "--ensemble", 12, "--keep", "all", "--backend",
+                           "interpreted", "--out", tmp_path / "f")
     assert code == 0, err
     assert (tmp_path / "f" / "members.csv").read_text() == (out / "members.csv").read_text()
     assert np.array_equal(np.load(tmp_path / "f" / "signals.npz")["pid.u"], saved["pid.u"])
 
 
-def test_sweep_with_ensembles_reports_pass_rate_intervals(capsys, folder, tmp_path):
+def test_sweep_with_ensembles_reports_pass_rate_intervals(run_cli, folder, tmp_path):
     sweep = folder / "sweep.yaml"
     sweep.write_text("diagram: small.yaml\nseed: 2\nensemble: 20\ngrid:\n  params.kp: [3.5, 4.5]\n")
-    code, _, err = cli(capsys, "sweep", sweep, "--out", tmp_path / "s", "--backend", "interpreted")
+    code, _, err = run_cli("sweep", sweep, "--out", tmp_path / "s", "--backend", "interpreted")
     assert code == 0, err
     rows = read_csv(tmp_path / "s" / "results.csv")
     assert len(rows) == 2

@@ -18,12 +18,6 @@ PID_STEP = str(ROOT / "diagrams" / "pid_step.yaml")
 FIELDS = {"pid", "method", "type", "kp", "ki", "kd", "N", "pm_deg", "gm_db", "wc_rad_s", "ms", "step"}
 
 
-def run_cli(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
 @pytest.fixture(scope="module")
 def all_methods(tmp_path_factory):
     """One `--method all --out DIR --json` run shared by the tests below."""
@@ -36,8 +30,8 @@ def all_methods(tmp_path_factory):
     return code, json.loads(buf.getvalue()), out
 
 
-def test_json_has_the_documented_fields(capsys):
-    code, out, err = run_cli(capsys, "tune", PID_STEP, "--pid", "pid", "--json")
+def test_json_has_the_documented_fields(run_cli):
+    code, out, err = run_cli("tune", PID_STEP, "--pid", "pid", "--json")
     assert code == 0, err
     obj = json.loads(out)
     assert FIELDS <= set(obj)
@@ -101,11 +95,11 @@ def test_report_renders_in_headless_chromium(all_methods, tmp_path):
     assert f"images={n_images} broken=0" in dom
 
 
-def test_write_keeps_comments_and_puts_gains_in_params(tmp_path, capsys):
+def test_write_keeps_comments_and_puts_gains_in_params(tmp_path, run_cli):
     f = tmp_path / "pid_step.yaml"
     shutil.copy(PID_STEP, f)
     before = f.read_text()
-    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "margin", "--type", "PI",
+    code, out, err = run_cli("tune", str(f), "--pid", "pid", "--method", "margin", "--type", "PI",
                              "--write", "--force")
     assert code == 0, err
     after = f.read_text()
@@ -115,18 +109,18 @@ def test_write_keeps_comments_and_puts_gains_in_params(tmp_path, capsys):
     assert [a.split(":")[0].strip() for a, _ in changed] == ["kp", "ki", "kd"]
     assert len(before.splitlines()) == len(after.splitlines())
     d = sim.load(f)
-    obj = json.loads(run_cli(capsys, "tune", PID_STEP, "--pid", "pid", "--type", "PI", "--json")[1])
+    obj = json.loads(run_cli("tune", PID_STEP, "--pid", "pid", "--type", "PI", "--json")[1])
     blk = sim.linearize.find_block(d, "pid")
     assert blk.kp == pytest.approx(obj["kp"], rel=1e-5) and blk.ki == pytest.approx(obj["ki"], rel=1e-5)
     assert blk.kd == 0.0
 
 
-def test_write_literal_gains_and_refuse_expressions(tmp_path, capsys):
+def test_write_literal_gains_and_refuse_expressions(tmp_path, run_cli):
     text = Path(PID_STEP).read_text().replace(PARAM_LINES["kp"], "", 1)        # params.kp is no longer used
     text = text.replace("kp: $kp", "kp: 2.0").replace("blocks:", "blocks:   # literal gain")
     f = tmp_path / "lit.yaml"
     f.write_text(text)
-    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--write", "--force")
+    code, out, err = run_cli("tune", str(f), "--pid", "pid", "--write", "--force")
     assert code == 0, err
     after = f.read_text()
     assert "blocks.pid.kp" in out and "blocks:   # literal gain" in after
@@ -135,7 +129,7 @@ def test_write_literal_gains_and_refuse_expressions(tmp_path, capsys):
     assert len(text.splitlines()) == len(after.splitlines())
     g = tmp_path / "expr.yaml"
     g.write_text(Path(PID_STEP).read_text().replace("kp: $kp", "kp: '${2*kp}'"))
-    code, out, err = run_cli(capsys, "tune", str(g), "--pid", "pid", "--write", "--force")
+    code, out, err = run_cli("tune", str(g), "--pid", "pid", "--write", "--force")
     assert code == 2 and "expression" in err and len(err.strip().splitlines()) == 1
 
 
@@ -176,38 +170,38 @@ wires:
     (["--pid", "pid", "--model", "step", "--amplitude", "0"], "--amplitude must be a non-zero finite number"),
     (["--pid", "pid", "--model", "step", "--at", "12"], "--at 12: the step test's operating point must lie inside"),
 ])
-def test_bad_input_is_one_line_and_exit_2(capsys, argv, expect):
-    code, out, err = run_cli(capsys, "tune", PID_STEP, *argv)
+def test_bad_input_is_one_line_and_exit_2(run_cli, argv, expect):
+    code, out, err = run_cli("tune", PID_STEP, *argv)
     assert code == 2
     assert expect in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
-def test_loop_without_feedback_and_unstable_plant_are_exit_2(tmp_path, capsys):
+def test_loop_without_feedback_and_unstable_plant_are_exit_2(tmp_path, run_cli):
     f = tmp_path / "open.yaml"
     f.write_text(OPEN)
-    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid")
+    code, out, err = run_cli("tune", str(f), "--pid", "pid")
     assert code == 2 and "zero gain" in err and "--model step" in err and len(err.strip().splitlines()) == 1
     g = tmp_path / "unstable.yaml"
     g.write_text(UNSTABLE)
-    code, out, err = run_cli(capsys, "tune", str(g), "--pid", "pid", "--model", "step")
+    code, out, err = run_cli("tune", str(g), "--pid", "pid", "--model", "step")
     assert code == 2 and "unstable" in err and len(err.strip().splitlines()) == 1
 
 
-def test_unreachable_target_is_exit_1(capsys):
-    code, out, err = run_cli(capsys, "tune", PID_STEP, "--pid", "pid", "--type", "PI", "--pm", "89",
+def test_unreachable_target_is_exit_1(run_cli):
+    code, out, err = run_cli("tune", PID_STEP, "--pid", "pid", "--type", "PI", "--pm", "89",
                              "--ms", "1.01")
     assert code == 1
     assert "cannot meet PM 89 deg" in err and len(err.strip().splitlines()) == 1
 
 
-def test_identified_model_on_the_hand(capsys):
-    code, out, err = run_cli(capsys, "tune", str(ROOT / "diagrams" / "finger_bend.yaml"), "--pid", "pid1",
+def test_identified_model_on_the_hand(run_cli):
+    code, out, err = run_cli("tune", str(ROOT / "diagrams" / "finger_bend.yaml"), "--pid", "pid1",
                              "--model", "step", "--json")
     assert code == 0, err
     obj = json.loads(out)
     assert obj["type"] == "PI" and obj["pm_deg"] == pytest.approx(60.0, abs=0.5) and obj["ms"] <= 2.0
     # the hand's linearization at rest has zero gain: a clear message
-    code, out, err = run_cli(capsys, "tune", str(ROOT / "diagrams" / "finger_bend.yaml"), "--pid", "pid1")
+    code, out, err = run_cli("tune", str(ROOT / "diagrams" / "finger_bend.yaml"), "--pid", "pid1")
     assert code == 2 and "zero gain" in err
 
 
@@ -244,14 +238,14 @@ def _library_case(tmp_path, top=TOP):
     return tmp_path / "top.yaml", tmp_path / "lib" / "ctl.yaml"
 
 
-def test_write_follows_params_through_an_included_library(tmp_path, capsys):
+def test_write_follows_params_through_an_included_library(tmp_path, run_cli):
     """kp is the instance's $k -> params.k of the diagram; ki is the library's default (the instance does not set
     it) -> written in the library; kd = 0 stays untouched. Comments and every other line stay."""
     top, lib = _library_case(tmp_path)
-    code, out, err = run_cli(capsys, "tune", str(top), "--pid", "c.pid", "--method", "margin", "--json")
+    code, out, err = run_cli("tune", str(top), "--pid", "c.pid", "--method", "margin", "--json")
     assert code == 0, err
     obj = json.loads(out)                                           # the tuner's own design, before the write
-    code, out, err = run_cli(capsys, "tune", str(top), "--pid", "c.pid", "--method", "margin", "--write")
+    code, out, err = run_cli("tune", str(top), "--pid", "c.pid", "--method", "margin", "--write")
     assert code == 0, err
     new_top, new_lib = top.read_text(), lib.read_text()
     changed_top = [b for a, b in zip(TOP.splitlines(), new_top.splitlines()) if a != b]
@@ -266,23 +260,23 @@ def test_write_follows_params_through_an_included_library(tmp_path, capsys):
     assert obj["kp"] != pytest.approx(2.0, rel=1e-3) and obj["ki"] != pytest.approx(0.5, rel=1e-3)
 
 
-def test_write_refuses_an_expression_behind_a_parameter_with_its_location(tmp_path, capsys):
+def test_write_refuses_an_expression_behind_a_parameter_with_its_location(tmp_path, run_cli):
     top, lib = _library_case(tmp_path, TOP.replace("  k: 2.0", "  k: ${2*1.5}"))
     before = (top.read_text(), lib.read_text())
-    code, out, err = run_cli(capsys, "tune", str(top), "--pid", "c.pid", "--method", "margin", "--write")
+    code, out, err = run_cli("tune", str(top), "--pid", "c.pid", "--method", "margin", "--write")
     assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert f"{top}:6:3: params.k: --write: kp of c.pid is the expression '${{2*1.5}}'" in err
     assert (top.read_text(), lib.read_text()) == before               # nothing written
 
 
-def test_write_from_a_variant_goes_to_the_file_that_defines_the_value(tmp_path, capsys):
+def test_write_from_a_variant_goes_to_the_file_that_defines_the_value(tmp_path, run_cli):
     """A variant (extends: top.yaml) that sets only its duration: the gains live in the base's params and the
     library's default, so those are written and the variant itself stays as it was."""
     top, lib = _library_case(tmp_path)
     variant = tmp_path / "variant.yaml"
     variant.write_text("extends: top.yaml\nname: variant   # only the name differs\nduration: 5.0\n")
     before = variant.read_text()
-    code, out, err = run_cli(capsys, "tune", str(variant), "--pid", "c.pid", "--method", "margin", "--write")
+    code, out, err = run_cli("tune", str(variant), "--pid", "c.pid", "--method", "margin", "--write")
     assert code == 0, err
     assert variant.read_text() == before
     assert top.read_text() != TOP and lib.read_text() != LIB and f"params.k ({top})" in out
@@ -310,9 +304,9 @@ def _pid_step_copy(tmp_path, name, old=None, new=None, newline="\n", drop=()):
     return f
 
 
-def _tuned(capsys, f, *argv):
+def _tuned(run_cli, f, *argv):
     """(exit code, the tuner's own JSON design, stderr) of `tune f --pid pid ARGV --write --json`."""
-    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", *argv, "--write", "--force", "--json")
+    code, out, err = run_cli("tune", str(f), "--pid", "pid", *argv, "--write", "--force", "--json")
     return code, (json.loads(out.splitlines()[-1]) if code == 0 else None), err
 
 
@@ -321,30 +315,30 @@ def _gains(f):
     return blk.kp, blk.ki, blk.kd
 
 
-def test_write_refuses_two_gains_sharing_one_parameter_with_different_values(tmp_path, capsys):
+def test_write_refuses_two_gains_sharing_one_parameter_with_different_values(tmp_path, run_cli):
     """kp: $k, ki: $k on a PI: the tuned kp and ki differ, and one number cannot hold both. Refused with the
     place of params.k, both gains and their values named, the file untouched; the values are the ones the same
     design gives without --write."""
     f = _pid_step_copy(tmp_path, "shared.yaml", "kp: $kp, ki: $ki", "kp: $k, ki: $k", drop=("ki",))
     f.write_text(f.read_text().replace("  kp: 2.0\n", "  k: 2.0\n"))
     before = f.read_bytes()
-    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "imc", "--type", "PI", "--write", "--force")
+    code, out, err = run_cli("tune", str(f), "--pid", "pid", "--method", "imc", "--type", "PI", "--write", "--force")
     assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert f"{f}:9:3: params.k: --write: kp and ki of pid both come from params.k" in err
-    obj = json.loads(run_cli(capsys, "tune", str(f), "--pid", "pid", "--method", "imc", "--type", "PI",
+    obj = json.loads(run_cli("tune", str(f), "--pid", "pid", "--method", "imc", "--type", "PI",
                              "--json")[1])
     kp, ki = (float(f"{obj[k]:.6g}") for k in ("kp", "ki"))
     assert kp != ki and f"(kp = {kp:g}, ki = {ki:g}); give each gain its own parameter or number" in err
     assert f.read_bytes() == before
 
 
-def test_write_puts_equal_gains_into_the_one_parameter_they_share(tmp_path, capsys):
+def test_write_puts_equal_gains_into_the_one_parameter_they_share(tmp_path, run_cli):
     """ki: $z, kd: $z on a P design: both tuned values are 0, so params.z (0.5) becomes 0.0, written once; kp goes to
     params.kp as usual. Only those two lines of the file change."""
     f = _pid_step_copy(tmp_path, "zero.yaml", "ki: $ki, kd: $kd", "ki: $z, kd: $z")
     f.write_text(f.read_text().replace("  ki: 1.0\n  kd: 0.05\n", "  z: 0.5\n"))
     before = f.read_text().splitlines()
-    code, obj, err = _tuned(capsys, f, "--method", "margin", "--type", "P")
+    code, obj, err = _tuned(run_cli, f, "--method", "margin", "--type", "P")
     assert code == 0, err
     assert obj["ki"] == obj["kd"] == 0.0 and obj["kp"] > 0
     after = f.read_text().splitlines()
@@ -373,12 +367,12 @@ def test_write_gains_shared_by_two_gains_equal_to_the_written_precision(tmp_path
     assert _gains(f) == (1.23457, 1.23457, 0.05)
 
 
-def test_write_leaves_out_a_missing_gain_at_its_default_and_inserts_another(tmp_path, capsys):
+def test_write_leaves_out_a_missing_gain_at_its_default_and_inserts_another(tmp_path, run_cli):
     """kd not in the block: a PI's kd = 0 is the PID block's default, so only params.kp, ki change; a PID's kd is
     added to the block's flow mapping, or as a line of a block mapping, every comment kept."""
     f = _pid_step_copy(tmp_path, "pi.yaml", " kd: $kd,", "", drop=("kd",))
     before = f.read_text()
-    code, obj, err = _tuned(capsys, f, "--type", "PI")
+    code, obj, err = _tuned(run_cli, f, "--type", "PI")
     assert code == 0, err
     assert obj["kd"] == 0.0
     changed = [(a, b) for a, b in zip(before.splitlines(), f.read_text().splitlines()) if a != b]
@@ -387,7 +381,7 @@ def test_write_leaves_out_a_missing_gain_at_its_default_and_inserts_another(tmp_
 
     g = _pid_step_copy(tmp_path, "pid.yaml", " kd: $kd,", "", drop=("kd",))
     before = g.read_text().splitlines()
-    code, obj, err = _tuned(capsys, g, "--type", "PID")
+    code, obj, err = _tuned(run_cli, g, "--type", "PID")
     assert code == 0, err
     assert obj["kd"] > 0.0
     after = g.read_text().splitlines()
@@ -402,7 +396,7 @@ def test_write_leaves_out_a_missing_gain_at_its_default_and_inserts_another(tmp_
              "    ki: $ki\n    N: 100.0\n")
     h = _pid_step_copy(tmp_path, "block.yaml", PID_LINE + "\n", block, drop=("kd",))
     before = h.read_text()
-    code, obj, err = _tuned(capsys, h, "--type", "PID")
+    code, obj, err = _tuned(run_cli, h, "--type", "PID")
     assert code == 0, err
     after = h.read_text()
     assert "# the controller\n    kd: " in after and "    type: PID         # parallel form\n" in after
@@ -413,12 +407,12 @@ def test_write_leaves_out_a_missing_gain_at_its_default_and_inserts_another(tmp_
 MERGED = "x-pid: &pid {type: PID, kp: 2.0, ki: 1.0, kd: 0.05, N: 100.0, filter_method: forward_euler}\nblocks:\n"
 
 
-def test_write_refuses_a_gain_set_through_a_merge_key(tmp_path, capsys):
+def test_write_refuses_a_gain_set_through_a_merge_key(tmp_path, run_cli):
     f = _pid_step_copy(tmp_path, "merge.yaml", "blocks:\n", MERGED, drop=("kp", "ki", "kd"))
     f.write_text(f.read_text().replace(PID_LINE, "  pid:   {<<: *pid, integrator: forward_euler}"))
     before = f.read_bytes()
     line = 1 + f.read_text().splitlines().index("  pid:   {<<: *pid, integrator: forward_euler}")
-    code, out, err = run_cli(capsys, "tune", str(f), "--pid", "pid", "--write", "--force")
+    code, out, err = run_cli("tune", str(f), "--pid", "pid", "--write", "--force")
     assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert f"kp of pid is set through the merge key `<<: *pid` at {f}:{line}" in err
     assert "edit the anchor &pid" in err and "write kp in the block" in err
@@ -427,15 +421,15 @@ def test_write_refuses_a_gain_set_through_a_merge_key(tmp_path, capsys):
     g = _pid_step_copy(tmp_path, "merge_params.yaml", "blocks:\n", MERGED.replace("kp: 2.0, ki: 1.0, kd: 0.05",
                                                                                   "kp: $kp, ki: $ki, kd: $kd"))
     g.write_text(g.read_text().replace(PID_LINE, "  pid:   {<<: *pid, integrator: forward_euler}"))
-    code, obj, err = _tuned(capsys, g)
+    code, obj, err = _tuned(run_cli, g)
     assert code == 0, err
     assert _gains(g) == tuple(pytest.approx(obj[k], rel=1e-5) for k in ("kp", "ki", "kd"))
 
 
-def test_write_keeps_crlf_line_endings(tmp_path, capsys):
+def test_write_keeps_crlf_line_endings(tmp_path, run_cli):
     f = _pid_step_copy(tmp_path, "crlf.yaml", newline="\r\n")
     before = f.read_bytes()
-    code, obj, err = _tuned(capsys, f, "--type", "PID")
+    code, obj, err = _tuned(run_cli, f, "--type", "PID")
     assert code == 0, err
     after = f.read_bytes()
     assert after.count(b"\r\n") == after.count(b"\n") == before.count(b"\r\n")
