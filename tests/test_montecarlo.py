@@ -373,7 +373,7 @@ def test_keep_all_refusal_suggests_a_keep_that_fits(run_cli, small, tmp_path):
     code, _, err = run_cli("run", small, "--ensemble", 200, "--keep", "all", "--memory", "1MiB", "--out",
                            tmp_path / "x", "--backend", "interpreted")
     assert code == 2
-    fit = int(err.split("(--keep ")[1].split(")")[0])
+    fit = int(err.split("Keep at most ")[1].split(" ")[0])
     # (1 MiB - one chunk of 1.5 x 25,600 bytes) / 25,600 bytes per kept member = 39.46
     assert fit == 39
     plan = plan_ensemble(sim.load(small), list(range(200)), 0.8, memory="1MiB", keep=fit)
@@ -384,7 +384,7 @@ def test_keep_all_refusal_suggests_a_memory_that_fits(run_cli, small, tmp_path):
     code, _, err = run_cli("run", small, "--ensemble", 40, "--keep", "all", "--memory", "1MiB", "--out",
                            tmp_path / "x", "--backend", "interpreted")
     assert code == 2
-    suggested = err.split("raise --memory to ")[1].split(",")[0].replace(" ", "")
+    suggested = err.split("raise the memory budget to ")[1].split(",")[0].replace(" ", "")
     plan_ensemble(sim.load(small), list(range(40)), 0.8, memory=suggested, keep="all")     # accepted
 
 
