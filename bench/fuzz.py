@@ -1,21 +1,33 @@
 """Fuzz run of the loader: many generated diagram files, hostile and broken; each must load or give one UserError.
 
-    python bench/fuzz.py [--files 10000] [--seed 0] [--limit-s 5] [--skip-big]
+    python bench/fuzz.py [--files 10000] [--seed 0] [--limit-s 5] [--skip-big] [--families a,b,...]
 
-Files come from four families, in turn (seeded, so the same command makes the same files):
+Files come from seven families, in turn (seeded, so the same command makes the same files):
 
 - ``hostile``: the resource bombs and malformed files of tests/test_loader_fuzz.py (power towers, huge integers,
   deep nesting, alias and reference bombs, subsystem bombs, unknown tags, merge keys, bad offsets and
   durations ...) with random sizes, in the file or through ``--set``;
-- ``mutated``: the shipped diagrams with random edits (characters deleted, inserted or swapped, lines duplicated
-  or dropped, values replaced by odd tokens);
+- ``mutated``: the shipped diagrams with random text edits (characters deleted, inserted or swapped, lines
+  duplicated or dropped, values replaced by odd tokens);
+- ``structural``: the shipped diagrams' data with structural edits (keys deleted, renamed or moved, blocks renamed,
+  duplicated or retyped, wires dropped, reversed or rerouted, nodes swapped for other nodes or odd values;
+  ``test_loader_fuzz.structural_mutation``);
+- ``strings``: the shipped diagrams with hostile strings (control characters, NUL, paths, YAML syntax, format
+  strings, odd Unicode, references) as values and keys (``test_loader_fuzz.hostile_string_mutation``);
+- ``composed``: value mutations where composition reaches them: inside the base the variants extend
+  (stable_grasp.yaml under grasp_*.yaml), inside the library's subsystem definitions (lib/grasp.yaml, written
+  into a copy of diagrams/), in a variant's own edits, and through ``--set subsystems.NAME.blocks...``
+  (``test_loader_fuzz.composed_mutation``);
 - ``structured``: random mappings of the format's keys with random values;
 - ``valid``: small random wirings of library blocks, which must load and then run (1 to 20 ticks).
 
-For each file: no exception other than ``sim.errors.UserError`` (and its message is one line), no file over
-``--limit-s`` seconds (a timer interrupts it), and the process's peak memory stays under 1 GiB. Then, unless
-``--skip-big``, a 100,000-block generated diagram is validated and run in a child process (its own peak memory).
-Prints the figures, and exits 1 if a criterion is missed.
+For each file: no exception other than ``sim.errors.UserError`` (and its message is one line, with no control
+character), no warning reaching the user (a library's RuntimeWarning, a LinAlgWarning ...), no file over
+``--limit-s`` seconds (a timer interrupts it), and the process's peak memory stays under 1 GiB. Errors a block
+raised on a value its own checks missed, which the loader turns into a located line ("X raised OverflowError on
+these parameters"), are listed as findings too. Then, unless ``--skip-big``, a 100,000-block generated diagram
+is validated and run in a child process (its own peak memory). Prints the figures and every kind of finding
+(first file, count), and exits 1 if a criterion is missed.
 """
 
 from __future__ import annotations
@@ -23,11 +35,15 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import re
 import resource
 import signal
 import subprocess
 import sys
+import tempfile
 import time
+import traceback
+import warnings
 from collections import Counter
 from pathlib import Path
 
@@ -147,24 +163,78 @@ def _alarm(signum, frame):
     raise Timeout()
 
 
-def one(text: str, overrides, limit_s: float) -> tuple[str, float]:
-    """(outcome, seconds): 'ok', 'error' (a one-line UserError), or a failure description."""
+def structural(rng: random.Random, data: dict):
+    return gen.dump(gen.structural_mutation(rng, rng.choice(data))), None
+
+
+def strings(rng: random.Random, data: dict):
+    return gen.dump(gen.hostile_string_mutation(rng, rng.choice(data))), None
+
+
+class Composed:
+    """``composed`` files: a mutated copy of one file of diagrams/ (in a temporary folder), loaded through another."""
+
+    def __init__(self):
+        self.folder = gen.copy_of_diagrams(Path(tempfile.mkdtemp(prefix="graspsim-fuzz-")))
+
+    def __call__(self, rng: random.Random):
+        target, load_name, data, overrides = gen.composed_mutation(rng)
+        path = self.folder / target
+        text = gen.dump(data) if data is not None else None
+        return (path, text, self.folder / load_name), overrides
+
+
+_RAISED = re.compile(r"\braised (\w+)")
+
+
+def one(item, overrides, limit_s: float) -> tuple[str, float]:
+    """(outcome, seconds): 'ok', 'error' (a one-line UserError), 'raised X' (a one-line UserError the loader made
+    of a block's exception), or a failure description. ``item``: diagram text, or (file to write, its text, file to
+    load) for a ``composed`` case."""
     signal.signal(signal.SIGALRM, _alarm)
     signal.setitimer(signal.ITIMER_REAL, limit_s)
     t0 = time.perf_counter()
+    restore = None
     try:
-        d = loads(text, overrides, name="f.yaml")
-        sim.run(d, duration=min(d.duration, 20 * d.dt))     # a few ticks: the run must start cleanly
-        outcome = "ok"
-    except Timeout:
-        outcome = f"over {limit_s} s"
-    except UserError as e:
-        outcome = "error" if "\n" not in str(e) and str(e) else f"bad message {str(e)[:200]!r}"
-    except Exception as e:        # what the fuzz run looks for
-        outcome = f"uncaught {type(e).__name__}: {str(e)[:200]}"
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                if isinstance(item, tuple):
+                    path, text, load_path = item
+                    if text is not None:
+                        restore = (path, path.read_text())
+                        path.write_text(text)
+                    d = sim.load(load_path, overrides=overrides)
+                else:
+                    d = loads(item, overrides, name="f.yaml", base_dir=ROOT / "diagrams")
+                sim.run(d, duration=min(d.duration, 20 * d.dt))     # a few ticks: the run must start cleanly
+                outcome = "ok"
+            except Timeout:
+                outcome = f"over {limit_s} s"
+            except UserError as e:
+                msg = str(e)
+                bad = not msg or any(c in msg for c in "\n\r\x00")
+                raised = _RAISED.search(msg)
+                outcome = f"bad message {msg[:200]!r}" if bad else \
+                    f"converted: {raised.group(1)}: {_kind(msg)}" if raised else "error"
+            except Exception as e:        # what the fuzz run looks for
+                tb = traceback.extract_tb(e.__traceback__)[-1]
+                outcome = f"uncaught {type(e).__name__} at {Path(tb.filename).name}:{tb.lineno}: {str(e)[:160]}"
+        if outcome in ("ok", "error") or outcome.startswith("converted"):
+            for w in caught:
+                outcome = f"warning {w.category.__name__} at {Path(w.filename).name}:{w.lineno}: {str(w.message)[:120]}"
+                break
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
+        if restore is not None:
+            restore[0].write_text(restore[1])
     return outcome, time.perf_counter() - t0
+
+
+def _kind(msg: str) -> str:
+    """A message without its location and numbers, to group findings of one kind."""
+    msg = re.sub(r"^\S+:\d+:\d+: \S+: |^--set \S+: ", "", msg)
+    return re.sub(r"-?\d[\d.e+-]*", "N", msg)[:140]
 
 
 def big_diagram() -> str:
@@ -187,36 +257,56 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--limit-s", type=float, default=5.0)
     ap.add_argument("--skip-big", action="store_true")
+    ap.add_argument("--families", default="hostile,mutated,structural,strings,composed,structured,valid",
+                    help="comma-separated families to draw from, in turn")
     args = ap.parse_args()
     rng = random.Random(args.seed)
     texts = shipped()
-    families = [("hostile", hostile), ("mutated", lambda r: mutated(r, texts)), ("structured", structured),
-                ("valid", valid)]
+    data = [gen.shipped_data(name) for name in gen.SHIPPED]
+    makers = {"hostile": hostile, "mutated": lambda r: mutated(r, texts), "structural": lambda r: structural(r, data),
+              "strings": lambda r: strings(r, data), "structured": structured, "valid": valid}
+    wanted = [f.strip() for f in args.families.split(",") if f.strip()]
+    unknown = [f for f in wanted if f not in makers and f != "composed"]
+    if unknown or not wanted:
+        known = ", ".join(list(makers) + ["composed"])
+        ap.error(f"unknown family {unknown[0] if unknown else ''!r} (families: {known})")
+    if "composed" in wanted:
+        makers["composed"] = Composed()
+    families = [(name, makers[name]) for name in wanted]
     outcomes: dict[str, Counter] = {name: Counter() for name, _ in families}
-    failures, slowest, total = [], (0.0, ""), 0.0
+    findings: dict[str, list] = {}          # kind -> [count, first file, family, text, overrides]
+    failures, slowest, total = 0, (0.0, ""), 0.0
     for text, _ in (valid(random.Random(i)) for i in range(40)):   # imports (python-control, scipy) are not
         one(text, None, 120.0)                                        # part of the first files' times
     t_start = time.perf_counter()
     for i in range(args.files):
         name, make = families[i % len(families)]
-        text, overrides = make(rng)
-        outcome, seconds = one(text, overrides, args.limit_s)
+        item, overrides = make(rng)
+        outcome, seconds = one(item, overrides, args.limit_s)
         total += seconds
-        outcomes[name]["ok" if outcome == "ok" else "error" if outcome == "error" else "FAIL"] += 1
+        failed = outcome not in ("ok", "error") and not outcome.startswith("converted")
+        outcomes[name]["ok" if outcome == "ok" else "error" if outcome == "error" else
+                       "converted" if not failed else "FAIL"] += 1
         if outcome not in ("ok", "error"):
-            failures.append((i, name, outcome, text[:300], overrides))
+            failures += failed
+            text = item if isinstance(item, str) else f"{item[0].name} -> {item[2].name}: {(item[1] or '')[:120]}"
+            entry = findings.setdefault(outcome, [0, i, name, text, overrides])
+            entry[0] += 1
         if seconds > slowest[0]:
             slowest = (seconds, f"file {i} ({name})")
     peak_gib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     print(f"fuzz: {args.files:,} files (seed {args.seed}) in {time.perf_counter() - t_start:.1f} s")
-    print(f"{'family':<12}{'files':>8}{'loaded+ran':>12}{'UserError':>11}{'failed':>8}")
+    print(f"{'family':<12}{'files':>8}{'loaded+ran':>12}{'UserError':>11}{'converted':>11}{'failed':>8}")
     for name, c in outcomes.items():
-        print(f"{name:<12}{sum(c.values()):>8}{c['ok']:>12}{c['error']:>11}{c['FAIL']:>8}")
+        print(f"{name:<12}{sum(c.values()):>8}{c['ok']:>12}{c['error']:>11}{c['converted']:>11}{c['FAIL']:>8}")
     print(f"slowest file: {slowest[0]:.2f} s ({slowest[1]}); mean {1e3 * total / max(args.files, 1):.1f} ms; "
           f"limit {args.limit_s} s")
     print(f"peak memory of the fuzz process: {peak_gib:.2f} GiB (limit 1 GiB)")
-    for i, name, outcome, text, overrides in failures[:10]:
-        print(f"  FAILED file {i} ({name}): {outcome}\n    {text[:200]!r} {overrides or ''}")
+    if findings:
+        print(f"findings ({len(findings)} kinds; 'converted': a block's exception the loader located, one line, "
+              f"but a check the block lacks):")
+    for kind, (count, i, name, text, overrides) in sorted(findings.items(), key=lambda kv: -kv[1][0]):
+        print(f"  {count:>5} x {kind}\n        first: file {i} ({name}) {text[:200]!r} {overrides or ''}")
     ok = not failures and slowest[0] <= args.limit_s and peak_gib < 1.0
     if not args.skip_big:
         print("big diagram: " + big_diagram())

@@ -13,13 +13,28 @@ result.
 """
 
 import math
+import warnings
 from collections import namedtuple
+from contextlib import contextmanager
 
 import numpy as np
 
 from sim.block import Block, Port, check_choice, check_finite, check_int, check_vector, kernel_function
 
 __all__ = ["Gain", "Sum", "UnitDelay", "ZeroOrderHold", "LTI"]
+
+
+#: the most data inputs a block with a variable number of them takes (Sum here, PhaseSelect in blocks.grasp):
+#: a count from a file (``signs: 1e8``) is refused before its ports are made, not after memory runs out
+MAX_INPUTS = 10_000
+
+
+def check_n_inputs(block, pname: str, n) -> int:
+    """A count of inputs: an integer in 1 .. MAX_INPUTS."""
+    count = check_int(block, pname, n, minimum=1)
+    if count > MAX_INPUTS:
+        raise block.error(f"{pname} must be at most {MAX_INPUTS:,} inputs, got {n!r:.40}")
+    return count
 
 
 # ---------------------------------------------------------------------- Gain
@@ -106,9 +121,10 @@ class Sum(Block):
 
     def __init__(self, signs: str | int = "++"):
         if isinstance(signs, (int, np.integer)) and not isinstance(signs, bool):
-            signs = "+" * check_int(self, "signs", signs, minimum=1)
+            signs = "+" * check_n_inputs(self, "signs", signs)
         if not isinstance(signs, str) or not signs or set(signs) - {"+", "-"}:
-            raise self.error(f"signs must be a non-empty string of '+' and '-' (one per input), got {signs!r}")
+            raise self.error(f"signs must be a non-empty string of '+' and '-' (one per input), got {signs!r:.80}")
+        check_n_inputs(self, "signs", len(signs))
         self.signs = signs
         names = [f"u{i + 1}" for i in range(len(signs))]
         self.inputs = {nm: Port() for nm in names}
@@ -374,6 +390,27 @@ def _lti_table(A, B, C, D) -> LTIParams:
                      var=np.array(var, dtype=np.int64), coef=np.array(coef, dtype=np.float64))
 
 
+@contextmanager
+def _checked_numerics(block, what: str):
+    """Run a conversion or a discretization whose results are checked for finiteness afterwards, without its
+    numerical warnings reaching the terminal: overflow and invalid-value warnings (numpy's and scipy's) give
+    non-finite matrices, refused by that check with the parameter named; scipy's BadCoefficients (a numerator
+    near zero after normalizing, as with a gain of 1e-15) is spurious here, the realization stays exact; an
+    ill-conditioned solve (LinAlgWarning) would give meaningless matrices, so it is refused as a ParameterError.
+    Any other warning is passed on."""
+    from scipy.linalg import LinAlgWarning
+    from scipy.signal import BadCoefficients
+    with warnings.catch_warnings(record=True) as caught, np.errstate(all="ignore"):
+        warnings.simplefilter("always")
+        yield
+    for w in caught:
+        if issubclass(w.category, LinAlgWarning):
+            raise block.error(f"sys: {what} is ill-conditioned ({w.message}); the result would be meaningless "
+                              f"(rescale the system's coefficients)")
+        if not issubclass(w.category, (RuntimeWarning, BadCoefficients)):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+
 #: discretizations shared by every LTI block (key: :meth:`LTI._discretization_key`): a sweep reloads its diagram
 #: per point, and discretizing the same system again costs ~10 ms each time
 _DISCRETIZED: dict = {}
@@ -421,7 +458,8 @@ class LTI(Block):
         if sys is None:
             raise self.error("sys is required: {tf: [num, den]}, {ss: [A, B, C, D]} or {zpk: [zeros, poles, gain]}")
         self.method = check_choice(self, "method", method, _METHODS)
-        self.sys, self.sys_dt = self._parse(sys)          # a control.StateSpace; dt: 0, a float or True
+        with _checked_numerics(self, "converting the system to state space"):
+            self.sys, self.sys_dt = self._parse(sys)      # a control.StateSpace; dt: 0, a float or True
         A, B, C, D = (np.asarray(M, dtype=float) for M in (self.sys.A, self.sys.B, self.sys.C, self.sys.D))
         for nm, M in zip("ABCD", (A, B, C, D)):
             if not np.all(np.isfinite(M)):
@@ -433,9 +471,10 @@ class LTI(Block):
             # these methods give Dd != 0 whenever the transfer function is not identically zero, i.e. whenever
             # a Markov parameter C A^k B (k < order) is non-zero
             M = B
-            for _ in range(self.order):
-                feed = feed or bool(np.any(C @ M != 0.0))
-                M = A @ M
+            with np.errstate(all="ignore"):     # a product beyond floats is inf or NaN, != 0: feedthrough kept
+                for _ in range(self.order):
+                    feed = feed or bool(np.any(C @ M != 0.0))
+                    M = A @ M
         self.feedthrough = feed
         ishape = () if self.n_inputs == 1 else (self.n_inputs,)
         oshape = () if self.n_outputs == 1 else (self.n_outputs,)
@@ -598,7 +637,8 @@ class LTI(Block):
         import control
         if self.sys_dt == 0:
             method = "bilinear" if self.method == "tustin" else self.method
-            sysd = control.sample_system(self.sys, dt, method=method)
+            with _checked_numerics(self, f"discretizing with {self.method!r} at dt = {dt} s"):
+                sysd = control.sample_system(self.sys, dt, method=method)
         else:
             if self.sys_dt is not True and not math.isclose(self.sys_dt, dt, rel_tol=1e-9, abs_tol=0.0):
                 where = f" {self.name}" if self.name else ""

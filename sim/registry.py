@@ -64,10 +64,15 @@ def register(cls: type) -> type:
 
 
 def lookup(type_name: str) -> type:
-    """The class for ``type_name``, or a UserError suggesting the nearest known name."""
+    """The class for ``type_name``, or a UserError suggesting the nearest known name: the same name in other
+    letter case first (``pid`` -> ``PID``), else the closest spelling (in any case). Names are case-sensitive."""
     types = block_types()
     if type_name in types:
         return types[type_name]
-    near = difflib.get_close_matches(type_name, list(types), n=1)
+    by_fold = {t.casefold(): t for t in sorted(types)}
+    fold = str(type_name).casefold()
+    near = [by_fold[fold]] if fold in by_fold else \
+        difflib.get_close_matches(type_name, list(types), n=1) or \
+        [by_fold[m] for m in difflib.get_close_matches(fold, list(by_fold), n=1)]
     hint = f"; did you mean {near[0]}?" if near else f" (known: {', '.join(sorted(types))})"
     raise UserError(f"unknown block type {type_name!r}{hint}")

@@ -319,3 +319,248 @@ def test_closing_a_3000_block_chain_is_an_algebraic_loop_in_one_line():
     with pytest.raises(UserError, match=r"algebraic loop: .* \(\d+ more ports\) \.\.\.") as e:
         loads(feedthrough_chain(10, 30, closed=True), name="f.yaml")
     assert "\n" not in str(e.value) and len(str(e.value)) < 1000
+
+
+# ---------------------------------------------------------------------- real diagrams, mutated
+# Generators shared with bench/fuzz.py: each takes a random.Random and returns what to load. They start from the
+# shipped diagrams (diagrams/*.yaml), so the mutations reach the paths real files take: subsystems from
+# lib/grasp.yaml, variants through extends:, model files, checks and plot.
+import copy
+import random
+import shutil
+import warnings
+from pathlib import Path
+
+DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
+
+#: values that replace a scalar: out-of-range numbers, other types, references, text
+ODD_VALUES = [1e308, -1e308, 1e-308, -1e-308, 0, 0.0, -1, 1e18, 2**62, float("nan"), float("inf"), float("-inf"),
+              True, None, "", "x", "$", "${", "$nope", "${1/0}", "${1e308*10}", [], [1.0], [[1.0]], {}, {"a": 1}]
+#: strings that replace a string or a key: control characters, escapes, paths, YAML syntax, format strings,
+#: Unicode that renders oddly, references
+HOSTILE_STRINGS = ["\x00", "a\x00b", "\n", "a\nb", "\r\n", "\t", "\x1b[31mred\x1b[0m", "\x7f", "\x85", "\u2028",
+                   "\u202eevil", "e\u0301", "\U0001d518", "\ufeff", " ", "", ".", "..", "/", "../../../../etc/passwd",
+                   "/dev/null", "models/finger1.npz", "nope.npz", "C:\\x\\y", "{0}", "%s%n", "{}", "[]", "- a",
+                   "a: b", "#", "&a", "*a", "!!python/object:os.system", "<<", "$", "$$", "${", "${}", "$kp",
+                   "${__import__('os')}", "${kp.real}", "-> ->", "a.b.c.d", "*", "?", "[a-", "x" * 5000,
+                   "blocks", "type", "__class__", "NaN", "1e999", "-0", "true", "null", "~"]
+#: the shipped diagrams that the generators start from, and the variants among them (files with extends:)
+SHIPPED = ["pid_step.yaml", "finger_bend.yaml", "finger_touch.yaml", "force_touch.yaml", "squeeze_lift.yaml",
+           "stable_grasp.yaml"]
+VARIANTS = ["grasp_push.yaml", "grasp_prelock.yaml", "grasp_postlock.yaml", "grasp_mixed.yaml"]
+
+
+def shipped_data(name: str) -> dict:
+    return read_yaml(DIAGRAMS / name).data
+
+
+def _nodes(data, path=()):
+    """(key path, value) of every node below ``data`` (iteratively: no recursion on a deep value)."""
+    out, todo = [], [(path, data)]
+    while todo:
+        p, v = todo.pop()
+        out.append((p, v))
+        if isinstance(v, dict):
+            todo.extend((p + (k,), x) for k, x in v.items())
+        elif isinstance(v, list):
+            todo.extend((p + (i,), x) for i, x in enumerate(v))
+    return out
+
+
+def _get(data, path):
+    for k in path:
+        data = data[k]
+    return data
+
+
+def _set(data, path, value):
+    _get(data, path[:-1])[path[-1]] = value
+
+
+def structural_mutation(rng: random.Random, data: dict) -> dict:
+    """``data`` (a diagram's data) with 1 to 4 structural edits: a key deleted, renamed or moved, a block renamed,
+    duplicated or given another type, wires dropped, duplicated or rerouted, a node replaced by another node of the
+    file, wrapped in a list, or by an odd value."""
+    from sim import registry
+    data = copy.deepcopy(data)
+    types = sorted(registry.block_types())
+    for _ in range(rng.randint(1, 4)):
+        nodes = _nodes(data)
+        path, value = rng.choice(nodes[1:]) if len(nodes) > 1 else ((), data)
+        op = rng.randrange(10)
+        blocks = data.get("blocks") if isinstance(data.get("blocks"), dict) else None
+        wires = data.get("wires") if isinstance(data.get("wires"), list) else None
+        if op == 0 and path:                                     # delete a key or a list item
+            del _get(data, path[:-1])[path[-1]]
+        elif op == 1 and path and isinstance(_get(data, path[:-1]), dict):     # rename a key
+            parent = _get(data, path[:-1])
+            parent[rng.choice([str(path[-1]) + "x", str(path[-1]).upper(), "", "1", "x-" + str(path[-1])])] = \
+                parent.pop(path[-1])
+        elif op == 2 and blocks:                                 # rename, duplicate or retype a block
+            name = rng.choice(list(blocks))
+            what = rng.randrange(3)
+            if what == 0:
+                blocks[name + "2"] = blocks.pop(name)
+            elif what == 1:
+                blocks[name + "_copy"] = copy.deepcopy(blocks[name])
+            elif isinstance(blocks[name], dict):
+                blocks[name]["type"] = rng.choice(types + ["fingertip_controller", "angle_controller", {}, [],
+                                                           None, 1, "$type"])
+        elif op == 3 and wires:                                  # drop, duplicate, reverse or reroute wires
+            i = rng.randrange(len(wires))
+            what = rng.randrange(4)
+            if what == 0:
+                wires.pop(i)
+            elif what == 1:
+                wires.append(wires[i])
+            elif what == 2 and isinstance(wires[i], str) and "->" in wires[i]:
+                a, _, b = wires[i].partition("->")
+                wires[i] = f"{b.strip()} -> {a.strip()}"
+            else:
+                ends = [w.partition("->")[2].strip() for w in wires if isinstance(w, str)]
+                wires[i] = f"{rng.choice(ends or ['x.y'])} -> {rng.choice(ends or ['x.u'])}"
+        elif op == 4 and path:                                   # replace by another node of the file
+            other = rng.choice(nodes)[1]
+            _set(data, path, copy.deepcopy(other) if other is not data else {})
+        elif op == 5 and path:                                   # wrap in a list or a mapping
+            _set(data, path, [value] if rng.random() < 0.5 else {"value": value})
+        elif op == 6 and isinstance(value, dict):               # an unknown key
+            value[rng.choice(["kpp", "tpye", "period", "offset", "params", "blocks", "x-a", "0"])] = \
+                rng.choice(ODD_VALUES)
+        elif op == 7 and blocks and len(blocks) > 1:            # move a parameter to another block
+            a, b = rng.sample(list(blocks), 2)
+            if isinstance(blocks[a], dict) and isinstance(blocks[b], dict):
+                keys = [k for k in blocks[a] if k != "type"]
+                if keys:
+                    k = rng.choice(keys)
+                    blocks[b][k] = blocks[a].pop(k)
+        elif op == 8:                                            # a top-level section removed or emptied
+            key = rng.choice(["params", "wires", "log", "checks", "plot", "include", "subsystems", "blocks", "dt"])
+            if key in data:
+                data[key] = rng.choice([None, {}, []]) if rng.random() < 0.5 else data.pop(key) and None
+                if data.get(key) is None:
+                    data.pop(key, None)
+        elif path:                                               # an odd value
+            _set(data, path, copy.deepcopy(rng.choice(ODD_VALUES)))
+    return data
+
+
+def hostile_string_mutation(rng: random.Random, data: dict) -> dict:
+    """``data`` with 1 to 3 strings, keys or numbers replaced by hostile strings (:data:`HOSTILE_STRINGS`)."""
+    data = copy.deepcopy(data)
+    for _ in range(rng.randint(1, 3)):
+        nodes = [(p, v) for p, v in _nodes(data) if p]
+        strings = [(p, v) for p, v in nodes if isinstance(v, str)]
+        path, _ = rng.choice(strings if strings and rng.random() < 0.7 else nodes)
+        s = rng.choice(HOSTILE_STRINGS)
+        if rng.random() < 0.3 and isinstance(_get(data, path[:-1]), dict):       # as a key
+            parent = _get(data, path[:-1])
+            parent[s] = parent.pop(path[-1])
+        else:
+            old = _get(data, path)
+            _set(data, path, (old[:rng.randint(0, len(old))] + s if rng.random() < 0.5 else s)
+                 if isinstance(old, str) else s)
+    return data
+
+
+def dump(data) -> str:
+    return yaml.safe_dump(data, allow_unicode=True, sort_keys=False, width=10**6)
+
+
+def copy_of_diagrams(folder: Path) -> Path:
+    """The shipped diagrams, their library and models copied into ``folder`` (mutated there, never in place)."""
+    target = folder / "diagrams"
+    if not target.exists():
+        shutil.copytree(DIAGRAMS, target)
+    return target
+
+
+def composed_mutation(rng: random.Random) -> tuple[str, str, object, list | None]:
+    """A value mutation where composition reaches it: (file to change, file to load, the mutated data of the
+    first, --set overrides). Inside the base a variant extends (stable_grasp.yaml under grasp_*.yaml), inside
+    the library's subsystem definitions (lib/grasp.yaml), inside a variant's own edits, or through
+    ``--set subsystems.NAME.blocks...`` into an included definition."""
+    kind = rng.randrange(4)
+    variant = rng.choice(VARIANTS)
+    if kind == 0:
+        target, load_name = "stable_grasp.yaml", variant
+    elif kind == 1:
+        target, load_name = "lib/grasp.yaml", rng.choice(VARIANTS + ["stable_grasp.yaml", "squeeze_lift.yaml"])
+    else:
+        target, load_name = variant, variant
+    data = shipped_data(target)
+    if kind == 3:                                # --set into a library definition, the files left as they are
+        lib = shipped_data("lib/grasp.yaml")["subsystems"]
+        name = rng.choice(list(lib))
+        leaves = [p for p, v in _nodes(lib[name]["blocks"]) if p and not isinstance(v, (dict, list))]
+        path = rng.choice(leaves)
+        value = rng.choice([v for v in ODD_VALUES if not isinstance(v, (dict, list))] + ["1e308", "[1, 2]"])
+        text = "null" if value is None else str(value).lower() if isinstance(value, bool) else \
+            (".nan" if value != value else ".inf" if value == float("inf") else "-.inf" if value == float("-inf")
+             else repr(value) if isinstance(value, str) else str(value))
+        key = ".".join(["subsystems", name, "blocks"] + [str(p) for p in path])
+        return target, load_name, None, [f"{key}={text}"]
+    leaves = [(p, v) for p, v in _nodes(data) if p and p[0] in ("params", "blocks", "subsystems") and
+              not isinstance(v, (dict, list))]
+    for _ in range(rng.randint(1, 2)):
+        path, _ = rng.choice(leaves)
+        _set(data, path, copy.deepcopy(rng.choice(ODD_VALUES + HOSTILE_STRINGS[:12])))
+    return target, load_name, data, None
+
+
+def run_briefly(d):
+    """A few ticks: the run must start cleanly."""
+    return sim.run(d, duration=min(d.duration, 20 * d.dt))
+
+
+def loads_and_runs_or_one_located_line(text: str, overrides=None, base_dir=DIAGRAMS, name="f.yaml",
+                                       load=None) -> str:
+    """'ok', or 'error' for one UserError in one non-empty line; anything else raises. No warning may reach the
+    user either: every warning during the load and the short run fails."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            d = load() if load is not None else loads(text, overrides, name=name, base_dir=base_dir)
+            run_briefly(d)
+            outcome = "ok"
+        except UserError as e:
+            msg = str(e)
+            assert msg and "\n" not in msg and "\r" not in msg and "\x00" not in msg, repr(msg)
+            outcome = "error"
+    assert not caught, [f"{w.category.__name__}: {w.message} ({w.filename}:{w.lineno})" for w in caught]
+    return outcome
+
+
+@settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(SHIPPED), st.integers(0, 2**32 - 1))
+def test_structural_mutations_of_real_diagrams_load_and_run_or_give_one_line(name, seed):
+    data = structural_mutation(random.Random(seed), shipped_data(name))
+    loads_and_runs_or_one_located_line(dump(data))
+
+
+@settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(SHIPPED), st.integers(0, 2**32 - 1))
+def test_hostile_strings_in_real_diagrams_give_one_line(name, seed):
+    data = hostile_string_mutation(random.Random(seed), shipped_data(name))
+    loads_and_runs_or_one_located_line(dump(data))
+
+
+@pytest.fixture(scope="module")
+def diagrams_copy(tmp_path_factory):
+    return copy_of_diagrams(tmp_path_factory.mktemp("fuzz"))
+
+
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**32 - 1))
+def test_value_mutations_inside_extends_include_and_subsystems_give_one_line(diagrams_copy, seed):
+    target, load_name, data, overrides = composed_mutation(random.Random(seed))
+    path = diagrams_copy / target
+    original = path.read_text()
+    try:
+        if data is not None:
+            path.write_text(dump(data))
+        loads_and_runs_or_one_located_line("", load=lambda: sim.load(diagrams_copy / load_name,
+                                                                     overrides=overrides))
+    finally:
+        path.write_text(original)

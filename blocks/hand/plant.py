@@ -125,6 +125,27 @@ def _constants(p: HandParams, dt: float) -> dict:
     return c
 
 
+#: physics constants that are infinite by design (no terminal speed without back-EMF or friction)
+_MAY_BE_INFINITE = ("VTERM", "WTERM")
+
+
+def _extreme(p: HandParams) -> str:
+    """``key.path = value`` of the parameter farthest from 1 in magnitude (the one a configuration that the physics
+    cannot compute has gone wrong in: a radius of 1e308 mm, a mass of 1e-308 kg)."""
+    best, todo = ("the parameters", 0.0), [("", p.model_dump())]
+    while todo:
+        prefix, v = todo.pop()
+        if isinstance(v, dict):
+            todo.extend((f"{prefix}{k}.", x) for k, x in v.items())
+        elif isinstance(v, (list, tuple)):
+            todo.extend((f"{prefix[:-1]}[{i}].", x) for i, x in enumerate(v))
+        elif isinstance(v, (int, float)) and not isinstance(v, bool) and v != 0 and math.isfinite(v):
+            far = abs(math.log10(abs(v)))
+            if far > best[1]:
+                best = (f"{prefix[:-1]} = {v:g}", far)
+    return best[0]
+
+
 def _flat(consts: dict) -> dict:
     """Per-finger lists as one field per finger (``L1`` -> L1_0, L1_1, L1_2); ints, bools and floats typed."""
     out = {}
@@ -341,7 +362,16 @@ class HandPlant(Block):
         if not (isinstance(dt, (int, float)) and dt > 0 and math.isfinite(dt)):
             raise ParameterError(f"HandPlant: sample time must be > 0, got {dt!r}")
         self.dt = float(dt)
-        self._consts = _flat(_constants(self.config, self.dt))
+        try:
+            consts = _flat(_constants(self.config, self.dt))
+            bad = next((k for k, v in consts.items() if k not in _MAY_BE_INFINITE and not math.isfinite(v)), None)
+            why = f"{bad} = {consts[bad]}" if bad else None
+        except (OverflowError, ZeroDivisionError) as e:      # R_o**2 beyond floats, a mass or inertia of 0.0
+            why = f"{type(e).__name__}: {e}"
+        if why is not None:
+            raise ParameterError(f"HandPlant: {_extreme(self.config)} puts the physics out of the range of floats "
+                                 f"at the sample time {self.dt:g} s ({why})")
+        self._consts = consts
 
     def kernel_params(self):
         """The kernels' numbers (a namedtuple: the physics constants, then the tick logic's)."""

@@ -11,7 +11,13 @@ Loading never runs code from the file. It is split by concern:
   not by ``eval``;
 - :mod:`.fileformat`: the file model (pydantic; its field descriptions are the format's reference), its located
   error messages and the JSON Schema (``graspsim schema``);
-- :mod:`.building`: the validated data -> blocks from the registry (``sim.registry``), subsystems, wires.
+- :mod:`.building`: the validated data -> blocks from the registry (``sim.registry``), subsystems, wires; each
+  leaf block is also compiled once at its sample time on a copy, so a value that fails only there is located;
+- :mod:`.usage`: nothing silently ignored: a ``params`` entry that nothing uses, and a ``--set`` that changes
+  nothing, are errors (the rule of "used" is that module's docstring).
+
+Every error is one ``sim.errors.UserError`` whose text is one line (control characters quoted from the file are
+escaped); names, titles and paths in the file may not hold control characters (a NUL cannot reach a file name).
 """
 
 from __future__ import annotations

@@ -2,32 +2,55 @@
 
 Bounds: a file instantiates at most ``MAX_BLOCKS`` leaf blocks (counted through subsystems before any is built,
 so a file whose subsystems multiply is refused at once) and nests subsystems at most ``MAX_SUBSYSTEM_DEPTH`` deep.
+
+Each leaf block is compiled (``configure``) once at load time, on a copy, at its sample time (dt times the periods
+of the subsystem instances around it): a parameter that fails only there (a time of more samples than a run has
+ticks, a system that does not discretize) is located at its key. An exception a block raises on a value its own
+checks missed (an OverflowError, a MemoryError, an OSError on a file it names) becomes one located UserError
+(``X raised OverflowError on these parameters: ...``), the original chained for ``--debug``.
 """
 
 from __future__ import annotations
 
 import difflib
 import inspect
+import math
 import re
 from pathlib import Path
 
 from .. import registry
+from ..block import Block
 from ..diagram import Diagram, split_ref
 from ..errors import UserError, did_you_mean
-from .expressions import resolve_params, substitute
+from .expressions import Usage, resolve_params, substitute
 from .fileformat import (EMPTY_MEANS_NONE, EXTENSION_PREFIX, RESERVED_BLOCK_KEYS, UNSUBSTITUTED_SECTIONS,
                          validate_file, validate_subsystem)
 from .includes import collect, extend
 from .overrides import apply_overrides, apply_to_included, overridden_paths, split_overrides
-from .yamlsource import Source
+from .usage import StaticUse, check_params
+from .yamlsource import Source, located_os_errors, printable, refuse_control_characters
 
 MAX_BLOCKS = 200_000
 MAX_SUBSYSTEM_DEPTH = 32
 
 
 def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
-    """Apply ``overrides`` to ``src``, substitute ``$names``, validate, and build and check the diagram."""
+    """Apply ``overrides`` to ``src``, substitute ``$names``, validate, and build and check the diagram.
+
+    Every error is one line: control characters quoted from the file (a key holding a newline) are escaped."""
+    try:
+        return _build(src, overrides, base_dir)
+    except UserError as e:
+        if printable(e.message) == e.message and (e.where is None or printable(e.where) == e.where):
+            raise
+        err = type(e)(printable(e.message), None if e.where is None else printable(e.where))
+        err.__dict__.update({k: v for k, v in e.__dict__.items() if k not in ("message", "where")})
+        raise err from None
+
+
+def _build(src: Source, overrides, base_dir: Path) -> Diagram:
     src = extend(src, base_dir)
+    static = StaticUse(src.data)             # what the files as written use (before --set changes the data)
     own, of_libraries = split_overrides(src.data, overrides)
     data = apply_overrides(src.data, own)
     src.overridden += overridden_paths(own)
@@ -36,36 +59,46 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     raw_params = data.get("params", {})
     if not isinstance(raw_params, dict):
         raise UserError(f"params must be a mapping of names to values, got {raw_params!r}", src.where(("params",)))
-    names = resolve_params(raw_params, src, ("params",))
+    usage = Usage()
+    names = resolve_params(raw_params, src, ("params",), usage=usage)
     # Substitute first, so that $names work in top-level fields too; subsystems substitute per instance.
     resolved = {k: (v if k in UNSUBSTITUTED_SECTIONS else substitute(v, names, src, (k,)))
                 for k, v in data.items()}
     resolved["params"] = dict(names)
     spec = validate_file(resolved, src)
+    _check_strings(spec, src)
     _check_run_settings(spec, src)
     d = Diagram(spec.name, dt=spec.dt, duration=spec.duration, seed=spec.seed, ensemble=spec.ensemble,
                 log=spec.log)
     d.members = spec.members
     d.log_every = spec.log_every
     file_dir = base_dir          # include paths are relative to the file that names them
-    if spec.base_dir is not None:
-        base_dir = base_dir / spec.base_dir
-        if not base_dir.is_dir():
-            raise UserError(f"no such folder {str(base_dir)!r}", src.where(("base_dir",)))
-    # the saved configuration reads its files from the same folder, wherever it is saved
-    resolved["base_dir"] = str(base_dir.resolve())
+    with located_os_errors(f"folder {str(spec.base_dir)[:80]!r}", src.where(("base_dir",))):
+        if spec.base_dir is not None:
+            base_dir = base_dir / spec.base_dir
+            if not base_dir.is_dir():
+                raise UserError(f"no such folder {str(base_dir)!r}", src.where(("base_dir",)))
+        # the saved configuration reads its files from the same folder, wherever it is saved
+        resolved["base_dir"] = str(base_dir.resolve())
     included = collect(resolved.get("include"), src, file_dir, spec.subsystems)
+    for name, inc in included.items():
+        static.add_library(name, inc.raw)     # before --set changes the run's copy
     for name in apply_to_included(included, of_libraries):
         included[name].spec = validate_subsystem(included[name].raw, included[name].src, name)
     subsystems = {**{n: inc.spec for n, inc in included.items()}, **spec.subsystems}
     raw_subsystems = {**{n: inc.raw for n, inc in included.items()}, **resolved.get("subsystems", {})}
-    ctx = _Context(src, subsystems, raw_subsystems, base_dir, {n: inc.src for n, inc in included.items()})
+    ctx = _Context(src, subsystems, raw_subsystems, base_dir, {n: inc.src for n, inc in included.items()},
+                   dt=spec.dt)
     ctx.check_size(resolved["blocks"], ("blocks",))
     ctx.fill(d, resolved["blocks"], resolved.get("wires", []), ("blocks",), ("wires",), names)
+    defined = {**{n: inc.src for n, inc in included.items()}, **dict.fromkeys(spec.subsystems, src)}
+    check_params(static, usage, src, resolved["params"], spec.documented,
+                 overridden_paths(own) + overridden_paths(of_libraries), defined, raw_subsystems, ctx.instantiated)
     # the configuration as run stands alone: the included subsystems are written out, the include list dropped
     resolved.pop("include", None)
     if raw_subsystems:
         resolved["subsystems"] = raw_subsystems
+    _note_substituted(resolved)
     d.source = resolved
     flat, logged = _check(d, src)
     _load_checks(d, flat, logged, resolved.get("checks"), src)
@@ -73,9 +106,34 @@ def build(src: Source, overrides=None, base_dir: Path = Path(".")) -> Diagram:
     return d
 
 
+def _note_substituted(resolved: dict) -> None:
+    """The saved configuration's params that nothing refers to any more (substituted into the blocks, or made
+    unused by --set) are listed under ``documented`` (the file's or the subsystem's), so that rerunning it does not
+    refuse them; ``--set`` of one of them is still refused on a rerun."""
+    static = StaticUse(resolved)
+    top = [k for k in static.unused_top() if k not in resolved.get("documented", [])]
+    if top:
+        resolved["documented"] = list(resolved.get("documented", [])) + top
+    subsystems = resolved.get("subsystems") or {}
+    for name in list(subsystems):
+        raw = subsystems[name]
+        more = [k for k in static.unused_in(name) if k not in (raw.get("documented") or [])]
+        if more:
+            subsystems[name] = {**raw, "documented": list(raw.get("documented") or []) + more}
+
+
+def _check_strings(spec, src: Source) -> None:
+    """The title and the folder: no control characters (a NUL cannot name a file or a compiled loop)."""
+    refuse_control_characters(spec.name, "name", src.where(("name",)))
+    refuse_control_characters(spec.base_dir, "base_dir", src.where(("base_dir",)))
+
+
 def _check_run_settings(spec, src: Source) -> None:
     """The tick count and the members, located in the file (the engine checks them again for Python callers)."""
     from ..engine import MAX_TICKS, n_ticks
+    if not math.isfinite(spec.duration / spec.dt):     # before n_ticks' int() of an infinite quotient (dt 1e-308)
+        raise UserError(f"duration {spec.duration} s is more than {MAX_TICKS:,} steps of dt = {spec.dt} s",
+                        src.where(("duration",)))
     K = n_ticks(spec.duration, spec.dt)
     if K < 1:
         raise UserError(f"duration {spec.duration} s is shorter than one step dt = {spec.dt} s",
@@ -146,10 +204,14 @@ class _Context:
     """What building one file needs while it walks blocks and subsystem instances."""
 
     def __init__(self, src: Source, subsystems: dict, raw_subsystems: dict, base_dir: Path,
-                 sources: dict | None = None):
+                 sources: dict | None = None, dt: float = 1e-3):
         self.src, self.subsystems, self.raw_subsystems, self.base_dir = src, subsystems, raw_subsystems, base_dir
         self.sources = sources or {}      # subsystem name -> the included file it is defined in
+        self.dt = dt
         self.stack: list[str] = []
+        self.periods: list[int] = []      # the periods of the subsystem instances being built
+        self.path: list[str] = []         # ... and their names
+        self.instantiated: dict[str, set] = {}   # subsystem name -> the parameters its instances give
         self.n_leaves = 0
         self._signatures: dict = {}
         self._leaves_of: dict[str, int] = {}
@@ -193,12 +255,26 @@ class _Context:
         if not isinstance(entry, dict) or "type" not in entry:
             raise UserError("a block is a mapping with a 'type' (e.g. {type: PID, kp: 1.0})", where)
         type_name = entry["type"]
+        if not isinstance(type_name, str):
+            raise UserError(f"type must be a block type name, got {type_name!r}", self.src.where(kp + ("type",)))
+        rates = {}
+        for key in ("period", "offset"):
+            if key in entry:
+                v = entry[key]
+                if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "period" else 0):
+                    raise UserError(f"{key} must be an integer {'>= 1' if key == 'period' else '>= 0'} "
+                                    f"(base steps), got {v!r}", self.src.where(kp + (key,)))
+                rates[key] = v
         params = {k: v for k, v in entry.items() if k not in RESERVED_BLOCK_KEYS}
         if type_name in self.subsystems:
-            block = self.make_subsystem(type_name, params, kp, names)
+            self.periods.append(rates.get("period", 1))
+            self.path.append(name)
+            try:
+                block = self.make_subsystem(type_name, params, kp, names)
+            finally:
+                self.periods.pop()
+                self.path.pop()
         else:
-            if not isinstance(type_name, str):
-                raise UserError(f"type must be a block type name, got {type_name!r}", self.src.where(kp + ("type",)))
             try:
                 cls = registry.lookup(type_name)
             except UserError as e:
@@ -211,16 +287,13 @@ class _Context:
             if self.n_leaves > MAX_BLOCKS:
                 raise UserError(f"the diagram has more than {MAX_BLOCKS:,} blocks", where)
             block = self.construct(cls, params, kp)
-        for key in ("period", "offset"):
-            if key in entry:
-                v = entry[key]
-                if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "period" else 0):
-                    raise UserError(f"{key} must be an integer {'>= 1' if key == 'period' else '>= 0'} "
-                                    f"(base steps), got {v!r}", self.src.where(kp + (key,)))
-                setattr(block, key, v)
+        for key, v in rates.items():
+            setattr(block, key, v)
         if block.offset >= block.period:
             raise UserError(f"offset must be < period, got offset {block.offset} >= period {block.period}",
                             self.src.where(kp + ("offset" if "offset" in entry else "period",)))
+        if not isinstance(block, Diagram):
+            self.try_configure(block, ".".join(self.path + [name]), params, kp)
         return block
 
     def signature(self, cls) -> tuple:
@@ -242,15 +315,55 @@ class _Context:
             raise UserError(f"{cls.type_name()} needs parameter {missing[0]!r}", self.src.where(kp))
         for key in getattr(cls, "path_params", ()):
             if isinstance(params.get(key), str):
+                refuse_control_characters(params[key], "a file path", self.src.where(kp + (key,)))
                 p = Path(params[key])
                 params[key] = str(p if p.is_absolute() else self.base_dir / p)
         try:
             return cls(**params)
         except UserError as e:
-            # point at the parameter the message is about: named in it, or its value quoted in it
-            bad = next((k for k in params if re.search(rf"\b{re.escape(str(k))}\b", e.message)), None) or \
-                next((k for k, v in params.items() if isinstance(v, str) and len(v) > 2 and v in e.message), None)
-            raise e.at(self.src.where(kp + ((bad,) if bad else ()))) from None
+            raise self.locate(e, params, kp) from None
+        except OSError as e:                  # a file a parameter names: a name too long, no permission ...
+            raise self.locate(UserError(f"{cls.type_name()}: cannot read {e.filename or 'a file'}: "
+                                        f"{e.strerror or e}"), params, kp) from e
+        except (ArithmeticError, ValueError, TypeError, MemoryError) as e:   # a block's own check missed it
+            raise self.locate(UserError(f"{cls.type_name()} raised {type(e).__name__} on these parameters: "
+                                        f"{str(e) or 'not enough memory'}"), params, kp) from e
+
+    def locate(self, e: UserError, params: dict, kp: tuple) -> UserError:
+        """``e`` located at the parameter its message is about (named in it, or its value quoted in it), else at
+        the block."""
+        bad = next((k for k in params if re.search(rf"\b{re.escape(str(k))}\b", e.message)), None) or \
+            next((k for k, v in params.items() if isinstance(v, str) and len(v) > 2 and v in e.message), None)
+        path = (bad,) if bad is not None else ()
+        value = params.get(bad)
+        while isinstance(value, dict):      # a nested key named in the message: "object.radius = 1e+308"
+            dotted = ".".join(map(str, path))
+            sub = next((k for k in value if re.search(rf"\b{re.escape(f'{dotted}.{k}')}\b", e.message)), None)
+            if sub is None:
+                break
+            path, value = path + (sub,), value[sub]
+        return e.at(self.src.where(kp + path))
+
+    def try_configure(self, block, path: str, params: dict, kp: tuple) -> None:
+        """Compile a copy of a leaf block at its sample time now, so that a parameter that fails only there (a
+        time beyond any run, a system that does not discretize) is located in the file, before any run. The block
+        itself is left as added (the engine compiles its own copies; sim.diagram)."""
+        if type(block).configure is Block.configure:
+            return
+        period = block.period
+        for p in self.periods:
+            period *= p
+        probe = object.__new__(type(block))
+        probe.__dict__.update(block.__dict__)
+        probe.period, probe.name = period, path      # as the flat diagram's leaf is
+        dt = self.dt * period
+        try:
+            probe.configure(dt)
+        except UserError as e:
+            raise self.locate(e, params, kp) from None
+        except (ArithmeticError, ValueError, TypeError, MemoryError) as e:
+            raise self.locate(UserError(f"{type(block).type_name()} raised {type(e).__name__} at the sample time "
+                                        f"{dt:g} s: {str(e) or 'not enough memory'}"), params, kp) from e
 
     def make_subsystem(self, type_name: str, params: dict, kp: tuple, outer: dict) -> Diagram:
         if type_name in self.stack:
@@ -261,6 +374,7 @@ class _Context:
                             f"({' -> '.join(self.stack[:3])} -> ... -> {type_name})", self.src.where(kp))
         spec = self.subsystems[type_name]
         raw = self.raw_subsystems[type_name]
+        self.instantiated.setdefault(type_name, set()).update(params)
         spath = ("subsystems", type_name)
         for key in params:
             if key not in spec.params:
@@ -276,6 +390,8 @@ class _Context:
     def _fill_subsystem(self, type_name: str, spec, raw: dict, spath: tuple, params: dict, outer: dict) -> Diagram:
         names = resolve_params(spec.params, self.src, spath + ("params",), outer)
         names.update(params)
+        # a value the instance gives is the instance's, not the default's (a --set of that default changes nothing)
+        names.origins.update({k: ("instance", type_name, k) for k in params})
         blocks = substitute(raw.get("blocks", {}), names, self.src, spath + ("blocks",))
         sub = Diagram(type_name)
         self.stack.append(type_name)

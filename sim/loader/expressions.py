@@ -159,11 +159,66 @@ def _lookup(m, names):
     return names[name]
 
 
-def resolve_params(params: dict, src, keypath: tuple, outer: dict | None = None) -> dict:
-    """``params:`` -> names, in order (a parameter may use the ones before it and those of ``outer``)."""
-    names = dict(outer or {})
+class Usage:
+    """Which parameters the build looked up: each parameter is named by its *origin*, the key path of its
+    definition (``("params", "kp")``, ``("subsystems", "scaled", "params", "gain")``). A look-up while a
+    parameter's own value is being resolved is an edge from that parameter (it is used if that one is); any other
+    look-up (a block, a setting, checks, plot) uses it outright."""
+
+    def __init__(self):
+        self.roots: set[tuple] = set()
+        self.edges: dict[tuple, set[tuple]] = {}
+        self.resolving: list[tuple] = []
+
+    def use(self, origin) -> None:
+        if origin is None:
+            return
+        if self.resolving:
+            self.edges.setdefault(self.resolving[-1], set()).add(origin)
+        else:
+            self.roots.add(origin)
+
+    def used(self) -> set[tuple]:
+        """The origins used outright or through a used parameter's value."""
+        seen, todo = set(self.roots), list(self.roots)
+        while todo:
+            for nxt in self.edges.get(todo.pop(), ()):
+                if nxt not in seen:
+                    seen.add(nxt)
+                    todo.append(nxt)
+        return seen
+
+
+class Names(dict):
+    """Parameter name -> value, remembering each name's origin and recording every look-up in ``usage``."""
+
+    def __init__(self, values=(), origins=None, usage: Usage | None = None):
+        super().__init__(values)
+        self.origins: dict = dict(origins or {})
+        self.usage = usage
+
+    def __getitem__(self, name):
+        value = super().__getitem__(name)
+        if self.usage is not None:
+            self.usage.use(self.origins.get(name))
+        return value
+
+
+def resolve_params(params: dict, src, keypath: tuple, outer: dict | None = None, usage: Usage | None = None) -> Names:
+    """``params:`` -> names, in order (a parameter may use the ones before it and those of ``outer``).
+
+    Each name's origin is ``keypath + (name,)``; look-ups are recorded in ``usage`` (or in ``outer``'s)."""
+    names = Names(outer or {}, getattr(outer, "origins", None), usage or getattr(outer, "usage", None))
     for k, v in params.items():
         if not isinstance(k, str) or not k.isidentifier():
             raise UserError(f"parameter names must be identifiers, got {k!r}", src.where(keypath + (k,)))
-        names[k] = substitute(v, names, src, keypath + (k,))
+        if names.usage is not None:
+            names.usage.resolving.append(keypath + (k,))
+        try:
+            value = substitute(v, names, src, keypath + (k,))
+        finally:
+            if names.usage is not None:
+                names.usage.resolving.pop()
+        names[k] = value
+        names.origins[k] = keypath + (k,)
     return names

@@ -26,9 +26,9 @@ from ..errors import UserError, did_you_mean
 #: keys of a block entry that are the engine's, not the block's constructor parameters
 RESERVED_BLOCK_KEYS = ("type", "period", "offset")
 #: sections whose ``$name`` references are resolved later (per subsystem instance), not at the top level
-UNSUBSTITUTED_SECTIONS = ("params", "subsystems")
+UNSUBSTITUTED_SECTIONS = ("params", "subsystems", "documented")
 #: sections where ``key:`` with nothing under it means an empty section, not an error
-EMPTY_MEANS_NONE = ("params", "subsystems", "wires", "include")
+EMPTY_MEANS_NONE = ("params", "subsystems", "wires", "include", "documented")
 #: top-level keys with this prefix are ignored (anchors for merge keys live there)
 EXTENSION_PREFIX = "x-"
 #: the largest ensemble (the engine's limit, repeated here so that the file's error is located)
@@ -44,9 +44,12 @@ class SubsystemSpec(Strict):
     """A reusable diagram, instantiated as a block: ``{type: NAME, param: value}``."""
     params: dict[str, Any] = Field(default_factory=dict,
                                    description="parameters with their defaults, used as $name inside; an instance "
-                                               "overrides them by key")
-    inputs: dict[str, Union[str, list[str]]] = Field(default_factory=dict,
-                                                    description="exported input -> inner 'block.port' (or a list)")
+                                               "overrides them by key; one that nothing inside uses is an error")
+    documented: list[str] = Field(default_factory=list,
+                                  description="names of params kept as notes, that nothing inside need use (as "
+                                              "documented at the top level)")
+    inputs: dict[str, Union[str, Annotated[list[str], Field(min_length=1)]]] = Field(
+        default_factory=dict, description="exported input -> inner 'block.port' (or a non-empty list)")
     outputs: dict[str, str] = Field(default_factory=dict, description="exported output -> inner 'block.port'")
     blocks: dict[str, dict[str, Any]] = Field(description="inner blocks, as at the top level")
     wires: list[str] = Field(default_factory=list, description="inner wires 'src.port -> dst.port'")
@@ -66,7 +69,13 @@ class DiagramFile(Strict):
                                         "records in config.yaml); default: all")
     base_dir: Optional[str] = Field(None, description="folder that relative file paths in blocks are read from "
                                                       "(default: the file's folder; config.yaml records it)")
-    params: dict[str, Any] = Field(default_factory=dict, description="named values, used as $name anywhere below")
+    params: dict[str, Any] = Field(default_factory=dict,
+                                   description="named values, used as $name anywhere below; one that nothing uses "
+                                               "is an error (sim.loader.usage)")
+    documented: list[str] = Field(default_factory=list,
+                                  description="names of params kept as notes, that nothing need use (a saved "
+                                              "config.yaml lists the ones already substituted into its blocks); "
+                                              "--set of one that nothing uses is still an error")
     extends: Optional[str] = Field(None, description="a base diagram file (relative to this file's folder) that this "
                                                      "file is a variant of: its keys are merged over the base's")
     include: list[str] = Field(default_factory=list,
@@ -133,8 +142,9 @@ def pydantic_error(e: ValidationError, src, prefix: tuple = (), data=None) -> Us
         return prefix + (_file_path(loc, data, x["type"] == "missing") if data is not None else loc)
     # An unknown key explains a "missing" one (a typo), so report it first; of a union's alternatives, the one
     # that got deepest into the value says most (``[3]`` as a list of names: "plot.a.0: a valid string").
+    # (and at one depth, a value of the right type that breaks a bound over one of the wrong type: [] as inputs)
     err = next((x for x in errors if x["type"] == "extra_forbidden"), None) or \
-        max(errors, key=lambda x: len(where(x)))
+        max(errors, key=lambda x: (len(where(x)), not x["type"].endswith("_type")))
     loc = where(err)
     kind = err["type"]
     if kind == "extra_forbidden":

@@ -23,7 +23,7 @@ from pydantic import Field, ValidationError
 
 from ..errors import UserError, did_you_mean
 from .fileformat import Strict, SubsystemSpec, pydantic_error
-from .yamlsource import Source, read_yaml
+from .yamlsource import Source, located_os_errors, printable, read_yaml, refuse_control_characters
 
 
 class LibraryFile(Strict):
@@ -81,14 +81,17 @@ def _walk(include, src: Source, base_dir: Path, stack: list[str], seen: set, fou
         raise UserError(f"include must be a list of file paths, got {include!r}", src.where(("include",)))
     for i, rel in enumerate(include):
         where = src.where(("include", i))
+        refuse_control_characters(rel, "an included file's path", where)
         path = Path(rel) if Path(rel).is_absolute() else base_dir / rel
-        key = str(path.resolve())
+        with located_os_errors(f"included file {rel[:80]!r}", where):
+            key = str(path.resolve())
+            is_file = path.is_file()
         if key in stack:
             names = [Path(s).name for s in stack[stack.index(key):]] + [Path(key).name]
             raise UserError(f"include cycle: {' -> '.join(names)}", where)
         if key in seen:                  # included twice through different files: its subsystems are already in
             continue
-        if not path.is_file():
+        if not is_file:
             raise UserError(f"included file {rel!r} not found (looked for {path})", where)
         lib = read_yaml(path)
         for k in lib.data:
@@ -125,7 +128,7 @@ class MergedSource(Source):
         while kp and kp not in self.marks:
             kp = kp[:-1]
         line, col = self.marks.get(kp, (1, 1))
-        dotted = ".".join(str(k) for k in keypath)
+        dotted = ".".join(printable(k) for k in keypath)
         return f"{self.files.get(kp, self.path)}:{line}:{col}" + (f": {dotted}" if dotted else "")
 
 
@@ -137,14 +140,17 @@ def extend(src: Source, base_dir: Path, stack: tuple = ()) -> Source:
     where = src.where(("extends",))
     if not isinstance(rel, str):
         raise UserError(f"extends must be the path of one diagram file, got {rel!r}", where)
+    refuse_control_characters(rel, "the extended file's path", where)
     path = Path(rel) if Path(rel).is_absolute() else base_dir / rel
     me = _key(src.path, base_dir, top=True)
-    key = str(path.resolve())
+    with located_os_errors(f"extended file {rel[:80]!r}", where):
+        key = str(path.resolve())
+        is_file = path.is_file()
     chain = stack + (me,)
     if key in chain:
         names = [Path(s).name for s in chain[chain.index(key):]] + [Path(key).name]
         raise UserError(f"extends cycle: {' -> '.join(names)}", where)
-    if not path.is_file():
+    if not is_file:
         raise UserError(f"extended file {rel!r} not found (looked for {path})", where)
     if path.resolve().parent != base_dir.resolve():
         raise UserError(f"a variant must sit in the folder of the file it extends (the base's relative paths "

@@ -21,6 +21,7 @@ Bounds, so that a hostile or broken file gives one located line quickly and in b
 from __future__ import annotations
 
 import re
+from contextlib import contextmanager
 from pathlib import Path
 
 import yaml
@@ -102,6 +103,35 @@ _SCALARS = {_TAG + "null": lambda s: None, _TAG + "bool": lambda s: s.lower() ==
             _TAG + "float": _float, _TAG + "str": str}
 
 
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f]")
+
+
+def printable(text) -> str:
+    """``text`` with its control characters (a NUL, a newline ...) written as escapes, so a message about it
+    stays one line."""
+    text = str(text)
+    if not _CONTROL.search(text):
+        return text
+    return _CONTROL.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), text)
+
+
+def refuse_control_characters(value, what: str, where: str | None) -> None:
+    """Refuse a name or a path holding a control character (a NUL cannot reach a file name or a compiled
+    title; a newline would break the one-line messages and summaries about it)."""
+    if isinstance(value, str) and _CONTROL.search(value):
+        raise UserError(f"{what} must not contain control characters, got {value[:80]!r}", where)
+
+
+@contextmanager
+def located_os_errors(what: str, where: str | None):
+    """An OSError of the file system while a path from the file is looked at (a name too long for it, a folder
+    without permission) as one located line."""
+    try:
+        yield
+    except OSError as e:
+        raise UserError(f"{what}: {e.strerror or e}", where) from None
+
+
 class Source:
     """The data of one diagram file and the line:col of every key path in it.
 
@@ -116,7 +146,7 @@ class Source:
     def where(self, keypath: tuple = ()) -> str:
         """``file:line:col: key.path`` of the nearest marked ancestor of ``keypath`` (``--set key`` if overridden)."""
         kp = tuple(keypath)
-        dotted = ".".join(str(k) for k in kp)
+        dotted = ".".join(printable(k) for k in kp)
         if any(kp[:len(o)] == o for o in self.overridden):
             return f"--set {dotted}"
         while kp and kp not in self.marks:
@@ -154,9 +184,13 @@ class ValueBudget:
 def read_yaml(path) -> Source:
     """Read a diagram file from disk (see :func:`parse_yaml`); files over ``MAX_FILE_BYTES`` are refused unread."""
     path = Path(path)
-    if not path.exists():
+    try:
+        missing, folder = not path.exists(), path.is_dir()
+    except (OSError, ValueError) as e:
+        raise DataError(f"{printable(path)}: cannot read ({getattr(e, 'strerror', None) or e})") from None
+    if missing:
         raise DataError(f"{path}: no such file")
-    if path.is_dir():
+    if folder:
         raise DataError(f"{path}: is a folder, expected a diagram file (.yaml)")
     try:
         size = path.stat().st_size
