@@ -97,7 +97,7 @@ def print_report(rep) -> None:
         print(f"  {headline}")
     if rep.stopped:
         print(f"  the run stopped: {rep.stopped}")
-    print(format_table(table_rows(rep.outcomes)))
+    print(format_table(table_rows(rep.outcomes, report_units(rep))))
     rerun = rep.rerun()
     for o in rep.outcomes:
         if o.ok and (n == 1 or o.passed.all()):
@@ -117,6 +117,14 @@ def print_report(rep) -> None:
     if mc is not None:
         for s in mc.stopped_members()[:5]:
             print(f"  member {s['member']} stopped: {s['reason']}\n       rerun it alone: {s['command']}")
+
+
+def report_units(rep) -> dict:
+    """Signal name -> unit of the signals the report's checks read (the file's units:, else the ports')."""
+    from .checks import _parse_ref
+    from .results import signal_units
+    names = list(dict.fromkeys(_parse_ref(o.check.signal).name for o in rep.outcomes if o.check.kind != "latency"))
+    return signal_units(rep.diagram, names) if names else {}
 
 
 def _strict_json(obj):
@@ -147,10 +155,11 @@ def write_junit(reports, path) -> None:
         failures += fails
         rerun = rep.rerun()
         n = rep.info.get("n_members", 1)
+        units = report_units(rep)
         for o in rep.outcomes:
             case = ET.SubElement(suite, "testcase", classname=rep.diagram.title, name=o.check.name,
                                  file=rep.path, time="0")
-            text = format_table(table_rows([o]))
+            text = format_table(table_rows([o], units))
             if not o.ok:
                 w = o.worst() if n > 1 else 0
                 reasons = o.failures(w) or [o.notes[w]]

@@ -619,16 +619,12 @@ def evaluate(checks: list[Check], result) -> list[Outcome]:
 def evaluate_one(check: Check, result) -> Outcome:
     n = result.n_members
     members = result.info.get("members") or list(range(n))
-    # the logged step: a decimated result (log_every) holds every log_every-th tick
-    dt = float(result.info.get("log_dt") or result.info.get("dt")
-               or (result.t[1] - result.t[0] if len(result.t) > 1 else 1.0))
+    dt = logged_dt(result)
     K = len(result.t)
-    base = np.zeros(n, dtype=int)
+    base = event_ticks(check, result)
     notes = [""] * n
-    if check.spec.after:
-        base = _first_true(check.after.holds(result))
-        for r in np.flatnonzero(base < 0):
-            notes[r] = f"'{check.spec.after}' never holds"
+    for r in np.flatnonzero(base < 0):
+        notes[r] = f"'{check.spec.after}' never holds"
     fn = {"step": _eval_step, "disturbance": _eval_disturbance, "bounds": _eval_bounds,
           "latency": _eval_latency}[check.kind]
     metrics = {m: np.full(n, np.nan) for m in METRICS[check.kind]}
@@ -643,6 +639,20 @@ def evaluate_one(check: Check, result) -> Outcome:
             ok &= v >= lim["min"]
         passed &= ok
     return Outcome(check, metrics, passed, list(members), notes)
+
+
+def logged_dt(result) -> float:
+    """The step between the result's samples, s: a decimated result (log_every) holds every log_every-th tick."""
+    return float(result.info.get("log_dt") or result.info.get("dt")
+                 or (result.t[1] - result.t[0] if len(result.t) > 1 else 1.0))
+
+
+def event_ticks(check: Check, result) -> np.ndarray:
+    """Per member, the tick every time of the check is measured from: 0, or with ``after:`` the first tick its
+    condition holds (-1 where it never does)."""
+    if not check.spec.after:
+        return np.zeros(result.n_members, dtype=int)
+    return _first_true(check.after.holds(result))
 
 
 def _windows(base, lo_s, hi_s, dt, K):
@@ -827,16 +837,17 @@ def summary_json(outcomes: list[Outcome], rerun=None) -> dict:
     return {"passed": all(o.ok for o in outcomes), "checks": [outcome_json(o, rerun) for o in outcomes]}
 
 
-def table_rows(outcomes: list[Outcome]) -> list[list[str]]:
+def table_rows(outcomes: list[Outcome], units: Optional[dict] = None) -> list[list[str]]:
     """Rows (check, metric, value, limit, pass) for a printed table; an ensemble shows median [p05, p95] and the
-    pass rate."""
+    pass rate. ``units`` (signal name -> unit, e.g. :func:`sim.results.signal_units`): the unit of a value-like
+    metric is its signal's (:func:`metric_unit`)."""
     rows = []
     for o in outcomes:
         c = o.check
         ens = len(o.passed) > 1
         metrics = list(c.limits) or list(METRICS[c.kind])
         for j, metric in enumerate(metrics):
-            unit = METRICS[c.kind][metric]
+            unit = metric_unit(c, metric, units)
             v = o.metrics[metric]
             if ens:
                 d = distribution(v)
@@ -958,3 +969,111 @@ def stopped_outcome(check: Check, result, message: str) -> Outcome:
     members = result.info.get("members") or list(range(n))
     metrics = {m: np.full(n, np.nan) for m in METRICS[check.kind]}
     return Outcome(check, metrics, np.zeros(n, dtype=bool), list(members), [f"run stopped: {message}"] * n)
+
+
+# ---------------------------------------------------------------------- drawing a check on its signal
+@dataclass
+class Marks:
+    """What a plot of a check's signal draws for it, in the signal's own coordinates (times in s from the run's
+    start): the ``window`` of ticks measured (first and last tick's time, None when empty), horizontal ``lines``
+    (value, label: a bound, an overshoot limit, a baseline), vertical ``times`` (time, label: a settling-time limit,
+    an event) and a ``band`` (low, high, label: the settling or recovery band, drawn over the window)."""
+    check: str
+    kind: str
+    signal: str
+    window: Optional[tuple] = None
+    lines: list = field(default_factory=list)
+    times: list = field(default_factory=list)
+    band: Optional[tuple] = None
+
+
+def metric_unit(check: Check, metric: str, units: Optional[dict] = None) -> str:
+    """The unit of a check's metric: ``METRICS``' own (s, %, ticks), or for a value-like metric (a bound's min and
+    max, a peak, a deviation) the unit of the check's signal in ``units`` (signal name -> unit); ``iae`` is that
+    unit times s."""
+    unit = METRICS[check.kind][metric]
+    if check.kind == "latency" or not units:
+        return unit
+    sig = units.get(_parse_ref(check.signal).name, "")
+    if not sig:
+        return unit
+    if unit == "":
+        return sig
+    return f"{sig}·s" if metric == "iae" else unit
+
+
+def check_marks(check: Check, result, row: Optional[int] = None) -> Marks:
+    """The window and limits of ``check`` on ``result``, for member ``row`` (None: the only member of a single
+    run, or for an ensemble its mean over the members, the window from the earliest event). Values the check
+    takes from the run (a step's initial and final value, a disturbance's baseline) are read from that series as
+    the evaluation reads them; nothing here evaluates the check (see :func:`evaluate`)."""
+    s, t = check.spec, np.asarray(result.t, float)
+    marks = Marks(check.name, check.kind, check.signal)
+    K = len(t)
+    if K == 0:
+        return marks
+    dt = logged_dt(result)
+    ref = Condition.parse(s.response).ref if check.kind == "latency" else _parse_ref(s.signal)
+    Y = ref.series(result)
+    base = event_ticks(check, result)
+    if row is None:
+        y = Y.mean(axis=0) if len(Y) > 1 else Y[0]
+        b = int(base[base >= 0].min()) if (base >= 0).any() else -1
+    else:
+        y, b = Y[row], int(base[row])
+    if b < 0:
+        return marks
+    if s.after:
+        marks.times.append((float(t[b]), f"after: {s.after}"))
+    env = getattr(s, "envelope", None)
+    lo_s = {"step": env.StepTime if env else getattr(s, "step_time", 0.0), "disturbance": getattr(s, "start", 0.0)}
+    lo_s = lo_s.get(check.kind, getattr(s, "start", 0.0))
+    hi_s = s.until if check.kind == "disturbance" else s.stop
+    lo, hi, valid = _windows(np.array([b]), lo_s, hi_s, dt, K)
+    lo, hi = int(lo[0]), int(hi[0])
+    if not valid[0]:
+        return marks
+    marks.window = (float(t[lo]), float(t[hi - 1]))
+    lim = check.limits
+    if check.kind == "bounds":
+        marks.lines += [(lim[m][m], m) for m in ("min", "max") if m in lim]
+    elif check.kind == "step":
+        initial = env.InitialValue if env else s.initial
+        final = env.FinalValue if env else s.final
+        y0 = float(initial) if initial is not None else float(y[lo - 1] if lo > 0 else y[lo])
+        fin = float(final) if final is not None else float(y[hi - 1])
+        D = fin - y0
+        half = s.settling_band if not env and s.settling_band is not None else \
+            abs(D) * (env.PercentSettling if env else s.settling) / 100.0
+        marks.band = (fin - half, fin + half, "settling band")
+        sign = 1.0 if D >= 0 else -1.0
+        if "overshoot" in lim and "max" in lim["overshoot"]:
+            marks.lines.append((fin + sign * abs(D) * lim["overshoot"]["max"] / 100.0, "overshoot max"))
+        if "undershoot" in lim and "max" in lim["undershoot"]:
+            marks.lines.append((y0 - sign * abs(D) * lim["undershoot"]["max"] / 100.0, "undershoot max"))
+        if "settling_time" in lim and "max" in lim["settling_time"]:
+            marks.times.append((float(t[lo]) + lim["settling_time"]["max"], "settling_time max"))
+    elif check.kind == "disturbance":
+        bl = float(s.baseline) if s.baseline is not None else float(y[lo - 1] if lo > 0 else y[lo])
+        marks.lines.append((bl, "baseline"))
+        if "max_deviation" in lim and "max" in lim["max_deviation"]:
+            m = lim["max_deviation"]["max"]
+            marks.lines += [(bl + m, "max_deviation max"), (bl - m, "max_deviation max")]
+        dev = float(np.nanmax(np.abs(y[lo:hi] - bl)))
+        pct = s.band_percent if s.band is not None or s.band_percent is not None else 2.0
+        half = max(s.band or 0.0, (pct or 0.0) / 100.0 * dev)
+        marks.band = (bl - half, bl + half, "recovery band")
+        origin = b + tick_of(s.stop if s.recovery_from == "stop" else s.start, dt)
+        if origin < K:
+            marks.times.append((float(t[origin]), f"disturbance {'stops' if s.recovery_from == 'stop' else 'starts'}"))
+            if "recovery_time" in lim and "max" in lim["recovery_time"]:
+                marks.times.append((float(t[origin]) + lim["recovery_time"]["max"], "recovery_time max"))
+    else:
+        trig = Condition.parse(s.trigger).holds(result)
+        trig = trig.any(axis=0) if row is None else trig[row]
+        k = _first_true(trig[None, lo:hi])[0]
+        if k >= 0:
+            marks.times.append((float(t[lo + k]), f"trigger: {s.trigger}"))
+            if "latency" in lim and "max" in lim["latency"]:
+                marks.times.append((float(t[lo + k]) + lim["latency"]["max"], "latency max"))
+    return marks

@@ -177,6 +177,28 @@ class RunResult:
             yield block, self._figure(block, {f"[{u}]" if u else "value": names for u, names in by_unit.items()},
                                       titles=False)
 
+    def check_marks(self) -> list:
+        """The window and limits of each check of the run's configuration (``config["checks"]``) on the signals
+        logged here (:func:`sim.checks.check_marks`; an ensemble's on its mean); ``[]`` without checks, and for
+        checks that do not parse or read a signal not logged here (a figure never fails on them)."""
+        raw = (self.config or {}).get("checks") if isinstance(self.config, dict) else None
+        if not raw or not len(self.t):
+            return []
+        from .checks import check_marks, parse_checks
+        from .errors import UserError
+        try:
+            checks = parse_checks(raw, lambda kp: ".".join(map(str, kp)))
+        except UserError:
+            return []
+        out = []
+        for c in checks:
+            if all(ref.name in self.signals for _, ref in c.refs()):
+                try:
+                    out.append(check_marks(c, self))
+                except (IndexError, ValueError):
+                    continue
+        return out
+
     def _figure(self, title: str, axes_signals: dict[str, list[str]], titles: bool = True):
         """One figure, an axis per entry of ``axes_signals`` (label -> signals), the time axis shared.
 
@@ -186,10 +208,16 @@ class RunResult:
         units = self.info.get("units", {})
         fig, axes = plt.subplots(len(axes_signals), 1, figsize=(7, 1.2 + 2.3 * len(axes_signals)), sharex=True,
                                  squeeze=False)
+        marks = self.check_marks()
         for ax, (label, names) in zip(axes[:, 0], axes_signals.items()):
+            drawn = []
             for name in names:
                 for comp, v in components(name, self.signals[name], self.n_members):
                     self._plot_series(ax, comp, np.asarray(v, dtype=float))
+                    drawn.append(comp)
+            for m in marks:
+                if m.signal in drawn:
+                    draw_marks(ax, m)
             if titles:
                 ax.set_title(label, fontsize=9, loc="left")
                 used = list(dict.fromkeys(units.get(n, "") for n in names if units.get(n, "")))
@@ -214,6 +242,23 @@ class RunResult:
         ax.fill_between(self.t, lo, hi, color=line.get_color(), alpha=0.25, lw=0)
 
 
+def draw_marks(ax, marks) -> None:
+    """Draw a check's :class:`sim.checks.Marks` on an axis showing its signal: the window as a shaded span, a
+    band as a lighter box over the window, limits as dashed horizontal lines, times as dotted vertical lines; each
+    artist labelled ``"CHECK: what"`` (a legend entry)."""
+    name = marks.check
+    if marks.window is not None:
+        ax.axvspan(*marks.window, color="0.55", alpha=0.12, lw=0, label=f"{name}: window")
+        if marks.band is not None:
+            lo, hi, what = marks.band
+            ax.fill_between(list(marks.window), [lo, lo], [hi, hi], color="tab:green", alpha=0.15, lw=0,
+                            label=f"{name}: {what}")
+    for value, what in marks.lines:
+        ax.axhline(value, color="tab:red", ls="--", lw=0.9, label=f"{name}: {what}")
+    for when, what in marks.times:
+        ax.axvline(when, color="tab:purple", ls=":", lw=0.9, label=f"{name}: {what}")
+
+
 def components(name: str, value, n_members: int = 1):
     """Yield (label, series) per scalar component of one logged signal, time last in each series.
 
@@ -233,10 +278,15 @@ def components(name: str, value, n_members: int = 1):
 
 
 def signal_units(diagram, names) -> dict[str, str]:
-    """Unit declared by the output port behind each logged signal name (``""`` when none is declared)."""
-    flat = diagram.flatten()
+    """Unit of each logged signal name: the diagram file's ``units:`` entry for it (``diagram.units``, set by the
+    loader), else the unit declared by the output port behind it (``""`` when neither gives one)."""
+    own = getattr(diagram, "units", None) or {}
+    flat = diagram.flatten() if any(n not in own for n in names) else None
     units = {}
     for name in names:
+        if name in own:
+            units[name] = own[name]
+            continue
         block, _, port = flat.resolve_output(name).rpartition(".")
         out = getattr(flat.blocks.get(block), "outputs", {}).get(port)
         units[name] = getattr(out, "unit", "") or ""

@@ -103,6 +103,7 @@ def _build(src: Source, overrides, base_dir: Path) -> Diagram:
     flat, logged = _check(d, src)
     _load_checks(d, flat, logged, resolved.get("checks"), src)
     d.plot = _load_plot(flat, logged, resolved.get("plot"), src)
+    d.units = _load_units(flat, spec.units, src)
     return d
 
 
@@ -198,6 +199,35 @@ def _load_plot(flat, logged: list[str], raw, src: Source) -> dict[str, list[str]
             names += [h for h in hits if h not in names]
         scopes[str(scope)] = names
     return scopes
+
+
+#: the longest unit string of ``units:`` (a label, not a sentence)
+MAX_UNIT_LENGTH = 40
+
+
+def _load_units(flat, raw: dict, src: Source) -> dict[str, str]:
+    """``units:`` -> signal name -> unit, for every signal of the diagram an entry matches (a name or a glob
+    pattern, as in ``log:``; entries in order, a later one over an earlier). A pattern that matches no signal of
+    the diagram is refused, with the nearest name; a signal not logged may be given a unit (it is then unused)."""
+    if not raw:
+        return {}
+    from fnmatch import fnmatchcase
+    names = flat.signal_names()
+    units: dict[str, str] = {}
+    for pat, unit in raw.items():
+        where = src.where(("units", pat))
+        refuse_control_characters(pat, "a signal name", where)
+        refuse_control_characters(unit, "a unit", where)
+        if len(unit) > MAX_UNIT_LENGTH:
+            raise UserError(f"a unit is a short label such as 'm', 'N' or 'rad/s' (at most {MAX_UNIT_LENGTH} "
+                            f"characters), got {unit[:60]!r}", where)
+        hits = [n for n in names if fnmatchcase(n, pat)]
+        if not hits:
+            hint = (f" (units name whole signals: {pat.partition('[')[0]!r})" if "[" in pat and not
+                    any(c in pat for c in "*?") else did_you_mean(pat, names, cutoff=0.5))
+            raise UserError(f"{pat!r} matches no signal of the diagram{hint}", where)
+        units.update(dict.fromkeys(hits, unit))
+    return units
 
 
 class _Context:

@@ -28,7 +28,7 @@ RESERVED_BLOCK_KEYS = ("type", "period", "offset")
 #: sections whose ``$name`` references are resolved later (per subsystem instance), not at the top level
 UNSUBSTITUTED_SECTIONS = ("params", "subsystems", "documented")
 #: sections where ``key:`` with nothing under it means an empty section, not an error
-EMPTY_MEANS_NONE = ("params", "subsystems", "wires", "include", "documented")
+EMPTY_MEANS_NONE = ("params", "subsystems", "wires", "include", "documented", "units")
 #: top-level keys with this prefix are ignored (anchors for merge keys live there)
 EXTENSION_PREFIX = "x-"
 #: the largest ensemble (the engine's limit, repeated here so that the file's error is located)
@@ -94,6 +94,11 @@ class DiagramFile(Strict):
         None, description="scopes for --plot: scope name -> the logged signals (names or glob patterns, as in log) "
                           "drawn on one axis, e.g. {force-1: [vf.Fd1, finger1.F_est, hand.fn1]}; with it, --plot "
                           "writes plot.png, one axis per scope in this order, instead of one figure per block")
+    units: dict[str, str] = Field(
+        default_factory=dict, description="signal -> unit shown in plots, tables and summary.json, e.g. {plant.y: "
+                                          "m, 'hand.F*': N}: a name or a glob pattern (as in log) matching signals "
+                                          "of the diagram; it replaces the unit the output port declares; entries "
+                                          "apply in order, a later one over an earlier (patterns first, names after)")
     checks: Optional[list[Any]] = Field(
         None, description="response checks evaluated after the run: kind step, disturbance, bounds or latency "
                           "(docs/checks.md); each entry is checked by sim.checks")
