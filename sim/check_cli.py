@@ -25,6 +25,10 @@ def add_check(commands):
                    help="override a value of the files, e.g. blocks.pid.kp=3 (repeatable)")
     p.add_argument("--json", action="store_true", help="print one JSON object per file instead of the table")
     p.add_argument("--junit", metavar="FILE", help="also write JUnit XML (one test case per check)")
+    p.add_argument("--plot", metavar="DIR", help="also write one PNG per check into DIR (FILE-CHECK.png): its "
+                                                 "signal with the check's window and limits, the metric values, "
+                                                 "pass or FAIL in the title (an ensemble: the 5-95 %% band of the "
+                                                 "kept members and the worst of them)")
     add_ensemble_options(p, keep=False)
     p.add_argument("--backend", choices=("auto", "interpreted", "compiled"), default="auto",
                    help="how the runs' tick loops run (see graspsim run --help)")
@@ -57,6 +61,12 @@ def cmd_check(args) -> int:
     diagrams = [(path, load(path, overrides=args.set)) for path in args.files]
     if not any(d.checks for _, d in diagrams):
         raise UserError(f"no checks in {', '.join(args.files)} (add a checks: section; see docs/checks.md)")
+    if args.plot:
+        from pathlib import Path
+        try:
+            Path(args.plot).mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise UserError(f"cannot create the folder: {e.strerror or e}", f"--plot {args.plot}") from None
     progress = sys.stderr.isatty() and not args.json
     reports = []
     for path, d in diagrams:
@@ -67,10 +77,13 @@ def cmd_check(args) -> int:
         try:
             rep = run_checks(path, args.set, ensemble=args.ensemble, seed=args.seed, members=args.member,
                              workers=args.workers, scheduler=args.scheduler, progress=progress, diagram=d,
-                             backend=args.backend, memory=args.memory)
+                             backend=args.backend, memory=args.memory, keep_signals=bool(args.plot))
         except UserError as e:
             from .commands import as_option
             raise as_option(e) from None
+        if args.plot:
+            write_check_plots(rep, args.plot)
+            rep.result = None                  # the signals are drawn: do not hold them while the next file runs
         reports.append(rep)
         if args.json:
             print(json.dumps(_strict_json(rep.to_json())))
@@ -80,6 +93,8 @@ def cmd_check(args) -> int:
         write_junit(reports, args.junit)
     n = sum(len(r.outcomes) for r in reports)
     failed = sum(not o.ok for r in reports for o in r.outcomes)
+    if args.plot and not args.json:
+        print(f"check plots in {args.plot}/")
     if not args.json:
         print((f"all {n} checks passed" if n > 1 else "the check passed") if not failed else f"{failed} of {n} check{'s' if n > 1 else ''} failed")
     return 1 if failed else 0
@@ -117,6 +132,30 @@ def print_report(rep) -> None:
     if mc is not None:
         for s in mc.stopped_members()[:5]:
             print(f"  member {s['member']} stopped: {s['reason']}\n       rerun it alone: {s['command']}")
+
+
+def write_check_plots(rep, folder) -> list:
+    """One PNG per check of a report, ``folder/<file stem>-<check name>.png`` (:func:`sim.results.check_figure`);
+    the paths written."""
+    from pathlib import Path
+    import matplotlib.pyplot as plt
+    from .fileio import atomic_writer
+    from .results import check_figure
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    units = report_units(rep)
+    paths = []
+    for o in rep.outcomes:
+        fig = check_figure(o, rep.result, units)
+        path = folder / f"{_slug(Path(rep.path).stem)}-{_slug(o.check.name)}.png"
+        atomic_writer(path, lambda tmp: fig.savefig(tmp, dpi=100, format="png"))
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "-" for c in str(name)).strip("-.") or "check"
 
 
 def report_units(rep) -> dict:

@@ -898,6 +898,7 @@ class FileReport:
     overrides: list
     stopped: Optional[str] = None
     ensemble: object = None        # the sim.montecarlo.EnsembleResult of an ensemble (rates, metrics, stopped)
+    result: object = None          # with keep_signals: the RunResult run (an ensemble's kept members), for plots
 
     @property
     def passed(self) -> bool:
@@ -918,13 +919,15 @@ class FileReport:
 
 
 def run_checks(path, overrides=(), ensemble=None, seed=None, members=None, workers=None, scheduler=None,
-               progress=False, diagram=None, backend="auto", memory=None) -> FileReport:
+               progress=False, diagram=None, backend="auto", memory=None, keep_signals=False) -> FileReport:
     """Load a diagram file, run it and evaluate its checks; an ensemble runs in chunks within ``memory`` (bytes or
     a size such as '1GiB'), in this process or on ``workers`` / a Dask ``scheduler``, each chunk reduced as it
     finishes (:func:`sim.montecarlo.run_ensemble`).
 
     A single run that stops on a NaN or Inf fails every check (each says why); in an ensemble, the member that
-    stopped fails them. A bad file raises a UserError.
+    stopped fails them. A bad file raises a UserError. ``keep_signals``: the report keeps the run's signals
+    (``report.result``; an ensemble keeps members by the ensemble runner's default rule: all that fit half the
+    budget, else the first, the failing and the worst), for ``graspsim check --plot``.
     """
     from .engine import run
     from .errors import SimulationError
@@ -940,14 +943,14 @@ def run_checks(path, overrides=(), ensemble=None, seed=None, members=None, worke
         from .montecarlo import run_ensemble
         try:
             mc = run_ensemble(path, overrides, diagram=diagram, ensemble=ensemble, seed=seed, members=members,
-                              memory=memory, keep=0, workers=workers, scheduler=scheduler, backend=backend,
-                              progress=progress, command="check")
+                              memory=memory, keep=None if keep_signals else 0, workers=workers,
+                              scheduler=scheduler, backend=backend, progress=progress, command="check")
         except SimulationError as e:
             if e.result is None:          # interrupted before a chunk finished
                 raise
             mc = e.result
-            return FileReport(str(path), diagram, mc.outcomes, dict(mc.info), overrides, e.message, mc)
-        return FileReport(str(path), diagram, mc.outcomes, dict(mc.info), overrides, None, mc)
+            return FileReport(str(path), diagram, mc.outcomes, dict(mc.info), overrides, e.message, mc, mc.kept)
+        return FileReport(str(path), diagram, mc.outcomes, dict(mc.info), overrides, None, mc, mc.kept)
     stopped = None
     try:
         result = run(diagram, ensemble=ensemble, seed=seed, members=members, progress=progress, backend=backend)
@@ -960,7 +963,8 @@ def run_checks(path, overrides=(), ensemble=None, seed=None, members=None, worke
         outcomes = [stopped_outcome(c, result, stopped) for c in diagram.checks]
     else:
         outcomes = evaluate(diagram.checks, result)
-    return FileReport(str(path), diagram, outcomes, info, overrides, stopped)
+    return FileReport(str(path), diagram, outcomes, info, overrides, stopped,
+                      result=result if keep_signals else None)
 
 
 def stopped_outcome(check: Check, result, message: str) -> Outcome:

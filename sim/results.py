@@ -259,6 +259,80 @@ def draw_marks(ax, marks) -> None:
         ax.axvline(when, color="tab:purple", ls=":", lw=0.9, label=f"{name}: {what}")
 
 
+def check_figure(outcome, result=None, units: dict | None = None):
+    """One check drawn on its signal (``graspsim check --plot``): the signal over the run with the check's window
+    and limits (:func:`draw_marks`), its metric values in a box (value, limit, pass), pass or FAIL in the title.
+    A single run draws its member; an ensemble (``result``: its kept members) the 5-95 % band of the kept members
+    and the worst member among them (the one with the smallest limit margin, ``Outcome.worst_rows``), its window
+    and values. ``result`` None (no signals kept): the values only. Returns the matplotlib Figure."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from .checks import _parse_ref, check_marks, fmt, metric_unit, Condition, _u
+    c = outcome.check
+    ens = len(outcome.passed) > 1
+    verdict = "PASS" if outcome.ok else "FAIL"
+    ref = Condition.parse(c.spec.response).ref if c.kind == "latency" else _parse_ref(c.signal)
+    unit = (units or {}).get(ref.name, "")
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    title = f"{c.name}: {verdict} ({c.kind} check of {ref})"
+    row = 0                      # the row of outcome's members described in the box
+    if ens:
+        title = (f"{c.name}: {verdict}, {int(outcome.passed.sum()):,} of {len(outcome.passed):,} members pass "
+                 f"({100 * outcome.pass_rate:.1f} %; need {100 * c.spec.pass_rate:.4g} %)")
+    drawable = result is not None and len(result.t) and ref.name in result.signals and \
+        all(r.name in result.signals for _, r in c.refs())
+    if drawable:
+        t = np.asarray(result.t, float)
+        Y = ref.series(result)
+        kept = list(result.info.get("members") or range(result.n_members))
+        rows = {int(m): i for i, m in enumerate(outcome.members)}
+        if ens:
+            order = [r for r in outcome.worst_rows(len(outcome.passed)) if int(outcome.members[r]) in kept]
+            row = order[0] if order else outcome.worst()
+            member = int(outcome.members[row])
+            k = kept.index(member) if member in kept else 0
+            if len(Y) > 1:
+                lo, hi = np.percentile(Y, [5.0, 95.0], axis=0)
+                ax.fill_between(t, lo, hi, color="tab:blue", alpha=0.2, lw=0,
+                                label=f"5-95 % of {len(Y)} kept member{'s' if len(Y) > 1 else ''}")
+            ax.plot(t, Y[k], color="tab:blue", lw=1.1, label=f"{ref}, worst member {kept[k]}")
+            draw_marks(ax, check_marks(c, result, row=k))
+        else:
+            row = rows.get(int(kept[0]), 0) if kept else 0
+            ax.plot(t, Y[0], color="tab:blue", lw=1.1, label=str(ref))
+            draw_marks(ax, check_marks(c, result, row=0))
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"{ref} [{unit}]" if unit else str(ref))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    else:
+        ax.set_axis_off()
+        if ens:
+            row = outcome.worst()
+    lines = [f"member {outcome.members[row]} (worst)"] if ens else []
+    for metric, v in outcome.metrics.items():
+        if c.limits and metric not in c.limits:
+            continue
+        lim = c.limits.get(metric, {})
+        x = float(v[row])
+        ok = "" if not lim else (" FAIL" if np.isnan(x) or ("max" in lim and x > lim["max"]) or
+                                 ("min" in lim and x < lim["min"]) else " ok")
+        bound = " and ".join(b for b in ((f">= {fmt(lim['min'])}" if "min" in lim else ""),
+                                         (f"<= {fmt(lim['max'])}" if "max" in lim else "")) if b)
+        text = fmt(x) + (_u(metric_unit(c, metric, units)) if not np.isnan(x) else "")
+        lines.append(f"{metric} = {text}" + (f"  (limit {bound}){ok}" if bound else ""))
+    note = outcome.notes[row] if row < len(outcome.notes) else ""
+    if note:
+        lines.append(note)
+    ax.text(0.99 if drawable else 0.0, 0.02 if drawable else 0.5, "\n".join(lines), transform=ax.transAxes,
+            fontsize=7.5, family="monospace", ha="right" if drawable else "left", multialignment="left", va="bottom" if drawable else
+            "center", bbox={"boxstyle": "round", "fc": "white", "ec": "0.7", "alpha": 0.85})
+    ax.set_title(title, fontsize=10, loc="left", color="black" if outcome.ok else "tab:red")
+    fig.tight_layout()
+    return fig
+
+
 def components(name: str, value, n_members: int = 1):
     """Yield (label, series) per scalar component of one logged signal, time last in each series.
 
