@@ -475,20 +475,45 @@ def read_table(path) -> list[dict]:
 
 
 def plot_sweep(table: list[dict], keys: list[str], checks, path: Path) -> Path:
-    """Each limited metric against each swept key, points coloured by whether that check passed."""
-    import matplotlib
-    matplotlib.use("Agg")
+    """Write ``summary.png`` (:func:`sweep_figure`) to ``path``."""
     import matplotlib.pyplot as plt
+    fig = sweep_figure(table, keys, checks)
+    atomic_writer(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
+    plt.close(fig)
+    return path
+
+
+def _limited_metrics(table: list[dict], checks) -> list[tuple]:
+    """(check name, metric, table column, limit, unit) per limited metric; an ensemble sweep's column is the
+    metric's median over the members."""
+    from .checks import metric_unit
     panels = []
     for c in checks:
         for m, lim in c.limits.items():
             col = f"{c.name}.{m}"
             if not any(col in r for r in table):
                 col = f"{c.name}.{m}.median"
-            panels.append((c.name, m, col, lim))
-    panels = panels[:8] or [(None, None, None, None)]
-    xs = [k for k in keys if all(isinstance(r.get(k), (int, float)) and not isinstance(r.get(k), bool)
-                                  for r in table)][:3] or keys[:1]
+            panels.append((c.name, m, col, lim, metric_unit(c, m)))
+    return panels
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def sweep_figure(table: list[dict], keys: list[str], checks):
+    """The figure of ``summary.png``. A sweep over exactly two numeric keys is a map, x the first key and y the
+    second: a panel of pass (green) and fail (red; grey: the point raised an error) per point, then one panel per
+    limited metric (at most 8) coloured by its value (an ensemble's: the median), its colour bar marking the limit
+    (dashed); a full grid is drawn as cells, a sample as markers. Any other sweep: each limited metric against
+    each swept key (at most 3), points green where that check passed, red where it failed."""
+    import matplotlib
+    matplotlib.use("Agg")
+    if len(keys) == 2 and all(_number(r.get(k)) for k in keys for r in table) and table:
+        return _map_figure(table, keys, checks)
+    import matplotlib.pyplot as plt
+    panels = [p[:4] for p in _limited_metrics(table, checks)][:8] or [(None, None, None, None)]
+    xs = [k for k in keys if all(_number(r.get(k)) for r in table)][:3] or keys[:1]
     fig, axes = plt.subplots(len(panels), len(xs), figsize=(4.2 * len(xs), 2.8 * len(panels)), squeeze=False)
     for i, (cname, metric, col, lim) in enumerate(panels):
         for j, key in enumerate(xs):
@@ -498,7 +523,7 @@ def plot_sweep(table: list[dict], keys: list[str], checks, path: Path) -> Path:
                 continue
             ok = [bool(r.get(f"{cname}.passed")) for r in table]
             x = [r.get(key) for r in table]
-            y = [r.get(col) if isinstance(r.get(col), (int, float)) else math.nan for r in table]
+            y = [r.get(col) if _number(r.get(col)) else math.nan for r in table]
             for flag, colour, label in ((True, "tab:green", "pass"), (False, "tab:red", "fail")):
                 sel = [k for k, f in enumerate(ok) if f == flag]
                 ax.scatter([x[k] for k in sel], [y[k] for k in sel], s=14, c=colour, label=label)
@@ -511,10 +536,98 @@ def plot_sweep(table: list[dict], keys: list[str], checks, path: Path) -> Path:
             if i == 0 and j == 0:
                 ax.legend(fontsize=7)
     fig.tight_layout()
-    atomic_writer(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
-    plt.close(fig)
-    return path
+    return fig
+
+
+def _grid_cells(x: np.ndarray, y: np.ndarray):
+    """(x edges, y edges, index of each point's cell (iy, ix)) when the points are a full grid (every pair of the
+    distinct x and y values once), else None."""
+    ux, uy = np.unique(x), np.unique(y)
+    if len(ux) * len(uy) != len(x) or len(ux) < 2 or len(uy) < 2:
+        return None
+    ix, iy = np.searchsorted(ux, x), np.searchsorted(uy, y)
+    if len(set(zip(ix.tolist(), iy.tolist()))) != len(x):
+        return None
+
+    def edges(u):
+        mid = (u[1:] + u[:-1]) / 2
+        return np.concatenate([[u[0] - (mid[0] - u[0])], mid, [u[-1] + (u[-1] - mid[-1])]])
+    return edges(ux), edges(uy), (iy, ix)
+
+
+def _map_figure(table: list[dict], keys: list[str], checks):
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+    kx, ky = keys
+    x = np.array([float(r[kx]) for r in table])
+    y = np.array([float(r[ky]) for r in table])
+    metrics = _limited_metrics(table, checks)[:8]
+    n = 1 + len(metrics)
+    ncols = min(n, 3)
+    nrows = -(-n // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 3.8 * nrows), squeeze=False)
+    cells = _grid_cells(x, y)
+    # pass/fail: 0 fail, 1 pass, 2 error
+    state = np.array([2.0 if r.get("error") else (1.0 if r.get("passed") else 0.0) for r in table])
+    colours = ["tab:red", "tab:green", "0.6"]
+    ax = axes[0][0]
+    if cells is not None:
+        ex, ey, (iy, ix) = cells
+        z = np.full((len(ey) - 1, len(ex) - 1), np.nan)
+        z[iy, ix] = state
+        ax.pcolormesh(ex, ey, z, cmap=ListedColormap(colours), vmin=-0.5, vmax=2.5, edgecolors="white", lw=0.5)
+    else:
+        ax.scatter(x, y, c=[colours[int(v)] for v in state], s=30, marker="s")
+    from matplotlib.patches import Patch
+    handles = [Patch(color=colours[1], label=f"pass ({int((state == 1).sum())})"),
+               Patch(color=colours[0], label=f"fail ({int((state == 0).sum())})")]
+    if (state == 2).any():
+        handles.append(Patch(color=colours[2], label=f"error ({int((state == 2).sum())})"))
+    ax.legend(handles=handles, fontsize=7, loc="upper right", framealpha=0.8)
+    ax.set_title("pass/fail (every check)", fontsize=9, loc="left")
+    for k, (cname, metric, col, lim, unit) in enumerate(metrics, start=1):
+        ax = axes[k // ncols][k % ncols]
+        v = np.array([float(r[col]) if _number(r.get(col)) else np.nan for r in table])
+        finite = v[np.isfinite(v)]
+        bounds = [lim[s] for s in ("min", "max") if s in lim]
+        vmin = min([*finite, *bounds]) if len(finite) or bounds else 0.0
+        vmax = max([*finite, *bounds]) if len(finite) or bounds else 1.0
+        if vmin == vmax:
+            vmin, vmax = vmin - 0.5, vmax + 0.5
+        if cells is not None:
+            ex, ey, (iy, ix) = cells
+            z = np.full((len(ey) - 1, len(ex) - 1), np.nan)
+            z[iy, ix] = v
+            art = ax.pcolormesh(ex, ey, np.ma.masked_invalid(z), cmap="viridis", vmin=vmin, vmax=vmax,
+                                edgecolors="white", lw=0.5)
+            ax.set_facecolor("0.85")         # an undefined metric (never settles) shows as a grey cell
+        else:
+            ok = np.isfinite(v)
+            art = ax.scatter(x[ok], y[ok], c=v[ok], cmap="viridis", vmin=vmin, vmax=vmax, s=30, marker="s")
+            ax.scatter(x[~ok], y[~ok], c="0.6", marker="s", s=30)     # undefined (never settles): grey
+        with np.errstate(invalid="ignore"):
+            missed = ~np.isfinite(v) | (v > lim.get("max", np.inf)) | (v < lim.get("min", -np.inf))
+        if missed.any():                      # the points where this metric misses its limit
+            ax.scatter(x[missed], y[missed], s=18, c="tab:red", marker="x", lw=0.9, label="misses the limit")
+            ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
+        cbar = fig.colorbar(art, ax=ax)
+        text = " and ".join(f"{'>=' if side == 'min' else '<='} {lim[side]:g}" for side in ("min", "max")
+                            if side in lim)
+        cbar.set_label(f"{metric}" + (f" [{unit}]" if unit else "") + f"; limit {text} (dashed)", fontsize=8)
+        for side in ("min", "max"):
+            if side in lim:
+                cbar.ax.axhline(lim[side], color="tab:red", ls="--", lw=1.5)
+        ax.set_title(f"{cname}: {metric}" + (" (median)" if col.endswith(".median") else ""), fontsize=9,
+                     loc="left")
+    for k in range(n):
+        ax = axes[k // ncols][k % ncols]
+        ax.set_xlabel(kx)
+        ax.set_ylabel(ky)
+    for k in range(n, nrows * ncols):
+        axes[k // ncols][k % ncols].set_axis_off()
+    fig.tight_layout()
+    return fig
 
 
 __all__ = ["Executor", "run_split", "chunks", "run_sweep", "load_sweep", "points", "point_seed", "run_point",
-           "read_table"]
+           "read_table", "plot_sweep", "sweep_figure"]
