@@ -16,8 +16,9 @@ import numpy as np
 
 from blocks.force import push_encoder_ring
 from blocks.pid import _BETA, _METHODS
-from sim.block import (Block, Port, check_choice, check_finite, check_int, check_nonnegative, check_positive,
-                       kernel_function)
+from sim.block import (MAX_BUFFER, Block, Port, check_choice, check_finite, check_int, check_nonnegative,
+                       check_positive, kernel_function)
+from sim.block import samples as to_samples
 
 __all__ = ["DiscreteIntegrator", "DiscreteDerivative", "TransportDelay"]
 
@@ -242,9 +243,10 @@ class TransportDelay(Block):
     Parameters
     ----------
     delay_samples : int or None
-        The delay in samples (>= 0). Exactly one of delay_samples and delay is given.
+        The delay in samples (0 .. 1,000,000: the ring is that many state slots per member). Exactly one of
+        delay_samples and delay is given.
     delay : float or None
-        The delay in s (>= 0), rounded to samples as above.
+        The delay in s (>= 0), rounded to samples as above (at most 1,000,000 samples).
     initial : float
         The output during the first d samples, in the signal's unit.
     """
@@ -260,7 +262,8 @@ class TransportDelay(Block):
             raise self.error(f"give exactly one of delay_samples (samples) and delay (s), got "
                              f"delay_samples={delay_samples!r}, delay={delay!r}")
         self.delay_samples = None if delay_samples is None else check_int(self, "delay_samples", delay_samples,
-                                                                          minimum=0)
+                                                                          minimum=0, maximum=MAX_BUFFER,
+                                                                          unit="samples")
         self.delay = None if delay is None else check_nonnegative(self, "delay", delay)
         self.initial = check_finite(self, "initial", initial)
         self._d = self.delay_samples
@@ -281,7 +284,7 @@ class TransportDelay(Block):
         if self.delay is None or self.delay == 0.0:
             return
         T = check_positive(self, "sample time", dt)
-        d = int(math.floor(self.delay / T + 0.5))
+        d = to_samples(self, "delay", self.delay, T, maximum=MAX_BUFFER)
         if d < 1:
             raise self.error(f"delay {self.delay:g} s rounds to 0 samples at the sample time {T:g} s; "
                              f"use delay_samples: 0 for no delay, or a delay of at least half a sample")

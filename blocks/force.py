@@ -30,7 +30,8 @@ from collections import namedtuple
 
 import numpy as np
 
-from sim.block import Block, Port, check_choice, check_int, check_nonnegative, check_positive, kernel_function
+from sim.block import (MAX_BUFFER, Block, Port, check_choice, check_int, check_nonnegative, check_positive,
+                       kernel_function)
 
 __all__ = ["ForceEstimator", "KalmanForceEstimator"]
 
@@ -188,7 +189,34 @@ def _check_drag(block, drag, window) -> tuple[float, int]:
     if isinstance(drag, str):
         check_choice(block, "drag", drag, ("nominal",))
         drag = float(_plant_defaults()["b_L"])
-    return check_nonnegative(block, "drag", drag), check_int(block, "speed_window", window, minimum=1)
+    return check_nonnegative(block, "drag", drag), _check_samples(block, "speed_window", window, 1)
+
+
+def _check_samples(block, pname, value, minimum) -> int:
+    """A count of samples the block keeps in its state (a window, a guard): ``minimum`` .. MAX_BUFFER."""
+    return check_int(block, pname, value, minimum=minimum, maximum=MAX_BUFFER, unit="samples")
+
+
+def _prefix_fsums(w) -> list:
+    """``[math.fsum(w[:k]) for k in range(len(w) + 1)]`` in linear time: the exact running sum kept as
+    non-overlapping partials (Shewchuk's algorithm, the one ``math.fsum`` uses), each prefix rounded once by
+    ``math.fsum`` of its few partials, so every value is the correctly rounded sum, the very bits of fsum(w[:k])."""
+    partials: list = []
+    out = [0.0]
+    for x in w:
+        i = 0
+        for y in partials:
+            if abs(x) < abs(y):
+                x, y = y, x
+            hi = x + y
+            lo = y - (hi - x)
+            if lo:
+                partials[i] = lo
+                i += 1
+            x = hi
+        partials[i:] = [x]
+        out.append(math.fsum(partials))
+    return out
 
 
 def _sample_time(block, dt) -> float:
@@ -253,15 +281,15 @@ class ForceEstimator(Block):
     Parameters
     ----------
     N : int
-        Samples averaged (>= 1). Default 10.
+        Samples averaged (1 .. 1,000,000: the ring holds N + g samples per member, 8 bytes each). Default 10.
     weights : str
         'uniform', 'linear' (newest weighted most) or 'exponential' (see ``decay``).
     decay : float
         Ratio of successive exponential weights, in (0, 1] (used with weights='exponential').
     guard : int
-        Skip the newest g samples before detection (>= 0). Default 20: on the hand plant detection lags the first
-        contact force by 4-12 samples before the lock and 9-34 after it, and those samples carry contact force
-        (docs/force.md).
+        Skip the newest g samples before detection (0 .. 1,000,000). Default 20: on the hand plant detection lags
+        the first contact force by 4-12 samples before the lock and 9-34 after it, and those samples carry contact
+        force (docs/force.md).
     start : str
         Buffer start: 'zero' (the paper), 'first' (first L) or 'count_aware'.
     latch : bool
@@ -278,7 +306,7 @@ class ForceEstimator(Block):
         speed v^_k = (E_k - E_{k-m})/(m dt), so the drag of the approach does not stay in L_ch once the finger
         stops (docs/force.md).
     speed_window : int
-        m, ticks of the encoder-speed estimate used by ``drag``.
+        m, ticks of the encoder-speed estimate used by ``drag`` (1 .. 1,000,000).
     """
 
     inputs = _INPUTS
@@ -288,12 +316,12 @@ class ForceEstimator(Block):
     def __init__(self, *, N: int = 10, weights: str = "uniform", decay: float = 0.8, guard: int = 20,
                  start: str = "zero", latch: bool = True, shift: str = "fifo", statics: str | float = "nominal",
                  finger: int = 1, drag: float | str = 0.0, speed_window: int = 10):
-        self.N = check_int(self, "N", N, minimum=1)
+        self.N = _check_samples(self, "N", N, 1)
         self.weights = check_choice(self, "weights", weights, WEIGHTS)
         self.decay = check_positive(self, "decay", decay)
         if self.decay > 1.0:
             raise self.error(f"decay must lie in (0, 1], got {self.decay}")
-        self.guard = check_int(self, "guard", guard, minimum=0)
+        self.guard = _check_samples(self, "guard", guard, 0)
         self.start = check_choice(self, "start", start, STARTS)
         self.latch = _check_bool(self, "latch", latch)
         self.shift = check_choice(self, "shift", shift, SHIFTS)
@@ -312,7 +340,8 @@ class ForceEstimator(Block):
         # den[c]: the weight sum after c pushes (c = 0 .. M); inf (L_ch = 0) when the window holds no pushed sample
         full = math.fsum(w)
         if self.start == "count_aware":
-            den = [math.fsum(w[:min(N_, c - g)]) if c - g >= 1 else math.inf for c in range(self.M + 1)]
+            prefix = _prefix_fsums(w)     # prefix[k] = fsum(w[:k]), in linear time (N may be a million)
+            den = [prefix[min(N_, c - g)] if c - g >= 1 else math.inf for c in range(self.M + 1)]
         else:
             den = [full] * (self.M + 1)
         self.den = den
@@ -527,7 +556,7 @@ class KalmanForceEstimator(Block):
     Parameters
     ----------
     guard : int
-        Learn only samples older than g ticks (>= 0). Default 20, as ForceEstimator.
+        Learn only samples older than g ticks (0 .. 1,000,000). Default 20, as ForceEstimator.
     meas_sd : float
         Measurement noise R = meas_sd^2, N (> 0). Default: the plant's white noise, vibration and quantization
         combined, sqrt(0.03^2 + 0.015^2/2 + 0.01^2/12) = 0.0319 N.
@@ -550,7 +579,7 @@ class KalmanForceEstimator(Block):
         Linkage-drag compensation b, N per mm/s, as in ForceEstimator: the filter learns L - b v^ and
         L_ch = l + b D + b v^_k (0: none, the default; 'nominal': the plant's nominal 0.02).
     speed_window : int
-        m, ticks of the encoder-speed estimate v^_k = (E_k - E_{k-m})/(m dt) used by ``drag``.
+        m, ticks of the encoder-speed estimate v^_k = (E_k - E_{k-m})/(m dt) used by ``drag`` (1 .. 1,000,000).
     """
 
     inputs = _INPUTS
@@ -561,7 +590,7 @@ class KalmanForceEstimator(Block):
                  slope_q: float = 3e-4, level_sd0: float = 1.0, slope_sd0: float = 0.1, latch: bool = True,
                  statics: str | float = "nominal", finger: int = 1, drag: float | str = 0.0,
                  speed_window: int = 10):
-        self.guard = check_int(self, "guard", guard, minimum=0)
+        self.guard = _check_samples(self, "guard", guard, 0)
         self.meas_sd = check_positive(self, "meas_sd", meas_sd)
         self.drift_sd = check_nonnegative(self, "drift_sd", drift_sd)
         self.slope_q = check_nonnegative(self, "slope_q", slope_q)

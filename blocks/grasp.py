@@ -19,9 +19,8 @@ from collections import namedtuple
 
 import numpy as np
 
-from blocks.linear import check_n_inputs
-from sim.block import (Block, Port, check_choice, check_finite, check_nonnegative, check_positive,
-                       check_vector, kernel_function)
+from sim.block import (MAX_INPUTS, Block, Port, check_choice, check_finite, check_int, check_nonnegative,
+                       check_positive, check_vector, kernel_function, samples)
 
 __all__ = ["ForwardKinematics", "VirtualFrame", "PhaseLogic", "PhaseSelect", "OnDelay", "SqueezeSchedule"]
 
@@ -52,18 +51,6 @@ def _check_bool(block, pname, value) -> bool:
 
 def _need_configure(block):
     return block.error("configure(dt) must be called before the block runs")
-
-
-def samples(block, pname: str, seconds: float, T: float) -> int:
-    """``seconds`` as a whole number of samples of ``T`` s, round(seconds/T) (halves up), for every time parameter
-    of these blocks: a time of more samples than any run has ticks (``sim.engine.MAX_TICKS``) is refused with the
-    parameter named, before ``int()`` of a huge (or infinite) quotient fails or a count is compared forever."""
-    from sim.engine import MAX_TICKS
-    n = seconds / T
-    if not n <= MAX_TICKS:
-        raise block.error(f"{pname} = {seconds:g} s is more than {MAX_TICKS:,} samples of {T:g} s (the most ticks "
-                          f"a run can have)")
-    return int(math.floor(n + 0.5))
 
 
 # ====================================================================== forward kinematics
@@ -554,7 +541,7 @@ class PhaseSelect(Block):
     output_kernel = staticmethod(phase_select_output)
 
     def __init__(self, n_inputs: int = 3):
-        self.n_inputs = check_n_inputs(self, "n_inputs", n_inputs)
+        self.n_inputs = check_int(self, "n_inputs", n_inputs, minimum=1, maximum=MAX_INPUTS, unit="inputs")
         names = tuple(f"u{i + 1}" for i in range(self.n_inputs))
         self.inputs = {"phase": Port(doc="phase number (1 .. n_inputs)"), **{nm: Port() for nm in names}}
         self.outputs = {"y": Port(feedthrough=("phase",) + names)}

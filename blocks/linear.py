@@ -13,28 +13,16 @@ result.
 """
 
 import math
+import sys as _sys
 import warnings
 from collections import namedtuple
 from contextlib import contextmanager
 
 import numpy as np
 
-from sim.block import Block, Port, check_choice, check_finite, check_int, check_vector, kernel_function
+from sim.block import MAX_INPUTS, Block, Port, check_choice, check_finite, check_int, check_vector, kernel_function
 
 __all__ = ["Gain", "Sum", "UnitDelay", "ZeroOrderHold", "LTI"]
-
-
-#: the most data inputs a block with a variable number of them takes (Sum here, PhaseSelect in blocks.grasp):
-#: a count from a file (``signs: 1e8``) is refused before its ports are made, not after memory runs out
-MAX_INPUTS = 10_000
-
-
-def check_n_inputs(block, pname: str, n) -> int:
-    """A count of inputs: an integer in 1 .. MAX_INPUTS."""
-    count = check_int(block, pname, n, minimum=1)
-    if count > MAX_INPUTS:
-        raise block.error(f"{pname} must be at most {MAX_INPUTS:,} inputs, got {n!r:.40}")
-    return count
 
 
 # ---------------------------------------------------------------------- Gain
@@ -113,7 +101,7 @@ class Sum(Block):
     Parameters
     ----------
     signs : str
-        One '+' or '-' per input, in input order (an integer n means n '+').
+        One '+' or '-' per input, in input order (an integer n means n '+'); at most 10,000 inputs.
     """
 
     outputs = {"y": Port()}
@@ -121,10 +109,10 @@ class Sum(Block):
 
     def __init__(self, signs: str | int = "++"):
         if isinstance(signs, (int, np.integer)) and not isinstance(signs, bool):
-            signs = "+" * check_n_inputs(self, "signs", signs)
+            signs = "+" * check_int(self, "signs", signs, minimum=1, maximum=MAX_INPUTS, unit="inputs")
         if not isinstance(signs, str) or not signs or set(signs) - {"+", "-"}:
             raise self.error(f"signs must be a non-empty string of '+' and '-' (one per input), got {signs!r:.80}")
-        check_n_inputs(self, "signs", len(signs))
+        check_int(self, "signs", len(signs), maximum=MAX_INPUTS, unit="inputs")
         self.signs = signs
         names = [f"u{i + 1}" for i in range(len(signs))]
         self.inputs = {nm: Port() for nm in names}
@@ -395,20 +383,93 @@ def _checked_numerics(block, what: str):
     """Run a conversion or a discretization whose results are checked for finiteness afterwards, without its
     numerical warnings reaching the terminal: overflow and invalid-value warnings (numpy's and scipy's) give
     non-finite matrices, refused by that check with the parameter named; scipy's BadCoefficients (a numerator
-    near zero after normalizing, as with a gain of 1e-15) is spurious here, the realization stays exact; an
-    ill-conditioned solve (LinAlgWarning) would give meaningless matrices, so it is refused as a ParameterError.
-    Any other warning is passed on."""
-    from scipy.linalg import LinAlgWarning
-    from scipy.signal import BadCoefficients
+    near zero after normalizing, as with a gain of 1e-15; only python-control's conversion of a system object
+    emits it) is spurious here, the realization stays exact; an ill-conditioned solve (LinAlgWarning) would give
+    meaningless matrices, so it is refused as a ParameterError. Any other warning is passed on. The warning
+    classes are those of scipy's modules already imported (one that is not imported warned nothing), so this
+    imports neither scipy.linalg nor scipy.signal."""
     with warnings.catch_warnings(record=True) as caught, np.errstate(all="ignore"):
         warnings.simplefilter("always")
         yield
+    linalg, signal = _sys.modules.get("scipy.linalg"), _sys.modules.get("scipy.signal")
+    ill = (linalg.LinAlgWarning,) if linalg is not None else ()
+    spurious = (RuntimeWarning,) + ((signal.BadCoefficients,) if signal is not None else ())
     for w in caught:
-        if issubclass(w.category, LinAlgWarning):
+        if ill and issubclass(w.category, ill):
             raise block.error(f"sys: {what} is ill-conditioned ({w.message}); the result would be meaningless "
                               f"(rescale the system's coefficients)")
-        if not issubclass(w.category, (RuntimeWarning, BadCoefficients)):
+        if not issubclass(w.category, spurious):
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+
+# ---------------------------------------------------------------------- LTI numerics without python-control
+# python-control 0.10 without slycot realizes a transfer function through scipy.signal.tf2ss and discretizes
+# through scipy.signal.cont2discrete. These functions are those algorithms, operation for operation (so the
+# matrices are the very same bits; tests/test_hardening.py checks them against python-control), on numpy and
+# scipy.linalg only: importing python-control costs some 1.5 s (matplotlib, scipy.signal), scipy.linalg 0.2 s.
+def tf_to_ss(num, den) -> tuple:
+    """(A, B, C, D) of the single-input single-output transfer function num/den (coefficients in descending
+    powers), as ``control.ss(control.tf(num, den))``: a zero numerator is the static gain 0; a static num/den
+    (both constants) has no state; otherwise the controllable canonical form of scipy's ``tf2ss`` after its
+    ``normalize`` (den[0] scaled to 1; leading numerator coefficients within 1e-14 of zero dropped)."""
+    num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=float)), "f")
+    den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=float)), "f")
+    if den.size == 0:
+        raise ValueError("the denominator must not be zero")
+    if num.size == 0:                          # python-control: a zero numerator makes the denominator 1
+        num, den = np.zeros(1), np.ones(1)
+    if num.size > den.size:
+        raise ValueError("transfer function is non-proper; can't convert to StateSpace system")
+    if num.size == 1 and den.size == 1:        # static: no state
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[0] / den[0]]])
+    num, den = num / den[0], den / den[0]      # scipy.signal.normalize
+    lead = 0
+    while lead < num.size and abs(num[lead]) <= 1e-14:
+        lead += 1
+    if lead:
+        num = num[min(lead, num.size - 1):]
+    K = den.size                               # scipy.signal.tf2ss, controller canonical form
+    num = np.hstack((np.zeros(K - num.size), num))
+    A = np.r_[-np.array([den[1:]]), np.eye(K - 2, K - 1)]
+    B = np.eye(K - 1, 1)
+    C = np.atleast_2d(num[1:] - num[0] * den[1:])
+    D = np.array([[num[0]]])
+    return A, B, C, D
+
+
+def discretize(A, B, C, D, dt: float, method: str) -> tuple:
+    """(Ad, Bd, Cd, Dd): the continuous (A, B, C, D) at the sample time ``dt`` by ``method`` ('zoh', 'foh',
+    'tustin'/'bilinear', 'euler', 'backward_diff'), as ``control.sample_system`` (scipy's ``cont2discrete``):
+    zoh and foh by the matrix exponential of the augmented matrix, the others by the generalized bilinear
+    transformation with alpha 0.5, 0 and 1."""
+    from scipy import linalg
+    if method == "zoh":
+        n, m = A.shape[0], B.shape[1]
+        em = np.vstack((np.hstack((A, B)), np.zeros((m, n + m))))
+        ms = linalg.expm(dt * em)[:n, :]
+        return ms[:, 0:n], ms[:, n:], C, D
+    if method == "foh":
+        n, m = A.shape[0], B.shape[1]
+        em_upper = linalg.block_diag(np.block([A, B]) * dt, np.eye(m))
+        em = np.block([[em_upper], [np.zeros((m, n + 2 * m))]])
+        ms = linalg.expm(em)
+        ms11, ms12, ms13 = ms[:n, 0:n], ms[:n, n:n + m], ms[:n, n + m:]
+        return ms11, ms12 - ms13 + ms11 @ ms13, C, D + C @ ms13
+    alpha = {"tustin": 0.5, "bilinear": 0.5, "euler": 0.0, "backward_diff": 1.0}[method]
+    ima = np.eye(A.shape[0]) - alpha * dt * A
+    ad = linalg.solve(ima, np.eye(A.shape[0]) + (1.0 - alpha) * dt * A)
+    bd = linalg.solve(ima, dt * B)
+    cd = linalg.solve(ima.transpose(), C.transpose()).transpose()
+    return ad, bd, cd, D + alpha * np.dot(C, bd)
+
+
+def _control_system(sys):
+    """The python-control module if ``sys`` is one of its TransferFunction or StateSpace objects (whoever made
+    it imported python-control), else None; never imports python-control itself."""
+    control = _sys.modules.get("control")
+    if control is not None and isinstance(sys, (control.TransferFunction, control.StateSpace)):
+        return control
+    return None
 
 
 #: discretizations shared by every LTI block (key: :meth:`LTI._discretization_key`): a sweep reloads its diagram
@@ -424,7 +485,9 @@ class LTI(Block):
     itself if it is discrete (its dt must equal the block's sample time) or, if it is continuous, its
     discretization at the block's sample time by ``method`` (``control.sample_system``). A transfer function is
     first converted to state space (``control.ss``; TF arithmetic loses accuracy at 1 ms sampling); the state is
-    that realization's. ``y`` has feedthrough from ``u`` only if Dd can be non-zero (D != 0, or a method other
+    that realization's. Both are python-control's algorithms computed with numpy and scipy.linalg (the same
+    matrices): python-control is imported only for a system object of its own, or when ``sys`` or ``sysd`` is
+    read. ``y`` has feedthrough from ``u`` only if Dd can be non-zero (D != 0, or a method other
     than zoh/euler), so a loop through a strictly proper, zoh-discretized plant is not an algebraic loop.
     Single input/output: scalar ports ``u``, ``y``; m inputs or p outputs make them vector ports of that length.
     After ``configure``, ``sysd`` is the discrete python-control StateSpace that runs and ``Ad``, ``Bd``, ``Cd``,
@@ -459,8 +522,9 @@ class LTI(Block):
             raise self.error("sys is required: {tf: [num, den]}, {ss: [A, B, C, D]} or {zpk: [zeros, poles, gain]}")
         self.method = check_choice(self, "method", method, _METHODS)
         with _checked_numerics(self, "converting the system to state space"):
-            self.sys, self.sys_dt = self._parse(sys)      # a control.StateSpace; dt: 0, a float or True
-        A, B, C, D = (np.asarray(M, dtype=float) for M in (self.sys.A, self.sys.B, self.sys.C, self.sys.D))
+            (A, B, C, D), self.sys_dt, self._sys_obj = self._parse(sys)     # dt: 0, a float or True
+        A, B, C, D = (np.asarray(M, dtype=float) for M in (A, B, C, D))
+        self._abcd = (A, B, C, D)
         for nm, M in zip("ABCD", (A, B, C, D)):
             if not np.all(np.isfinite(M)):
                 raise self.error(f"sys: {nm} must be finite, got {M.tolist()}")
@@ -480,7 +544,7 @@ class LTI(Block):
         oshape = () if self.n_outputs == 1 else (self.n_outputs,)
         self.inputs = {"u": Port(shape=ishape)}
         self.outputs = {"y": Port(shape=oshape, feedthrough=("u",) if feed else ())}
-        self.sysd = None
+        self._sysd_box = None
         self._params = None
         # sample time -> discretized matrices and params; shared by the engine's per-compile copies of this block
         self._by_dt: dict = {}
@@ -488,8 +552,11 @@ class LTI(Block):
 
     # ------------------------------------------------------------------ parameters
     def _parse(self, sys):
-        import control
-        if isinstance(sys, (control.TransferFunction, control.StateSpace)):
+        """((A, B, C, D), dt, the python-control StateSpace given or None) of the ``sys`` parameter. A mapping
+        from a file is converted with numpy alone (:func:`tf_to_ss`); python-control is used only for an object
+        of its own."""
+        control = _control_system(sys)
+        if control is not None:
             if sys.isctime():
                 dt = 0
             else:
@@ -498,7 +565,7 @@ class LTI(Block):
                 ss = control.ss(sys) if isinstance(sys, control.TransferFunction) else sys
             except (ValueError, TypeError, np.linalg.LinAlgError) as e:
                 raise self.error(f"sys: cannot convert to state space: {e}") from None
-            return ss, dt
+            return (ss.A, ss.B, ss.C, ss.D), dt, ss
         if not isinstance(sys, dict):
             raise self.error(f"sys must be a mapping like {{tf: [num, den]}} or a python-control system, "
                              f"got {sys!r}")
@@ -536,7 +603,7 @@ class LTI(Block):
                 if num.size > den.size:
                     raise self.error(f"sys.tf must be proper (deg num <= deg den), got degrees "
                                      f"{num.size - 1} > {den.size - 1}")
-                ss = control.ss(control.tf(num, den))
+                abcd = tf_to_ss(num, den)
             elif kind == "zpk":
                 if not isinstance(val, (list, tuple)) or len(val) != 3:
                     raise self.error(f"sys.zpk must be [zeros, poles, gain], got {val!r}")
@@ -549,14 +616,14 @@ class LTI(Block):
                     if not np.allclose(np.sort_complex(r), np.sort_complex(np.conj(r))):
                         raise self.error(f"sys.zpk {nm} must come in complex-conjugate pairs, got {r.tolist()}")
                 num, den = gain * np.real(np.poly(zeros)), np.real(np.poly(poles))
-                ss = control.ss(control.tf(num, den))
+                abcd = tf_to_ss(num, den)
             else:
                 if not isinstance(val, (list, tuple)) or len(val) != 4:
                     raise self.error(f"sys.ss must be [A, B, C, D], got {val!r}")
-                ss = control.ss(*self._ss_matrices(val))
+                abcd = self._ss_matrices(val)
         except (ValueError, TypeError, np.linalg.LinAlgError) as e:
             raise self.error(f"sys.{kind}: {e}") from None
-        return ss, dt
+        return abcd, dt, None
 
     def _roots(self, what, value) -> np.ndarray:
         vals = value if isinstance(value, (list, tuple)) else [value]
@@ -601,7 +668,7 @@ class LTI(Block):
         return A, B, C, D
 
     # ------------------------------------------------------------------ contract
-    _COMPILED = ("sysd", "Ad", "Bd", "Cd", "Dd", "_params")
+    _COMPILED = ("_sysd_box", "Ad", "Bd", "Cd", "Dd", "_params")
 
     def _choose_kernels(self):
         """Kernels and state layout from the structure: order, port shapes, feedthrough."""
@@ -634,24 +701,22 @@ class LTI(Block):
             self.__dict__.update(cached)
             self._by_dt[dt] = cached
             return
-        import control
         if self.sys_dt == 0:
-            method = "bilinear" if self.method == "tustin" else self.method
             with _checked_numerics(self, f"discretizing with {self.method!r} at dt = {dt} s"):
-                sysd = control.sample_system(self.sys, dt, method=method)
+                sysd = discretize(*self._abcd, dt, self.method)
         else:
             if self.sys_dt is not True and not math.isclose(self.sys_dt, dt, rel_tol=1e-9, abs_tol=0.0):
                 where = f" {self.name}" if self.name else ""
                 raise self.error(f"block{where}: the discrete system has dt = {self.sys_dt} s but the block runs "
                                  f"every {dt} s; give a continuous system (dt: null) or set the block's period so "
                                  f"that its sample time is {self.sys_dt} s")
-            sysd = control.ss(self.sys.A, self.sys.B, self.sys.C, self.sys.D, dt)
-        A, B, C, D = (np.asarray(M, dtype=float) for M in (sysd.A, sysd.B, sysd.C, sysd.D))
+            sysd = self._abcd
+        A, B, C, D = (np.asarray(M, dtype=float) for M in sysd)
         if not all(np.all(np.isfinite(M)) for M in (A, B, C, D)):
             raise self.error(f"sys: discretizing with {self.method!r} at dt = {dt} s gives non-finite matrices")
         if not self.feedthrough and np.any(D != 0.0):   # cannot happen by construction; guard the loop check
             raise self.error("internal: discretized D is non-zero but y was declared without feedthrough")
-        self.sysd = sysd
+        self._sysd_box = {"dt": dt, "ss": None}      # the python-control object, made when asked for
         self.Ad, self.Bd, self.Cd, self.Dd = A, B, C, D
         self._params = self._make_params(A, B, C, D)
         self._by_dt[dt] = {k: self.__dict__[k] for k in self._COMPILED}
@@ -661,8 +726,7 @@ class LTI(Block):
 
     def _discretization_key(self, dt) -> tuple:
         """What the discretized matrices depend on: the system's exact bits, its dt, the method."""
-        mats = tuple((M.shape, M.tobytes()) for M in
-                     (np.asarray(X, dtype=float) for X in (self.sys.A, self.sys.B, self.sys.C, self.sys.D)))
+        mats = tuple((M.shape, M.tobytes()) for M in self._abcd)
         return (mats, self.sys_dt, self.method, dt)
 
     def params(self):
@@ -675,19 +739,36 @@ class LTI(Block):
         x[:, :self.order] = self.x0
         return x
 
-    # pickling (process pools): python-control objects travel as their numbers
+    # ------------------------------------------------------------------ python-control views
+    @property
+    def sys(self):
+        """The system as a python-control StateSpace: the object given, else made (importing python-control)
+        from the realization of the YAML form, continuous (``sys_dt`` holds the dt it was given with)."""
+        if self._sys_obj is None:
+            import control
+            self._sys_obj = control.ss(*self._abcd)
+        return self._sys_obj
+
+    @property
+    def sysd(self):
+        """The discrete python-control StateSpace that runs (after ``configure``; None before), made when first
+        asked for (importing python-control) and shared by the blocks that share the discretization."""
+        box = self._sysd_box
+        if box is None:
+            return None
+        if box["ss"] is None:
+            import control
+            box["ss"] = control.ss(self.Ad, self.Bd, self.Cd, self.Dd, box["dt"])
+        return box["ss"]
+
+    # pickling (process pools): python-control objects are left out (made again from the numbers when asked for)
     def __getstate__(self):
         state = dict(self.__dict__)
         state["_by_dt"] = {}
-        for k in ("sys", "sysd"):
-            s = state.get(k)
-            if s is not None:
-                state[k] = (np.array(s.A), np.array(s.B), np.array(s.C), np.array(s.D), s.dt)
+        state["_sys_obj"] = None
+        if state.get("_sysd_box") is not None:
+            state["_sysd_box"] = {"dt": state["_sysd_box"]["dt"], "ss": None}
         return state
 
     def __setstate__(self, state):
-        import control
-        for k in ("sys", "sysd"):
-            if state.get(k) is not None:
-                state[k] = control.ss(*state[k])
         self.__dict__.update(state)

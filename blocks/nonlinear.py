@@ -10,7 +10,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from sim.block import Block, Port, check_choice, check_finite, check_int, check_positive
+from sim.block import MAX_INPUTS, Block, Port, check_choice, check_finite, check_int, check_positive
 
 #: floats at or beyond this magnitude are integers (the Quantizer's rounding leaves them as they are)
 _TWO52 = 4503599627370496.0
@@ -298,7 +298,7 @@ class MinMax(Block):
     function : str
         'min' or 'max'.
     n_inputs : int
-        Number of inputs (>= 1).
+        Number of inputs (1 .. 10,000).
     """
 
     outputs = {"y": Port()}
@@ -307,7 +307,7 @@ class MinMax(Block):
 
     def __init__(self, function: str = "min", n_inputs: int = 2):
         self.function = check_choice(self, "function", function, ("min", "max"))
-        self.n_inputs = check_int(self, "n_inputs", n_inputs, minimum=1)
+        self.n_inputs = check_int(self, "n_inputs", n_inputs, minimum=1, maximum=MAX_INPUTS, unit="inputs")
         names = tuple(f"u{i + 1}" for i in range(self.n_inputs))
         self.inputs = {nm: Port() for nm in names}
         self.outputs = {"y": Port(feedthrough=names)}

@@ -15,7 +15,7 @@ from collections import namedtuple
 import numpy as np
 
 from blocks.contact.kernels import lower_bound
-from sim.block import Block, Port, check_choice, check_int, check_vector, kernel_function
+from sim.block import MAX_INPUTS, Block, Port, check_choice, check_int, check_vector, kernel_function
 
 __all__ = ["Product", "Lookup1D"]
 
@@ -63,7 +63,8 @@ class Product(Block):
     Parameters
     ----------
     ops : str
-        One '*' (multiply) or '/' (divide) per input, in input order (an integer n means n '*').
+        One '*' (multiply) or '/' (divide) per input, in input order (an integer n means n '*'); at most 10,000
+        inputs.
     """
 
     outputs = {"y": Port()}
@@ -71,9 +72,10 @@ class Product(Block):
 
     def __init__(self, ops: str | int = "**"):
         if isinstance(ops, (int, np.integer)) and not isinstance(ops, bool):
-            ops = "*" * check_int(self, "ops", ops, minimum=1)
+            ops = "*" * check_int(self, "ops", ops, minimum=1, maximum=MAX_INPUTS, unit="inputs")
         if not isinstance(ops, str) or not ops or set(ops) - {"*", "/"}:
-            raise self.error(f"ops must be a non-empty string of '*' and '/' (one per input), got {ops!r}")
+            raise self.error(f"ops must be a non-empty string of '*' and '/' (one per input), got {ops!r:.80}")
+        check_int(self, "ops", len(ops), maximum=MAX_INPUTS, unit="inputs")
         self.ops = ops
         names = tuple(f"u{i + 1}" for i in range(len(ops)))
         self.inputs = {nm: Port() for nm in names}

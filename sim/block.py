@@ -98,8 +98,17 @@ from .errors import ParameterError
 
 __all__ = [
     "Port", "Block", "MemberStreams", "check_finite", "check_positive", "check_nonnegative", "check_int",
-    "check_choice", "check_vector", "is_scalar_mode", "kernel_function", "KERNEL_FUNCTIONS",
+    "check_choice", "check_vector", "samples", "is_scalar_mode", "kernel_function", "KERNEL_FUNCTIONS",
+    "MAX_INPUTS", "MAX_BUFFER",
 ]
+
+#: the most data inputs a block with a variable number of them takes (Sum, PhaseSelect, MinMax, Product): a count
+#: from a file (``signs: 1e8``) is refused before its ports are made, not after memory runs out
+MAX_INPUTS = 10_000
+#: the most samples one parameter of a block keeps in its state (a delay line, an averaging window, a guard): a
+#: million float64 slots, 8 MB per ensemble member; a count from a file (``N: 1e8``) is refused before the state
+#: layout is made, not after tens of gigabytes are allocated
+MAX_BUFFER = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -377,14 +386,37 @@ def check_nonnegative(block, pname: str, value, allow_inf=False) -> float:
     return v
 
 
-def check_int(block, pname: str, value, minimum=None) -> int:
+def check_int(block, pname: str, value, minimum=None, maximum=None, unit: str = "") -> int:
+    """An integer (an integral float such as ``1e3`` from a file too) in ``minimum`` .. ``maximum`` (each
+    optional); ``unit`` names what is counted in the message of a too-large value (``"inputs"``)."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) and not (
             isinstance(value, float) and value.is_integer()):
-        raise ParameterError(f"{_name(block)}: {pname} must be an integer, got {value!r}")
+        raise ParameterError(f"{_name(block)}: {pname} must be an integer, got {value!r:.40}")
     v = int(value)
     if minimum is not None and v < minimum:
         raise ParameterError(f"{_name(block)}: {pname} must be >= {minimum}, got {v}")
+    if maximum is not None and v > maximum:
+        what = f" {unit}" if unit else ""
+        raise ParameterError(f"{_name(block)}: {pname} must be at most {maximum:,}{what}, got {value!r:.40}")
     return v
+
+
+def samples(block, pname: str, seconds: float, T: float, maximum: int | None = None) -> int:
+    """``seconds`` (a checked time parameter, s) as a whole number of samples of ``T`` s, ``floor(seconds/T +
+    0.5)`` (round, halves up): the one conversion of every time parameter of the blocks (OnDelay, SqueezeSchedule,
+    TransportDelay). More samples than ``maximum`` (default ``sim.engine.MAX_TICKS``, the most ticks any run has)
+    is refused with the parameter named, before ``int()`` of a huge (or infinite) quotient fails, a count is
+    compared forever or a buffer of that many samples is allocated."""
+    if maximum is None:
+        from .engine import MAX_TICKS
+        maximum, why = MAX_TICKS, "the most ticks a run can have"
+    else:
+        why = "the most this block buffers"
+    n = seconds / T
+    if not n <= maximum:
+        raise ParameterError(f"{_name(block)}: {pname} = {seconds:g} s is more than {maximum:,} samples of {T:g} s "
+                             f"({why})")
+    return int(math.floor(n + 0.5))
 
 
 def check_choice(block, pname: str, value, choices) -> str:
