@@ -37,7 +37,7 @@ import time
 import numpy as np
 
 from .block import KERNEL_FUNCTIONS
-from .engine import Outcome, _InterruptFlag, _kernel_states
+from .engine import Outcome, _InterruptFlag, _kernel_states, loop_title
 from .errors import UserError
 from .jit import cache_dir, jit_kernel, numba, numba_available
 
@@ -320,7 +320,7 @@ class CompileNotice:
     """What the first compilation of a diagram says on a terminal (stderr), and how long it took."""
 
     def __init__(self, key: str, title: str, n_kernels: int, verbose: bool):
-        self.key, self.title, self.n_kernels, self.verbose = key, title, n_kernels, verbose
+        self.key, self.title, self.n_kernels, self.verbose = key, loop_title(title), n_kernels, verbose
         self.seconds = None
 
     def start(self):
@@ -413,7 +413,7 @@ def run_compiled(compiled, K: int, seed: int, members: list, buffers: list, bar,
     compile_s = time.perf_counter() - t_compile         # compiling, or loading the cached machine code
     if notice is not None:
         notice.done()
-        _write_once(_loop_dir() / f"loop_{key}.ok", f"{compiled.flat.title}\n")
+        _write_once(_loop_dir() / f"loop_{key}.ok", f"{loop_title(compiled.flat.title)}\n")
     outcome = Outcome(K, time.perf_counter())
     group, ticks = 1, min(K, 4096)
     m, done = 0, 0

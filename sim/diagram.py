@@ -141,11 +141,20 @@ class Diagram(Block):
         target has one (an exported input without a default must be wired in the parent). Exporting a name again
         replaces the earlier export.
 
-        Raises :class:`~sim.errors.DiagramError` at once when a target is not ``"block.port"`` or names an unknown
-        block or input (the block must be added first).
+        Raises :class:`~sim.errors.DiagramError` at once when the list is empty, a target is not ``"block.port"``
+        or names an unknown block or input (the block must be added first), or the targets differ in shape or
+        dtype (one wire drives them all).
         """
         targets = [targets] if isinstance(targets, str) else list(targets)
+        if not targets:
+            raise DiagramError(f"exported input {name!r} drives no input: give one \"block.port\" or a non-empty "
+                               f"list of them", where or None)
         ports = [self._port(t, "input", where) for t in targets]
+        for t, p in zip(targets[1:], ports[1:]):
+            if (p.shape, p.dtype) != (ports[0].shape, ports[0].dtype):
+                raise DiagramError(f"exported input {name!r} drives inputs of different kinds: {targets[0]} is "
+                                   f"{ports[0].describe()} but {t} is {p.describe()} (one wire carries one kind "
+                                   f"of signal)", where or None)
         self.exported_inputs[name] = targets
         self.inputs[name] = Port(shape=ports[0].shape, dtype=ports[0].dtype,
                                  default=ports[0].default if all(p.default is not None for p in ports) else None)

@@ -87,7 +87,24 @@ _registered_sources: deque = deque(maxlen=32)   # linecache names of recent loop
 
 
 def n_ticks(duration: float, dt: float) -> int:
-    return int(round(duration / dt))
+    """The number of ticks of ``duration`` s at the step ``dt`` s, round(duration/dt). A quotient beyond floats
+    (``duration=1e308``, ``dt=1e-308``) or NaN is a UserError, not the OverflowError/ValueError of ``int()``."""
+    q = duration / dt
+    if not math.isfinite(q):
+        raise UserError(f"duration {duration} s is not a finite number of steps of dt = {dt} s (at most "
+                        f"{MAX_TICKS:,})")
+    return int(round(q))
+
+
+def loop_title(title) -> str:
+    """The diagram's title as it appears in a generated loop's file name and the compiled backend's notices:
+    control characters (NUL reached ``compile()``, a newline split the name) shown escaped, as ``repr`` does; a
+    title without them (every title from a file: the loader refuses them) is unchanged, so names and cache
+    notes stay as they were."""
+    text = str(title or "")
+    if text.isprintable():
+        return text
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)
 
 
 class CompiledDiagram:
@@ -111,7 +128,7 @@ class CompiledDiagram:
         self.constants: dict[str, object] = {}
         self._comments: dict[str, str] = {}          # line comment -> what the line computes ("pid (PID)")
         self.source = self._generate()
-        self.filename = f"<graspsim loop {next(_loop_ids)}: {flat.title or 'diagram'}>"
+        self.filename = f"<graspsim loop {next(_loop_ids)}: {loop_title(flat.title) or 'diagram'}>"
         self.line_of = {i + 1: self._comments[line.rpartition("  # ")[2]]
                         for i, line in enumerate(self.source.splitlines()) if "  # " in line}
         _register_source(self.filename, self.source)
@@ -433,7 +450,7 @@ def run(diagram: Diagram, ensemble: int | None = None, seed: int | None = None, 
     K = n_ticks(duration, diagram.dt)
     _check_log_memory(compiled, K, n)
     chosen, reason = choose_backend(compiled, backend, n, K)
-    bar = _progress(K * n, diagram.title) if progress else None
+    bar = _progress(K * n, loop_title(diagram.title)) if progress else None
     outcome = None
     buffers = [None] * len(compiled.log_names)          # the compiled backend fills them with views of its log
     if chosen == "compiled":

@@ -57,6 +57,7 @@ INF_MEANINGFUL = {
     ("Saturation", "lower"): "documented 'may be -inf'",
     ("Saturation", "upper"): "documented 'may be inf'",
     ("SqueezeSchedule", "grip"): "documented '.inf: no schedule, F = F2'",
+    ("HandPlant", "L_range"): "documented '.inf: no load-cell saturation' (params.py types it NumInf, gt=0)",
 }
 
 #: scalar inputs of the ensemble check: noise N(1, 1) per member and tick, except where the block needs other
@@ -74,10 +75,6 @@ INPUT_VECTORS = {
 
 #: the contract violations found in block files, not fixed here: (check, type[, parameter, value]) -> reason
 KNOWN_BUGS: dict[tuple, str] = {
-    ("nonfinite", "HandPlant", "L_range", "inf"):
-        "HandPlant accepts L_range=inf (blocks/hand/params.py types it NumInf, gt=0: no load-cell saturation), but "
-        "its docstring ('load-cell saturation, +- N (default 200)') does not say inf is a value: document it (and "
-        "list it in INF_MEANINGFUL) or refuse it",
 }
 
 

@@ -490,6 +490,22 @@ def _signature():
 
 HandPlant.__init__.__signature__ = _signature()
 
+#: what a parameter's entry says beyond its field docstring in blocks/hand/params.py (inserted before its default)
+_PARAMETER_NOTES = {
+    "L_range": "``.inf``: no load-cell saturation (the reading is only quantized)",
+}
+
+
+def _noted(doc: str, notes: dict) -> str:
+    """The ``Parameters`` section ``doc`` with ``notes[name]`` added to the description of each ``name``."""
+    lines = doc.splitlines()
+    for i, line in enumerate(lines[:-1]):
+        name = line.partition(" : ")[0]
+        if name in notes:
+            lines[i + 1] = lines[i + 1].replace(" (default", f"; {notes[name]} (default", 1)
+    return "\n".join(lines)
+
+
 HandPlant.__doc__ = """The lumped Jinki hand: three self-locking lead-screw fingers, load cells, rotation joints, an object.
 
 Inputs (all default to 0, so a diagram wires only what it drives): ``u1, u2, u3`` lead-screw motor commands
@@ -530,4 +546,4 @@ REBENDS = 32, made at init; a finger's 33rd re-bend in one run reuses the first'
 ``touch_t0_<j>`` per configured touch. Per tick the block draws 6 standard normals (``draws_per_tick``: the load
 cells' white noise and drift increments) from the member's noise stream (``draw_generators``).
 
-""" + parameters_doc()
+""" + _noted(parameters_doc(), _PARAMETER_NOTES)

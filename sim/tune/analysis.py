@@ -9,6 +9,8 @@ None here.
 from __future__ import annotations
 
 import math
+import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -90,6 +92,20 @@ class Analysis:
     load: dict = field(default_factory=dict)   # a unit load step at the plant input: iae, max_deviation (linear)
 
 
+@contextmanager
+def _margin_numerics():
+    """python-control's ``stability_margins`` without its spurious warnings: overflow and invalid values
+    (numpy's errstate) and scipy's BadCoefficients, which ``tf2zpk`` emits when python-control picks the
+    frequency grid from the poles and zeros of a loop whose leading numerator coefficients are ~0 after
+    normalizing (an identified plant's tiny high-order terms): the margins come from the frequency response on
+    that grid and are checked by the caller (a non-finite margin is reported as such), as the LTI block checks
+    its matrices (``blocks/linear.py``). Other warnings pass."""
+    from scipy.signal import BadCoefficients
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", BadCoefficients)
+        yield
+
+
 def analyze(P, form: LoopForm, kp, Ki, Kd, horizon: float, with_step: bool = True) -> Analysis:
     import control
     C = form.controller(kp, Ki, Kd)
@@ -99,11 +115,11 @@ def analyze(P, form: LoopForm, kp, Ki, Kd, horizon: float, with_step: bool = Tru
         # R(z) z^-d: the loop's frequency response with the exact delay factor; python-control's margins of it
         L = P.series(C)
         Lw = freqresp(L, w)
-        with np.errstate(all="ignore"):
+        with _margin_numerics():
             gm, pm, sm, wpc, wgc, wms = control.stability_margins(control.frd(Lw, w), method="frd")
     else:
         L = C * P
-        with np.errstate(all="ignore"):
+        with _margin_numerics():
             gm, pm, sm, wpc, wgc, wms = control.stability_margins(L, method="frd")
         Lw = freqresp(L, w)
     mag = np.abs(Lw)
