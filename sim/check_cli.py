@@ -162,7 +162,8 @@ def report_units(rep) -> dict:
     """Signal name -> unit of the signals the report's checks read (the file's units:, else the ports')."""
     from .checks import _parse_ref
     from .results import signal_units
-    names = list(dict.fromkeys(_parse_ref(o.check.signal).name for o in rep.outcomes if o.check.kind != "latency"))
+    names = list(dict.fromkeys(_parse_ref(o.check.signal).name for o in rep.outcomes
+                               if o.check.kind != "latency"))
     return signal_units(rep.diagram, names) if names else {}
 
 

@@ -1012,12 +1012,12 @@ def check_marks(check: Check, result, row: Optional[int] = None) -> Marks:
     takes from the run (a step's initial and final value, a disturbance's baseline) are read from that series as
     the evaluation reads them; nothing here evaluates the check (see :func:`evaluate`)."""
     s, t = check.spec, np.asarray(result.t, float)
-    marks = Marks(check.name, check.kind, check.signal)
+    ref = Condition.parse(s.response).ref if check.kind == "latency" else _parse_ref(s.signal)
+    marks = Marks(check.name, check.kind, str(ref))
     K = len(t)
     if K == 0:
         return marks
     dt = logged_dt(result)
-    ref = Condition.parse(s.response).ref if check.kind == "latency" else _parse_ref(s.signal)
     Y = ref.series(result)
     base = event_ticks(check, result)
     if row is None:

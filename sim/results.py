@@ -159,9 +159,10 @@ class RunResult:
     def figures(self):
         """Yield (name, figure). With scopes (``info["scopes"]``, the file's ``plot:`` section) one figure
         ``plot``, one axis per scope with its signals overlaid; otherwise one figure per block, its logged signals
-        against time on one axis per unit. The y label names the units (``info["units"]``, from the ports'
-        declared units); every component of a vector signal is a line; an ensemble is drawn as its mean with the
-        5-95 % band of the members around it."""
+        against time on one axis per unit. The y label names the units (``info["units"]``: the file's ``units:``,
+        else the ports' declared units); every component of a vector signal is a line; an ensemble is drawn as its
+        mean with the 5-95 % band of the members around it. An axis showing a checked signal also shows the check's
+        window and limits (:meth:`check_marks`, :func:`draw_marks`)."""
         import matplotlib
         matplotlib.use("Agg")
         scopes = self.info.get("scopes")
@@ -326,8 +327,9 @@ def check_figure(outcome, result=None, units: dict | None = None):
     if note:
         lines.append(note)
     ax.text(0.99 if drawable else 0.0, 0.02 if drawable else 0.5, "\n".join(lines), transform=ax.transAxes,
-            fontsize=7.5, family="monospace", ha="right" if drawable else "left", multialignment="left", va="bottom" if drawable else
-            "center", bbox={"boxstyle": "round", "fc": "white", "ec": "0.7", "alpha": 0.85})
+            fontsize=7.5, family="monospace", ha="right" if drawable else "left", multialignment="left",
+            va="bottom" if drawable else "center", bbox={"boxstyle": "round", "fc": "white", "ec": "0.7",
+                                                         "alpha": 0.85})
     ax.set_title(title, fontsize=10, loc="left", color="black" if outcome.ok else "tab:red")
     fig.tight_layout()
     return fig

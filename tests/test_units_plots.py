@@ -11,7 +11,7 @@ from sim.checks import check_marks, evaluate, parse_checks, table_rows
 from sim.engine import run
 from sim.errors import UserError
 from sim.loader import loads
-from sim.results import RunResult, check_figure, signal_units
+from sim.results import check_figure, signal_units
 from sim.sweep import sweep_figure
 
 LOOP = """
