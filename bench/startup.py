@@ -57,7 +57,7 @@ SMALL_LTI = ROOT / "diagrams" / "pid_step.yaml"
 #: the libraries a command should import only where it uses them
 HEAVY = ("control", "scipy.signal", "matplotlib", "numba")
 #: (what, graspsim arguments, target s or None); "{tmp}" is a temporary folder. The last two have no target: the
-#: same loop without its LTI plant (a DiscreteIntegrator), which shows what the LTI block's python-control costs
+#: same loop without its LTI plant (a DiscreteIntegrator), which shows what the LTI block costs (scipy.linalg)
 TARGETS = [("graspsim --help", ["--help"], 0.3),
            ("graspsim validate diagrams/pid_step.yaml", ["validate", str(SMALL_LTI)], 0.8),
            ("graspsim run diagrams/pid_step.yaml", ["run", str(SMALL_LTI), "--quiet", "--out", "{tmp}/run"], 1.2),
