@@ -61,7 +61,7 @@ import numpy as np
 from .block import Block, MemberStreams
 from .diagram import Diagram, FlatDiagram, _suggest
 from .errors import BlockFailure, DiagramError, RunInterrupted, SimulationError, UserError
-from .results import RunResult
+from .results import RunResult, signal_units
 
 __all__ = ["run", "compile_diagram", "CompiledDiagram", "log_bytes_per_member", "MAX_ENSEMBLE", "MAX_TICKS",
            "MAX_LOG_BYTES"]
@@ -647,6 +647,7 @@ def _result(diagram, compiled, outcome: Outcome, buffers, seed, ensemble, durati
         if config["members"] is None:
             config.pop("members")
     result = RunResult(np.arange(ticks) * diagram.dt, signals, info, config=config)
+    result.info["units"] = signal_units(diagram, list(signals), compiled.flat)    # plots, xarray attrs
     k = outcome.at
     if outcome.kind == "nonfinite":
         ref, value = _first_nonfinite(compiled, outcome.bad, [outcome.member])

@@ -19,8 +19,8 @@ for a scalar signal, ``hand.obj[0]`` ... for a vector, ``name[i,j]`` for a highe
   named as logged (``ds["plant.y"]``), a vector signal with one more dim ``<signal>_component`` between them.
 
 Values keep their dtype (a bool signal stays bool). Units: ``result.info["units"]`` (signal -> unit), which
-``graspsim run`` fills from the output ports' declared units and records in summary.json; :func:`sim.run` does not
-fill it, so for a run made in Python set it first: ``r.info["units"] = sim.results.signal_units(d, r.names)``.
+:func:`sim.run` fills from the diagram file's ``units:`` and the output ports' declared units, and summary.json
+records.
 """
 
 from __future__ import annotations

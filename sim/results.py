@@ -353,11 +353,13 @@ def components(name: str, value, n_members: int = 1):
         yield label, v[(Ellipsis,) + idx + (slice(None),)]
 
 
-def signal_units(diagram, names) -> dict[str, str]:
+def signal_units(diagram, names, flat=None) -> dict[str, str]:
     """Unit of each logged signal name: the diagram file's ``units:`` entry for it (``diagram.units``, set by the
-    loader), else the unit declared by the output port behind it (``""`` when neither gives one)."""
+    loader), else the unit declared by the output port behind it (``""`` when neither gives one). ``flat``: the
+    diagram flattened already (the engine has it), else it is flattened here."""
     own = getattr(diagram, "units", None) or {}
-    flat = diagram.flatten() if any(n not in own for n in names) else None
+    if flat is None and any(n not in own for n in names):
+        flat = diagram.flatten()
     units = {}
     for name in names:
         if name in own:

@@ -281,11 +281,11 @@ def test_an_error_a_block_raises_only_at_its_sample_time_is_located_at_load():
     text = ("duration: 0.01\nblocks:\n  c: {type: Constant, value: 1.0}\n"
             "  p: {type: LTI, sys: {tf: [[1.0], [1.0, 1.0]], dt: 0.01}}\nwires: [c.y -> p.u]\n")
     assert error_of(text).startswith("f.yaml:4:3: blocks.p: LTI: block p: the discrete system has dt = 0.01 s")
-    # a block outside this module's ownership whose own check misses a value: still one located line
+    # a delay in seconds is checked at the block's sample time, so only at load: still one located line
     delay = "duration: 0.01\nblocks:\n  c: {type: Constant}\n  d: {type: TransportDelay, delay: 1.0e308}\n" \
             "wires: [c.y -> d.u]\n"
-    assert error_of(delay) == ("f.yaml:4:3: blocks.d: TransportDelay raised OverflowError at the sample time 0.001 s: "
-                               "cannot convert float infinity to integer")
+    assert error_of(delay).startswith("f.yaml:4:29: blocks.d.delay: TransportDelay: delay = 1e+308 s is more than "
+                                      "1,000,000 samples")
 
 
 @pytest.mark.parametrize("text, where", [
