@@ -21,7 +21,8 @@ Prints:
   day while the grasp's own time moved far less.
 
 Each single run is a fresh load of the diagram and an interpreted run (what ``graspsim run`` of the quick start
-does); the first one also generates the plant's kernel source, which a fresh process pays once. ``--repeat`` reports the best of several and the first.
+does); the first one also generates the plant's kernel source, which a fresh process pays once. ``--repeat``
+reports the best of several and the first.
 """
 
 from __future__ import annotations
@@ -192,8 +193,8 @@ def main(argv=None) -> int:
         ens, re = timed_ensemble(args.members, args.ensemble_backend)
         ens_cpu = time.process_time() - c0
         per = ens / (args.members * re.t.size) * 1e6
-        print(f"ensemble of {args.members} x {DURATION:g} s grasps ({args.ensemble_backend}): {ens:.2f} s wall ({ens / DURATION:.2f} s per "
-              f"simulated s), {per:.2f} us per member-tick")
+        print(f"ensemble of {args.members} x {DURATION:g} s grasps ({args.ensemble_backend}): {ens:.2f} s wall "
+              f"({ens / DURATION:.2f} s per simulated s), {per:.2f} us per member-tick")
         scale = 100 / args.members
         print(f"  {verdict(ens * scale, ens_cpu * scale, ENSEMBLE_BUDGET, ref)} (for 100)")
     total, ticks, rows, bare = per_block(1, args.clock)

@@ -1,4 +1,5 @@
-"""The discrete PID controller (Eqs. 11-13; docs/method.md section 2), with Simulink's Discrete PID Controller conventions."""
+"""The discrete PID controller (Eqs. 11-13; docs/method.md section 2), with Simulink's Discrete PID Controller
+conventions."""
 
 from __future__ import annotations
 
@@ -19,8 +20,9 @@ _BETA = {"forward_euler": 0.0, "backward_euler": 1.0, "trapezoidal": 0.5}
 class PID(Block):
     """Discrete PID controller: two-degree-of-freedom, filtered derivative, output limits, anti-windup, reset, tracking.
 
-    The block of Eqs. 11-13 (docs/method.md section 2). It follows Simulink's Discrete PID Controller (2DOF) where the paper is silent.
-    In the linear regime (no limits reached, no reset, no tracking) it is exactly the discrete transfer function
+    The block of Eqs. 11-13 (docs/method.md section 2). It follows Simulink's Discrete PID Controller (2DOF) where the
+    paper is silent. In the linear regime (no limits reached, no reset, no tracking) it is exactly the discrete
+    transfer function
 
         U(z) = kp*(b R - Y) + Ki*F_I(z)*(R - Y) + Kd*G_D(z)*(c R - Y)
 
@@ -66,7 +68,8 @@ class PID(Block):
         Upper output limit, in output units; +inf for none. Must be >= lower.
     anti_windup : str
         'none', 'clamping' (stop integrating while the output is at or beyond a limit and the integrator input
-        pushes further into it: the paper's loops' rule, docs/method.md section 2) or 'back_calculation' (feed kb*(u - v) back to the integrator).
+        pushes further into it: the paper's loops' rule, docs/method.md section 2) or 'back_calculation' (feed
+        kb*(u - v) back to the integrator).
     kb : float
         Back-calculation gain, 1/s (used with anti_windup='back_calculation'). Default 1.0.
     tracking : bool
@@ -109,9 +112,9 @@ class PID(Block):
     and D = 0 on the first sample after a reset. The back-calculation and tracking corrections enter the state
     only (they act on the next sample, as with forward Euler), which keeps the block free of algebraic loops for
     every method. In the reference configuration (parallel, forward Euler for both, N = 100) this is
-    e = r - y; d = N*(Kd*e - xf); u = Kp*e + xi + d; xi+ = xi + Ki*Ts*e; xf+ = xf + Ts*d. The paper's loops (docs/method.md) are
-    N = None, anti_windup='clamping', lower = -u_max, upper = u_max, reset_mode='zero'. The first output after a
-    bumpless reset at tick 0 continues u_prev = min(max(initial_integrator, lower), upper).
+    e = r - y; d = N*(Kd*e - xf); u = Kp*e + xi + d; xi+ = xi + Ki*Ts*e; xf+ = xf + Ts*d. The paper's loops
+    (docs/method.md) are N = None, anti_windup='clamping', lower = -u_max, upper = u_max, reset_mode='zero'. The first
+    output after a bumpless reset at tick 0 continues u_prev = min(max(initial_integrator, lower), upper).
     """
 
     inputs = {

@@ -11,6 +11,10 @@ models and compares them with the shipped files.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:                   # the annotations only: sim.cli reads SETTINGS and MODELS_DIR without numpy
+    import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 BENDS_DIAGRAM = ROOT / "diagrams" / "finger_bend.yaml"

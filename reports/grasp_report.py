@@ -439,8 +439,9 @@ def _val(v):
 def build_report(result, out, animate=False, member=0, models=None, title=None, where="results",
                  frames=MAX_FRAMES) -> Path:
     """Write the report of member ``member`` of ``result`` into ``out`` (index.html, report.md, PNGs, and with
-    ``animate`` animation.gif of at most ``frames`` frames; metrics.json: the numbers of the tables); returns the HTML path. ``models``: folder of the
-    contact models (default: the repository's diagrams/models); ``where`` names the results in errors."""
+    ``animate`` animation.gif of at most ``frames`` frames; metrics.json: the numbers of the tables); returns the
+    HTML path. ``models``: folder of the contact models (default: the repository's diagrams/models); ``where``
+    names the results in errors."""
     from reports.page import ReportPage
     _check_run(result, where, frames)
     if result.n_members > 1 and not 0 <= member < result.n_members:

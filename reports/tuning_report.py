@@ -50,8 +50,8 @@ def methods_table(results) -> tuple[list, list]:
     rows = []
     for r in results:
         a, nl = r.analysis, r.nonlinear.get("step", {})
-        rows.append([r.method + ("" if r.valid else "*"), r.type, _fmt(r.kp), _fmt(r.ki), _fmt(r.kd), _fmt(a.gm_db, ".3g"),
-                     _fmt(a.pm_deg, ".3g"), _fmt(a.wc), _fmt(a.ms, ".3g"), _fmt(a.delay_margin),
+        rows.append([r.method + ("" if r.valid else "*"), r.type, _fmt(r.kp), _fmt(r.ki), _fmt(r.kd),
+                     _fmt(a.gm_db, ".3g"), _fmt(a.pm_deg, ".3g"), _fmt(a.wc), _fmt(a.ms, ".3g"), _fmt(a.delay_margin),
                      _fmt(a.bandwidth), _fmt(a.step.get("overshoot"), ".3g"), _fmt(a.step.get("settling_time")),
                      _fmt(nl.get("overshoot"), ".3g"), _fmt(nl.get("settling_time")), checks_cell(r)])
     return header, rows
@@ -323,7 +323,7 @@ def _steps_figure(results, loop, closed):
         nl = r.nonlinear
         if not nl:
             continue
-        t, y, ref = nl["t"], nl["y"], nl["r"]
+        t, y = nl["t"], nl["y"]
         k = _thin(t.size)
         ax.plot(t[k], y[k], color=c, lw=1.2, label=f"{r.method} nonlinear")
         if r.analysis.stable:
@@ -364,7 +364,8 @@ def tuning_report(results, loop, recommended, reason: str, out, title: str, note
         page.figure(_fit_figure(loop), "plant_fit",
                     caption="the plant's step response and the model fitted to it (least squares)", tight=False)
     if loop.relay is not None:
-        page.figure(_relay_figure(loop.relay), "relay", caption="the relay test's limit cycle (last periods)", tight=False)
+        page.figure(_relay_figure(loop.relay), "relay", caption="the relay test's limit cycle (last periods)",
+                    tight=False)
     header, rows = methods_table(results)
     page.table(header, rows)
     page.text("The row 'current' is the diagram's own gains, analysed the same way.")
@@ -386,7 +387,8 @@ def tuning_report(results, loop, recommended, reason: str, out, title: str, note
     for r in results:
         cl = closed_loop(loop.P, form, r.Kp, r.Ki, r.Kd)
         closed[r.method] = cl[0, 0]
-    page.figure(_bode_figure(results, loop, forms), "bode", caption="Bode diagram of each design's loop, margins marked", tight=False)
+    page.figure(_bode_figure(results, loop, forms), "bode",
+                caption="Bode diagram of each design's loop, margins marked", tight=False)
     page.figure(_nyquist_figure(results, loop, forms, ms_max, recommended), "nyquist",
                 caption="Nyquist diagram near -1 with the Ms circles", tight=False)
     page.figure(_pzmap_figure(results, loop, closed), "pzmap", caption="closed-loop pole-zero map", tight=False)

@@ -96,7 +96,8 @@ def cmd_check(args) -> int:
     if args.plot and not args.json:
         print(f"check plots in {args.plot}/")
     if not args.json:
-        print((f"all {n} checks passed" if n > 1 else "the check passed") if not failed else f"{failed} of {n} check{'s' if n > 1 else ''} failed")
+        print((f"all {n} checks passed" if n > 1 else "the check passed") if not failed
+              else f"{failed} of {n} check{'s' if n > 1 else ''} failed")
     return 1 if failed else 0
 
 

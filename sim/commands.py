@@ -33,7 +33,8 @@ def add_run(commands):
     p.add_argument("--member", type=int, action="append", help="run only this member (repeatable)")
     p.add_argument("--seed", type=int, help="seed of the run")
     p.add_argument("--duration", type=float, help="simulated time, s")
-    p.add_argument("--plot", action="store_true", help="also write PNGs: the file's plot: scopes (plot.png), or one per block")
+    p.add_argument("--plot", action="store_true",
+                   help="also write PNGs: the file's plot: scopes (plot.png), or one per block")
     p.add_argument("--compress", action="store_true",
                    help="deflate signals.npz (about 4x smaller, about 17x slower to write and 4-8x to read)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")

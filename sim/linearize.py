@@ -26,9 +26,10 @@ Conventions
     its Jacobians;
   * every other block by central finite differences of its ``output`` and ``update`` at the operating point,
     over the float values of its state (dicts, lists, tuples, dataclasses and float arrays, walked in order;
-    arrays and lists of more than :data:`FD_MAX_LEAF` values, such as noise buffers and tables, are held fixed). A block that quantizes, sticks (Coulomb friction at rest) or
-    saturates has zero small-signal gain there: that is a property of the operating point, not an error of
-    the method; identify a model from an experiment instead (:mod:`sim.identify`).
+    arrays and lists of more than :data:`FD_MAX_LEAF` values, such as noise buffers and tables, are held fixed).
+    A block that quantizes, sticks (Coulomb friction at rest) or saturates has zero small-signal gain there: that
+    is a property of the operating point, not an error of the method; identify a model from an experiment instead
+    (:mod:`sim.identify`).
 - Breaking a loop at a wire ``src -> dst`` removes that wire; the model's input is added at ``dst`` and its
   output is the signal ``src``. With negative feedback the loop gain is L = -H.
 - States that no input reaches or that no output reads are removed (exactly: the transfer function does not
@@ -49,8 +50,8 @@ from .diagram import Diagram, split_ref
 from .engine import CompiledDiagram, member_states, n_ticks
 from .errors import DiagramError, UserError
 
-__all__ = ["freqresp", "Delayed", "as_delayed", "OperatingPoint", "operating_point", "linearize", "plant_seen_by", "pid_state_space", "find_block",
-           "pid_model_parameters", "FD_MAX_LEAF"]
+__all__ = ["freqresp", "Delayed", "as_delayed", "OperatingPoint", "operating_point", "linearize", "plant_seen_by",
+           "pid_state_space", "find_block", "pid_model_parameters", "FD_MAX_LEAF"]
 
 #: float arrays in a block's state with more values than this are held fixed by finite differences
 FD_MAX_LEAF = 64
@@ -223,8 +224,9 @@ def pid_state_space(kp: float, Ki: float, Kd: float, N: float | None, Ts: float,
     """The PID block's exact linear model (no limit reached, no reset, no tracking), as (A, B, C, D).
 
     Parallel gains (kp, Ki, Kd); N in 1/s or None (the plain difference (e_k - e_{k-1})/Ts); integrator and
-    filter methods as the block's. States [x_I, x_D] (x_I only when Ki != 0, x_D only when Kd != 0). ``inputs='ry'``: inputs (r, y),
-    U = kp(bR - Y) + Ki F_I (R - Y) + Kd G_D (cR - Y); ``inputs='e'``: the single input e with b = c = 1.
+    filter methods as the block's. States [x_I, x_D] (x_I only when Ki != 0, x_D only when Kd != 0).
+    ``inputs='ry'``: inputs (r, y), U = kp(bR - Y) + Ki F_I (R - Y) + Kd G_D (cR - Y); ``inputs='e'``: the single
+    input e with b = c = 1.
 
     The equations (the block's, in the linear regime): e = r - y, e_D = c r - y,
     D = g (Kd e_D - x_D) with g = N/(1 + N beta_D Ts) (or 1/Ts unfiltered), u = kp (b r - y) + x_I + beta_I Ki Ts e

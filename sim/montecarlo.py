@@ -486,10 +486,8 @@ def run_ensemble(path=None, overrides=(), diagram=None, ensemble: int | None = N
 
     Ctrl-C raises RunInterrupted whose ``result`` is the EnsembleResult of the chunks finished.
     """
-    from .checks import Outcome, rerun_command
     from .engine import _run_settings, decide_backend
     from .loader import load
-    from .results import RunResult
     from .sweep import Executor
     t0 = time.perf_counter()
     overrides = list(overrides or ())

@@ -1,8 +1,8 @@
-"""bench/ablations.py: three variants run and differ the way the ablation table of docs/workflows.md says (the recommended
-grasp holds with no contact toggles and valid targets; the un-latched detector chatters when Phase 2 holds E_stop by the position loop (the finger pulls back off
-the object), yet the grasp holds; the
-acute-angle convention gives invalid (negative) targets in every Phase 3 sample and the object is dropped). The
-outcomes are re-derived here from the logged signals, not taken from the bench's own functions."""
+"""bench/ablations.py: three variants run and differ the way the ablation table of docs/workflows.md says (the
+recommended grasp holds with no contact toggles and valid targets; the un-latched detector chatters when Phase 2 holds
+E_stop by the position loop (the finger pulls back off the object), yet the grasp holds; the acute-angle convention
+gives invalid (negative) targets in every Phase 3 sample and the object is dropped). The outcomes are re-derived here
+from the logged signals, not taken from the bench's own functions."""
 
 from __future__ import annotations
 

@@ -81,8 +81,10 @@ def test_docgen_usage_errors_exit_2(capsys):
     ("Text.\n\n    x = a*b\n\nMore.", "Text.\n\n    x = a*b\n\nMore."),
     ("v^_k = (E_k - E_{k-m}) and a_b", "v^\\_k = (E_k - E\\_{k-m}) and a_b"),
     ("its count is\n  >= m (the rule)", "its count is\n  \\>= m (the rule)"),
-    ("Runs it.\n\nname:  its title.\ndt:    the step, s;\n       the tick.\n\nNote: one line.\n\nCode::\n\n    x:  1\n    y:  2",
-     "Runs it.\n\n- `name`: its title.\n- `dt`: the step, s;\n  the tick.\n\nNote: one line.\n\nCode:\n\n\n    x:  1\n    y:  2"),
+    ("Runs it.\n\nname:  its title.\ndt:    the step, s;\n       the tick.\n\nNote: one line.\n\n"
+     "Code::\n\n    x:  1\n    y:  2",
+     "Runs it.\n\n- `name`: its title.\n- `dt`: the step, s;\n  the tick.\n\nNote: one line.\n\n"
+     "Code:\n\n\n    x:  1\n    y:  2"),
 ])
 def test_rst_habits_become_markdown(rst, markdown):
     assert docgen.rst_to_markdown(rst) == markdown

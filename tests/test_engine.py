@@ -1,5 +1,5 @@
-"""The engine against independent references: the reference PID loop's published numbers, hand-written loops, the documented tick
-semantics, multi-rate holds, ensembles and the NaN guard."""
+"""The engine against independent references: the reference PID loop's published numbers, hand-written loops, the
+documented tick semantics, multi-rate holds, ensembles and the NaN guard."""
 
 from pathlib import Path
 
@@ -531,7 +531,8 @@ def test_nan_in_a_logged_signal_wins_over_a_later_failure(ensemble):
     with pytest.raises(SimulationError) as exc:
         sim.run(_turns(at=3, fail=5, member=1 if ensemble > 1 else None), ensemble=ensemble)
     assert type(exc.value) is SimulationError
-    assert str(exc.value).startswith("src.y" + (" (member 1)" if ensemble > 1 else "") + " became NaN at t = 3 s (tick 3)")
+    assert str(exc.value).startswith("src.y" + (" (member 1)" if ensemble > 1 else "")
+                                     + " became NaN at t = 3 s (tick 3)")
     r = exc.value.result
     assert len(r.t) == 4 and np.isnan(r["src.y"][..., 3]).any() and np.isfinite(r["g.y"][..., :3]).all()
 

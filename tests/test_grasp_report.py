@@ -105,8 +105,8 @@ def test_metrics_from_ground_truth(grasp_run, report):
           f"push fn_min {fn_min:.2f} N, peak {peak:.2f} mm")
     # the tables show the same numbers, and a pass only where the limits hold
     md = (report / "report.md").read_text()
-    assert re.search(rf"\| RMS F_est - F_d, N, worst finger \| {rms:.3g} \| <= 0.2 \| {'pass' if rms <= 0.2 else 'FAIL'} \|",
-                     md), md
+    assert re.search(rf"\| RMS F_est - F_d, N, worst finger \| {rms:.3g} \| <= 0.2 \| "
+                     rf"{'pass' if rms <= 0.2 else 'FAIL'} \|", md), md
 
 
 def test_gif_has_the_frames(report):

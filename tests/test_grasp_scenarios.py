@@ -8,8 +8,8 @@ shows them). Thresholds are the project's (docs/grasp.md):
 
 - Fig. 22, detection: each finger detected <= 10 samples after its first true contact force before the lock zone
   (<= 60 in it and after it: LOCK_ZONE), with a true tip force <= 1 N at detection; E moves <= 0.5 mm after
-  detection and, once the finger has stopped, stays within +-0.05 mm through Phase 2 (for >= 98 % of the fingers: see the test); Phase 3
-  begins on the last finger's detection.
+  detection and, once the finger has stopped, stays within +-0.05 mm through Phase 2 (for >= 98 % of the fingers:
+  see the test); Phase 3 begins on the last finger's detection.
 - Fig. 23, force tracking, from 2 s after Phase 3 begins: |F_est - F_d| <= max(5 % F_d, 0.25 N) throughout, RMS
   <= 0.2 N, the true force within 20 % of the target on average on every finger that stays clear of the lock zone
   (on every object; printed for the others, where the nominal statics' lock-zone error is known and kept); the

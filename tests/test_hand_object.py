@@ -160,7 +160,8 @@ def test_squeeze_lift_diagram_holds_and_drops():
     fn = sum(held[f"hand.fn{i}"][2400] for i in (1, 2, 3))
     assert 0.6 * fn > M * G and abs(held["hand.slip"][-1]) < 5.0 and not held["hand.dropped"].any()
     slid = sim.run(sim.load(path, overrides=log + ["blocks.hand.contact={mu: 0.1}"]))
-    assert slid["hand.dropped"][-1] and slid["hand.slip"][-1] == 100.0 and np.asarray(slid["hand.obj"])[2, -1] == 100.0   # (x, y, z, theta) by time
+    assert (slid["hand.dropped"][-1] and slid["hand.slip"][-1] == 100.0
+            and np.asarray(slid["hand.obj"])[2, -1] == 100.0)   # hand.obj: (x, y, z, theta) by time
     assert not slid["hand.dropped"][:2500].any()                     # held by the support until the lift
 
 

@@ -1,10 +1,22 @@
 """Whatever a diagram file holds, loading it either builds a diagram or raises one located UserError."""
 
+import copy
+import random
+import re
+import shutil
+import time
+import tracemalloc
+import warnings
+from pathlib import Path
+
+import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+import sim
 from sim.errors import UserError
-from sim.loader import loads
+from sim.loader import loads, read_yaml
+from sim.loader.yamlsource import MAX_FILE_BYTES
 
 scalars = st.one_of(st.none(), st.booleans(), st.integers(-3, 3), st.floats(allow_nan=True, allow_infinity=True),
                     st.sampled_from(["", "$kp", "${1/0}", "a.y -> b.u", "g.y -> s.u1", "src.y", "Gain", "PID",
@@ -70,15 +82,6 @@ def test_blocks_and_wires_never_raise_anything_but_a_user_error(data):
 # ---------------------------------------------------------------------- resource bombs and malformed files
 # Each class of hostile file must give one located UserError, fast, in bounded memory. The generators below are
 # shared with bench/fuzz.py (10,000 files).
-import re
-import time
-import tracemalloc
-
-import pytest
-
-import sim
-from sim.loader import read_yaml
-from sim.loader.yamlsource import MAX_FILE_BYTES
 
 BASE = "duration: 0.01\nblocks:\n  c: {type: Constant, value: 1.0}\n  g: {type: Gain, k: 2.0}\nwires: [c.y -> g.u]\n"
 LOCATED = re.compile(r"^(f\.yaml:\d+:\d+|--set [\w.]+)(: |$)")
@@ -124,8 +127,8 @@ def chain_of_subsystems(depth: int) -> str:
     subs = ["subsystems:", "  s0: {blocks: {g: {type: Gain}}, inputs: {u: g.u}, outputs: {y: g.y}}"]
     subs += [f"  s{i}: {{blocks: {{b: {{type: s{i - 1}}}}}, inputs: {{u: b.u}}, outputs: {{y: b.y}}}}"
              for i in range(1, depth)]
-    return ("duration: 0.01\n" + "\n".join(subs) + f"\nblocks:\n  c: {{type: Constant}}\n  top: {{type: s{depth - 1}}}\n"
-            "wires: [c.y -> top.u]\n")
+    return ("duration: 0.01\n" + "\n".join(subs) + "\nblocks:\n  c: {type: Constant}\n"
+            f"  top: {{type: s{depth - 1}}}\nwires: [c.y -> top.u]\n")
 
 
 def feedthrough_chain(n_tens: int, n_hundreds: int, closed: bool = False) -> str:
@@ -325,11 +328,6 @@ def test_closing_a_3000_block_chain_is_an_algebraic_loop_in_one_line():
 # Generators shared with bench/fuzz.py: each takes a random.Random and returns what to load. They start from the
 # shipped diagrams (diagrams/*.yaml), so the mutations reach the paths real files take: subsystems from
 # lib/grasp.yaml, variants through extends:, model files, checks and plot.
-import copy
-import random
-import shutil
-import warnings
-from pathlib import Path
 
 DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
 

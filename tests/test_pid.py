@@ -191,11 +191,15 @@ def first_order_plant_loop(pid, r, n, gain=4.0, reset0=True):
 
 
 def test_clamping_matches_spec_rule():
-    """The paper's position loop (docs/method.md section 2), written out here, against the block with N=None and clamping at +-u_max."""
+    """The paper's position loop (docs/method.md section 2), written out here, against the block with N=None and
+    clamping at +-u_max."""
     Kp, Ki, Kd, umax, r, n = 0.5, 0.2, 0.02, 3.0, 52.0, 8000
     pid = PID(kp=Kp, ki=Ki, kd=Kd, N=None, lower=-umax, upper=umax, anti_windup="clamping")
     u_blk, y_blk = first_order_plant_loop(pid, r, n)
-    sign = lambda v: (v > 0) - (v < 0)
+
+    def sign(v):
+        return (v > 0) - (v < 0)
+
     I, e_prev, y = 0.0, None, 0.0
     us, gated = [], 0
     for k in range(n):
@@ -293,7 +297,6 @@ def test_reset_zero_no_derivative_kick_and_integrator_restarts(N, filter_method)
 def test_reset_bumpless_keeps_u_continuous(integrator, N):
     kp, ki, kd = 1.5, 20.0, 0.05
     n = 80
-    rng = np.random.default_rng(11)
     e = np.r_[np.full(40, 0.7), 3.0 + 0.01 * np.arange(40)]
     reset = np.zeros(n, bool)
     reset[40] = True

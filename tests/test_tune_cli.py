@@ -284,7 +284,8 @@ def test_write_from_a_variant_goes_to_the_file_that_defines_the_value(tmp_path, 
     assert blk.kp == sim.linearize.find_block(sim.load(top), "c.pid").kp != 2.0
 
 
-PID_LINE = "  pid:   {type: PID, kp: $kp, ki: $ki, kd: $kd, N: 100.0, integrator: forward_euler, filter_method: forward_euler}"
+PID_LINE = ("  pid:   {type: PID, kp: $kp, ki: $ki, kd: $kd, N: 100.0, integrator: forward_euler, "
+            "filter_method: forward_euler}")
 
 
 PARAM_LINES = {"kp": "  kp: 2.0\n", "ki": "  ki: 1.0\n", "kd": "  kd: 0.05\n"}
@@ -343,7 +344,8 @@ def test_write_puts_equal_gains_into_the_one_parameter_they_share(tmp_path, run_
     assert obj["ki"] == obj["kd"] == 0.0 and obj["kp"] > 0
     after = f.read_text().splitlines()
     kp = float(f"{obj['kp']:.6g}")
-    assert [(a, b) for a, b in zip(before, after) if a != b] == [("  kp: 2.0", f"  kp: {kp!r}"), ("  z: 0.5", "  z: 0.0")]
+    assert ([(a, b) for a, b in zip(before, after) if a != b]
+            == [("  kp: 2.0", f"  kp: {kp!r}"), ("  z: 0.5", "  z: 0.0")])
     assert _gains(f) == (pytest.approx(obj["kp"], rel=1e-5), 0.0, 0.0)
 
 

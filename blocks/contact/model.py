@@ -25,7 +25,8 @@ class ContactModel:
     Parameters
     ----------
     max_pts : int
-        Upper end of the MinPts tuning range (>= 1). 20-50 is a good range: MinPts often comes out equal to a smaller MaxPts.
+        Upper end of the MinPts tuning range (>= 1). 20-50 is a good range: MinPts often comes out equal to a
+        smaller MaxPts.
     fos : float
         Safety factor for both outputs (paper-faithful, default 1.5).
     fos_eps, fos_pts : float or None

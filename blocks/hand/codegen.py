@@ -35,7 +35,8 @@ import re
 
 import numpy as np
 
-__all__ = ["Section", "transform", "unparse", "param_names", "generate", "compile_functions", "FINGERS", "ROTS", "expand"]
+__all__ = ["Section", "transform", "unparse", "param_names", "generate", "compile_functions", "FINGERS", "ROTS",
+           "expand"]
 
 FINGERS = (0, 1, 2)
 ROTS = ((0, 0), (1, 2))

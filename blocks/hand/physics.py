@@ -321,7 +321,8 @@ for m, i in ROTS:
 pose = ARRAY(xo, yo, zo, th * INV_DEG)
 slip = WHERE(zlift != zlift, 0.0, zo - zlift)
 """, reads=("q", "d", "kin", "sense", "tch", "noise"),
-    raw=("wd",), signature=("t", "x", "p", "wd", "u1", "u2", "u3", "ur1", "ur3", "Fx", "Fy", "touch1", "touch2", "touch3", "lift"),
+    raw=("wd",), signature=("t", "x", "p", "wd", "u1", "u2", "u3", "ur1", "ur3", "Fx", "Fy", "touch1", "touch2",
+                            "touch3", "lift"),
     returns=["E[*]", "L[*]", "A[r]", "s[*]", "v[*]", "sL[*]", "lam[*]", "fn[*]", "Ftip[*]", "Lgrav[*]", "Llock[*]",
              "Ldrag[*]", "Lcontact[*]", "Lnoise[*]", "phid[r]", "tip[*]", "pose", "slip", "dropped", "tc[*]",
              "lockf[*]", "pang"])

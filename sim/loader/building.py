@@ -308,11 +308,12 @@ class _Context:
             try:
                 cls = registry.lookup(type_name)
             except UserError as e:
+                err = e
                 if self.subsystems:
                     near = difflib.get_close_matches(type_name, list(self.subsystems), n=1)
                     if near:
-                        e = UserError(f"unknown block type {type_name!r}; did you mean subsystem {near[0]}?")
-                raise e.at(self.src.where(kp + ("type",))) from None
+                        err = UserError(f"unknown block type {type_name!r}; did you mean subsystem {near[0]}?")
+                raise err.at(self.src.where(kp + ("type",))) from None
             self.n_leaves += 1
             if self.n_leaves > MAX_BLOCKS:
                 raise UserError(f"the diagram has more than {MAX_BLOCKS:,} blocks", where)

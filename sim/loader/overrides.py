@@ -20,7 +20,8 @@ def parse_override(item: str) -> tuple[str, list[str], object]:
     key = key.strip()
     parts = key.split(".")
     if not all(parts):
-        raise UserError(f"--set {item!r}: the key path {key!r} has an empty part (KEY.PATH=VALUE, e.g. blocks.pid.kp=3)")
+        raise UserError(f"--set {item!r}: the key path {key!r} has an empty part "
+                        "(KEY.PATH=VALUE, e.g. blocks.pid.kp=3)")
     return key, parts, parse_value(raw, f"--set {key}")
 
 
