@@ -239,7 +239,7 @@ _OUTPUTS = {
 
 # ---------------------------------------------------------------------- Algorithm 3
 class ForceEstimator(Block):
-    """Algorithm 3: fingertip force from the load cell, L_challenges as a weighted average of the samples before contact.
+    """Algorithm 3: fingertip force from the load cell, L_challenges a weighted average of the samples before contact.
 
     Inputs ``contact`` (bool), ``L`` (N), ``E`` (mm), ``reset`` (bool, default false). Outputs ``F`` (N, signed),
     ``L_ch`` (N) and ``active`` (bool).

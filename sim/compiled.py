@@ -368,7 +368,8 @@ def _load(compiled, fresh: bool = False):
 # ---------------------------------------------------------------------- running
 def run_compiled(compiled, K: int, seed: int, members: list, buffers: list, bar, verbose: bool | None = None):
     """Run every member through the compiled loop; on return ``buffers`` (a list with one entry per log name) holds
-    each logged signal, an array of shape (n, K, ...) (a view of the log's rows). Returns an :class:`sim.engine.Outcome`; its kind is 'compiled-raised' when a
+    each logged signal, an array of shape (n, K, ...) (a view of the log's rows). Returns an
+    :class:`sim.engine.Outcome`; its kind is 'compiled-raised' when a
     kernel raised inside compiled code (the caller reruns interpreted to say where). Raises CompileFailure when
     the loop cannot be compiled (or loaded)."""
     mod, key, cached = _load(compiled)

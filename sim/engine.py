@@ -575,7 +575,8 @@ class _Draws:
     ``next()`` is the list of this tick's ``draws_per_tick`` values (row k of the stream = tick k)."""
 
     def __init__(self, generator, block: Block, chunk: int = 1024):
-        self.g, self.count, self.normal, self.chunk = generator, block.draws_per_tick, block.draw_kind == "normal", chunk
+        self.g, self.count, self.chunk = generator, block.draws_per_tick, chunk
+        self.normal = block.draw_kind == "normal"
         self.rows, self.i = [], 0
 
     def next(self) -> list:

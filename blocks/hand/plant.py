@@ -506,7 +506,8 @@ def _noted(doc: str, notes: dict) -> str:
     return "\n".join(lines)
 
 
-HandPlant.__doc__ = """The lumped Jinki hand: three self-locking lead-screw fingers, load cells, rotation joints, an object.
+HandPlant.__doc__ = (
+    """The lumped Jinki hand: three self-locking lead-screw fingers, load cells, rotation joints, an object.
 
 Inputs (all default to 0, so a diagram wires only what it drives): ``u1, u2, u3`` lead-screw motor commands
 (V, saturated at +-u_max), ``ur1, ur3`` rotation motor commands (V), ``Fx, Fy`` an external force on the object
@@ -546,4 +547,4 @@ REBENDS = 32, made at init; a finger's 33rd re-bend in one run reuses the first'
 ``touch_t0_<j>`` per configured touch. Per tick the block draws 6 standard normals (``draws_per_tick``: the load
 cells' white noise and drift increments) from the member's noise stream (``draw_generators``).
 
-""" + _noted(parameters_doc(), _PARAMETER_NOTES)
+""" + _noted(parameters_doc(), _PARAMETER_NOTES))

@@ -106,8 +106,8 @@ def sampling_made_dead_time(lm, Ts: float) -> str | None:
     Their gains grow as 1/L. The delay they see is the model's own (with a second lag folded in by the half rule)
     plus the zero-order hold's half sample. When the model's own part is under half a sample, the sampling
     makes up most of that L and sets the gains (the force loop: an integrator with a 0.1 ms lag and no dead
-    time gives AMIGO kp = 0.35/(Kv L) = 92 V/N at Kv = 6.4 N/(V s)). SIMC is not flagged: its tau_c keeps the first move within the
-    actuator limit (docs/tuning.md section 4).
+    time gives AMIGO kp = 0.35/(Kv L) = 92 V/N at Kv = 6.4 N/(V s)). SIMC is not flagged: its tau_c keeps the
+    first move within the actuator limit (docs/tuning.md section 4).
     """
     if lm.fopdt is None:
         return None
