@@ -63,9 +63,15 @@ def cmd_learn(args) -> int:
 def cmd_detect(args) -> int:
     import numpy as np
     from reports.bends_data import flagged_csv, latch, read_data
+    if args.confirm < 1:
+        raise UserError(f"--confirm must be an integer >= 1, got {args.confirm}")
     model = load_model(args.model)
     data = read_data(args.data, min_points=1)
-    if args.side == "both":
+    if args.confirm > 1:    # the block's own confirmed decision, counted afresh in each run
+        from blocks.contact import ContactDetector
+        det = ContactDetector(model=model, side=args.side, confirm=args.confirm)
+        c = np.asarray(det.decide(data.E, data.L, run=data.run), dtype=bool)
+    elif args.side == "both":
         c = np.asarray(model.is_contact(data.E, data.L), dtype=bool)
     else:           # the detector block's own decision, so an offline run matches what a diagram's detector says
         from blocks.contact import ContactDetector
@@ -128,6 +134,9 @@ def add_detect(commands):
     p.add_argument("data", help="run file (.csv or .npz) with columns E, L")
     p.add_argument("--out", default=None, help="output CSV (default: standard output)")
     p.add_argument("--latch", action="store_true", help="once contact, stay contact until the run changes")
+    p.add_argument("--confirm", type=int, default=1, metavar="K",
+                   help="contact only after K consecutive contact samples of a run (default 1: every sample; K adds "
+                        "K - 1 samples of latency)")
     p.add_argument("--side", choices=("both", "above"), default="both",
                    help="both (default, the paper's form): any reading outside the band is contact; above: a reading "
                         "below the band is not (a contact only raises L; the grasp diagrams' detectors use it)")

@@ -137,3 +137,59 @@ def contact_grid_latch_output(t, x, p, E, L, reset):
 def contact_latch_update(t, x, p, E, L, reset):
     """The latch takes the decision the output kernel left (the engine calls the output first)."""
     x[LATCHED] = x[NEXT_LATCHED]
+
+
+#: the confirming detector's state slots (``confirm`` k > 1): the run of consecutive raw contact decisions up to
+#: the previous tick (saturated at k) and this tick's, left by the output kernel for the update; with ``latch`` the
+#: latch and its next value follow
+RUN, NEXT_RUN, C_LATCHED, C_NEXT_LATCHED = 0, 1, 2, 3
+
+
+@kernel_function
+def confirm_count(x, k, raw):
+    """The run of consecutive raw contact decisions including this tick's ``raw``, saturated at ``k``; left in
+    x[NEXT_RUN] for the update."""
+    n = x[RUN] + 1.0 if raw else 0.0
+    if n > k:
+        n = float(k)
+    x[NEXT_RUN] = n
+    return n
+
+
+def contact_table_confirm_output(t, x, p, E, L):
+    """``confirm`` k > 1, index 'table': contact iff the last k raw decisions (this tick's included) are contact."""
+    return confirm_count(x, p.k, contact_table_output(t, x, p.q, E, L)) >= p.k
+
+
+def contact_grid_confirm_output(t, x, p, E, L):
+    """``confirm`` k > 1, index 'grid' (as :func:`contact_table_confirm_output`)."""
+    return confirm_count(x, p.k, contact_grid_output(t, x, p.q, E, L)) >= p.k
+
+
+def contact_confirm_update(t, x, p, E, L):
+    """The run counter takes the value the output kernel left."""
+    x[RUN] = x[NEXT_RUN]
+
+
+def contact_table_confirm_latch_output(t, x, p, E, L, reset):
+    """``confirm`` k > 1 and ``latch``, index 'table': contact_k = (the last k raw decisions are contact) or
+    (contact_{k-1} and not reset_k). The raw decision is taken every tick, latched or not, so the run is current
+    when a reset clears the latch."""
+    n = confirm_count(x, p.k, contact_table_output(t, x, p.q, E, L))
+    c = n >= p.k or (x[C_LATCHED] != 0.0 and not reset)
+    x[C_NEXT_LATCHED] = 1.0 if c else 0.0
+    return c
+
+
+def contact_grid_confirm_latch_output(t, x, p, E, L, reset):
+    """``confirm`` k > 1 and ``latch``, index 'grid' (as :func:`contact_table_confirm_latch_output`)."""
+    n = confirm_count(x, p.k, contact_grid_output(t, x, p.q, E, L))
+    c = n >= p.k or (x[C_LATCHED] != 0.0 and not reset)
+    x[C_NEXT_LATCHED] = 1.0 if c else 0.0
+    return c
+
+
+def contact_confirm_latch_update(t, x, p, E, L, reset):
+    """The run counter and the latch take the values the output kernel left."""
+    x[RUN] = x[NEXT_RUN]
+    x[C_LATCHED] = x[C_NEXT_LATCHED]
