@@ -56,7 +56,7 @@ def test_confirm_1_is_the_block_without_it_bit_for_bit(case, latch):
     assert new.confirm == 1
     assert (new.output_kernel, new.update_kernel, new.state_names) == (old.output_kernel, old.update_kernel,
                                                                        old.state_names)
-    assert new.params() is m.query_params("table", "both") or new.params() == old.params()
+    assert new.params() is old.params()                     # the same query arrays (the model caches them)
     assert new.inputs == old.inputs and new.outputs == old.outputs
     seq = list(zip(E.tolist(), L.tolist()))
     got = drive(new, seq, latch)
