@@ -450,6 +450,7 @@ def build_report(result, out, animate=False, member=0, models=None, title=None, 
     page = ReportPage(title or f"Stable grasp: {config.get('name', 'run')}"
                       + (f", member {member}" if result.n_members > 1 else ""))
     metrics = add_run(page, result, out, member if result.n_members > 1 else None, animate, models, frames)
+    add_diagram(page, result.config)
     atomic_write_text(Path(out) / "metrics.json", json.dumps(_jsonable(metrics), indent=1))
     return page.write(out)
 
@@ -478,8 +479,31 @@ def build_ensemble_report(ensemble, result, out, member=None, animate=False, mod
         page.text(f"Member {member}: the per-run report of one kept member (signals kept: member"
                   f"{'s' if len(kept) > 1 else ''} {', '.join(map(str, kept))}; --member K draws another).")
         metrics.update(add_run(page, result, out, row, animate, models, frames), member=member)
+    add_diagram(page, ensemble.config if ensemble.config is not None else getattr(result, "config", None))
     atomic_write_text(Path(out) / "metrics.json", json.dumps(_jsonable(metrics), indent=1))
     return page.write(out)
+
+
+def add_diagram(page, config, depth: int = 0) -> None:
+    """A "Diagram" section: the block diagram of the run's configuration (the results folder's config.yaml, a
+    whole diagram file), every top-level subsystem one box (``depth`` 0), drawn by Graphviz; one line instead when
+    the configuration is missing or does not load, or Graphviz's dot is not installed."""
+    import yaml
+
+    from sim.errors import UserError
+    from sim.loader import loads
+    page.heading("Diagram")
+    if not isinstance(config, dict):
+        page.text("No diagram: the results have no configuration (config.yaml).")
+        return
+    try:
+        diagram = loads(yaml.safe_dump(config, sort_keys=False), name="config.yaml")
+    except (UserError, OSError, ValueError) as e:
+        page.text(f"No diagram: the run's configuration does not load: {getattr(e, 'message', e)}")
+        return
+    page.diagram(diagram, "diagram", depth=depth,
+                 caption=f"The run's diagram ({diagram.title}, from its config.yaml): each top-level subsystem one "
+                         "box (graspsim graph --depth N draws inside them); dashed blue: feedback wires")
 
 
 def _check_run(result, where, frames) -> None:

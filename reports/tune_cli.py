@@ -162,7 +162,7 @@ def cmd_tune(args) -> int:
                                title=f"Gain tuning: {diagram.title}, PID {args.pid} ({kind})", notes=skipped,
                                form=form, ms_max=args.ms, command="graspsim " + " ".join(sys.argv[1:]) if
                                Path(sys.argv[0]).name in ("graspsim", "cli.py", "__main__.py") else "",
-                               timing=f"Tuned in {t_tuned - t_start:.2f} s.")
+                               timing=f"Tuned in {t_tuned - t_start:.2f} s.", diagram=diagram, pid=args.pid)
     written = refused = None
     if args.write:
         if chosen is None:

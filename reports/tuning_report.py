@@ -351,8 +351,9 @@ def _steps_figure(results, loop, closed):
 
 
 def tuning_report(results, loop, recommended, reason: str, out, title: str, notes=(), form=None,
-                  ms_max: float = 2.0, command: str = "", timing: str = ""):
-    """Write the report into ``out``; returns the HTML path."""
+                  ms_max: float = 2.0, command: str = "", timing: str = "", diagram=None, pid: str | None = None):
+    """Write the report into ``out``; returns the HTML path. With ``diagram`` and ``pid`` (the tuned PID's path)
+    the page ends with the diagram's picture, the tuned loop red (:func:`add_loop_diagram`)."""
     from sim.tune import closed_loop
     page = ReportPage(title)
     if command:
@@ -398,4 +399,20 @@ def tuning_report(results, loop, recommended, reason: str, out, title: str, note
                     caption="linear prediction against the nonlinear diagram, same reference", tight=False)
     if timing:
         page.text(timing)
+    if diagram is not None and pid is not None:
+        add_loop_diagram(page, diagram, pid)
     return page.write(out)
+
+
+def add_loop_diagram(page, diagram, pid: str) -> None:
+    """A "Diagram" section: ``diagram`` drawn by Graphviz with the tuned loop red, the PID ``pid`` and the blocks
+    and wires from its output back to its measurement ``y`` (``sim.graph.loop_of``: read from the wires); the
+    subsystems down to the PID's are drawn open. One line instead without Graphviz's dot."""
+    from sim.graph import loop_of
+    blocks, wires = loop_of(diagram, pid, "y")
+    page.heading("Diagram")
+    others = ", ".join(blocks[1:]) or "no other block"
+    page.diagram(diagram, "diagram", depth=max(1, pid.count(".")),
+                 highlight=blocks + [ref for wire in wires for ref in wire],
+                 caption=f"The diagram, the tuned loop red: PID {pid} and the plant path from its output back to its "
+                         f"measurement y ({others}); dashed blue: feedback wires")

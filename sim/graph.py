@@ -174,6 +174,99 @@ def feedback_wires(flat: FlatDiagram) -> set[tuple[str, str]]:
     return out
 
 
+def loop_refs(diagram: Diagram, block: str, port: str = "y") -> list[str]:
+    """The loop closed around ``block`` at its input ``port`` (:func:`loop_of`) as a ``highlight`` list for
+    :func:`to_dot`: ``block`` and the loop's other blocks, then each wire of the loop as its two refs in a row."""
+    blocks, wires = loop_of(diagram, block, port)
+    return blocks + [ref for wire in wires for ref in wire]
+
+
+def loop_of(diagram: Diagram, block: str, port: str = "y") -> tuple[list[str], list[tuple[str, str]]]:
+    """(blocks, wires) of the loop closed around leaf ``block`` at its input ``port``, read from the flattened
+    diagram's wires.
+
+    The loop: the blocks on a directed cycle of wires through ``block`` that enters it at ``port`` (a simple
+    path of wires from ``block``'s outputs to the block driving ``block.port``: no block twice), and the wires
+    along those cycles. For a PID, ``port="y"``: the plant path from its output back to its measurement (what
+    ``graspsim tune`` tunes). A loop of many cycles is searched for at most ``_LOOP_BUDGET`` steps; past that,
+    every block on a path of wires from ``block`` to that driver (which may revisit a block) counts. ``blocks``:
+    ``block`` first, then the others sorted; ``wires``: ``(src "block.port", dst "block.port")`` sorted, the wire
+    into ``block.port`` last. ``([block], [])`` when no wire closes a loop there. Raises :class:`UserError` when
+    ``block`` is not a leaf block or has no input ``port``.
+    """
+    flat = _flatten_for_drawing(diagram)
+    if block not in flat.blocks:
+        raise UserError(f"{block!r} is not a block of the diagram (give the dotted path of a leaf block)")
+    if port not in flat.blocks[block].inputs:
+        raise UserError(f"{block!r} has no input {port!r}")
+    target = f"{block}.{port}"
+    closing = flat.drivers.get(target)
+    if closing is None:
+        return [block], []
+    end = closing.rpartition(".")[0]
+    if end == block:                                             # the block's own output, wired back
+        return [block], [(closing, target)]
+    wires: dict[tuple[str, str], list[tuple[str, str]]] = {}     # (block, block) -> its wires
+    for dst, src in flat.drivers.items():
+        if dst.rpartition(".")[0] != block:                      # the loop enters block at port only
+            wires.setdefault((src.rpartition(".")[0], dst.rpartition(".")[0]), []).append((src, dst))
+    succ: dict[str, list[str]] = {}
+    for a, b in sorted(wires):
+        succ.setdefault(a, []).append(b)
+    pairs = _simple_path_steps(succ, block, end)
+    if pairs is None:
+        return [block], []
+    inner = {b for pair in pairs for b in pair} - {block}
+    return [block] + sorted(inner), sorted(w for pair in pairs for w in wires[pair]) + [(closing, target)]
+
+
+#: most search steps :func:`loop_refs` spends on a loop's simple paths
+_LOOP_BUDGET = 200_000
+
+
+def _simple_path_steps(succ: dict[str, list[str]], start: str, end: str) -> set[tuple[str, str]] | None:
+    """The (block, block) steps of every simple path ``start`` -> ``end`` in ``succ`` (None: there is none).
+
+    A depth-first search that only enters blocks from which ``end`` can still be reached; past ``_LOOP_BUDGET``
+    steps it gives the steps between the blocks on any path from ``start`` to ``end``."""
+    pred: dict[str, set[str]] = {}
+    for a, bs in succ.items():
+        for b in bs:
+            pred.setdefault(b, set()).add(a)
+    back = {end}
+    todo = [end]
+    while todo:
+        for a in pred.get(todo.pop(), ()):
+            if a not in back and a != start:
+                back.add(a)
+                todo.append(a)
+    steps: set[tuple[str, str]] = set()
+    path, on_path, budget = [start], {start}, _LOOP_BUDGET
+    stack = [iter(succ.get(start, ()))]
+    while stack:
+        budget -= 1
+        if budget < 0:                                  # too many paths: every block between start and end
+            ahead = {start}
+            todo = [start]
+            while todo:
+                for b in succ.get(todo.pop(), ()):
+                    if b not in ahead and b in back:
+                        ahead.add(b)
+                        todo.append(b)
+            return {(a, b) for a in ahead for b in succ.get(a, ()) if b in ahead and b != start} or None
+        b = next(stack[-1], None)
+        if b is None:
+            stack.pop()
+            on_path.discard(path.pop())
+        elif b == end:
+            steps |= set(zip(path, path[1:] + [end]))
+        elif b in back and b not in on_path:
+            path.append(b)
+            on_path.add(b)
+            stack.append(iter(succ.get(b, ())))
+    return steps or None
+
+
 # ---------------------------------------------------------------------- the tree as drawn
 class _View:
     """Which subsystems are clusters and which are boxes, and where every leaf port is drawn."""
