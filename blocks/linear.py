@@ -20,7 +20,8 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from sim.block import MAX_INPUTS, Block, Port, check_choice, check_finite, check_int, check_vector, kernel_function
+from sim.block import (Block, Port, check_choice, check_finite, check_int, check_operators, check_vector,
+                       kernel_function)
 
 __all__ = ["Gain", "Sum", "UnitDelay", "ZeroOrderHold", "LTI"]
 
@@ -108,12 +109,7 @@ class Sum(Block):
     state_names = ()
 
     def __init__(self, signs: str | int = "++"):
-        if isinstance(signs, (int, np.integer)) and not isinstance(signs, bool):
-            signs = "+" * check_int(self, "signs", signs, minimum=1, maximum=MAX_INPUTS, unit="inputs")
-        if not isinstance(signs, str) or not signs or set(signs) - {"+", "-"}:
-            raise self.error(f"signs must be a non-empty string of '+' and '-' (one per input), got {signs!r:.80}")
-        check_int(self, "signs", len(signs), maximum=MAX_INPUTS, unit="inputs")
-        self.signs = signs
+        self.signs = signs = check_operators(self, "signs", signs, "+-")
         names = [f"u{i + 1}" for i in range(len(signs))]
         self.inputs = {nm: Port() for nm in names}
         self.outputs = {"y": Port(feedthrough=tuple(names))}

@@ -15,7 +15,7 @@ from collections import namedtuple
 import numpy as np
 
 from blocks.contact.kernels import lower_bound
-from sim.block import MAX_INPUTS, Block, Port, check_choice, check_int, check_vector, kernel_function
+from sim.block import Block, Port, check_choice, check_operators, check_vector, kernel_function
 
 __all__ = ["Product", "Lookup1D"]
 
@@ -71,12 +71,7 @@ class Product(Block):
     state_names = ()
 
     def __init__(self, ops: str | int = "**"):
-        if isinstance(ops, (int, np.integer)) and not isinstance(ops, bool):
-            ops = "*" * check_int(self, "ops", ops, minimum=1, maximum=MAX_INPUTS, unit="inputs")
-        if not isinstance(ops, str) or not ops or set(ops) - {"*", "/"}:
-            raise self.error(f"ops must be a non-empty string of '*' and '/' (one per input), got {ops!r:.80}")
-        check_int(self, "ops", len(ops), maximum=MAX_INPUTS, unit="inputs")
-        self.ops = ops
+        self.ops = ops = check_operators(self, "ops", ops, "*/")
         names = tuple(f"u{i + 1}" for i in range(len(ops)))
         self.inputs = {nm: Port() for nm in names}
         self.outputs = {"y": Port(feedthrough=names)}

@@ -99,7 +99,7 @@ from .errors import ParameterError
 __all__ = [
     "Port", "Block", "MemberStreams", "check_finite", "check_positive", "check_nonnegative", "check_int",
     "check_choice", "check_vector", "samples", "is_scalar_mode", "kernel_function", "KERNEL_FUNCTIONS",
-    "MAX_INPUTS", "MAX_BUFFER",
+    "MAX_INPUTS", "MAX_BUFFER", "check_operators",
 ]
 
 #: the most data inputs a block with a variable number of them takes (Sum, PhaseSelect, MinMax, Product): a count
@@ -399,6 +399,19 @@ def check_int(block, pname: str, value, minimum=None, maximum=None, unit: str = 
         what = f" {unit}" if unit else ""
         raise ParameterError(f"{_name(block)}: {pname} must be at most {maximum:,}{what}, got {value!r:.40}")
     return v
+
+
+def check_operators(block, pname: str, value, symbols: str) -> str:
+    """A per-input operator string (Sum's ``signs`` of '+'/'-', Product's ``ops`` of '*'/'/'): one symbol of
+    ``symbols`` per input, at most ``MAX_INPUTS``; an integer n means n times the first symbol."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        value = symbols[0] * check_int(block, pname, value, minimum=1, maximum=MAX_INPUTS, unit="inputs")
+    if not isinstance(value, str) or not value or set(value) - set(symbols):
+        a, b = symbols
+        raise ParameterError(f"{_name(block)}: {pname} must be a non-empty string of '{a}' and '{b}' (one per "
+                             f"input), got {value!r:.80}")
+    check_int(block, pname, len(value), maximum=MAX_INPUTS, unit="inputs")
+    return value
 
 
 def samples(block, pname: str, seconds: float, T: float, maximum: int | None = None) -> int:
