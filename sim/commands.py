@@ -90,12 +90,9 @@ def add_ensemble_options(p, keep: bool = True) -> None:
 
 
 def is_ensemble(args, diagram) -> bool:
-    """Does this run/check go through the chunked ensemble runner (more than one member, or workers)?"""
-    n = len(args.member) if args.member else (args.ensemble if args.ensemble is not None else
-                                              (len(diagram.members) if diagram.members else diagram.ensemble))
-    if args.member and ((args.workers or 0) > 1 or args.scheduler):
-        raise UserError("--member runs members alone; it does not combine with --workers/--scheduler")
-    return n > 1 or (args.workers or 0) > 1 or bool(args.scheduler)
+    """Does this run go through the chunked ensemble runner (:func:`sim.montecarlo.runs_chunked`)?"""
+    from .montecarlo import runs_chunked
+    return runs_chunked(diagram, args.ensemble, args.member, args.workers, args.scheduler)
 
 
 def add_cache(commands):

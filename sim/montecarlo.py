@@ -96,6 +96,17 @@ def _size(b: float, up: bool = False) -> str:
     return f"{math.ceil(b) if up else b:.0f} B"
 
 
+def runs_chunked(diagram, ensemble=None, members=None, workers=None, scheduler=None) -> bool:
+    """Does a run or check of ``diagram`` go through :func:`run_ensemble`: more than one member (``members``, else
+    ``ensemble``, else the file's ``members`` or ``ensemble``), or workers / a scheduler asked for. ``members``
+    run alone do not combine with workers (a UserError)."""
+    if members and ((workers or 0) > 1 or scheduler):
+        raise UserError("--member runs members alone; it does not combine with --workers/--scheduler")
+    n = len(members) if members else (ensemble if ensemble is not None else
+                                      (len(diagram.members) if diagram.members else diagram.ensemble))
+    return n > 1 or (workers or 0) > 1 or bool(scheduler)
+
+
 # ---------------------------------------------------------------------- the plan
 @dataclass
 class EnsemblePlan:
@@ -596,4 +607,4 @@ def _bar(total: int, desc: str):
 
 
 __all__ = ["run_ensemble", "plan_ensemble", "EnsembleResult", "EnsemblePlan", "reduce_chunk", "wilson_interval",
-           "parse_memory", "parse_keep", "decimate", "DEFAULT_MEMORY", "DEFAULT_KEEP"]
+           "parse_memory", "parse_keep", "decimate", "runs_chunked", "DEFAULT_MEMORY", "DEFAULT_KEEP"]

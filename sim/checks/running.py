@@ -7,7 +7,6 @@ from typing import Optional
 
 import numpy as np
 
-from ..errors import UserError
 from .evaluation import Outcome, evaluate
 from .reporting import outcome_json, rerun_command
 from .spec import METRICS, Check, parse_checks, validate_signals
@@ -61,11 +60,8 @@ def run_checks(path, overrides=(), ensemble=None, seed=None, members=None, worke
     overrides = list(overrides or ())
     if diagram is None:
         diagram = load(path, overrides=overrides)
-    n = len(members) if members else (ensemble if ensemble is not None else
-                                      (len(diagram.members) if diagram.members else diagram.ensemble))
-    if members and ((workers and workers > 1) or scheduler):
-        raise UserError("--member runs one member alone; it does not combine with --workers/--scheduler")
-    if n > 1 or (workers and workers > 1) or scheduler:       # chunked, reduced as it runs (sim.montecarlo)
+    from ..montecarlo import runs_chunked
+    if runs_chunked(diagram, ensemble, members, workers, scheduler):      # chunked, reduced as it runs
         from ..montecarlo import run_ensemble
         try:
             mc = run_ensemble(path, overrides, diagram=diagram, ensemble=ensemble, seed=seed, members=members,
