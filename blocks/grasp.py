@@ -389,40 +389,65 @@ class VirtualFrame(Block):
 
 
 # ====================================================================== phase logic
-#: state slots: per finger its phase (1.0, 2.0, 3.0), latched (0.0/1.0), E_stop (mm), then in3 (0.0/1.0)
-PL_PH1, PL_PH2, PL_PH3, PL_LAT1, PL_LAT2, PL_LAT3, PL_ES1, PL_ES2, PL_ES3, PL_IN3 = range(10)
+#: state slots: per finger its phase (1.0, 2.0, 3.0), latched (0.0/1.0), E_stop (mm), then in3 (0.0/1.0), per
+#: finger the samples it has spent at P_approach without contact, and failed (0.0, or the finger 1.0-3.0)
+(PL_PH1, PL_PH2, PL_PH3, PL_LAT1, PL_LAT2, PL_LAT3, PL_ES1, PL_ES2, PL_ES3, PL_IN3,
+ PL_AT1, PL_AT2, PL_AT3, PL_FAIL) = range(14)
+
+PhaseLogicParams = namedtuple("PhaseLogicParams", "reach n_reach")
+
+
+@kernel_function
+def _at_end(x, slot, E, p) -> float:
+    """Samples this finger has been at the end of its approach (E >= reach), counting this one; 0 below it."""
+    return x[slot] + 1.0 if E >= p.reach else 0.0
 
 
 def phase_logic_output(t, x, p, contact1, contact2, contact3, E1, E2, E3, reset):
-    """The 13 outputs at this tick (the transitions of the class docstring); the state is not written."""
+    """The 14 outputs at this tick (the transitions of the class docstring); the state is not written."""
     if reset:
-        return 1.0, 1.0, 1.0, False, False, False, E1, E2, E3, False, False, False, False
+        return 1.0, 1.0, 1.0, False, False, False, E1, E2, E3, False, False, False, False, 0.0
     p1, p2, p3 = x[PL_PH1], x[PL_PH2], x[PL_PH3]
     l1, l2, l3 = x[PL_LAT1] != 0.0, x[PL_LAT2] != 0.0, x[PL_LAT3] != 0.0
     s1, s2, s3 = x[PL_ES1], x[PL_ES2], x[PL_ES3]
-    if x[PL_IN3] != 0.0:            # Phase 3 until a reset: nothing changes any more
-        return p1, p2, p3, l1, l2, l3, s1, s2, s3, False, False, False, False
+    failed = x[PL_FAIL]
+    if x[PL_IN3] != 0.0 or failed != 0.0:       # Phase 3, or a failed attempt: nothing changes until a reset
+        return p1, p2, p3, l1, l2, l3, s1, s2, s3, False, False, False, False, failed
     n1 = n2 = n3 = False
     if not l1:
         s1 = E1
         if contact1:
             l1, p1, n1 = True, 2.0, True
+        elif _at_end(x, PL_AT1, E1, p) >= p.n_reach:
+            failed = 1.0
     if not l2:
         s2 = E2
         if contact2:
             l2, p2, n2 = True, 2.0, True
+        elif failed == 0.0 and _at_end(x, PL_AT2, E2, p) >= p.n_reach:
+            failed = 2.0
     if not l3:
         s3 = E3
         if contact3:
             l3, p3, n3 = True, 2.0, True
+        elif failed == 0.0 and _at_end(x, PL_AT3, E3, p) >= p.n_reach:
+            failed = 3.0
+    if failed != 0.0:                           # every finger still approaching stops where it is
+        if not l1:
+            p1, n1 = 2.0, True
+        if not l2:
+            p2, n2 = 2.0, True
+        if not l3:
+            p3, n3 = 2.0, True
+        return p1, p2, p3, l1, l2, l3, s1, s2, s3, n1, n2, n3, False, failed
     e3 = l1 and l2 and l3
     if e3:
         p1 = p2 = p3 = 3.0
-    return p1, p2, p3, l1, l2, l3, s1, s2, s3, n1, n2, n3, e3
+    return p1, p2, p3, l1, l2, l3, s1, s2, s3, n1, n2, n3, e3, 0.0
 
 
 def phase_logic_update(t, x, p, contact1, contact2, contact3, E1, E2, E3, reset):
-    """x+ by the same transitions."""
+    """x+ by the same transitions (the outputs of this tick, written back)."""
     if reset:
         x[PL_PH1] = 1.0
         x[PL_PH2] = 1.0
@@ -434,54 +459,74 @@ def phase_logic_update(t, x, p, contact1, contact2, contact3, E1, E2, E3, reset)
         x[PL_ES2] = E2
         x[PL_ES3] = E3
         x[PL_IN3] = 0.0
+        x[PL_AT1] = 0.0
+        x[PL_AT2] = 0.0
+        x[PL_AT3] = 0.0
+        x[PL_FAIL] = 0.0
         return
-    if x[PL_IN3] != 0.0:
+    if x[PL_IN3] != 0.0 or x[PL_FAIL] != 0.0:
         return
-    if x[PL_LAT1] == 0.0:
-        x[PL_ES1] = E1
-        if contact1:
-            x[PL_LAT1] = 1.0
-            x[PL_PH1] = 2.0
-    if x[PL_LAT2] == 0.0:
-        x[PL_ES2] = E2
-        if contact2:
-            x[PL_LAT2] = 1.0
-            x[PL_PH2] = 2.0
-    if x[PL_LAT3] == 0.0:
-        x[PL_ES3] = E3
-        if contact3:
-            x[PL_LAT3] = 1.0
-            x[PL_PH3] = 2.0
-    if x[PL_LAT1] != 0.0 and x[PL_LAT2] != 0.0 and x[PL_LAT3] != 0.0:
-        x[PL_PH1] = 3.0
-        x[PL_PH2] = 3.0
-        x[PL_PH3] = 3.0
-        x[PL_IN3] = 1.0
+    y = phase_logic_output(t, x, p, contact1, contact2, contact3, E1, E2, E3, reset)
+    x[PL_AT1] = 0.0 if y[3] else _at_end(x, PL_AT1, E1, p)
+    x[PL_AT2] = 0.0 if y[4] else _at_end(x, PL_AT2, E2, p)
+    x[PL_AT3] = 0.0 if y[5] else _at_end(x, PL_AT3, E3, p)
+    x[PL_PH1] = y[0]
+    x[PL_PH2] = y[1]
+    x[PL_PH3] = y[2]
+    x[PL_LAT1] = 1.0 if y[3] else 0.0
+    x[PL_LAT2] = 1.0 if y[4] else 0.0
+    x[PL_LAT3] = 1.0 if y[5] else 0.0
+    x[PL_ES1] = y[6]
+    x[PL_ES2] = y[7]
+    x[PL_ES3] = y[8]
+    x[PL_IN3] = 1.0 if y[12] else 0.0
+    x[PL_FAIL] = y[13]
 
 
 class PhaseLogic(Block):
-    """The grasp's phase logic (Figs. 18-20): per-finger phase 1 (approach), 2 (stop), 3 (squeeze), never backwards.
+    """The grasp's phase logic (Figs. 18-20): per-finger phase 1 (approach), 2 (stop), 3 (squeeze), never backwards;
+    and the end of an attempt that cannot succeed: a finger that reaches P_approach without a contact.
 
     Inputs: ``contact1..3`` (bool, the contact detectors), ``E1..3`` (mm, lead-screw encoders), ``reset`` (bool,
     default false). Outputs: ``phase1..3`` (1.0, 2.0 or 3.0), ``latched1..3`` (bool, contact seen since the last
     reset), ``E_stop1..3`` (mm, E at the detection sample; E itself before it), one-tick pulses ``enter2_1..3``
     (the tick finger i enters Phase 2) and ``enter3`` (the tick all fingers enter Phase 3), for resetting the PIDs
-    on phase entry. All outputs have feedthrough from the inputs (they act on the detection sample itself).
+    on phase entry, and ``failed`` (0.0, or the finger 1.0, 2.0 or 3.0 that reached P_approach without contact:
+    the object is beyond its reach). All outputs have feedthrough from the inputs (they act on the detection sample
+    itself).
 
-    Transitions at tick k, with the state (phase_i, latched_i, E_stop,i) before the tick
-    ------------------------------------------------------------------------------------
+    Transitions at tick k, with the state (phase_i, latched_i, E_stop,i, at_i, failed) before the tick
+    -------------------------------------------------------------------------------------------------
     ::
 
-        reset:                      phase_i = 1, latched_i = false, E_stop,i = E_i, no pulses (contact ignored)
+        reset:                      phase_i = 1, latched_i = false, E_stop,i = E_i, at_i = 0, failed = 0,
+                                    no pulses (contact ignored)
+        in Phase 3, or failed:      nothing changes until a reset
         phase_i = 1 and contact_i:  phase_i = 2, latched_i = true, E_stop,i = E_i, enter2_i = true
-        phase_i = 1, no contact:    E_stop,i = E_i (follows E until detection)
+        phase_i = 1, no contact:    E_stop,i = E_i (follows E until detection);
+                                    at_i = at_i + 1 if E_i >= P_approach - reach_tol, else 0;
+                                    at_i >= n_reach (counting this sample): failed = i (the lowest such i)
+        failed (this tick):         every finger still in Phase 1 enters Phase 2 where it is (enter2_i = true):
+                                    the controllers hold, the self-locking screws keep the posture; no Phase 3
         all latched_i, not yet 3:   phase_i = 3 for every i, enter3 = true
 
-    The last finger to touch goes 1 -> 2 -> 3 in one sample (enter2_i and enter3 both true, phase 3 out).
-    Contacts are latched: a detector that drops its contact later changes nothing.
+    n_reach = max(1, round(reach_hold / dt)) samples. The last finger to touch goes 1 -> 2 -> 3 in one sample
+    (enter2_i and enter3 both true, phase 3 out). Contacts are latched: a detector that drops its contact later
+    changes nothing. With the default P_approach = inf nothing ever fails (the paper's logic).
 
-    State slots: ``phase1..3`` (1.0, 2.0, 3.0), ``latched1..3`` (0.0 or 1.0), ``E_stop1..3`` (mm) and ``in3``
-    (1.0 once every finger is in Phase 3), before the tick.
+    Parameters
+    ----------
+    P_approach : float
+        mm, the end of the fingers' approach (the fingertip controllers' P_approach); inf: never fail.
+    reach_tol : float
+        mm: a finger at E >= P_approach - reach_tol has reached the end of its approach.
+    reach_hold : float
+        s a finger stays there without contact before the attempt fails (a contact met at the very end is detected
+        within it: post-lock detections take up to 60 samples).
+
+    State slots: ``phase1..3`` (1.0, 2.0, 3.0), ``latched1..3`` (0.0 or 1.0), ``E_stop1..3`` (mm), ``in3`` (1.0
+    once every finger is in Phase 3), ``at1..3`` (samples at P_approach without contact) and ``failed``, before the
+    tick.
     """
 
     inputs = {**{f"contact{i}": Port(dtype=bool, doc=f"finger {i} contact detected") for i in (1, 2, 3)},
@@ -491,17 +536,30 @@ class PhaseLogic(Block):
                **{f"latched{i}": Port(dtype=bool, doc=f"finger {i} contact latched") for i in (1, 2, 3)},
                **{f"E_stop{i}": Port(unit="mm", doc=f"finger {i} E at detection") for i in (1, 2, 3)},
                **{f"enter2_{i}": Port(dtype=bool, doc=f"finger {i} enters Phase 2 (one tick)") for i in (1, 2, 3)},
-               "enter3": Port(dtype=bool, doc="all fingers enter Phase 3 (one tick)")}
+               "enter3": Port(dtype=bool, doc="all fingers enter Phase 3 (one tick)"),
+               "failed": Port(doc="0, or the finger (1, 2, 3) that reached P_approach without contact")}
     state_names = ("phase1", "phase2", "phase3", "latched1", "latched2", "latched3", "E_stop1", "E_stop2",
-                   "E_stop3", "in3")
+                   "E_stop3", "in3", "at1", "at2", "at3", "failed")
     output_kernel = staticmethod(phase_logic_output)
     update_kernel = staticmethod(phase_logic_update)
 
-    def __init__(self):
-        pass
+    def __init__(self, *, P_approach: float = math.inf, reach_tol: float = 0.3, reach_hold: float = 0.1):
+        self.P_approach = check_positive(self, "P_approach", P_approach, allow_inf=True)
+        self.reach_tol = check_nonnegative(self, "reach_tol", reach_tol)
+        self.reach_hold = check_nonnegative(self, "reach_hold", reach_hold)
+        self._n_reach = None
+
+    def configure(self, dt: float) -> None:
+        T = check_positive(self, "sample time", dt)
+        self._n_reach = max(1, samples(self, "reach_hold", self.reach_hold, T))
+
+    def params(self) -> PhaseLogicParams:
+        if self._n_reach is None:
+            raise _need_configure(self)
+        return PhaseLogicParams(reach=float(self.P_approach - self.reach_tol), n_reach=float(self._n_reach))
 
     def init(self, n, rng=None) -> np.ndarray:
-        """Every finger in Phase 1, nothing latched, E_stop = 0."""
+        """Every finger in Phase 1, nothing latched, E_stop = 0, nothing failed."""
         x = np.zeros((n, len(self.state_names)))
         x[:, PL_PH1:PL_PH3 + 1] = 1.0
         return x

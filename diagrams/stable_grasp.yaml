@@ -5,7 +5,7 @@
 # (diagrams/models, rebuilt by `graspsim models`). `graspsim run` with no argument runs this file.
 name: stable-grasp
 dt: 1.0e-3            # s (1 kHz)
-duration: 8.0         # s
+duration: 9.0         # s: the slowest reachable contact at 52 mm comes at 5.4 s, then 3 s of Phase 3
 seed: 0
 include: [lib/grasp.yaml]
 params:
@@ -31,7 +31,7 @@ params:
   kd_A: ${radians(0.2)}    # V s/deg    0.2 V s/rad
 blocks:
   hand: {type: HandPlant, object: {radius: $R_o}}
-  phase: {type: PhaseLogic}
+  phase: {type: PhaseLogic, P_approach: $P_approach}   # a finger at P_approach without contact ends the attempt
   fk: {type: ForwardKinematics}
   vf: {type: VirtualFrame, angles: desired}   # Eqs. 9-10 on the geometry's angles: the targets balance exactly
   F2: {type: Constant, value: $F2}
@@ -116,11 +116,15 @@ wires:
   # the support goes away lift_after s into Phase 3
   - phase.phase1 -> lift.u
   - lift.y -> hand.lift
-log: [hand.*, phase.phase*, phase.enter*, phase.E_stop*, finger*.contact, finger*.F_est, finger*.L_ch, finger*.u,
+log: [hand.*, phase.phase*, phase.enter*, phase.E_stop*, phase.failed, finger*.contact, finger*.F_est, finger*.L_ch, finger*.u,
       vf.Fd*, vf.Ad*, vf.P, vf.valid, fk.X*, angle*.u, angle*.ref, lift.y, squeeze.F, squeeze.aligned]
 # Response checks (`graspsim check`, docs/checks.md), evaluated after every run on the plant's ground truth:
 # the parts of the paper's Fig. 22 a check can state per run, and that the object is held.
 checks:
+  - name: reached                  # every finger touched the object before the end of its approach (P_approach)
+    kind: bounds
+    signal: phase.failed
+    max: 0.0
   - name: detect-1                 # finger 1 detected within detect_ticks samples of its first contact force
     kind: latency
     trigger: hand.fn1 > 0

@@ -1,6 +1,7 @@
 """The shipped contact models: ``diagrams/models/finger1..3.npz``, learned by one reproducible pipeline.
 
-``graspsim models`` runs ``diagrams/finger_bend.yaml`` as an ensemble of 200 bends (seed 1, the file's), cleans
+``graspsim models`` runs ``diagrams/finger_approach.yaml`` (the grasp's own Phase-1 approach, a 10 mm/s ramp, over
+the stroke to 58 mm) as an ensemble of 200 bends (seed 1, the file's), cleans
 each finger's (E, L) samples as ``graspsim export`` does (rounded to the sensor lattice, duplicates over all bends
 removed), learns one contact model per finger with Algorithm 1 (``fast``, MaxPts 20, FoS 1.5, lattice
 0.01 mm x 0.01 N: the settings of ``graspsim learn-contact``'s defaults) and saves them. Every step is seeded and
@@ -17,7 +18,7 @@ if TYPE_CHECKING:                   # the annotations only: sim.cli reads SETTIN
     import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-BENDS_DIAGRAM = ROOT / "diagrams" / "finger_bend.yaml"
+BENDS_DIAGRAM = ROOT / "diagrams" / "finger_approach.yaml"
 MODELS_DIR = ROOT / "diagrams" / "models"
 
 #: the pipeline's settings (changing one changes the shipped models)

@@ -413,7 +413,7 @@ def criteria(result, member=None) -> dict:
 
 def _why_no_fig23(m, t, window) -> str:
     if m["phase3"] is None:
-        return "Fig. 23: not judged: Phase 3 never began."
+        return ("Fig. 23: not judged: Phase 3 never began" + (f" ({m['reason']})." if m.get("reason") else "."))
     ks = m["phase3"] + crit.SETTLE
     end, what = (window[0], "the push starts") if window is not None and window[0] < t[-1] else (t[-1], "the run ends")
     return (f"Fig. 23: not judged: Phase 3 began at {m['phase3']:.3f} s, so {crit.SETTLE:g} s into it ({ks:.3f} s) "
@@ -525,6 +525,8 @@ def add_run(page, result, out, k, animate=False, models=None, frames=MAX_FRAMES)
     page.text(f"{t.size} ticks of {t[1] - t[0]:g} s, seed {config.get('seed', '-')}. Object {state}; slip "
               f"{m['slip']:.2f} mm after the support went away. Phase 3 from "
               f"{'-' if m['phase3'] is None else format(m['phase3'], '.3f')} s.")
+    if m.get("reason"):
+        page.text(f"The attempt ended before Phase 3: {m['reason']} (docs/grasp.md, \"Approach and reach\").")
     page.table(["finger", "detected, s", "E at detection, mm", "true tip force at detection, N",
                 "lag, samples", "E moved after, mm"],
                [[f["finger"], _val(f["detected"]), _val(f["E"]), _val(f["F_tip"]), _val(f["lag"]),

@@ -5,7 +5,8 @@ A run qualifies when it logged the hand plant (a block named ``hand`` with its `
 (``finger1..3.contact``, ``finger1..3.F_est``) with the virtual frame's targets (``vf.Fd1..3``): the names
 ``diagrams/stable_grasp.yaml`` uses. Per finger: the detection time, E and the true tip force at detection, the
 samples between the first true contact force and the detection, and how far E moved after detection while in
-Phase 2; then the start of Phase 3, the force tracking error after 2 s of Phase 3 (estimate and truth against the
+Phase 2; when the phase logic ended the attempt (``phase.failed``, logged), the finger and the reason; then the
+start of Phase 3, the force tracking error after 2 s of Phase 3 (estimate and truth against the
 target), the object's slip after the support went away, whether it is held, and the push's peak displacement.
 """
 
@@ -64,7 +65,16 @@ def grasp_metrics(result, k: int | None = None) -> dict:
             end = k3 if k3 is not None else t.size
             f["moved"] = float(np.abs(E[kd:max(end, kd + 1)] - E[kd]).max())
         fingers.append(f)
-    m = {"fingers": fingers, "phase3": None if k3 is None else float(t[k3]), "tracking": None}
+    m = {"fingers": fingers, "phase3": None if k3 is None else float(t[k3]), "tracking": None,
+         "failed": None, "reason": None}
+    if "phase.failed" in result.signals:
+        failed = g("phase.failed")
+        kf = _first(failed > 0)
+        if kf is not None:
+            i = int(failed[kf])
+            m["failed"] = i
+            m["reason"] = (f"finger {i} reached P_approach (E = {float(g(f'hand.E{i}')[kf]):.2f} mm at "
+                           f"{float(t[kf]):.3f} s) without contact: object beyond reach")
     push = push_window(result.config)
     if k3 is not None:
         k_settle = k3 + int(round(SETTLE / dt))
@@ -106,7 +116,8 @@ def format_single(m: dict) -> list[str]:
         lines.append(f"  {f['finger']:<6}  {_num(f['detected'], '{:.3f}'):>12}  {_num(f['E']):>6}  "
                      f"{_num(f['F_tip']):>18}  {_num(f['lag'], '{:d}'):>13}  {_num(f['moved']):>18}")
     if m["phase3"] is None:
-        lines.append("  Phase 3 never began (not every finger detected a contact)")
+        lines.append(f"  attempt ended: {m['reason']}" if m.get("reason")
+                     else "  Phase 3 never began (not every finger detected a contact)")
         return lines
     lines.append(f"  Phase 3 from {m['phase3']:.3f} s")
     tr = m["tracking"]
@@ -132,6 +143,11 @@ def format_ensemble(ms: list[dict]) -> list[str]:
     lines = [f"  held in {held} of {n} members ({100.0 * held / n:.1f} %, 95 % interval {100 * lo:.1f}-"
              f"{100 * hi:.1f} %); dropped in {sum(m['dropped'] for m in ms)}; Phase 3 reached in "
              f"{sum(m['phase3'] is not None for m in ms)}"]
+    failed = [m["failed"] for m in ms if m.get("failed")]
+    if failed:
+        lines.append(f"  attempt ended with the object beyond reach in {len(failed)} (a finger reached P_approach "
+                     f"without contact: " + ", ".join(f"finger {i} in {failed.count(i)}" for i in (1, 2, 3)
+                                                      if failed.count(i)) + ")")
     for i in range(3):
         dets = [m["fingers"][i] for m in ms if m["fingers"][i]["detected"] is not None]
         if dets:
@@ -167,10 +183,12 @@ def member_metrics(result) -> list[dict] | None:
 
 def columns(m: dict) -> dict:
     """One member's metrics as flat columns (members.csv): ``held``, ``dropped``, ``slip`` (mm), ``phase3`` (s),
+    ``failed`` (0, or the finger that reached P_approach without contact),
     per finger ``fingerI.detected`` (s), ``.E`` (mm), ``.F_tip`` (N, true tip force at detection), ``.lag``
     (samples), ``.moved`` (mm), then ``force_errorI.estimated`` / ``.true`` (RMS N after SETTLE s of Phase 3) and
     the push's ``push.peak`` / ``push.after_3s`` (mm). Undefined values are None."""
-    out = {"held": bool(m["held"]), "dropped": bool(m["dropped"]), "slip": m["slip"], "phase3": m["phase3"]}
+    out = {"held": bool(m["held"]), "dropped": bool(m["dropped"]), "slip": m["slip"], "phase3": m["phase3"],
+           "failed": m.get("failed") or 0}
     for f in m["fingers"]:
         for key in ("detected", "E", "F_tip", "lag", "moved"):
             out[f"finger{f['finger']}.{key}"] = f[key]
@@ -184,6 +202,9 @@ def columns(m: dict) -> dict:
     return out
 
 
+#: summary.json's key for :func:`json_summary`
+JSON_KEY = "grasp"
+
 #: the column ``sim.montecarlo`` reports first, as the ensemble's headline rate
 HEADLINE = ("held", "grasp success rate (object held)")
 
@@ -191,6 +212,13 @@ HEADLINE = ("held", "grasp success rate (object held)")
 def summarize_members(ms: list[dict]) -> str:
     """The grasp summary of many members from their :func:`grasp_metrics`."""
     return "\n".join(["grasp:"] + format_ensemble(ms))
+
+
+def json_summary(result) -> dict | None:
+    """The single run's :func:`grasp_metrics` for summary.json (key ``grasp``), or None when it is not a grasp."""
+    if not applies(result) or result.n_members != 1:
+        return None
+    return grasp_metrics(result)
 
 
 def summarize(diagram, result) -> str | None:

@@ -17,7 +17,8 @@ from .errors import SimulationError, UserError
 
 #: the diagram ``graspsim run`` runs when given none
 DEFAULT_DIAGRAM = Path(__file__).resolve().parent.parent / "diagrams" / "stable_grasp.yaml"
-#: modules whose ``summarize(diagram, result) -> str | None`` adds a domain summary to ``run``'s output
+#: modules whose ``summarize(diagram, result) -> str | None`` adds a domain summary to ``run``'s output, and whose
+#: ``json_summary(result) -> dict | None`` (if defined) goes into summary.json under the module's ``JSON_KEY``
 RUN_SUMMARIES = ("reports.grasp_summary",)
 
 
@@ -156,6 +157,7 @@ def cmd_run(args) -> int:
     result.info["units"] = signal_units(diagram, result.names)      # y labels of --plot; kept in summary.json
     if diagram.plot:
         result.info["scopes"] = diagram.plot                         # the file's plot: section, for --plot
+    result.info.update(_domain_json(result))
     result.save(out, plot=args.plot, compress=args.compress, log=None if args.quiet else sys.stderr)
     if not args.quiet:
         _print_run_summary(diagram, result, out, debug=getattr(args, "debug", False))
@@ -288,15 +290,28 @@ def _print_run_summary(diagram, result, out, debug=False) -> None:
     print(f"results in {out}/" + ("" if save_s is None else f" (saved in {save_s:.2f} s)"))
 
 
-def _domain_summaries(diagram, result) -> list[str]:
+def _summary_modules():
     import importlib
     import importlib.util
+    return [importlib.import_module(name) for name in RUN_SUMMARIES if importlib.util.find_spec(name) is not None]
+
+
+def _domain_json(result) -> dict:
+    """{JSON_KEY: the module's json_summary} for summary.json, for each summary module that has one."""
+    out = {}
+    for mod in _summary_modules():
+        data = mod.json_summary(result) if hasattr(mod, "json_summary") else None
+        if data is not None:
+            out[mod.JSON_KEY] = data
+    return out
+
+
+def _domain_summaries(diagram, result) -> list[str]:
     texts = []
-    for mod_name in RUN_SUMMARIES:
-        if importlib.util.find_spec(mod_name) is not None:
-            text = importlib.import_module(mod_name).summarize(diagram, result)
-            if text:
-                texts.append(text)
+    for mod in _summary_modules():
+        text = mod.summarize(diagram, result)
+        if text:
+            texts.append(text)
     return texts
 
 

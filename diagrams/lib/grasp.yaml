@@ -1,7 +1,13 @@
 # The stable grasp's controllers as subsystems (the paper's Figs. 18 and 19), for diagrams that `include` this file.
 #
+# approach_reference: the Phase-1 reference of one finger: at rest for `rest` s, then a ramp at `speed` mm/s to
+# P_approach, and the feedforward command ff * (the ramp's rate) that moves an unloaded screw at that rate (ff =
+# B_emf/G_F of the plant, 0.2514 V per mm/s), so the position PID only corrects the small tracking error. The
+# finger meets a contact anywhere in the stroke at a predictable time (rest + E/speed) and arrives at P_approach
+# at speed, not slowed by a P loop's exponential tail (docs/grasp.md, "Approach and reach").
+#
 # fingertip_controller (Fig. 18), one per finger: its own contact detector (Algorithm 2) and force estimator
-# (Algorithm 3); a position PID (Eq. 11) that approaches P_approach in Phase 1; in Phase 2 the command is zero and
+# (Algorithm 3); a position PID (Eq. 11) that follows approach_reference in Phase 1; in Phase 2 the command is zero and
 # the self-locking screw holds the finger where it stopped (or, with hold_gain 1, the position loop holds E_stop);
 # a force PID (Eq. 12) on the estimated force in Phase 3, in two copies that differ only in their lower limit: `align`
 # (u_min_align, a faster retreat) until the `aligned` input turns true, then `force` (u_min_F, a slow retreat that
@@ -18,14 +24,32 @@
 # 15 V/(rad s) and 0.2 V s/rad written per degree.
 
 subsystems:
+  approach_reference:
+    params:
+      P_approach: 52.0            # mm, where the ramp ends
+      rest: 0.2                   # s at rest before the ramp starts
+      speed: 10.0                 # mm/s, the approach speed (below the 11.8 mm/s an unloaded screw reaches at 3 V)
+      ff: 0.2514                  # V per mm/s, feedforward gain (the plant's B_emf/G_F = 31.6/125.7)
+    outputs:
+      r: ramp.y                   # mm, the position setpoint
+      ff: rate.y                  # V, the feedforward command
+    blocks:
+      target: {type: Step, step_time: $rest, initial: 0.0, final: $P_approach}
+      ramp: {type: RateLimiter, rising: $speed, falling: -.inf, initial: 0.0}
+      rate: {type: DiscreteDerivative, gain: $ff}   # ff x the ramp's rate: speed x ff while ramping, then 0
+    wires:
+      - target.y -> ramp.u
+      - ramp.y -> rate.u
+
   fingertip_controller:
     params:
       model: models/finger1.npz   # contact model of this finger (relative to the diagram that instantiates it)
       finger: 1                   # which finger's nominal statics the force estimator uses
       latch: true                 # latch the contact and L_challenges from detection (false: the paper's form)
       side: above                 # contact only raises L: a reading below the band is no contact (both: the paper)
-      P_approach: 52.0            # mm, Phase 1 setpoint
+      P_approach: 52.0            # mm, Phase 1 setpoint: where the approach ramp ends
       rest: 0.2                   # s at rest before the approach (as when the bends of the contact model were taken)
+      approach_speed: 10.0        # mm/s, the ramp's speed (as when the bends of the contact model were taken)
       kp_pos: 0.5                 # V/mm        (Eq. 11)
       ki_pos: 0.05                # V/(mm s)
       kp_F: 1.5                   # V/N         (Eq. 12; docs/grasp.md)
@@ -62,8 +86,8 @@ subsystems:
       det: {type: ContactDetector, model: $model, latch: $latch, side: $side}
       est: {type: ForceEstimator, finger: $finger, latch: $latch, N: $est_N, guard: $est_guard,
             weights: $est_weights, shift: $est_shift, start: $est_start, statics: $est_statics}
-      approach: {type: Step, step_time: $rest, initial: 0.0, final: $P_approach}
-      ref: {type: PhaseSelect, n_inputs: 3}             # position setpoint: P_approach, E_stop, E_stop
+      approach: {type: approach_reference, P_approach: $P_approach, rest: $rest, speed: $approach_speed}
+      ref: {type: PhaseSelect, n_inputs: 3}             # position setpoint: the ramp, E_stop, E_stop
       pos: {type: PID, kp: $kp_pos, ki: $ki_pos, kd: 0.0, N: null, lower: -$u_max, upper: $u_max,
             anti_windup: clamping}
       force: {type: PID, kp: $kp_F, ki: $ki_F, kd: 0.0, N: null, lower: $u_min_F, upper: $u_max,
@@ -71,15 +95,18 @@ subsystems:
       align: {type: PID, kp: $kp_F, ki: $ki_F, kd: 0.0, N: null, lower: $u_min_align, upper: $u_max,
               anti_windup: clamping}                # the same loop while the rotations align, a faster retreat
       stage: {type: Switch, threshold: 0.5}         # force loop: `force` once aligned, `align` before
+      drive: {type: Sum, signs: "++"}                   # Phase 1: the position loop plus the feedforward
       hold: {type: Gain, k: $hold_gain}                 # Phase 2 "stop"
-      sel: {type: PhaseSelect, n_inputs: 3}             # command: position, hold, force
+      sel: {type: PhaseSelect, n_inputs: 3}             # command: approach, hold, force
     wires:
       - det.contact -> est.contact
-      - approach.y -> ref.u1
+      - approach.r -> ref.u1
       - ref.y -> pos.r
       - est.F -> force.y
       - est.F -> align.y
-      - pos.u -> sel.u1
+      - pos.u -> drive.u1
+      - approach.ff -> drive.u2
+      - drive.y -> sel.u1
       - pos.u -> hold.u
       - hold.y -> sel.u2
       - force.u -> stage.u1
