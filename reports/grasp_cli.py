@@ -18,9 +18,9 @@ def cmd_models(args) -> int:
 def add_models(commands):
     p = commands.add_parser(
         "models", help="learn the shipped contact models (diagrams/models/finger1..3.npz) from 200 bends",
-        description="Run diagrams/finger_approach.yaml (the grasp's approach) as an ensemble of bends, clean each finger's samples as "
-                    "'graspsim export' does and learn one contact model per finger (Algorithm 1, MaxPts 20, "
-                    "FoS 1.5, lattice 0.01 mm x 0.01 N). Reproducible bit for bit.")
+        description="Run diagrams/finger_approach.yaml (the grasp's approach) as an ensemble of bends, clean "
+                    "each finger's samples as 'graspsim export' does and learn one contact model per finger "
+                    "(Algorithm 1, MaxPts 20, FoS 1.5, lattice 0.01 mm x 0.01 N). Reproducible bit for bit.")
     p.add_argument("--out", default=str(MODELS_DIR), help="output folder (default: diagrams/models)")
     p.add_argument("--bends", default=None, metavar="RESULTS",
                    help="use this finger_approach results folder instead of running the bends")
