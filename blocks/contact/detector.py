@@ -9,9 +9,10 @@ import numpy as np
 
 import collections
 
-from sim.block import MAX_BUFFER, Block, Port, check_choice, check_int
+from sim.block import MAX_BUFFER, Block, Port, check_choice, check_int, check_nonnegative
 
 from .index import SIDES
+from .lattice import _exact
 from .kernels import (contact_confirm_latch_update, contact_confirm_update, contact_grid_confirm_latch_output,
                       contact_grid_confirm_output, contact_grid_latch_output, contact_grid_output, contact_latch_update,
                       contact_table_confirm_latch_output, contact_table_confirm_output, contact_table_latch_output,
@@ -37,6 +38,13 @@ class ContactDetector(Block):
     it, and a raw flag shorter than k samples is never flagged (k = 1: the raw decision, the block without
     ``confirm`` bit for bit).
 
+    With ``e_slack`` s (mm), the band is widened along E: a reading (qe, ql) is not contact when the paper's rule
+    (and ``side``) holds some (qe + d, ql), |d| <= w = floor(s / dE) lattice steps, within the box of D, not
+    contact; ``side: above``'s floor is then taken over the strip widened by w, and the box of D is widened by w
+    along E. Where the band is flat (L changes little with E) this adds next to nothing; where it is steep, in the
+    self-lock's step, it covers lock positions up to s beyond those of the bends (docs/guide/contact.md, "E
+    slack"). e_slack 0 (the default) is the block without the option, bit for bit.
+
     State: none; with ``latch``, ``latched`` (1.0 while the latch holds) and ``next_latched`` (this tick's output,
     left by the output kernel for the update). Latched: contact_n = raw_n or (contact_{n-1} and not reset_n), with
     confirm k > 1 confirmed_n in place of raw_n (the raw decision is then taken every sample, latched or not). With
@@ -58,6 +66,8 @@ class ContactDetector(Block):
     confirm : int
         Consecutive raw contact samples needed before contact is reported (default 1: every raw decision; k adds
         k - 1 samples of latency and ignores raw flags shorter than k samples; docs/guide/contact.md).
+    e_slack : float
+        mm, the band's widening along E (default 0: none); rounded down to the model's E lattice step.
     """
 
     inputs = {"E": Port(unit="mm", doc="lead-screw position"), "L": Port(unit="N", doc="load cell")}
@@ -67,7 +77,7 @@ class ContactDetector(Block):
     output_kernel = staticmethod(contact_table_output)
     update_kernel = None
 
-    def __init__(self, model=None, latch=False, index="table", side="both", confirm=1):
+    def __init__(self, model=None, latch=False, index="table", side="both", confirm=1, e_slack=0.0):
         if model is None:
             raise self.error("model is required (a path to a contact model .npz or a ContactModel)")
         if isinstance(model, (str, Path)):
@@ -82,9 +92,16 @@ class ContactDetector(Block):
         self.index = check_choice(self, "index", index, ("table", "grid"))
         self.side = check_choice(self, "side", side, SIDES)
         self.confirm = check_int(self, "confirm", confirm, minimum=1, maximum=MAX_BUFFER, unit="samples")
+        self.e_slack = check_nonnegative(self, "e_slack", e_slack)
+        w = _exact(self.e_slack) / _exact(model.lattice.dE)
+        if w >= MAX_BUFFER:
+            raise self.error(f"e_slack must be less than {MAX_BUFFER} E lattice steps "
+                             f"({MAX_BUFFER * model.lattice.dE:g} mm), got {self.e_slack:g} mm")
+        #: the slack in E lattice steps (the kernels' loop over qe - w .. qe + w)
+        self.e_slack_steps = int(w.numerator // w.denominator)
         # the index and the side are data (the params' arrays and the ``above`` flag); the index and the latch
         # select the kernel functions (a different structure: the latch adds the reset input and the state)
-        self._p = model.query_params(self.index, self.side)
+        self._p = model.query_params(self.index, self.side, self.e_slack_steps)
         grid = self.index == "grid"
         if self.confirm > 1:           # other kernels and state: confirm 1 keeps the kernels below, bit for bit
             self._p = ConfirmQuery(q=self._p, k=self.confirm)

@@ -166,19 +166,21 @@ class Grid:
         if q is None:
             q = self._q = GridQuery(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self.A, self.B, self.cE, self.cL, self.R2, self.T,
                                     self.ce0, self.cl0, self.ncl, self.dense, self.gstart, self.pkeys, self.gx,
-                                    self.gy, False, np.zeros(0, dtype=np.int64), 0)
+                                    self.gy, False, np.zeros(0, dtype=np.int64), 0, 0, 0, 0)
         return q
 
 
 SIDES = ("both", "above")
 
 
-def lower_envelope(U: np.ndarray, lat: Lattice, R: int, box) -> np.ndarray:
+def lower_envelope(U: np.ndarray, lat: Lattice, R: int, box, w: int = 0) -> np.ndarray:
     """The ``above`` side's floor: F[iE - e_lo], iE = e_lo .. e_hi (the box of D), is the smallest iL of the D
     points with |iE_D - iE| <= R // A (A |dIE| <= R: the E reach of the tEps disc); a reading is below the band iff
-    iL < F. Where no D point lies in that strip, F = l_lo - 1: nothing there is below the band. int64, exact."""
+    iL < F. Where no D point lies in that strip, F = l_lo - 1: nothing there is below the band. int64, exact.
+    With ``w`` (the ``e_slack`` in E lattice steps) the strip is |iE_D - iE| <= R // A + w (the floor of the band
+    widened along E) and ``box`` is the widened box (e_lo, e_hi moved out by w)."""
     e_lo, e_hi, l_lo, l_hi = box
-    rE = R // lat.A
+    rE = R // lat.A + w
     empty = l_hi + 1
     col = np.full(e_hi - e_lo + 1 + 2 * rE, empty, dtype=np.int64)     # column minima, padded by rE each side
     np.minimum.at(col, U[:, 0] - e_lo + rE, U[:, 1])
@@ -198,12 +200,15 @@ DENSE_LIMIT = 1 << 25
 #: quotients lie within them; NaN and inf do not); base, NL: the dense array's index of (qe, ql) is
 #: qe * NL + ql - base; nonc: bool, True = not contact (empty unless ``dense``); above: the ``side`` option; floor:
 #: the ``above`` floor F indexed by qe - e_lo (empty for ``both``); sh, keys, bits: the table's tiles (searched when
-#: not ``dense``); absent: the decision of a lattice point of the box in no stored tile (contact iff T > 0).
+#: not ``dense``); absent: the decision of a lattice point of the box in no stored tile (contact iff T > 0);
+#: w: the ``e_slack`` in E lattice steps (0: none), be_lo, be_hi: the E range of the box of D. With w > 0 the box's
+#: E bounds fe_lo, fe_hi, e_lo and the floor are those of the box widened by w along E; a reading at qe is not
+#: contact iff some qe + d, |d| <= w, within be_lo .. be_hi, is not (docs/guide/contact.md, "E slack").
 TableQuery = namedtuple("TableQuery", "dE dL fe_lo fe_hi fl_lo fl_hi base NL nonc dense above floor e_lo sh keys bits "
-                                      "absent")
+                                      "absent w be_lo be_hi")
 #: The grid query's params (kernels.py: ``contact_grid_output``); fields as TableQuery's and :class:`Grid`'s.
 GridQuery = namedtuple("GridQuery", "dE dL fe_lo fe_hi fl_lo fl_hi A B cE cL R2 T ce0 cl0 ncl dense gstart pkeys gx gy "
-                                    "above floor e_lo")
+                                    "above floor e_lo w be_lo be_hi")
 
 
 def round_bounds(lo: int, hi: int) -> tuple[float, float]:
@@ -256,10 +261,21 @@ def dense_decisions(table: LatticeTable, box, absent: bool):
     return np.ascontiguousarray(nonc), int((te0 * S) * NL + tl0 * S), int(NL)
 
 
-def table_query(model, above: bool, floor=None) -> TableQuery:
-    """The table query's params for a fitted model (``above``: the ``side: above`` floor is read)."""
-    e_lo, e_hi, l_lo, l_hi = model.box_
-    fe_lo, fe_hi = round_bounds(e_lo, e_hi)
+def _widened(model, above: bool, w: int, floor):
+    """(e_lo, e_hi) of the box of D widened by w along E, their quotient bounds, and the floor over it."""
+    b_lo, b_hi, l_lo, l_hi = model.box_
+    e_lo, e_hi = b_lo - w, b_hi + w
+    if floor is None:
+        floor = (lower_envelope(model.U_, model.lattice, model.R_, (e_lo, e_hi, l_lo, l_hi), w) if above
+                 else np.zeros(0, np.int64))
+    return e_lo, e_hi, round_bounds(e_lo, e_hi), np.ascontiguousarray(floor, dtype=np.int64)
+
+
+def table_query(model, above: bool, floor=None, w: int = 0) -> TableQuery:
+    """The table query's params for a fitted model (``above``: the ``side: above`` floor is read; ``w``: the
+    ``e_slack`` in E lattice steps)."""
+    b_lo, b_hi, l_lo, l_hi = model.box_
+    e_lo, e_hi, (fe_lo, fe_hi), floor = _widened(model, above, w, floor)
     fl_lo, fl_hi = round_bounds(l_lo, l_hi)
     t = model.table_
     absent = bool(model.T_ > 0)
@@ -268,25 +284,21 @@ def table_query(model, above: bool, floor=None) -> TableQuery:
         nonc, base, NL = np.zeros(0, dtype=bool), 0, 0
     else:
         nonc, base, NL = dense
-    if floor is None:
-        floor = lower_envelope(model.U_, model.lattice, model.R_, model.box_) if above else np.zeros(0, np.int64)
     return TableQuery(float(model.lattice.dE), float(model.lattice.dL), fe_lo, fe_hi, fl_lo, fl_hi, base, NL, nonc,
-                      dense is not None, bool(above), np.ascontiguousarray(floor, dtype=np.int64), int(e_lo),
+                      dense is not None, bool(above), floor, int(e_lo),
                       int(t.sh), np.ascontiguousarray(t.keys, dtype=np.int64),
-                      np.ascontiguousarray(t.bits, dtype=np.uint8), absent)
+                      np.ascontiguousarray(t.bits, dtype=np.uint8), absent, int(w), int(b_lo), int(b_hi))
 
 
-def grid_query(model, above: bool, floor=None) -> GridQuery:
-    """The grid query's params for a fitted model."""
-    e_lo, e_hi, l_lo, l_hi = model.box_
-    fe_lo, fe_hi = round_bounds(e_lo, e_hi)
+def grid_query(model, above: bool, floor=None, w: int = 0) -> GridQuery:
+    """The grid query's params for a fitted model (``w`` as :func:`table_query`'s)."""
+    b_lo, b_hi, l_lo, l_hi = model.box_
+    e_lo, e_hi, (fe_lo, fe_hi), floor = _widened(model, above, w, floor)
     fl_lo, fl_hi = round_bounds(l_lo, l_hi)
     g = model.grid_
     if g.R2 >= 1 << 62 or max(abs(e_lo), abs(e_hi), abs(l_lo), abs(l_hi)) * max(g.A, g.B) >= 1 << 31:
         raise ParameterError("ContactDetector: tEps or D too large for the grid index (squared distances would "
                              "overflow int64); use index: table")
-    if floor is None:
-        floor = lower_envelope(model.U_, model.lattice, model.R_, model.box_) if above else np.zeros(0, np.int64)
     return GridQuery(float(model.lattice.dE), float(model.lattice.dL), fe_lo, fe_hi, fl_lo, fl_hi, g.A, g.B, g.cE,
                      g.cL, g.R2, g.T, g.ce0, g.cl0, g.ncl, g.dense, g.gstart, g.pkeys, g.gx, g.gy, bool(above),
-                     np.ascontiguousarray(floor, dtype=np.int64), int(e_lo))
+                     floor, int(e_lo), int(w), int(b_lo), int(b_hi))

@@ -6,8 +6,9 @@ queries call the same functions, over the arrays of ``index.TableQuery`` / ``ind
 A reading (E, L) is rounded to the lattice, qe = round(E / dE), ql = round(L / dL) (half to even). It is contact
 when it falls outside the box of D (NaN, inf and far readings included: the quotient bounds of the params fail for
 them), else when fewer than T points of D lie within tEps (the table's bit, or the grid's exact count); with
-``above``, a reading below the band (ql < floor[qe - e_lo]) is not contact. Integers stay far below 2**63: the box
-lies within 2**31 lattice steps (checked when the params are made).
+``above``, a reading below the band (ql < floor[qe - e_lo]) is not contact; with ``e_slack`` (w E lattice steps)
+a reading is not contact when the band holds (qe + d, ql) for some |d| <= w (the band widened along E). Integers
+stay far below 2**63: the box lies within 2**31 lattice steps (checked when the params are made).
 """
 
 from __future__ import annotations
@@ -48,18 +49,35 @@ def tile_noncontact(keys, bits, sh, absent, qe, ql):
 
 @kernel_function
 def contact_table_output(t, x, p, E, L):
-    """Contact at (E, L) through the lattice table (the stateless detector's output kernel, index 'table')."""
-    dE, dL, fe_lo, fe_hi, fl_lo, fl_hi, base, NL, nonc, dense, above, floor, e_lo, sh, keys, bits, absent = p
+    """Contact at (E, L) through the lattice table (the stateless detector's output kernel, index 'table'). With
+    ``e_slack`` (w > 0 E lattice steps): not contact when the table holds (qe + d, ql) for some |d| <= w within the
+    box of D (qe itself first)."""
+    dE, dL, fe_lo, fe_hi, fl_lo, fl_hi, base, NL, nonc, dense, above, floor, e_lo, sh, keys, bits, absent, w, \
+        be_lo, be_hi = p
     fe = E / dE
     fl = L / dL
     if fe_lo <= fe <= fe_hi and fl_lo <= fl <= fl_hi:
         qe = round(fe)
         ql = round(fl)
-        if dense:
-            if nonc[qe * NL + ql - base]:
+        lo = qe - w
+        hi = qe + w
+        if lo < be_lo:
+            lo = be_lo
+        if hi > be_hi:
+            hi = be_hi
+        if w == 0 or lo <= qe <= hi:        # the reading's own E first (w = 0: the only one)
+            if dense:
+                if nonc[qe * NL + ql - base]:
+                    return False
+            elif tile_noncontact(keys, bits, sh, absent, qe, ql):
                 return False
-        elif tile_noncontact(keys, bits, sh, absent, qe, ql):
-            return False
+        if w > 0:
+            for e in range(lo, hi + 1):
+                if dense:
+                    if nonc[e * NL + ql - base]:
+                        return False
+                elif tile_noncontact(keys, bits, sh, absent, e, ql):
+                    return False
         if above:
             return not ql < floor[qe - e_lo]
     return True
@@ -101,14 +119,27 @@ def grid_noncontact(p, qe, ql):
 
 @kernel_function
 def contact_grid_output(t, x, p, E, L):
-    """Contact at (E, L) through the candidate grid (the stateless detector's output kernel, index 'grid')."""
+    """Contact at (E, L) through the candidate grid (the stateless detector's output kernel, index 'grid'); with
+    ``e_slack`` as :func:`contact_table_output`."""
     fe = E / p.dE
     fl = L / p.dL
     if p.fe_lo <= fe <= p.fe_hi and p.fl_lo <= fl <= p.fl_hi:
         qe = round(fe)
         ql = round(fl)
-        if grid_noncontact(p, qe, ql):
-            return False
+        w = p.w
+        lo = qe - w
+        hi = qe + w
+        if lo < p.be_lo:
+            lo = p.be_lo
+        if hi > p.be_hi:
+            hi = p.be_hi
+        if w == 0 or lo <= qe <= hi:
+            if grid_noncontact(p, qe, ql):
+                return False
+        if w > 0:
+            for e in range(lo, hi + 1):
+                if grid_noncontact(p, e, ql):
+                    return False
         if p.above:
             return not ql < p.floor[qe - p.e_lo]
     return True

@@ -129,19 +129,20 @@ class ContactModel:
             self._dense = (dense_decisions(self.table_, self.box_, self.T_ > 0),)
         return self._dense[0]
 
-    def query_params(self, index="table", side="both"):
+    def query_params(self, index="table", side="both", w=0):
         """The params of the per-reading query (index.TableQuery or index.GridQuery), made once per (index,
-        side) and shared by every detector of this model."""
+        side, w) and shared by every detector of this model; ``w``: the detector's ``e_slack`` in E lattice
+        steps."""
         self._need_fit()
         if self._queries is None:
             self._queries = {}
-        key = (index, side)
+        key = (index, side, int(w))
         q = self._queries.get(key)
         if q is None:
-            other = self._queries.get(("grid" if index == "table" else "table", side))
+            other = self._queries.get(("grid" if index == "table" else "table", side, int(w)))
             floor = other.floor if other is not None and side == "above" else None
             make = grid_query if index == "grid" else table_query
-            q = self._queries[key] = make(self, side == "above", floor)
+            q = self._queries[key] = make(self, side == "above", floor, int(w))
         return q
 
     def _need_fit(self):
