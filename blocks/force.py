@@ -41,6 +41,19 @@ NOMINAL_K_PRE = 1.0
 NOMINAL_K_POST = 0.7
 
 WEIGHTS = ("uniform", "linear", "exponential")
+LOCK_MODES = ("none", "detect")
+#: lock detection (``lock: detect``; docs/force.md "Lock-aware estimation" says why each value)
+LOCK_ZONE = 2.0        # mm: the search zone starts at 45.0 - 2.0 (the true locks lie within 45.0 +- 1.2)
+LOCK_CROSS = 0.5       # the lock is crossed when the smoothed L rises half the nominal step above the baseline
+LOCK_PARTIAL = 0.15    # ... a rise of 0.15 steps at contact is a ramp begun (s_L from the rise)
+LOCK_SMOOTH = 0.2      # one-pole smoothing of the learned L and E (time constant 5 samples)
+LOCK_SETTLE = 1.0      # mm past the crossing (4 w_L) where the step is measured
+LOCK_REARM = 1.0       # mm below the zone: a finger that opens back there searches again (a new bend)
+LOCK_FAR = 2.5         # mm (10 w_L): farther from the lock, lam is 0 or 1 to 2e-9
+LOCK_PRIOR_SD = 0.5    # mm: the controller's spread of s_L about 45.0 (per-bend 0.4, finger means +-0.4)
+LOCK_SPAN = 1.2        # mm: ... truncated to 45.0 +- 1.2 (the plant's means 44.6 .. 45.4, each +- 0.8)
+LOCK_NODES = 9         # nodes of the lock position's mixture when no rise was seen (at most 0.3 mm apart)
+_NO_E = -1e300         # an E no encoder reads: the K^ memo is empty
 STARTS = ("zero", "first", "count_aware")
 SHIFTS = ("fifo", "literal")
 #: the encoder lattice of the K^ table, mm
@@ -192,6 +205,14 @@ def _check_drag(block, drag, window) -> tuple[float, int]:
     return check_nonnegative(block, "drag", drag), _check_samples(block, "speed_window", window, 1)
 
 
+def _check_lock_step(block, lock_step, finger: int) -> float:
+    """The nominal lock step dL_lock, N: 'nominal' (HandPlant's default step of ``finger``) or a number > 0."""
+    if isinstance(lock_step, str):
+        check_choice(block, "lock_step", lock_step, ("nominal",))
+        return float(_plant_defaults()["lock_step"][finger - 1])
+    return check_positive(block, "lock_step", lock_step)
+
+
 def _check_samples(block, pname, value, minimum) -> int:
     """A count of samples the block keeps in its state (a window, a guard): ``minimum`` .. MAX_BUFFER."""
     return check_int(block, pname, value, minimum=minimum, maximum=MAX_BUFFER, unit="samples")
@@ -315,7 +336,8 @@ class ForceEstimator(Block):
 
     def __init__(self, *, N: int = 10, weights: str = "uniform", decay: float = 0.8, guard: int = 20,
                  start: str = "zero", latch: bool = True, shift: str = "fifo", statics: str | float = "nominal",
-                 finger: int = 1, drag: float | str = 0.0, speed_window: int = 10):
+                 finger: int = 1, drag: float | str = 0.0, speed_window: int = 10, lock: str = "none",
+                 lock_step: float | str = "nominal"):
         self.N = _check_samples(self, "N", N, 1)
         self.weights = check_choice(self, "weights", weights, WEIGHTS)
         self.decay = check_positive(self, "decay", decay)
@@ -328,6 +350,14 @@ class ForceEstimator(Block):
         self.finger = _check_finger(self, finger)
         self.statics = _check_statics(self, statics)
         self.drag, self.speed_window = _check_drag(self, drag, speed_window)
+        self.lock = check_choice(self, "lock", lock, LOCK_MODES)
+        self.lock_step = _check_lock_step(self, lock_step, self.finger)
+        if self.lock == "detect" and self.statics != "nominal":
+            raise self.error(f"lock: detect needs statics: nominal (it shifts the nominal curve to the detected "
+                             f"lock), got statics {self.statics!r}")
+        if self.lock == "detect" and self.shift != "fifo":
+            raise self.error("lock: detect needs shift: fifo (the literal shift keeps no window to detect the lock "
+                             "in)")
         N_, g = self.N, self.guard
         self.M = N_ + g
         if self.weights == "uniform":
@@ -349,6 +379,10 @@ class ForceEstimator(Block):
         self.state_names = (("latched", "W", "S", "pos", "full", "speed_pos", "speed_E_old", "gain_E", "gain")
                             + tuple(f"ring[{i}]" for i in range(self.M))
                             + tuple(f"speed_E[{i}]" for i in range(m)))
+        if self.lock == "detect":
+            self.state_names += LOCK_SLOTS + tuple(f"ring_E[{i}]" for i in range(self.M))
+            self.output_kernel = alg3_lock_output
+            self.update_kernel = alg3_lock_update
         self._dt = 1e-3
         self._p = None
 
@@ -371,14 +405,48 @@ class ForceEstimator(Block):
                 plain=self.start == "zero" and not drag,
                 K_const=K_const, table=table, geom=geom, drag=drag, b=float(self.drag), m=int(self.speed_window),
                 inv=float(1.0 / (self.speed_window * self._dt)), speed0=RING + self.M)
+            if self.lock == "detect":
+                lk0 = RING + self.M + (self.speed_window if drag else 0)
+                wL = float(geom[5])
+                self._p = ForceEstimatorLockParams(
+                    *self._p, lk0=lk0, lkE=lk0 + len(LOCK_SLOTS), lk_E0=NOMINAL_LOCK - LOCK_ZONE,
+                    lk_mu=NOMINAL_LOCK, lk_sd=LOCK_PRIOR_SD, lk_D=float(self.lock_step), lk_a=LOCK_SMOOTH,
+                    lk_thr=LOCK_CROSS, lk_thrp=LOCK_PARTIAL, lk_settle=LOCK_SETTLE, lk_rearm=LOCK_REARM,
+                    lk_far=LOCK_FAR, lk_hw=0.5 * wL, lk_inv_wL=1.0 / wL,
+                    lk_bound=0.5 * wL * math.log((1.0 - LOCK_PARTIAL) / LOCK_PARTIAL), lk_span=LOCK_SPAN,
+                    lk_nodes=LOCK_NODES)
         return self._p
 
     def init(self, n: int, rng=None) -> np.ndarray:
         """Every slot 0 (the buffer starts empty; ``start: first`` fills it at the first tick), the K^ memo
-        holding (0, K^(0))."""
+        holding (0, K^(0)). With ``lock: detect``: the lock assumed at the prior's mean 45.0 mm with the nominal
+        step, and the memo empty (its E slot -1e300)."""
         x = np.zeros((n, len(self.state_names)))
         x[:, GAIN] = self.gain(0.0)
+        if self.lock == "detect":
+            p = self.params()
+            x[:, p.lk0 + LK_S] = p.lk_mu
+            x[:, p.lk0 + LK_D] = p.lk_D
+            x[:, p.lk0 + LK_SD] = p.lk_mu
+            x[:, p.lk0 + LK_DD] = p.lk_D
+            x[:, GAIN_E] = _NO_E
+            x[:, p.lk0 + LK_SHE] = _NO_E
         return x
+
+    def lock_estimate(self, x, member: int = 0) -> dict:
+        """The lock detector's state of a state row (or row ``member`` of an (n, nx) array), ``lock: detect``
+        only: ``state`` (0 below the search zone, 1 searching, 2 crossed, 3 step measured), ``s`` (mm) and ``D``
+        (N) the lock position and step the estimator uses now, ``detected`` (state >= 2), ``s_detected`` and
+        ``D_detected`` (the detector's own figures, meaningful once detected)."""
+        if self.lock != "detect":
+            raise ValueError("lock_estimate needs lock: detect")
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 2:
+            x = x[member]
+        b = self.params().lk0
+        st = int(x[b + LK_ST])
+        return {"state": st, "detected": st >= 2, "s": float(x[b + LK_S]), "D": float(x[b + LK_D]),
+                "s_detected": float(x[b + LK_SD]), "D_detected": float(x[b + LK_DD])}
 
     def buffer(self, x, member: int = 0) -> list:
         """The buffer in age order [L_{T-1}, L_{T-2}, ..., L_{T-N-g}] of a state row (or of row ``member`` of an
@@ -502,6 +570,253 @@ def _alg3_resum(x, p, pos):
 
 ForceEstimator.output_kernel = staticmethod(alg3_output)
 ForceEstimator.update_kernel = staticmethod(alg3_update)
+kernel_function(alg3_update)        # also a helper: the lock-aware update runs it first
+
+
+# ---------------------------------------------------------------------- lock-aware Algorithm 3 (lock: detect)
+#: the lock detector's slots, from params().lk0 (then ring_E[0 .. N+g-1] from params().lkE)
+LOCK_SLOTS = (("lock_state", "lock_base", "lock_L_smooth", "lock_E_smooth", "lock_cross", "lock_s_detected",
+               "lock_D_detected", "lock_s", "lock_D", "lock_window_share", "lock_mixture", "share_E", "share")
+              + tuple(f"lock_node[{i}]" for i in range(LOCK_NODES))
+              + tuple(f"lock_weight[{i}]" for i in range(LOCK_NODES)))
+LK_ST, LK_B0, LK_LS, LK_ES, LK_XC, LK_SD, LK_DD, LK_S, LK_D, LK_WIN, LK_MIX, LK_SHE, LK_SH = range(13)
+LK_NODE = 13
+LK_WEIGHT = LK_NODE + LOCK_NODES
+_INV_SQRT2 = 0.7071067811865476
+_INV_SQRT2PI = 0.3989422804014327
+
+ForceEstimatorLockParams = namedtuple(
+    "ForceEstimatorLockParams", ForceEstimatorParams._fields + (
+        "lk0", "lkE", "lk_E0", "lk_mu", "lk_sd", "lk_D", "lk_a", "lk_thr", "lk_thrp", "lk_settle", "lk_rearm",
+        "lk_far", "lk_hw", "lk_inv_wL", "lk_bound", "lk_span", "lk_nodes"))
+
+
+@kernel_function
+def lock_gain(E, s_lock, geom):
+    """K^(E) = [k_pre (1 - lam) + k_post lam] dr/ds with the lock at ``s_lock`` (mm) instead of 45.0: the nominal
+    curve of :func:`contact_gain` (the same operations) shifted to a detected lock, s = clip(E, 0, stroke)."""
+    stroke = geom[6]
+    s = E
+    if s < 0.0:
+        s = 0.0
+    if s > stroke:
+        s = stroke
+    L1, L2, k1, k2, w, wL = geom[0], geom[1], geom[2], geom[3], geom[4], geom[5]
+    t = (s_lock - s) * (1.0 / w)
+    if t == 0.0:
+        sp = _LN2
+    elif t < 0.0:
+        sp = 0.0 + math.log1p(math.exp(t))
+    else:
+        sp = t + math.log1p(math.exp(-t))
+    smin = s_lock - w * sp
+    sig = math.exp(t - sp)
+    q1 = k1 * smin
+    q12 = q1 + k2 * (s - smin)
+    drds = L1 * math.cos(q1) * (k1 * sig) + L2 * math.cos(q12) * (k2 + (k1 - k2) * sig)
+    lam = 0.5 + 0.5 * math.tanh((s - s_lock) * (1.0 / wL))
+    return float((geom[8] + geom[9] * lam) * drds)
+
+
+@kernel_function
+def _lock_prepare(x, p, pos, j):
+    """The lock the next tick assumes: a point (s, D) once detected or once a rise has begun, else a mixture of
+    LOCK_NODES lock positions (the prior N(45.0, sd) truncated to [max(bound, 45.0 - span), 45.0 + span], where
+    ``bound`` is the least lock position consistent with no rise so far); and the window's lock share. ``pos``:
+    the ring's write slot (the oldest sample of the window), ``j``: the slot of its newest sample."""
+    b = p.lk0
+    st = x[b + LK_ST]
+    D = p.lk_D
+    mix = 0.0
+    if st >= 2.0:                               # detected: the detector's figures
+        s = x[b + LK_SD]
+        D = x[b + LK_DD]
+    else:
+        r = x[b + LK_LS] - x[b + LK_B0]
+        if st == 1.0 and r >= p.lk_thrp * D:    # a ramp begun: s_L from the rise, lam(E_s - s_L) = r / D
+            lam = r / D
+            s = x[b + LK_ES] - p.lk_hw * math.log(lam / (1.0 - lam))
+        else:                                   # not seen: the truncated prior, above the bound of no rise
+            Ec = x[b + LK_ES] if st == 1.0 else x[p.lkE + j]
+            lo = Ec + p.lk_bound
+            if lo < p.lk_mu - p.lk_span:
+                lo = p.lk_mu - p.lk_span
+            hi = p.lk_mu + p.lk_span
+            if lo >= hi:                        # past every lock without a rise: the nominal lock
+                s = p.lk_mu
+            else:
+                mix = 1.0
+                n = p.lk_nodes
+                h = (hi - lo) / n
+                tot = 0.0
+                acc = 0.0
+                for i in range(n):
+                    si = lo + (i + 0.5) * h
+                    z = (si - p.lk_mu) / p.lk_sd
+                    wi = math.exp(-0.5 * z * z)
+                    x[b + LK_NODE + i] = si
+                    x[b + LK_WEIGHT + i] = wi
+                    tot = tot + wi
+                    acc = acc + wi * si
+                for i in range(n):
+                    x[b + LK_WEIGHT + i] = x[b + LK_WEIGHT + i] / tot
+                s = acc / tot                   # the mixture's mean (for the far tests below)
+    if s != x[b + LK_S] or mix != x[b + LK_MIX]:
+        x[GAIN_E] = _NO_E                       # the memos belong to the previous lock
+        x[b + LK_SHE] = _NO_E
+        x[b + LK_S] = s
+        x[b + LK_MIX] = mix
+    elif mix != 0.0:
+        x[GAIN_E] = _NO_E
+        x[b + LK_SHE] = _NO_E
+    x[b + LK_D] = D
+    # the window's weighted mean lock share, as the window's weighted mean of L (the mixture: at the window's
+    # weighted mean E)
+    e = p.lkE
+    Eo = x[e + pos]
+    En = x[e + j]
+    lo = Eo if Eo < En else En
+    hi = En if Eo < En else Eo
+    far = p.lk_far + (p.lk_span if mix != 0.0 else 0.0)
+    if hi < s - far:
+        win = 0.0
+    elif lo > s + far:
+        win = D
+    else:
+        M = p.M
+        k = j
+        acc = 0.0
+        if mix != 0.0:
+            for i in range(p.N):
+                acc = acc + float(p.w[i]) * x[e + k]
+                k = k - 1 if k > 0 else M - 1
+            win = _lock_share(x, p, acc / p.den_full)
+        else:
+            for i in range(p.N):
+                acc = acc + float(p.w[i]) * (0.5 + 0.5 * math.tanh((x[e + k] - s) * p.lk_inv_wL))
+                k = k - 1 if k > 0 else M - 1
+            win = D * (acc / p.den_full)
+    x[b + LK_WIN] = win
+
+
+@kernel_function
+def _lock_share(x, p, E):
+    """The lock share D lam(E - s) at E, over the mixture's nodes when there is one."""
+    b = p.lk0
+    if x[b + LK_MIX] == 0.0:
+        return x[b + LK_D] * (0.5 + 0.5 * math.tanh((E - x[b + LK_S]) * p.lk_inv_wL))
+    acc = 0.0
+    for i in range(p.lk_nodes):
+        acc = acc + x[b + LK_WEIGHT + i] * (0.5 + 0.5 * math.tanh((E - x[b + LK_NODE + i]) * p.lk_inv_wL))
+    return x[b + LK_D] * acc
+
+
+@kernel_function
+def _lock_gain(x, p, E):
+    """K^(E) with the lock assumed (the mixture's mean K^ when there is one), through the K^ memo."""
+    if E == x[GAIN_E]:
+        return x[GAIN]
+    b = p.lk0
+    if x[b + LK_MIX] == 0.0:
+        K = lock_gain(E, x[b + LK_S], p.geom)
+    else:
+        K = 0.0
+        for i in range(p.lk_nodes):
+            K = K + x[b + LK_WEIGHT + i] * lock_gain(E, x[b + LK_NODE + i], p.geom)
+    x[GAIN_E] = E
+    x[GAIN] = K
+    return K
+
+
+def alg3_lock_output(t, x, p, contact, L, E, reset):
+    """(F, L_ch, active): Algorithm 3's L_ch with the window's lock share replaced by the share at the current E,
+    and K^ from the nominal curve shifted to the lock (the equations of docs/force.md, lock-aware estimation)."""
+    if p.plain:                     # Algorithm 3's average, as alg3_output
+        lch = x[W_SUM] / p.den_full
+    else:
+        full = x[FULL] != 0.0
+        if full or x[POS] != 0.0 or not p.first:
+            if p.count_aware:
+                lch = x[W_SUM] / float(p.den[p.M if full else int(x[POS])])
+            else:
+                lch = x[W_SUM] / p.den_full
+            if p.drag:
+                lch = lch + p.b * ((E - x[SPEED_OLD]) * p.inv)
+        else:
+            lch = L
+    b = p.lk0
+    if E == x[b + LK_SHE]:          # the share memo (E moves by lattice steps)
+        share = x[b + LK_SH]
+    elif x[b + LK_MIX] == 0.0 and E < x[b + LK_S] - p.lk_far:
+        share = 0.0                 # lam < 2e-9 there
+    else:
+        share = _lock_share(x, p, E)
+        x[b + LK_SHE] = E
+        x[b + LK_SH] = share
+    lch = lch - x[b + LK_WIN] + share
+    if contact or (x[LATCHED] != 0.0 and not reset):
+        return (L - lch) / _lock_gain(x, p, E), lch, True
+    return 0.0, lch, False
+
+
+def alg3_lock_update(t, x, p, contact, L, E, reset):
+    """Algorithm 3's update (E pushed beside L); then, unless active, the lock detector on the window's newest
+    sample (E_w, L_w): the baseline at the zone's entry, the smoothed rise, the crossing, the step measured 1 mm
+    later; and the figures the next tick uses."""
+    active = contact or (x[LATCHED] != 0.0 and not reset)
+    if not active:
+        x[p.lkE + int(x[POS])] = E  # the slot alg3_update writes L into
+    alg3_update(t, x, p, contact, L, E, reset)
+    if active:
+        return                      # in contact the detector is frozen with the window
+    M = p.M
+    pos = int(x[POS])
+    if x[FULL] == 0.0 and pos < p.guard + 1:
+        return                      # no sample in the window yet
+    j = pos - p.guard - 1
+    if j < 0:
+        j += M
+    Lw = x[RING + j]
+    Ew = x[p.lkE + j]
+    b = p.lk0
+    st = x[b + LK_ST]
+    if st == 0.0 and Ew < p.lk_E0 - p.lk_rearm - p.lk_far and x[b + LK_MIX] == 0.0 and x[b + LK_S] == p.lk_mu \
+            and x[b + LK_WIN] == 0.0:
+        return                      # far below the zone, the nominal lock assumed already: nothing to do
+    if st == 0.0:
+        if Ew >= p.lk_E0:           # entering the zone: the baseline is the window's mean
+            b0 = x[W_SUM] / p.den_full
+            x[b + LK_B0] = b0
+            x[b + LK_LS] = b0
+            x[b + LK_ES] = Ew
+            st = 1.0
+    elif Ew < p.lk_E0 - p.lk_rearm:  # opened back below the zone: a new bend, search again
+        st = 0.0
+    else:
+        a = p.lk_a
+        x[b + LK_LS] = x[b + LK_LS] + a * (Lw - x[b + LK_LS])
+        x[b + LK_ES] = x[b + LK_ES] + a * (Ew - x[b + LK_ES])
+        rise = x[b + LK_LS] - x[b + LK_B0]
+        if st == 1.0:
+            if rise >= p.lk_thr * p.lk_D:       # crossed: s_L where the rise is half the nominal step
+                x[b + LK_XC] = x[b + LK_ES]
+                x[b + LK_SD] = x[b + LK_ES]
+                x[b + LK_DD] = p.lk_D
+                st = 2.0
+        elif st == 2.0 and x[b + LK_ES] >= x[b + LK_XC] + p.lk_settle:
+            D = rise                            # the step measured; the crossing was at lam = thr D_nom / D
+            if D < 0.5 * p.lk_D:
+                D = 0.5 * p.lk_D
+            if D > 2.0 * p.lk_D:
+                D = 2.0 * p.lk_D
+            lam = p.lk_thr * p.lk_D / D
+            if lam > 0.95:
+                lam = 0.95
+            x[b + LK_DD] = D
+            x[b + LK_SD] = x[b + LK_XC] - p.lk_hw * math.log(lam / (1.0 - lam))
+            st = 3.0
+    x[b + LK_ST] = st
+    _lock_prepare(x, p, pos, j)
 
 
 # ---------------------------------------------------------------------- Kalman-filter estimator
