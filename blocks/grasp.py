@@ -403,8 +403,9 @@ def _at_end(x, slot, E, p) -> float:
     return x[slot] + 1.0 if E >= p.reach else 0.0
 
 
-def phase_logic_output(t, x, p, contact1, contact2, contact3, E1, E2, E3, reset):
-    """The 14 outputs at this tick (the transitions of the class docstring); the state is not written."""
+@kernel_function
+def phase_transition(x, p, contact1, contact2, contact3, E1, E2, E3, reset):
+    """The 14 outputs at this tick (the transitions of PhaseLogic's docstring); the state is not written."""
     if reset:
         return 1.0, 1.0, 1.0, False, False, False, E1, E2, E3, False, False, False, False, 0.0
     p1, p2, p3 = x[PL_PH1], x[PL_PH2], x[PL_PH3]
@@ -446,6 +447,11 @@ def phase_logic_output(t, x, p, contact1, contact2, contact3, E1, E2, E3, reset)
     return p1, p2, p3, l1, l2, l3, s1, s2, s3, n1, n2, n3, e3, 0.0
 
 
+def phase_logic_output(t, x, p, contact1, contact2, contact3, E1, E2, E3, reset):
+    """The 14 outputs at this tick (:func:`phase_transition`)."""
+    return phase_transition(x, p, contact1, contact2, contact3, E1, E2, E3, reset)
+
+
 def phase_logic_update(t, x, p, contact1, contact2, contact3, E1, E2, E3, reset):
     """x+ by the same transitions (the outputs of this tick, written back)."""
     if reset:
@@ -466,7 +472,7 @@ def phase_logic_update(t, x, p, contact1, contact2, contact3, E1, E2, E3, reset)
         return
     if x[PL_IN3] != 0.0 or x[PL_FAIL] != 0.0:
         return
-    y = phase_logic_output(t, x, p, contact1, contact2, contact3, E1, E2, E3, reset)
+    y = phase_transition(x, p, contact1, contact2, contact3, E1, E2, E3, reset)
     x[PL_AT1] = 0.0 if y[3] else _at_end(x, PL_AT1, E1, p)
     x[PL_AT2] = 0.0 if y[4] else _at_end(x, PL_AT2, E2, p)
     x[PL_AT3] = 0.0 if y[5] else _at_end(x, PL_AT3, E3, p)

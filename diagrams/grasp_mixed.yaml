@@ -3,7 +3,7 @@
 # stable_grasp.yaml.
 extends: stable_grasp.yaml
 name: grasp-mixed
-duration: 8.0         # s
+duration: 9.0         # s: contacts by 5.4 s at the 10 mm/s approach, then 3 s of Phase 3
 params:
   R_o: 20.0
 blocks:

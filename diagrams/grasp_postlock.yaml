@@ -5,7 +5,7 @@
 # learned from (every E above them reads as contact). A variant of stable_grasp.yaml.
 extends: stable_grasp.yaml
 name: grasp-postlock
-duration: 8.0         # s
+duration: 9.0         # s: contacts by 5.4 s at the 10 mm/s approach, then 3 s of Phase 3
 params:
   R_o: 12.0
   detect_ticks: 60    # after the lock the contact gain is smaller and the model's band wider

@@ -3,7 +3,7 @@
 # contact force at full gain. A variant of stable_grasp.yaml: only what differs is written here.
 extends: stable_grasp.yaml
 name: grasp-prelock
-duration: 8.0         # s
+duration: 9.0         # s: contacts by 5.4 s at the 10 mm/s approach, then 3 s of Phase 3
 params:
   R_o: 30.0
 blocks:

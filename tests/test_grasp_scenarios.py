@@ -51,17 +51,17 @@ def run_alone(name, n, seed, duration=None, sets=()):
 
 @pytest.fixture(scope="session")
 def prelock():
-    return [run("grasp_prelock.yaml", N_PRELOCK, seed=11, duration=7.5)]
+    return [run("grasp_prelock.yaml", N_PRELOCK, seed=11, duration=8.5)]   # Phase 3 by 4.8 s
 
 
 @pytest.fixture(scope="session")
 def postlock():
-    return run_alone("grasp_postlock.yaml", N_OTHER, seed=12, duration=9.0)   # Phase 3 as late as 6.6 s
+    return run_alone("grasp_postlock.yaml", N_OTHER, seed=12, duration=9.0)   # Phase 3 by about 5.4 s
 
 
 @pytest.fixture(scope="session")
 def mixed():
-    return run_alone("grasp_mixed.yaml", N_OTHER, seed=13, duration=8.0)
+    return run_alone("grasp_mixed.yaml", N_OTHER, seed=13, duration=9.0)
 
 
 @pytest.fixture(scope="session", params=[10.0, 12.0, 15.0], ids=lambda f: f"{f:g}N")
