@@ -67,8 +67,7 @@ def options(quick: bool):
                  Option("FoS_eps 2.0", models=("fos_eps", 2.0)), Option("FoS_eps 2.5", models=("fos_eps", 2.5))]
     rows += [Option(f"e_slack {s:g}", e_slack=s) for s in ((0.1, 0.3) if quick else (0.1, 0.2, 0.3, 0.4))]
     if not quick:
-        rows += [Option("e_slack 0.1 + confirm 2", e_slack=0.1, k=2), Option("e_slack 0.3 + confirm 2",
-                                                                             e_slack=0.3, k=2)]
+        rows += [Option(f"e_slack {s:g} + confirm 2", e_slack=s, k=2) for s in (0.1, 0.2, 0.3)]
     return rows
 
 
