@@ -130,6 +130,7 @@ def summarize(res: dict) -> dict:
     s["zone_medabs"] = float(np.median(np.abs(err[zall]))) if zall.any() else float("nan")
     s["zone_p95"] = float(np.percentile(np.abs(err[zall]), 95)) if zall.any() else float("nan")
     s["finger_ok"] = float(ok[has].mean())
+    s["grasp_ok_p3"] = float(ok[has].all(axis=1).mean())
     return s
 
 
@@ -201,6 +202,8 @@ def main(argv=None) -> int:
     print("|---" * (len(modes) + 1) + "|")
     rows = [("grasps, all three fingers within 20 %", lambda s: f"{s['grasp_ok']:.1%} of {s['grasps']}"
              + (f" ({s['no_window']} without the window)" if s["no_window"] else "")),
+            ("... of the grasps that reached 3 s of Phase 3", lambda s: f"{s['grasp_ok_p3']:.1%} of "
+             f"{s['grasps'] - s['no_window']}"),
             ("fingers within 20 %", lambda s: f"{s['finger_ok']:.1%}")]
     for i in (1, 2, 3):
         rows.append((f"finger {i} within 20 % (median abs error)",

@@ -760,7 +760,7 @@ def alg3_lock_output(t, x, p, contact, L, E, reset):
 
 
 def alg3_lock_update(t, x, p, contact, L, E, reset):
-    """Algorithm 3's update (E pushed beside L); then, unless active, the lock detector on the window's newest
+    """Algorithm 3's update (E pushed beside L); then, unless active, the lock detector on the window's oldest
     sample (E_w, L_w): the baseline at the zone's entry, the smoothed rise, the crossing, the step measured 1 mm
     later; and the figures the next tick uses."""
     active = contact or (x[LATCHED] != 0.0 and not reset)
@@ -771,13 +771,13 @@ def alg3_lock_update(t, x, p, contact, L, E, reset):
         return                      # in contact the detector is frozen with the window
     M = p.M
     pos = int(x[POS])
-    if x[FULL] == 0.0 and pos < p.guard + 1:
-        return                      # no sample in the window yet
+    if x[FULL] == 0.0:
+        return                      # the window not full yet (the first N + g ticks)
     j = pos - p.guard - 1
     if j < 0:
         j += M
-    Lw = x[RING + j]
-    Ew = x[p.lkE + j]
+    Lw = x[RING + pos]              # the detector learns the window's oldest sample (N + g ticks old), clear of
+    Ew = x[p.lkE + pos]             # the contact force that a detection lagging the guard leaves in the newest
     b = p.lk0
     st = x[b + LK_ST]
     if st == 0.0 and Ew < p.lk_E0 - p.lk_rearm - p.lk_far and x[b + LK_MIX] == 0.0 and x[b + LK_S] == p.lk_mu \

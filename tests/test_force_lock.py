@@ -6,8 +6,8 @@ its step dL_lock (hand.lockstep1..3), the engagement lam (hand.lam1..3) and the 
 - Detection on held-out bends: diagrams/finger_approach.yaml (the grasp's approach, no object; the shipped models
   were learned from its seed 1) run with seed 3, every finger; the estimator sees only E and L (never in contact):
   it detects every bend's lock, at the true s_L to within 0.1 mm, with the step to within 15 %.
-- During contact: the same bends with a contact flag raised where lam is 0.2-0.45 (the ramp begun): the position
-  the estimator holds is the true one to within 0.15 mm.
+- During contact: the same bends with a contact flag raised where lam reaches 0.7 (the ramp begun; the detector's
+  sample, the window's oldest, is at lam ~0.3): the position the estimator holds is the true one to within 0.15 mm.
 - Default mode: ``lock: none`` is Algorithm 3 unchanged (its kernels, state layout and params; the outputs of
   Algorithm 3's own tests in tests/test_force.py), bit for bit against the default constructor.
 - Both backends agree bit for bit (plant traces, with contact, reset, drag and the weightings).
@@ -76,7 +76,9 @@ def test_a_contact_on_the_ramp_holds_the_true_lock(bends):
         for m in range(BENDS):
             E, L, lam = bends[f"hand.E{i}"][m], bends[f"hand.L{i}"][m], bends[f"hand.lam{i}"][m]
             sL = bends[f"hand.lock{i}"][m, -1]
-            k = int(np.argmax(lam >= 0.3))          # contact flagged on the ramp, held from there
+            # contact flagged on the ramp (lam 0.7; the detector's sample, the window's oldest, is 15 ticks and
+            # the smoothing older: lam about 0.3 there), held from there
+            k = int(np.argmax(lam >= 0.7))
             contact = np.zeros(len(E), bool)
             contact[k:] = True
             b = ForceEstimator(lock="detect", finger=i, guard=GUARD, N=WINDOW)
@@ -118,10 +120,10 @@ def test_backends_agree_bit_for_bit(bends, kw):
     lam = bends[f"hand.lam{f}"][1]
     k = int(np.argmax(lam >= 0.2))
     contact = np.zeros(len(E), bool)
-    contact[k:k + 300] = True                       # a contact on the ramp
-    contact[k + 1500:k + 1800] = True               # one after the lock
+    contact[k:k + 150] = True                       # a contact on the ramp
+    contact[k + 400:k + 500] = True                 # one after the lock (4 mm on)
     reset = np.zeros(len(E), bool)
-    reset[k + 1000] = True
+    reset[k + 250] = True
     rows = [(bool(contact[j]), float(L[j]), float(E[j]), bool(reset[j])) for j in range(len(E))]
     assert_backends_agree(ForceEstimator(lock="detect", **kw), rows)
 
