@@ -23,7 +23,7 @@ params:
   touch_s: 0.4        # s, duration of each touch
   side: above         # the detectors' side (the grasp's fingertip_controller setting)
   confirm: 1          # the detectors' confirmation count
-  e_slack: 0.0        # mm, the detectors' band widening along E (docs/guide/contact.md, "E slack")
+  e_slack: 0.0        # mm, the detectors' band widening along E (docs/guide/contact.md, "The self-lock zone")
 blocks:
   approach: {type: approach_reference, P_approach: $P_bend, rest: $rest, speed: $speed}
   pid1: {type: PID, kp: $kp, ki: $ki, kd: 0.0, N: null, lower: -$u_max, upper: $u_max, anti_windup: clamping}

@@ -42,8 +42,8 @@ class ContactDetector(Block):
     (and ``side``) holds some (qe + d, ql), |d| <= w = floor(s / dE) lattice steps, within the box of D, not
     contact; ``side: above``'s floor is then taken over the strip widened by w, and the box of D is widened by w
     along E. Where the band is flat (L changes little with E) this adds next to nothing; where it is steep, in the
-    self-lock's step, it covers lock positions up to s beyond those of the bends (docs/guide/contact.md, "E
-    slack"). e_slack 0 (the default) is the block without the option, bit for bit.
+    self-lock's step, it covers lock positions up to s beyond those of the bends (docs/guide/contact.md, "The
+    self-lock zone"). e_slack 0 (the default) is the block without the option, bit for bit.
 
     State: none; with ``latch``, ``latched`` (1.0 while the latch holds) and ``next_latched`` (this tick's output,
     left by the output kernel for the update). Latched: contact_n = raw_n or (contact_{n-1} and not reset_n), with

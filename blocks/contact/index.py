@@ -203,7 +203,7 @@ DENSE_LIMIT = 1 << 25
 #: not ``dense``); absent: the decision of a lattice point of the box in no stored tile (contact iff T > 0);
 #: w: the ``e_slack`` in E lattice steps (0: none), be_lo, be_hi: the E range of the box of D. With w > 0 the box's
 #: E bounds fe_lo, fe_hi, e_lo and the floor are those of the box widened by w along E; a reading at qe is not
-#: contact iff some qe + d, |d| <= w, within be_lo .. be_hi, is not (docs/guide/contact.md, "E slack").
+#: contact iff some qe + d, |d| <= w, within be_lo .. be_hi, is not (docs/guide/contact.md, "The self-lock zone").
 TableQuery = namedtuple("TableQuery", "dE dL fe_lo fe_hi fl_lo fl_hi base NL nonc dense above floor e_lo sh keys bits "
                                       "absent w be_lo be_hi")
 #: The grid query's params (kernels.py: ``contact_grid_output``); fields as TableQuery's and :class:`Grid`'s.
