@@ -65,11 +65,17 @@ def cmd_detect(args) -> int:
     from reports.bends_data import flagged_csv, latch, read_data
     if args.confirm < 1:
         raise UserError(f"--confirm must be an integer >= 1, got {args.confirm}")
+    if not (args.e_slack >= 0 and np.isfinite(args.e_slack)):
+        raise UserError(f"--e-slack must be a number of mm >= 0, got {args.e_slack}")
     model = load_model(args.model)
     data = read_data(args.data, min_points=1)
-    if args.confirm > 1:    # the block's own confirmed decision, counted afresh in each run
+    if args.confirm > 1 or args.e_slack > 0:    # the block's own decision, confirmation counted afresh per run
         from blocks.contact import ContactDetector
-        det = ContactDetector(model=model, side=args.side, confirm=args.confirm)
+        from sim.errors import ParameterError
+        try:
+            det = ContactDetector(model=model, side=args.side, confirm=args.confirm, e_slack=args.e_slack)
+        except ParameterError as e:
+            raise UserError(f"--e-slack: {e}") from None
         c = np.asarray(det.decide(data.E, data.L, run=data.run), dtype=bool)
     elif args.side == "both":
         c = np.asarray(model.is_contact(data.E, data.L), dtype=bool)
@@ -137,6 +143,9 @@ def add_detect(commands):
     p.add_argument("--confirm", type=int, default=1, metavar="K",
                    help="contact only after K consecutive contact samples of a run (default 1: every sample; K adds "
                         "K - 1 samples of latency)")
+    p.add_argument("--e-slack", type=float, default=0.0, metavar="MM",
+                   help="a reading the band holds within +-MM of its E is no contact (default 0: the paper's band; "
+                        "the grasp diagrams use 0.2, which covers the self-lock zone's sparse bends)")
     p.add_argument("--side", choices=("both", "above"), default="both",
                    help="both (default, the paper's form): any reading outside the band is contact; above: a reading "
                         "below the band is not (a contact only raises L; the grasp diagrams' detectors use it)")

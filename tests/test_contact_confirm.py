@@ -180,3 +180,25 @@ def test_detect_cli_confirm(case, tmp_path, run_cli):
         assert got.tolist() == (run_raw if k == 1 else confirm_runs(run_raw, 3)).tolist()
     code, stdout, err = run_cli("detect", model, path, "--confirm", 0)
     assert code == 2 and "--confirm" in err and len(err.strip().splitlines()) == 1
+
+
+def test_detect_cli_e_slack(case, tmp_path, run_cli):
+    """``graspsim detect --e-slack MM`` is the block's decision with that e_slack (and --side); bad values exit 2."""
+    m, E, L, run_raw, free, touch = case
+    model = str(m.save(tmp_path / "m.npz"))
+    path = tmp_path / "run.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["E", "L", "run"])
+        w.writerows([[f"{e:.2f}", f"{l:.2f}", 0] for e, l in zip(E, L)])
+    out = tmp_path / "flagged.csv"
+    Eq, Lq = np.round(np.asarray(E), 2), np.round(np.asarray(L), 2)
+    for side, slack in (("above", 0.2), ("both", 0.3)):
+        code, stdout, err = run_cli("detect", model, path, "--e-slack", slack, "--side", side, "--out", out)
+        assert code == 0, err
+        with open(out) as f:
+            got = np.array([int(r["contact"]) for r in csv.DictReader(f)], dtype=bool)
+        ref = np.asarray(ContactDetector(model=m, side=side, e_slack=slack).decide(Eq, Lq), dtype=bool)
+        assert got.tolist() == ref.tolist()
+    code, stdout, err = run_cli("detect", model, path, "--e-slack", -0.1)
+    assert code == 2 and "--e-slack" in err and len(err.strip().splitlines()) == 1

@@ -47,6 +47,9 @@ subsystems:
       finger: 1                   # which finger's nominal statics the force estimator uses
       latch: true                 # latch the contact and L_challenges from detection (false: the paper's form)
       side: above                 # contact only raises L: a reading below the band is no contact (both: the paper)
+      confirm: 2                  # contact after 2 consecutive contact samples (1: the paper's single sample)
+      e_slack: 0.2                # mm: a reading the band holds within +-0.2 mm of E is no contact, which covers
+                                  # lock positions just beyond the bends' (docs/guide/contact.md, lock zone)
       P_approach: 52.0            # mm, Phase 1 setpoint: where the approach ramp ends
       rest: 0.2                   # s at rest before the approach (as when the bends of the contact model were taken)
       approach_speed: 10.0        # mm/s, the ramp's speed (as when the bends of the contact model were taken)
@@ -83,7 +86,8 @@ subsystems:
       u_pos: pos.u
       u_force: stage.y            # the force command sent in Phase 3 (`align`'s, then `force`'s)
     blocks:
-      det: {type: ContactDetector, model: $model, latch: $latch, side: $side}
+      det: {type: ContactDetector, model: $model, latch: $latch, side: $side, confirm: $confirm,
+            e_slack: $e_slack}
       est: {type: ForceEstimator, finger: $finger, latch: $latch, N: $est_N, guard: $est_guard,
             weights: $est_weights, shift: $est_shift, start: $est_start, statics: $est_statics}
       approach: {type: approach_reference, P_approach: $P_approach, rest: $rest, speed: $approach_speed}
