@@ -164,18 +164,30 @@ def design(n_points: int, seed: int) -> list[dict]:
     return pts
 
 
+#: mm beyond P_approach at which an object is *clearly* unreachable: some finger first touches it there or never
+UNREACH_MARGIN = 1.0
+
+
+def clearly_unreachable(radius: float, x: float, y: float, P_approach: float = P_APPROACH) -> bool:
+    """True when some finger never touches the object within its stroke, or first touches it beyond
+    ``P_approach + UNREACH_MARGIN``: its approach ends before the contact (the random lock position moves a
+    post-lock contact by up to 0.8 mm, so the band between ``reachable``'s margin and this one is neither)."""
+    E = reach.contact_positions(radius, x, y)
+    return bool(np.any(~np.isfinite(E)) or np.any(E > P_approach + UNREACH_MARGIN))
+
+
 def unreachable_points(n: int, seed: int) -> list[dict]:
-    """``n`` conditions whose object lies outside the reachable set (centres drawn uniformly within +-25 mm,
-    rejected while reachable), the other factors drawn over their ranges."""
+    """``n`` conditions whose object is clearly out of reach (:func:`clearly_unreachable`; centres drawn uniformly
+    within +-25 mm, rejected otherwise), the other factors drawn over their ranges."""
     rng = np.random.default_rng([seed, 19])
     pts = []
     while len(pts) < n:
         R = round(float(rng.uniform(*RANGES["radius"])), 3)
         x, y = (round(float(v), 3) for v in rng.uniform(-25.0, 25.0, 2))
-        if reach.reachable(R, x, y, P_APPROACH):
+        if not clearly_unreachable(R, x, y):
             continue
-        pts.append({"radius": R, "x": x, "y": y, "mass": round(float(rng.uniform(*RANGES["mass"])), 4),
-                    "mu": round(float(rng.uniform(*RANGES["mu"])), 4), "F2": round(float(rng.uniform(*RANGES["F2"])), 3)})
+        mass, mu, F2 = (float(rng.uniform(*RANGES[k])) for k in ("mass", "mu", "F2"))
+        pts.append({"radius": R, "x": x, "y": y, "mass": round(mass, 4), "mu": round(mu, 4), "F2": round(F2, 3)})
     return pts
 
 
@@ -196,7 +208,9 @@ def judge(result, k: int | None = None) -> dict:
     """Member ``k`` of a stable-grasp ``result`` judged on the plant's truth: ``success`` and why not (``cause``),
     with ``held``, ``slip`` (mm), ``failed``/``reason`` (the attempt ended), ``phase3`` (s), per finger the relative
     error of the window means ``true_err``/``est_err`` (fractions) and E at detection, and ``normal_ratio``
-    (sum of the true normal forces / F2 target over the window)."""
+    (sum of the true normal forces / F2 target over the window), and how far the object's centre moved in the palm
+    plane (mm) during the approach (``shift_approach``: start to Phase 3) and the squeeze (``shift_squeeze``: Phase 3
+    to the lift)."""
     from reports.grasp_summary import grasp_metrics
     m = grasp_metrics(result, k)
     t = np.asarray(result.t)
@@ -208,7 +222,8 @@ def judge(result, k: int | None = None) -> dict:
     out = {"held": bool(m["held"]) and not m.get("failed"), "slip": m["slip"], "dropped": m["dropped"],
            "failed": int(m.get("failed") or 0), "reason": m.get("reason") or "", "phase3": m["phase3"],
            "E_det": [f["E"] for f in m["fingers"]], "true_err": [math.nan] * 3, "est_err": [math.nan] * 3,
-           "normal_ratio": math.nan, "success": False, "cause": ""}
+           "normal_ratio": math.nan, "shift_approach": math.nan, "shift_squeeze": math.nan, "success": False,
+           "cause": ""}
     if out["failed"]:
         out["cause"] = "attempt ended: " + out["reason"]
         return out
@@ -224,12 +239,17 @@ def judge(result, k: int | None = None) -> dict:
         Fd = float(np.mean(g(f"vf.Fd{i + 1}")[a:b]))
         out["true_err"][i] = float(np.mean(g(f"hand.Ftip{i + 1}")[a:b]) - Fd) / Fd if Fd > 0 else math.inf
         out["est_err"][i] = float(np.mean(g(f"finger{i + 1}.F_est")[a:b]) - Fd) / Fd if Fd > 0 else math.inf
+    xy = np.asarray(g("hand.obj"))[:2]
+    lift = np.flatnonzero(np.asarray(g("lift.y")) > 0.5) if "lift.y" in result.signals else np.array([], int)
+    kl = int(lift[0]) if lift.size else t.size - 1
+    out["shift_approach"] = float(np.hypot(*(xy[:, k3] - xy[:, 0])))
+    out["shift_squeeze"] = float(np.hypot(*(xy[:, kl] - xy[:, k3])))
     F2 = float(np.mean(g("vf.Fd2")[a:b]))
     if F2 > 0:
         out["normal_ratio"] = float(np.mean(sum(g(f"hand.fn{i}")[a:b] for i in (1, 2, 3)))) / F2
     causes = []
     if m["dropped"]:
-        causes.append("dropped")
+        causes.append(f"dropped (pushed {out['shift_squeeze']:.1f} mm across the palm between Phase 3 and the lift)")
     elif m["slip"] > HELD_SLIP:
         causes.append(f"slip {m['slip']:.1f} mm")
     for key, what in (("true_err", "true"), ("est_err", "estimated")):
@@ -291,6 +311,8 @@ def rate_text(k, n):
 def factor_value(r: dict, name: str) -> float:
     if name == "position":
         return position_fraction(r)
+    if name == "|x|":
+        return abs(float(r["x"]))
     return float(r[name])
 
 
@@ -302,12 +324,13 @@ def position_fraction(r: dict) -> float:
     return float(np.clip((r["y"] - box[0]) / (box[1] - box[0]), 0.0, 1.0))
 
 
-FACTORS = ("radius", "position", "mass", "mu", "F2")
-UNITS = {"radius": "mm", "position": "of the reachable y-extent", "mass": "kg", "mu": "", "F2": "N"}
+FACTORS = ("radius", "position", "|x|", "mass", "mu", "F2")
+UNITS = {"radius": "mm", "position": "y, share of the reachable extent", "|x|": "mm, off the palm's axis",
+         "mass": "kg", "mu": "", "F2": "N"}
 
 
 def bin_edges(name):
-    lo, hi = (0.0, 1.0) if name == "position" else RANGES[name]
+    lo, hi = {"position": (0.0, 1.0), "|x|": (0.0, BOX)}.get(name) or RANGES[name]
     return np.linspace(lo, hi, BINS + 1)
 
 
@@ -317,6 +340,31 @@ def bins(rows, name):
     vals = np.array([factor_value(r, name) for r in rows])
     idx = np.clip(np.searchsorted(e, vals, side="right") - 1, 0, BINS - 1)
     return [(e[b], e[b + 1], [r for r, i in zip(rows, idx) if i == b]) for b in range(BINS)]
+
+
+LOCK_ZONE = 44.0     # mm of screw: a finger detected at or beyond this squeezes past its lock (locks at 44.6-45.4)
+
+
+def failure_class(r: dict) -> str:
+    """The failure's class, for the report: the first of these that applies."""
+    if r["failed"]:
+        return "attempt ended on a reachable object (a finger reached P_approach without contact)"
+    if r["phase3"] is None:
+        return "Phase 3 never began"
+    if r["dropped"] or r["slip"] > HELD_SLIP:
+        pushed = np.isfinite(r["shift_squeeze"]) and r["shift_squeeze"] > 5.0
+        return ("not held: pushed > 5 mm across the palm during the squeeze (before the lift), then dropped"
+                if pushed else "not held: slipped or dropped after the lift, without being pushed away")
+    true_bad = [i for i, e in enumerate(r["true_err"]) if not abs(e) <= TRACK_TOL]
+    if true_bad:
+        E = [np.nan if e is None else e for e in r["E_det"]]
+        past = all(E[i] >= LOCK_ZONE for i in true_bad)
+        low = all(r["true_err"][i] < 0 for i in true_bad)
+        where = ("only on fingers past their lock (detected at E >= 44 mm)" if past
+                 else "on a finger before its lock too")
+        return (f"held; true force {'low' if low else 'off'} {where}"
+                + ("; estimate off too" if any(not abs(e) <= TRACK_TOL for e in r["est_err"]) else ""))
+    return "held; estimated force off (true force within 20 %)"
 
 
 def report(rows: list[dict], seed: int, elapsed: float) -> list[str]:
@@ -345,12 +393,13 @@ def report(rows: list[dict], seed: int, elapsed: float) -> list[str]:
                 worst_bins.append((k / len(rs), name, lo, hi, k, len(rs)))
     worst_bins.sort()
     under = [w for w in worst_bins if w[0] < 0.90]
-    lines.append(f"  worst bins: " + "; ".join(f"{n} {lo:.3g}-{hi:.3g}: {100 * r:.1f} % ({k} of {m})"
+    lines.append("  worst bins: " + "; ".join(f"{n} {lo:.3g}-{hi:.3g}: {100 * r:.1f} % ({k} of {m})"
                                                 for r, n, lo, hi, k, m in worst_bins[:3]))
     target = ok >= 0.98 * len(judged) and not under
     lines.append(f"  target (>= 98 % overall, no bin under 90 %): {'met' if target else 'NOT met'}")
     if infeas:
-        lines.append(f"  infeasible points (not judged): held in {rate_text(sum(r['held'] for r in infeas), len(infeas))}")
+        held = sum(r["held"] for r in infeas)
+        lines.append(f"  infeasible points (not judged): held in {rate_text(held, len(infeas))}")
     if unreach:
         ended = sum(r["failed"] > 0 and bool(r["reason"]) for r in unreach)
         lines.append(f"  unreachable: attempt ended with a reason in {ended} of {len(unreach)}"
@@ -359,23 +408,22 @@ def report(rows: list[dict], seed: int, elapsed: float) -> list[str]:
                                                   for r in unreach if not r["failed"]) + ")"))
     fails = [r for r in judged if not r["success"]]
     if fails:
-        causes: dict = {}
+        groups: dict = {}
         for r in fails:
-            key = r["cause"].split(" (")[0].split(";")[0]
-            key = key.split(" on finger")[0] if "force off" in key else key
-            causes[key] = causes.get(key, 0) + 1
-        lines.append("  failures by first cause: " + ", ".join(f"{c}: {n}" for c, n in sorted(causes.items(),
-                                                                                            key=lambda x: -x[1])))
-        lines.append("  failing grasps (worst first):")
-        fails.sort(key=lambda r: (r["held"], -max((abs(e) for e in r["true_err"] + r["est_err"]
-                                                   if np.isfinite(e)), default=0)))
-        for r in fails[:12]:
-            Ed = ", ".join("-" if e is None else f"{e:.1f}" for e in r["E_det"])
-            lines.append(f"    R {r['radius']:.1f} at ({r['x']:+.1f}, {r['y']:+.1f}), m {r['mass']:.2f} kg, "
-                         f"mu {r['mu']:.2f}, F2 {r['F2']:.1f} N: {r['cause']} (E at detection {Ed} mm)")
-            lines.append(f"      {rerun_command(r, r['seed'], r['member'])}")
-        if len(fails) > 12:
-            lines.append(f"    ... and {len(fails) - 12} more (--csv writes every grasp)")
+            groups.setdefault(failure_class(r), []).append(r)
+        lines.append(f"  failures ({len(fails)} of {len(judged)}), by class (the first that applies):")
+        for cls, rs in sorted(groups.items(), key=lambda x: -len(x[1])):
+            lines.append(f"    {len(rs):4d}  {cls}")
+        lines.append("  worst conditions, per class (rerun each grasp alone with the command below it):")
+        for cls, rs in sorted(groups.items(), key=lambda x: -len(x[1])):
+            lines.append(f"    {cls}:")
+            rs = sorted(rs, key=lambda r: -max((abs(e) for e in r["true_err"] + r["est_err"] if np.isfinite(e)),
+                                               default=0) - (100 if r["dropped"] else 0) * r["shift_squeeze"])
+            for r in rs[:3]:
+                Ed = ", ".join("-" if e is None else f"{e:.1f}" for e in r["E_det"])
+                lines.append(f"      R {r['radius']:.1f} at ({r['x']:+.1f}, {r['y']:+.1f}), m {r['mass']:.2f} kg, "
+                             f"mu {r['mu']:.2f}, F2 {r['F2']:.1f} N: {r['cause']} (E at detection {Ed} mm)")
+                lines.append(f"        {rerun_command(r, r['seed'], r['member'])}")
     return lines
 
 
@@ -393,8 +441,8 @@ def figure(rows: list[dict], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     judged = [r for r in rows if r["kind"] == "reachable" and r["reachable"] and r["feasible"]]
-    fig, axes = plt.subplots(2, BINS + 1, figsize=(3.3 * (BINS + 1), 6.8))
-    e = bin_edges("radius")
+    ncol = max(BINS + 2, len(FACTORS))
+    fig, axes = plt.subplots(2, ncol, figsize=(3.2 * ncol, 6.8))
     for b, (lo, hi, _) in enumerate(bins(judged, "radius")):
         ax = axes[0][b]
         for R, ls in ((lo, "-"), (hi, "--")):
@@ -423,7 +471,25 @@ def figure(rows: list[dict], path: Path) -> Path:
             ax.set_ylabel("y [mm] (finger 2 at -y)", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.2)
+    # success rate over radius x |x| (the position's offset from the palm's axis), per cell
     ax = axes[0][BINS]
+    er, ex = bin_edges("radius"), bin_edges("|x|")
+    z = np.full((BINS, BINS), np.nan)
+    for i, (_, _, rs) in enumerate(bins(judged, "radius")):
+        for j, (_, _, cell) in enumerate(bins(rs, "|x|")):
+            if cell:
+                z[j, i] = 100 * sum(r["success"] for r in cell) / len(cell)
+                ax.text((er[i] + er[i + 1]) / 2, (ex[j] + ex[j + 1]) / 2, f"{z[j, i]:.0f}\nn={len(cell)}",
+                        ha="center", va="center", fontsize=6)
+    mesh = ax.pcolormesh(er, ex, z, cmap="RdYlGn", vmin=0, vmax=100, edgecolors="white", lw=0.5)
+    fig.colorbar(mesh, ax=ax, fraction=0.05, pad=0.02).ax.tick_params(labelsize=6)
+    ax.set_xlabel("radius [mm]", fontsize=8)
+    ax.set_ylabel("|x| [mm]", fontsize=8)
+    ax.set_title("success [%]: radius x |x|", fontsize=9)
+    ax.tick_params(labelsize=7)
+    for a in axes[0][BINS + 2:]:
+        a.axis("off")
+    ax = axes[0][BINS + 1]
     handles, labels = [], []
     for a in axes[0][:BINS]:
         h, lab = a.get_legend_handles_labels()
@@ -477,7 +543,7 @@ def write_csv(rows: list[dict], path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     cols = ["point", "member", "kind", "seed", "radius", "x", "y", "mass", "mu", "F2", "reachable", "feasible",
             "success", "held", "slip", "dropped", "failed", "phase3", "true_err", "est_err", "E_det", "normal_ratio",
-            "cause", "reason"]
+            "shift_approach", "shift_squeeze", "cause", "reason"]
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
