@@ -328,11 +328,27 @@ class ForceEstimator(Block):
         stops (docs/force.md).
     speed_window : int
         m, ticks of the encoder-speed estimate used by ``drag`` (1 .. 1,000,000).
+    lock : str
+        'none' (default: Algorithm 3 as above, bit for bit) or 'detect': lock-aware estimation (docs/force.md,
+        "Lock-aware estimation"). The self-lock is detected from the learned samples (E, L), the window's oldest
+        (N + g ticks old): from 43.0 mm (45.0 - 2.0) the window's mean L is the baseline; the lock s (mm) is where
+        the smoothed L (one pole, 0.2 per sample, on L and E alike) rises half the nominal step above it; 1 mm
+        later the rise is the step D (N) and s is corrected for it. At a contact before that: a rise of >= 0.15
+        steps is a ramp begun (s from the rise), else the lock is a 9-node mixture of the prior N(45.0, 0.5^2) mm
+        truncated to [max(bound, 43.8), 46.2] (the bound: where the rise would have reached 0.15). Then
+        L_ch = mean_w(L_j - D lam(E_j - s)) + D lam(E_k - s), lam(d) = (1 + tanh(d/0.25))/2, and
+        K^ = K^(E; s), the nominal curve with the lock at s (the mixture's means). Frozen while active; a finger
+        that opens back below 42 mm before contact searches again. Needs statics 'nominal' and shift 'fifo'.
+        Extra state: the LOCK_SLOTS (see :meth:`lock_estimate`) and ``ring_E[0..N+g-1]``, the E of each sample.
+    lock_step : float or str
+        The nominal lock step dL_lock, N (> 0), used by ``lock: detect`` for its thresholds and until the step
+        is measured; 'nominal' (default): HandPlant's default step of ``finger`` (1.5, 1.8, 1.3 N).
     """
 
     inputs = _INPUTS
     outputs = _OUTPUTS
-    # output_kernel = alg3_output, update_kernel = alg3_update: set below the kernels' definitions
+    # output_kernel = alg3_output, update_kernel = alg3_update (lock: detect: alg3_lock_output,
+    # alg3_lock_update): set below the kernels' definitions
 
     def __init__(self, *, N: int = 10, weights: str = "uniform", decay: float = 0.8, guard: int = 20,
                  start: str = "zero", latch: bool = True, shift: str = "fifo", statics: str | float = "nominal",
