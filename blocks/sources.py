@@ -1,6 +1,6 @@
-"""Sources: blocks with no inputs (Constant, Step, Ramp, Pulse, Noise).
+"""Sources: blocks with no inputs (Constant, Step, Ramp, RampTo, Pulse, Noise).
 
-Every source has one output ``y`` and no feedthrough. The deterministic sources are functions of the tick time
+Every source has an output ``y`` (RampTo also its rate, ``rate``) and no feedthrough. The deterministic sources are functions of the tick time
 ``t`` only and return Python floats. :class:`Noise` takes one random draw per tick from the member's own stream
 (``draws_per_tick``, see ``sim/block.py``), so member ``k`` of an ensemble sees exactly the sequence it sees when
 run alone. All of them are written once, as kernels over one member (the compiled contract of ``sim/block.py``);
@@ -17,7 +17,7 @@ import numpy as np
 
 from sim.block import Block, Port, check_choice, check_finite, check_nonnegative, check_positive, check_vector
 
-__all__ = ["Constant", "Step", "Ramp", "Pulse", "Noise"]
+__all__ = ["Constant", "Step", "Ramp", "RampTo", "Pulse", "Noise"]
 
 #: edge tolerance as a fraction of the sample time (see the module docstring)
 _EDGE_TOL = 1e-6
@@ -49,6 +49,18 @@ RampParams = namedtuple("RampParams", "slope start_time initial")
 def ramp_output(t, x, p):
     d = t - p.start_time
     return p.initial + p.slope * d if d > 0.0 else p.initial
+
+
+RampToParams = namedtuple("RampToParams", "start_time initial final slope end_time")
+
+
+def ramp_to_output(t, x, p):
+    """(y, rate): initial before start_time, then a ramp at slope to final, which it holds from end_time on."""
+    if t < p.start_time:
+        return p.initial, 0.0
+    if t >= p.end_time:
+        return p.final, 0.0
+    return p.initial + p.slope * (t - p.start_time), p.slope
 
 
 PulseParams = namedtuple("PulseParams", "delay tol baseline high pulse_period width")
@@ -171,6 +183,50 @@ class Ramp(Block):
 
     def params(self):
         return RampParams(slope=self.slope, start_time=self.start_time, initial=self.initial)
+
+
+class RampTo(Block):
+    """A ramp from one value to another at a given speed, and its rate (a setpoint profile with its feedforward).
+
+    With ``t1 = start_time + |final - initial| / rate`` and ``slope = +-rate`` toward ``final``::
+
+        y_k    = initial                            for t_k < start_time
+               = initial + slope * (t_k - start_time)   for start_time <= t_k < t1
+               = final                              for t_k >= t1
+        rate_k = slope while ramping, 0 otherwise
+
+    Both are functions of the tick time only (no state). ``rate`` is the ramp's exact derivative, for a feedforward
+    (``diagrams/lib/grasp.yaml``'s approach: ff x rate volts), where a difference of ``y`` would carry round-off.
+
+    Parameters
+    ----------
+    start_time : float
+        Time the ramp starts, s.
+    initial : float
+        Value before the ramp.
+    final : float
+        Value the ramp ends at and holds.
+    rate : float
+        Speed of the ramp, signal unit per s (> 0; the sign follows final - initial).
+    """
+
+    inputs: dict = {}
+    outputs = {"y": Port(feedthrough=(), doc="the ramp"),
+               "rate": Port(feedthrough=(), doc="its rate, signal unit per s (0 before and after)")}
+    state_names = ()
+    output_kernel = staticmethod(ramp_to_output)
+
+    def __init__(self, start_time: float = 0.0, initial: float = 0.0, final: float = 1.0, rate: float = 1.0):
+        self.start_time = check_finite(self, "start_time", start_time)
+        self.initial = check_finite(self, "initial", initial)
+        self.final = check_finite(self, "final", final)
+        self.rate = check_positive(self, "rate", rate)
+
+    def params(self):
+        span = self.final - self.initial
+        return RampToParams(start_time=self.start_time, initial=self.initial, final=self.final,
+                            slope=math.copysign(self.rate, span) if span else 0.0,
+                            end_time=self.start_time + abs(span) / self.rate)
 
 
 class Pulse(Block):

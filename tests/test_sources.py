@@ -9,7 +9,7 @@ import zlib
 import numpy as np
 import pytest
 
-from blocks.sources import Constant, Noise, Pulse, Ramp, Step
+from blocks.sources import Constant, Noise, Pulse, Ramp, RampTo, Step
 from sim.errors import ParameterError
 from sim.testing import assert_backends_agree, drive_block
 
@@ -67,6 +67,30 @@ def test_ramp():
     y = outputs(Ramp(slope=2.0, start_time=0.5, initial=1.0), dt, 100)
     assert y == [1.0 + 2.0 * max(0.0, k * dt - 0.5) for k in range(100)]
     assert outputs(Ramp(), 0.1, 3) == pytest.approx([0.0, 0.1, 0.2])
+
+
+@pytest.mark.parametrize("initial,final,rate", [(0.0, 52.0, 10.0), (5.0, -1.0, 3.0), (2.0, 2.0, 1.0)])
+def test_ramp_to_and_its_rate(initial, final, rate):
+    """y is the clamped line from (start, initial) at +-rate; rate its slope while it moves: against the closed
+    form, on both backends; its rate integrates (rectangle rule) to the distance travelled."""
+    dt, start, K = 1e-3, 0.2, 8000
+    b = RampTo(start_time=start, initial=initial, final=final, rate=rate)
+    assert list(b.outputs) == ["y", "rate"] and b.is_stateless() and b.inputs == {}
+    got = assert_backends_agree(b, [()] * K, dt=dt)
+    span = final - initial
+    for k in range(0, K, 37):
+        t = k * dt
+        frac = min(max((t - start) * rate / abs(span), 0.0), 1.0) if span else 1.0
+        y, r = got[k]
+        assert y == pytest.approx(initial + frac * span, abs=1e-12), k
+        if frac in (0.0, 1.0) and abs(t - start) > dt and (not span or abs(t - start - abs(span) / rate) > dt):
+            assert r == 0.0, k                                   # before the start, after the end
+        elif 0.0 < frac < 1.0 and min(abs(t - start), abs(t - start - abs(span) / rate)) > dt:
+            assert r == math.copysign(rate, span), k             # moving
+    assert sum(r for _, r in got) * dt == pytest.approx(span, abs=rate * dt)
+    assert got[-1] == (final, 0.0)
+    with pytest.raises(ParameterError, match="RampTo: rate must be"):
+        RampTo(rate=0.0)
 
 
 @pytest.mark.parametrize("dt,per,width,delay", [(1e-3, 0.1, 0.03, 0.05), (0.01, 0.2, 0.1, 0.0),
@@ -170,7 +194,7 @@ def test_noise_in_the_engine_member_alone_equals_member_in_ensemble():
 
 def test_docstrings_document_parameters_and_module_exports_blocks():
     import blocks.sources as src
-    assert set(src.__all__) == {"Constant", "Step", "Ramp", "Pulse", "Noise"}
+    assert set(src.__all__) == {"Constant", "Step", "Ramp", "RampTo", "Pulse", "Noise"}
     for name in src.__all__:
         cls = getattr(src, name)
         docs = cls.parameter_docs()

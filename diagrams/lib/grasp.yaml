@@ -32,14 +32,12 @@ subsystems:
       ff: 0.2514                  # V per mm/s, feedforward gain (the plant's B_emf/G_F = 31.6/125.7)
     outputs:
       r: ramp.y                   # mm, the position setpoint
-      ff: rate.y                  # V, the feedforward command
+      ff: feed.y                  # V, the feedforward command
     blocks:
-      target: {type: Step, step_time: $rest, initial: 0.0, final: $P_approach}
-      ramp: {type: RateLimiter, rising: $speed, falling: -.inf, initial: 0.0}
-      rate: {type: DiscreteDerivative, gain: $ff}   # ff x the ramp's rate: speed x ff while ramping, then 0
+      ramp: {type: RampTo, start_time: $rest, initial: 0.0, final: $P_approach, rate: $speed}
+      feed: {type: Gain, k: $ff}  # ff x the ramp's rate: speed x ff while ramping, then 0
     wires:
-      - target.y -> ramp.u
-      - ramp.y -> rate.u
+      - ramp.rate -> feed.u
 
   fingertip_controller:
     params:
