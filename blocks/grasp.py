@@ -520,6 +520,10 @@ class PhaseLogic(Block):
     (enter2_i and enter3 both true, phase 3 out). Contacts are latched: a detector that drops its contact later
     changes nothing. With the default P_approach = inf nothing ever fails (the paper's logic).
 
+    State slots: ``phase1..3`` (1.0, 2.0, 3.0), ``latched1..3`` (0.0 or 1.0), ``E_stop1..3`` (mm), ``in3`` (1.0
+    once every finger is in Phase 3), ``at1..3`` (samples at P_approach without contact) and ``failed``, before the
+    tick.
+
     Parameters
     ----------
     P_approach : float
@@ -530,9 +534,6 @@ class PhaseLogic(Block):
         s a finger stays there without contact before the attempt fails (a contact met at the very end is detected
         within it: post-lock detections take up to 60 samples).
 
-    State slots: ``phase1..3`` (1.0, 2.0, 3.0), ``latched1..3`` (0.0 or 1.0), ``E_stop1..3`` (mm), ``in3`` (1.0
-    once every finger is in Phase 3), ``at1..3`` (samples at P_approach without contact) and ``failed``, before the
-    tick.
     """
 
     inputs = {**{f"contact{i}": Port(dtype=bool, doc=f"finger {i} contact detected") for i in (1, 2, 3)},

@@ -58,6 +58,7 @@ INF_MEANINGFUL = {
     ("Saturation", "upper"): "documented 'may be inf'",
     ("SqueezeSchedule", "grip"): "documented '.inf: no schedule, F = F2'",
     ("HandPlant", "L_range"): "documented '.inf: no load-cell saturation' (params.py types it NumInf, gt=0)",
+    ("PhaseLogic", "P_approach"): "default inf: never fail (the paper's logic)",
 }
 
 #: scalar inputs of the ensemble check: noise N(1, 1) per member and tick, except where the block needs other
