@@ -367,6 +367,32 @@ def failure_class(r: dict) -> str:
     return "held; estimated force off (true force within 20 %)"
 
 
+def load_ratio_table(judged: list[dict]) -> list[str]:
+    """The true force's error (median over the fingers of the held grasps) against the load ratio m g / F2, for
+    fingers detected before their lock and past it: how much the weight on the tips costs the true squeeze."""
+    cells: dict = {}
+    edges = (0.0, 0.2, 0.4, 0.7, math.inf)
+    for r in judged:
+        if not r["held"]:
+            continue
+        ratio = r["mass"] * G / r["F2"]
+        b = next(i for i in range(len(edges) - 1) if ratio < edges[i + 1])
+        for e, Ed in zip(r["true_err"], r["E_det"]):
+            if np.isfinite(e) and Ed is not None:
+                cells.setdefault((b, Ed >= LOCK_ZONE), []).append(e)
+    lines = ["  true force error, median (share outside 20 %), of the held grasps' fingers, by load m g / F2:"]
+    for b in range(len(edges) - 1):
+        part = []
+        for past, what in ((False, "before the lock"), (True, "past it")):
+            v = np.array(cells.get((b, past), []))
+            part.append(f"{what} {100 * np.median(v):+.0f} % ({100 * np.mean(np.abs(v) > TRACK_TOL):.0f} % of "
+                        f"{v.size})" if v.size else f"{what} -")
+        hi = "" if math.isinf(edges[b + 1]) else f"{edges[b + 1]:g}"
+        label = f"{edges[b]:g}-{hi or 'up'}"
+        lines.append(f"    m g / F2 {label:<8} " + "; ".join(part))
+    return lines
+
+
 def report(rows: list[dict], seed: int, elapsed: float) -> list[str]:
     judged = [r for r in rows if r["kind"] == "reachable" and r["reachable"] and r["feasible"]]
     infeas = [r for r in rows if r["kind"] == "reachable" and r["reachable"] and not r["feasible"]]
@@ -406,6 +432,7 @@ def report(rows: list[dict], seed: int, elapsed: float) -> list[str]:
                      + ("" if ended == len(unreach) else
                         " (NOT all: " + "; ".join(f"point {r['point']} member {r['member']}: {r['cause'] or 'held'}"
                                                   for r in unreach if not r["failed"]) + ")"))
+    lines.extend(load_ratio_table(judged))
     fails = [r for r in judged if not r["success"]]
     if fails:
         groups: dict = {}
