@@ -1,6 +1,7 @@
 """Sources: blocks with no inputs (Constant, Step, Ramp, RampTo, Pulse, Noise).
 
-Every source has an output ``y`` (RampTo also its rate, ``rate``) and no feedthrough. The deterministic sources are functions of the tick time
+Every source has an output ``y`` (RampTo also its rate, ``rate``) and no feedthrough. The deterministic sources
+are functions of the tick time
 ``t`` only and return Python floats. :class:`Noise` takes one random draw per tick from the member's own stream
 (``draws_per_tick``, see ``sim/block.py``), so member ``k`` of an ensemble sees exactly the sequence it sees when
 run alone. All of them are written once, as kernels over one member (the compiled contract of ``sim/block.py``);

@@ -67,6 +67,7 @@ subsystems:
       est_shift: fifo
       est_start: zero
       est_statics: nominal        # or a constant K^ (N per N)
+      est_lock: detect            # lock-aware force estimation (docs/force.md): detect, or none (Algorithm 3)
     inputs:
       E: [det.E, est.E, pos.y]
       L: [det.L, est.L]
@@ -87,7 +88,8 @@ subsystems:
       det: {type: ContactDetector, model: $model, latch: $latch, side: $side, confirm: $confirm,
             e_slack: $e_slack}
       est: {type: ForceEstimator, finger: $finger, latch: $latch, N: $est_N, guard: $est_guard,
-            weights: $est_weights, shift: $est_shift, start: $est_start, statics: $est_statics}
+            weights: $est_weights, shift: $est_shift, start: $est_start, statics: $est_statics,
+            lock: $est_lock}
       approach: {type: approach_reference, P_approach: $P_approach, rest: $rest, speed: $approach_speed}
       ref: {type: PhaseSelect, n_inputs: 3}             # position setpoint: the ramp, E_stop, E_stop
       pos: {type: PID, kp: $kp_pos, ki: $ki_pos, kd: 0.0, N: null, lower: -$u_max, upper: $u_max,
