@@ -1,7 +1,7 @@
 """The grasp envelope: many stable grasps over object radius, position, mass, tip friction and F2, judged on the
 plant's ground truth, with the success map.
 
-    python bench/envelope.py                    # 600 reachable grasps (300 points x 2 members) + 32 unreachable
+    python bench/envelope.py                    # 600 reachable grasps (300 points x 2 members) + 30 unreachable
     python bench/envelope.py --quick            # 100 reachable grasps, a few minutes less
     python bench/envelope.py --grasps 1000 --seed 3 --workers 2 --out docs/img/envelope.png --csv runs/envelope.csv
 
