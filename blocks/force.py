@@ -31,7 +31,7 @@ from collections import namedtuple
 import numpy as np
 
 from sim.block import (MAX_BUFFER, Block, Port, check_choice, check_int, check_nonnegative, check_positive,
-                       kernel_function)
+                       kernel_function, samples)
 
 __all__ = ["ForceEstimator", "KalmanForceEstimator"]
 
@@ -54,6 +54,9 @@ LOCK_PRIOR_SD = 0.5    # mm: the controller's spread of s_L about 45.0 (per-bend
 LOCK_SPAN = 1.2        # mm: ... truncated to 45.0 +- 1.2 (the plant's means 44.6 .. 45.4, each +- 0.8)
 LOCK_NODES = 9         # nodes of the lock position's mixture when no rise was seen (at most 0.3 mm apart)
 _NO_E = -1e300         # an E no encoder reads: the K^ memo is empty
+#: the weight tare at the lift (``tare``; docs/force.md "The weight at the lift")
+TARE_SLOTS = ("tare_phase", "tare_count", "tare_L_mean", "tare_L_pre", "tare_sum", "tare_offset", "lift_prev")
+TR_PH, TR_CNT, TR_AVG, TR_PRE, TR_SUM, TR_OFF, TR_LP = range(7)
 STARTS = ("zero", "first", "count_aware")
 SHIFTS = ("fifo", "literal")
 #: the encoder lattice of the K^ table, mm
@@ -256,14 +259,16 @@ _OUTPUTS = {
                  doc="estimated L_challenges (held from detection; before it, the value that would be held)"),
     "active": Port(dtype=bool, feedthrough=("contact", "reset"), doc="estimating (contact, latched if latch)"),
 }
+_ALG3_INPUTS = {**_INPUTS, "lift": Port(dtype=bool, default=False,
+                                        doc="the support is removed (its rising edge starts the tare, tare > 0)")}
 
 
 # ---------------------------------------------------------------------- Algorithm 3
 class ForceEstimator(Block):
     """Algorithm 3: fingertip force from the load cell, L_challenges a weighted average of the samples before contact.
 
-    Inputs ``contact`` (bool), ``L`` (N), ``E`` (mm), ``reset`` (bool, default false). Outputs ``F`` (N, signed),
-    ``L_ch`` (N) and ``active`` (bool).
+    Inputs ``contact`` (bool), ``L`` (N), ``E`` (mm), ``reset`` (bool, default false), ``lift`` (bool, default
+    false: read only with ``tare`` > 0). Outputs ``F`` (N, signed), ``L_ch`` (N) and ``active`` (bool).
 
     Equations, at tick k with the buffer b_a = L_{k-a} (a = 1 is the newest sample pushed, a = 1 .. N+g):
 
@@ -343,9 +348,19 @@ class ForceEstimator(Block):
     lock_step : float or str
         The nominal lock step dL_lock, N (> 0), used by ``lock: detect`` for its thresholds and until the step
         is measured; 'nominal' (default): HandPlant's default step of ``finger`` (1.5, 1.8, 1.3 N).
+    tare : float or None
+        The weight tare at the lift, s (>= 0; 0 or null: off, the default, and ``lift`` is not read). On the
+        rising edge of ``lift`` while active, for n = round(tare/T) samples: with ``tare_hold`` F is held at
+        (L_pre - L_ch)/K^(E), L_pre the mean L before the edge (one pole, a = 2/(n_m + 1), n_m = max(1,
+        round(n/2)), updated every active tick); then the mean of the window's last n_m samples minus L_pre is
+        added to L_ch (the output L_ch includes it) and estimation resumes. Once per contact; cleared when not
+        active. Either lock mode. Extra state: TARE_SLOTS (docs/force.md, "The weight at the lift").
+    tare_hold : bool
+        True (default): hold F during the tare window (the force loop then keeps the self-locking screw still);
+        false: F is estimated as usual during the window and only the offset is added at its end (a re-latch).
     """
 
-    inputs = _INPUTS
+    inputs = _ALG3_INPUTS
     outputs = _OUTPUTS
     # output_kernel = alg3_output, update_kernel = alg3_update (lock: detect: alg3_lock_output,
     # alg3_lock_update): set below the kernels' definitions
@@ -353,7 +368,7 @@ class ForceEstimator(Block):
     def __init__(self, *, N: int = 10, weights: str = "uniform", decay: float = 0.8, guard: int = 20,
                  start: str = "zero", latch: bool = True, shift: str = "fifo", statics: str | float = "nominal",
                  finger: int = 1, drag: float | str = 0.0, speed_window: int = 10, lock: str = "none",
-                 lock_step: float | str = "nominal"):
+                 lock_step: float | str = "nominal", tare: float | None = None, tare_hold: bool = True):
         self.N = _check_samples(self, "N", N, 1)
         self.weights = check_choice(self, "weights", weights, WEIGHTS)
         self.decay = check_positive(self, "decay", decay)
@@ -399,12 +414,19 @@ class ForceEstimator(Block):
             self.state_names += LOCK_SLOTS + tuple(f"ring_E[{i}]" for i in range(self.M))
             self.output_kernel = alg3_lock_output
             self.update_kernel = alg3_lock_update
+        self.tare = 0.0 if tare is None else check_nonnegative(self, "tare", tare)
+        self.tare_hold = _check_bool(self, "tare_hold", tare_hold)
+        self.tr0 = len(self.state_names)
+        if self.tare > 0.0:
+            self.state_names += TARE_SLOTS
         self._dt = 1e-3
         self._p = None
 
     def configure(self, dt: float) -> None:
         self._dt = _sample_time(self, dt)
         self._p = None
+        if self.tare > 0.0 and samples(self, "tare", self.tare, self._dt) < 1:
+            raise self.error(f"tare must be 0 (off) or at least one sample ({self._dt:g} s), got {self.tare:g} s")
 
     def params(self) -> "ForceEstimatorParams":
         """The kernels' data (the sample time defaults to 1 ms when ``configure`` was not called)."""
@@ -420,7 +442,8 @@ class ForceEstimator(Block):
                 fill=self.start == "first" or self.shift == "literal", latch=self.latch,
                 plain=self.start == "zero" and not drag,
                 K_const=K_const, table=table, geom=geom, drag=drag, b=float(self.drag), m=int(self.speed_window),
-                inv=float(1.0 / (self.speed_window * self._dt)), speed0=RING + self.M)
+                inv=float(1.0 / (self.speed_window * self._dt)), speed0=RING + self.M,
+                **self._tare_params())
             if self.lock == "detect":
                 lk0 = RING + self.M + (self.speed_window if drag else 0)
                 wL = float(geom[5])
@@ -432,6 +455,23 @@ class ForceEstimator(Block):
                     lk_bound=0.5 * wL * math.log((1.0 - LOCK_PARTIAL) / LOCK_PARTIAL), lk_span=LOCK_SPAN,
                     lk_nodes=LOCK_NODES)
         return self._p
+
+    def _tare_params(self) -> dict:
+        n = samples(self, "tare", self.tare, self._dt) if self.tare > 0.0 else 0
+        n_m = max(1, int(math.floor(n / 2.0 + 0.5)))
+        return {"tare": n > 0, "tr0": int(self.tr0), "tare_n": int(n), "tare_nm": int(n_m),
+                "tare_inv": float(1.0 / n_m), "tare_a": float(2.0 / (n_m + 1.0)), "tare_hold": self.tare_hold}
+
+    def tare_estimate(self, x, member: int = 0) -> dict:
+        """The weight tare's state of a state row (``tare`` > 0 only): ``phase`` (0 armed, 1 in the window, 2
+        done), ``offset`` (N, added to L_ch), ``L_pre`` (N, the mean L before the lift)."""
+        if self.tare <= 0.0:
+            raise ValueError("tare_estimate needs tare > 0")
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 2:
+            x = x[member]
+        b = self.tr0
+        return {"phase": int(x[b + TR_PH]), "offset": float(x[b + TR_OFF]), "L_pre": float(x[b + TR_PRE])}
 
     def init(self, n: int, rng=None) -> np.ndarray:
         """Every slot 0 (the buffer starts empty; ``start: first`` fills it at the first tick), the K^ memo
@@ -486,10 +526,11 @@ UNIFORM, LINEAR, EXPONENTIAL = 0, 1, 2
 #: plain: start 'zero' and no drag (L_ch = W / sum(w)); fill: start 'first' or the literal shift
 ForceEstimatorParams = namedtuple(
     "ForceEstimatorParams", "N M guard wmode decay decay_last w count_aware den den_full first literal fill latch "
-                            "plain K_const table geom drag b m inv speed0")
+                            "plain K_const table geom drag b m inv speed0 "
+                            "tare tr0 tare_n tare_nm tare_inv tare_a tare_hold")
 
 
-def alg3_output(t, x, p, contact, L, E, reset):
+def alg3_output(t, x, p, contact, L, E, reset, lift=False):
     """(F, L_ch, active) from the state before this tick's update (the equations of the class docstring)."""
     if p.plain:                     # start 'zero', no drag: W / sum(w)
         lch = x[W_SUM] / p.den_full
@@ -506,12 +547,65 @@ def alg3_output(t, x, p, contact, L, E, reset):
             lch = L
     if contact or (x[LATCHED] != 0.0 and not reset):
         K = memo_contact_gain(x, p, E, GAIN_E, GAIN)   # the memo slots; E moves by lattice steps
+        if p.tare:
+            return _tare_output(x, p, L, lch, K, lift)
         return (L - lch) / K, lch, True
+    if p.tare:
+        lch = lch + x[p.tr0 + TR_OFF]
     return 0.0, lch, False
 
 
-def alg3_update(t, x, p, contact, L, E, reset):
-    """Push L (or L - b v^) into the ring unless active; the running sums, re-summed every N + g pushes."""
+@kernel_function
+def _tare_output(x, p, L, lch, K, lift):
+    """(F, L_ch, True) in contact with the tare: L_ch plus the offset; F held at (L_pre - L_ch)/K^ in the window
+    (from the rising edge of ``lift``) with tare_hold."""
+    b = p.tr0
+    ph = x[b + TR_PH]
+    if p.tare_hold:
+        if ph == 1.0:
+            return (x[b + TR_PRE] - lch) / K, lch + x[b + TR_OFF], True
+        if ph == 0.0 and lift and x[b + TR_LP] == 0.0:
+            return (x[b + TR_AVG] - lch) / K, lch, True
+    lch = lch + x[b + TR_OFF]
+    return (L - lch) / K, lch, True
+
+
+@kernel_function
+def _tare_update(x, p, active, L, lift):
+    """The tare's update: armed (phase 0) it follows the mean L and waits for the rising edge of ``lift``; in the
+    window (1) it sums the last n_m samples of L; at the window's end the offset += their mean - L_pre (2: done).
+    Not active: everything cleared (the next contact learns a new L_ch)."""
+    b = p.tr0
+    if not active:
+        x[b + TR_PH] = 0.0
+        x[b + TR_OFF] = 0.0
+        x[b + TR_AVG] = L
+        x[b + TR_LP] = 1.0 if lift else 0.0
+        return
+    ph = x[b + TR_PH]
+    if ph == 0.0:
+        if lift and x[b + TR_LP] == 0.0:
+            x[b + TR_PH] = 1.0
+            x[b + TR_PRE] = x[b + TR_AVG]
+            x[b + TR_CNT] = 0.0
+            x[b + TR_SUM] = 0.0
+    elif ph == 1.0:
+        c = x[b + TR_CNT] + 1.0
+        x[b + TR_CNT] = c
+        if c > p.tare_n - p.tare_nm:
+            x[b + TR_SUM] = x[b + TR_SUM] + L
+        if c >= p.tare_n:
+            x[b + TR_OFF] = x[b + TR_OFF] + (x[b + TR_SUM] * p.tare_inv - x[b + TR_PRE])
+            x[b + TR_PH] = 2.0
+    x[b + TR_AVG] = x[b + TR_AVG] + p.tare_a * (L - x[b + TR_AVG])
+    x[b + TR_LP] = 1.0 if lift else 0.0
+
+
+def alg3_update(t, x, p, contact, L, E, reset, lift=False):
+    """Push L (or L - b v^) into the ring unless active; the running sums, re-summed every N + g pushes. With
+    the tare, its update first (on the raw L)."""
+    if p.tare:
+        _tare_update(x, p, contact or (x[LATCHED] != 0.0 and not reset), L, lift)
     if p.drag:                      # learn L - b v^; push E into the encoder ring (slot: the oldest value)
         L = L - p.b * ((E - x[SPEED_OLD]) * p.inv)
         push_encoder_ring(x, p, E, SPEED_POS, SPEED_OLD)
@@ -744,7 +838,7 @@ def _lock_gain(x, p, E):
     return K
 
 
-def alg3_lock_output(t, x, p, contact, L, E, reset):
+def alg3_lock_output(t, x, p, contact, L, E, reset, lift=False):
     """(F, L_ch, active): Algorithm 3's L_ch with the window's lock share replaced by the share at the current E,
     and K^ from the nominal curve shifted to the lock (the equations of docs/force.md, lock-aware estimation)."""
     if p.plain:                     # Algorithm 3's average, as alg3_output
@@ -771,18 +865,22 @@ def alg3_lock_output(t, x, p, contact, L, E, reset):
         x[b + LK_SH] = share
     lch = lch - x[b + LK_WIN] + share
     if contact or (x[LATCHED] != 0.0 and not reset):
+        if p.tare:
+            return _tare_output(x, p, L, lch, _lock_gain(x, p, E), lift)
         return (L - lch) / _lock_gain(x, p, E), lch, True
+    if p.tare:
+        lch = lch + x[p.tr0 + TR_OFF]
     return 0.0, lch, False
 
 
-def alg3_lock_update(t, x, p, contact, L, E, reset):
+def alg3_lock_update(t, x, p, contact, L, E, reset, lift=False):
     """Algorithm 3's update (E pushed beside L); then, unless active, the lock detector on the window's oldest
     sample (E_w, L_w): the baseline at the zone's entry, the smoothed rise, the crossing, the step measured 1 mm
     later; and the figures the next tick uses."""
     active = contact or (x[LATCHED] != 0.0 and not reset)
     if not active:
         x[p.lkE + int(x[POS])] = E  # the slot alg3_update writes L into
-    alg3_update(t, x, p, contact, L, E, reset)
+    alg3_update(t, x, p, contact, L, E, reset, lift)
     if active:
         return                      # in contact the detector is frozen with the window
     M = p.M
