@@ -51,20 +51,20 @@ GOOD = [
     P(20, 3, 0, 0.2, 0.7, 7),           # fingers 1 and 3 on either side of the lock
     P(36, 0, 8, 0.6, 0.8, 15),          # the largest object, the heaviest
     P(30, 3, -8, 0.4, 0.5, 12),         # toward finger 2, a little off the axis
+    P(18, 0, 5, 0.6, 0.6, 12),          # every finger past its lock, the weight half of F2 (true force 10-16 % low)
 ]
 
 #: reachable, feasible points where the target is missed (measured; the cause in the reason)
 KNOWN = [
-    pytest.param(P(18, 0, 5, 0.6, 0.6, 12), True, id="R18@(0,5)-m0.6-mu0.6-F12",
-                 marks=pytest.mark.xfail(reason="held, but finger 3's true force is 20-22 % under its target (the "
-                                                "estimate within 1 %): every finger squeezes past its lock and the "
-                                                "weight is half of F2 (m g / F2 = 0.49); the true force falls short "
-                                                "with both (docs/envelope.md)", strict=False)),
-    pytest.param(P(30, 10, 5, 0.4, 0.6, 12), True, id="R30@(10,5)-m0.4-mu0.6-F12",
-                 marks=pytest.mark.xfail(reason="held, but finger 1's true force is 22-23 % under its target (the "
-                                                "estimate within 1 %): off the axis, finger 1 touches past its lock "
-                                                "(docs/envelope.md)",
-                                         strict=False)),
+    pytest.param(P(18, 5, 0, 0.35, 0.6, 6), True, id="R18@(5,0)-m0.35-mu0.6-F6",
+                 marks=pytest.mark.xfail(reason="held, but the true force is 33-35 % under its target on finger 1 and "
+                                                "22 % on finger 2 (the estimates within 1.5 %): finger 1 touches far "
+                                                "past its lock (E = 51 mm) and the weight is 0.57 F2 "
+                                                "(docs/envelope.md)", strict=False)),
+    pytest.param(P(14, -2.5, 4, 0.6, 0.7, 9), True, id="R14@(-2.5,4)-m0.6-mu0.7-F9",
+                 marks=pytest.mark.xfail(reason="held, but the true force is 35-36 % under its target on finger 3 and "
+                                                "26-27 % on finger 2 (the estimates within 1 %): every finger past its "
+                                                "lock, the weight 0.65 F2 (docs/envelope.md)", strict=False)),
     pytest.param(P(36, -12, 12, 0.3, 0.5, 8), False, id="R36@(-12,12)-m0.3-mu0.5-F8",
                  marks=pytest.mark.xfail(reason="dropped: far off the palm's axis, the squeeze pushes the object "
                                                 "across the palm before the lift (docs/envelope.md)", strict=False)),
