@@ -175,3 +175,162 @@ def test_bad_parameters_one_line(kw, msg):
         ForceEstimator(**kw)
     text = str(e.value)
     assert "\n" not in text and text.startswith("ForceEstimator") and msg in text, text
+
+
+# ---------------------------------------------------------------------- the weight tare at the lift (tare)
+def _tare_trace(n=1500, edge=700, seed=0):
+    """A synthetic contact: L at rest, a contact step at 300, lift rising at ``edge``, a 0.7 N load-cell step at
+    800 (inside a 0.2 s window), E far below the lock zone."""
+    rng = np.random.default_rng(seed)
+    L = np.round(0.3 + 0.02 * rng.normal(size=n), 2)
+    L[300:] += 5.0
+    L[800:] += 0.7
+    E = np.full(n, 30.0)
+    contact = np.zeros(n, bool)
+    contact[300:] = True
+    lift = np.zeros(n, bool)
+    lift[edge:] = True
+    return [(bool(contact[k]), float(L[k]), float(E[k]), False, bool(lift[k])) for k in range(n)], L
+
+
+@pytest.mark.parametrize("lock", ["none", "detect"])
+@pytest.mark.parametrize("hold", [True, False])
+def test_tare_arithmetic_against_a_hand_written_reference(lock, hold):
+    rows, L = _tare_trace()
+    edge, n, nm = 700, 200, 100                     # tare 0.2 s at 1 ms: 200 samples, the last 100 averaged
+    b = ForceEstimator(lock=lock, guard=GUARD, N=WINDOW, tare=0.2, tare_hold=hold)
+    out, x = drive_block(b, rows)
+    F = np.array([y[0] for y in out])
+    lch = np.array([y[1] for y in out])
+    ref, _ = drive_block(ForceEstimator(lock=lock, guard=GUARD, N=WINDOW), [r[:4] for r in rows])
+    F0 = np.array([y[0] for y in ref])
+    lch0 = np.array([y[1] for y in ref])
+    K = b.gain(30.0)
+    # the reference: a one-pole mean of L over the active ticks (a = 2/(nm+1), started at the last L before
+    # contact), L_pre its value before the edge; the window is the n ticks after the edge
+    a, m = 2.0 / (nm + 1.0), L[299]
+    for k in range(300, edge):
+        m = m + a * (L[k] - m)
+    off = L[edge + n - nm + 1:edge + n + 1].mean() - m
+    assert np.array_equal(F[:edge], F0[:edge]) and np.array_equal(lch[:edge + n + 1], lch0[:edge + n + 1])
+    win = slice(edge, edge + n + 1)                 # the edge tick to the window's last tick
+    if hold:
+        np.testing.assert_allclose(F[win], (m - lch0[win]) / K, rtol=0, atol=1e-12)
+    else:
+        assert np.array_equal(F[win], F0[win])
+    after = slice(edge + n + 1, None)
+    np.testing.assert_allclose(lch[after], lch0[after] + off, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(F[after], (L[after] - lch0[after] - off) / K, rtol=0, atol=1e-12)
+    est = b.tare_estimate(x)
+    assert est["phase"] == 2 and abs(est["offset"] - off) < 1e-12 and abs(est["L_pre"] - m) < 1e-12
+    assert abs(off - 0.7) < 0.02                    # the step inside the window is what is tared
+
+
+@pytest.mark.parametrize("lock", ["none", "detect"])
+def test_unwired_lift_is_bit_identical(bends, lock):
+    E, L = bends["hand.E1"][0], bends["hand.L1"][0]
+    contact = np.zeros(len(E), bool)
+    contact[3000:] = True
+    rows = _rows(E, L, contact)                     # 4 inputs: lift at its default
+    ref, xr = drive_block(ForceEstimator(guard=GUARD, N=WINDOW, lock=lock), rows)
+    for kw in ({}, {"tare": 0.0}, {"tare": None}, {"tare": 0.2}, {"tare": 0.2, "tare_hold": False}):
+        b = ForceEstimator(guard=GUARD, N=WINDOW, lock=lock, **kw)
+        for r in (rows, [u + (False,) for u in rows]):
+            out, x = drive_block(b, r)
+            assert np.array(out).tobytes() == np.array(ref).tobytes(), kw
+            assert x[:len(xr)].tobytes() == xr.tobytes()
+        if not kw.get("tare"):
+            assert b.state_names == ForceEstimator(guard=GUARD, N=WINDOW, lock=lock).state_names
+
+
+@pytest.mark.parametrize("kw", [
+    {"lock": "none"},
+    {"lock": "detect"},
+    {"lock": "detect", "tare_hold": False, "drag": "nominal"},
+    {"lock": "none", "latch": False, "weights": "linear", "tare": 0.05},
+])
+def test_tare_backends_agree_bit_for_bit(bends, kw):
+    kw = {"guard": GUARD, "N": WINDOW, "tare": 0.2, **kw}
+    E, L, lam = bends["hand.E1"][2], bends["hand.L1"][2], bends["hand.lam1"][2]
+    k = int(np.argmax(lam >= 0.2)) - 2000          # a contact before the lock zone; the second one past the lock
+    contact = np.zeros(len(E), bool)
+    contact[k:k + 900] = True
+    contact[k + 1200:] = True                       # a second contact after a reset
+    lift = np.zeros(len(E), bool)
+    lift[k + 300:k + 1000] = True                   # rising in contact; again in the second contact
+    lift[k + 1500:] = True
+    reset = np.zeros(len(E), bool)
+    reset[k + 1100] = True
+    rows = [(bool(contact[j]), float(L[j]), float(E[j]), bool(reset[j]), bool(lift[j])) for j in range(len(E))]
+    assert_backends_agree(ForceEstimator(**kw), rows)
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({"tare": -0.1}, "tare must be >= 0, got -0.1"),
+    ({"tare": float("nan")}, "tare must be finite, got nan"),
+    ({"tare": "long"}, "tare must be"),
+    ({"tare_hold": 1}, "tare_hold must be true or false, got 1"),
+])
+def test_bad_tare_parameters_one_line(kw, msg):
+    with pytest.raises(ParameterError) as e:
+        ForceEstimator(**kw)
+    text = str(e.value)
+    assert "\n" not in text and text.startswith("ForceEstimator") and msg in text, text
+
+
+def test_tare_shorter_than_a_sample_is_refused_in_one_line():
+    b = ForceEstimator(tare=1e-4)
+    with pytest.raises(ParameterError) as e:
+        b.configure(1e-3)
+    assert str(e.value) == "ForceEstimator: tare must be 0 (off) or at least one sample (0.001 s), got 0.0001 s"
+
+
+TARE_RADII = (15.0, 18.0)       # small objects: the fingers bent past the lock, the vertical term largest
+TARE_MEMBERS = 6
+
+
+def _tare_grasps(tmp):
+    """Small-object grasps (the grasp's estimators, lock: detect) with the tare off and on (0.2 s, hold), on the
+    bench's patched copy of diagrams/; per radius the reachable members' signals."""
+    sys_path = str(ROOT / "bench")
+    import sys
+    if sys_path not in sys.path:
+        sys.path.insert(0, sys_path)
+    from force_lock import LOG, grade, patched_diagrams
+    out = {}
+    for tare in (0.0, 0.2):
+        path = patched_diagrams("detect", Path(tmp), tare, True)
+        for R in TARE_RADII:
+            d = sim.load(path, overrides=[f"params.R_o={R:g}"])
+            r = sim.run(d, ensemble=TARE_MEMBERS, seed=0, backend="compiled", log=LOG + ["finger*.L_ch"],
+                        duration=max(11.0, d.duration))
+            g = grade(r, R, float(d.blocks["phase"].P_approach))
+            lch = np.stack([np.atleast_2d(np.asarray(r[f"finger{i}.L_ch"])) for i in (1, 2, 3)], axis=1)
+            lift = np.atleast_2d(np.asarray(r["lift.y"])) > 0.5
+            g["tare_offset"] = np.array([[lch[m, i, int(np.argmax(lift[m])) + 400] - lch[m, i, int(np.argmax(lift[m]))
+                                          - 1] if lift[m].any() else np.nan for i in range(3)]
+                                        for m in range(lch.shape[0])])
+            out[(tare, R)] = g
+    return out
+
+
+def test_tare_on_small_object_grasps(expensive, tmp_path_factory):
+    """Small objects (docs/force.md, "The weight at the lift"): with the tare (0.2 s, F held) the reachable
+    fingers' true force error (mean over 2-3 s into Phase 3) is smaller than without, by about a tenth of it."""
+    runs = expensive(("force_lock_tare_grasps", TARE_RADII, TARE_MEMBERS),
+                     lambda: _tare_grasps(tmp_path_factory.mktemp("tare")))
+    errs = {0.0: [], 0.2: []}
+    offs = []
+    for (tare, R), g in runs.items():
+        sel = g["reach"] & g["has"]
+        errs[tare].append(np.abs(g["err"][sel]).ravel())
+        if tare:
+            offs.append(np.abs(g["tare_offset"][sel]).ravel())
+    e0, e1 = np.concatenate(errs[0.0]), np.concatenate(errs[0.2])
+    offs = np.concatenate(offs)
+    print(f"\nsmall-object grasps ({len(e0)} reachable fingers): mean |true force error| tare off {e0.mean():.4f}, "
+          f"on {e1.mean():.4f}; |tare offset| median {np.median(offs):.3f} N, max {offs.max():.3f} N")
+    assert len(e0) >= 12 and len(e0) == len(e1)
+    assert e0.mean() > 0.08                         # the error the tare is meant to reduce is there
+    assert e1.mean() < e0.mean()
+    assert np.median(offs) < 0.2
