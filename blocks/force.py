@@ -354,7 +354,8 @@ class ForceEstimator(Block):
         (L_pre - L_ch)/K^(E), L_pre the mean L before the edge (one pole, a = 2/(n_m + 1), n_m = max(1,
         round(n/2)), updated every active tick); then the mean of the window's last n_m samples minus L_pre is
         added to L_ch (the output L_ch includes it) and estimation resumes. Once per contact; cleared when not
-        active. Either lock mode. Extra state: TARE_SLOTS (docs/force.md, "The weight at the lift").
+        active. Either lock mode. Extra state: TARE_SLOTS (docs/force.md, "The weight at the lift": measured on
+        the stable grasp it does not help, the vertical friction term is in L before the lift; hence off).
     tare_hold : bool
         True (default): hold F during the tare window (the force loop then keeps the self-locking screw still);
         false: F is estimated as usual during the window and only the offset is added at its end (a re-latch).
