@@ -72,6 +72,7 @@ nav:
       - Contact detection, PID, engine: method.md
       - Force estimation: force.md
       - The stable grasp: grasp.md
+      - "The grasp envelope: which objects hold": envelope.md
       - The hand plant: model.md
       - Tuning: tuning.md
       - Response checks: checks.md

@@ -587,15 +587,15 @@ def test_run_ensemble_writes_members_and_the_ensemble_summary(run_cli, small, fu
 
 
 def test_run_ensemble_of_the_grasp_reports_rates_and_metric_distributions(run_cli, tmp_path):
-    """The grasp's own columns (reports.grasp_summary), its boolean rates and numeric distributions; 4.5 s of the
-    stable grasp (Phase 3 starts near 3.9 s), 2 members."""
+    """The grasp's own columns (reports.grasp_summary), its boolean rates and numeric distributions; 5.5 s of the
+    stable grasp (Phase 3 starts near 4.4 s with the 10 mm/s approach), 2 members."""
     from reports.grasp_summary import columns, member_metrics
     path = ROOT / "diagrams" / "stable_grasp.yaml"
     out = tmp_path / "g"
-    code, text, err = run_cli("run", path, "--ensemble", 2, "--seed", 2, "--duration", 4.5, "--keep", "none",
+    code, text, err = run_cli("run", path, "--ensemble", 2, "--seed", 2, "--duration", 5.5, "--keep", "none",
                               "--backend", "interpreted", "--out", out)
     assert code == 0, err
-    r = sim.run(sim.load(path), ensemble=2, seed=2, duration=4.5, backend="interpreted")
+    r = sim.run(sim.load(path), ensemble=2, seed=2, duration=5.5, backend="interpreted")
     want = [columns(m) for m in member_metrics(r)]
     rows = read_csv(out / "members.csv")
     for key in want[0]:
