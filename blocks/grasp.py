@@ -186,9 +186,92 @@ class ForwardKinematics(Block):
 #: state slots: the held outputs, whether a valid sample was seen, then the next values the output kernel leaves
 #: for the update (written only on a valid sample) and whether this tick's sample was valid
 (VF_FD1, VF_FD2, VF_FD3, VF_AD1, VF_AD3, VF_PX, VF_PY, VF_HAVE,
- VF_NFD1, VF_NFD3, VF_NAD1, VF_NAD3, VF_NPY, VF_VALID) = range(14)
+ VF_NFD1, VF_NFD3, VF_NAD1, VF_NAD3, VF_NPY, VF_VALID, VF_NPX) = range(15)
 
 VFParams = namedtuple("VFParams", "measured abs_ negate_f2 alpha filt")
+
+
+@kernel_function
+def vf_circumcentre(x1, y1, x2, y2, x3, y3):
+    """(px, py, ok): the centre of the circle through (x1, y1), (x2, y2), (x3, y3), computed relative to X2
+    (ok false for collinear or non-finite points)."""
+    bx, by = x1 - x2, y1 - y2
+    cx, cy = x3 - x2, y3 - y2
+    d = 2.0 * (bx * cy - by * cx)
+    if not (d != 0.0 and math.isfinite(d)):
+        return 0.0, 0.0, False
+    b2 = bx * bx + by * by
+    c2 = cx * cx + cy * cy
+    ux = (cy * b2 - by * c2) / d
+    uy = (bx * c2 - cx * b2) / d
+    px, py = x2 + ux, y2 + uy
+    return px, py, math.isfinite(px) and math.isfinite(py)
+
+
+def vf_output_circ(t, x, p, X1, X2, X3, A1, A3, F2):
+    """``point: circumcentre``: P the centre of the circle through the fingertips; finger 2's force along P - X2
+    with F2 its component along d2; Fd1, Fd3 balance it along u_1, u_3 (desired) or the headings (measured)."""
+    x1 = float(X1[0])
+    y1 = float(X1[1])
+    x2 = float(X2[0])
+    y2 = float(X2[1])
+    x3 = float(X3[0])
+    y3 = float(X3[1])
+    px, py, ok = vf_circumcentre(x1, y1, x2, y2, x3, y3)
+    ax, ay = px - x1, py - y1                     # P - X1
+    bx, by = px - x3, py - y3                     # P - X3
+    cx, cy = px - x2, py - y2                     # P - X2
+    q1 = ax * ax + ay * ay
+    q2 = cx * cx + cy * cy
+    q3 = bx * bx + by * by
+    ok = ok and 0.0 < q1 < math.inf and 0.0 < q2 < math.inf and 0.0 < q3 < math.inf and cy > 0.0
+    f1 = f3 = 0.0
+    if ok:
+        # finger 2 pushes along w2 = (P - X2)/|P - X2| with F2 = G2 (w2 . d2): G2 w2 = (F2/cy) (cx, cy)
+        g = F2 / cy
+        wx, wy = -g * cx, -g * cy                 # -G2 w2, which Fd1 v1 + Fd3 v3 must equal
+        if p.measured:
+            ok = math.isfinite(A1) and math.isfinite(A3)
+            if ok:
+                p1, p3 = A1 * DEG, A3 * DEG
+                v1x, v1y = math.sin(p1), -math.cos(p1)        # finger 1's heading at phi_1
+                v3x, v3y = -math.sin(p3), -math.cos(p3)       # finger 3's heading at phi_3
+                d = v1x * v3y - v1y * v3x
+                ok = d != 0.0
+                if ok:
+                    f1 = (wx * v3y - wy * v3x) / d
+                    f3 = (v1x * wy - v1y * wx) / d
+        else:
+            r1, r3 = math.sqrt(q1), math.sqrt(q3)
+            d = ax * by - ay * bx                 # (P - X1) x (P - X3)
+            ok = d != 0.0
+            if ok:
+                f1 = (wx * by - wy * bx) / d * r1
+                f3 = (ax * wy - ay * wx) / d * r3
+        # P strictly inside the triangle X1 X2 X3 (same side of each edge as the third vertex), positive forces
+        e12 = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1)
+        e23 = (x3 - x2) * (py - y2) - (y3 - y2) * (px - x2)
+        e31 = (x1 - x3) * (py - y3) - (y1 - y3) * (px - x3)
+        ok = (ok and math.isfinite(f1) and math.isfinite(f3) and f1 > 0.0 and f3 > 0.0
+              and ((e12 > 0.0 and e23 > 0.0 and e31 > 0.0) or (e12 < 0.0 and e23 < 0.0 and e31 < 0.0)))
+    if not ok:
+        x[VF_VALID] = 0.0
+        return x[VF_FD1], x[VF_FD2], x[VF_FD3], x[VF_AD1], x[VF_AD3], np.array((x[VF_PX], x[VF_PY])), False
+    ad1 = math.atan2(abs(ax), ay) * RAD2DEG
+    ad3 = math.atan2(abs(bx), by) * RAD2DEG
+    if p.filt and x[VF_HAVE] != 0.0:
+        al = p.alpha
+        a1, a3 = x[VF_AD1], x[VF_AD3]
+        ad1 = a1 + al * (ad1 - a1)
+        ad3 = a3 + al * (ad3 - a3)
+    x[VF_NFD1] = f1
+    x[VF_NFD3] = f3
+    x[VF_NAD1] = ad1
+    x[VF_NAD3] = ad3
+    x[VF_NPX] = px
+    x[VF_NPY] = py
+    x[VF_VALID] = 1.0
+    return f1, F2, f3, ad1, ad3, np.array((px, py)), True
 
 
 def vf_output(t, x, p, X1, X2, X3, A1, A3, F2):
@@ -269,6 +352,19 @@ def vf_update(t, x, p, X1, X2, X3, A1, A3, F2):
         x[VF_HAVE] = 1.0
 
 
+def vf_update_circ(t, x, p, X1, X2, X3, A1, A3, F2):
+    """x+ of ``point: circumcentre``: as :func:`vf_update`, P's x from the output kernel's scratch."""
+    if x[VF_VALID] != 0.0:
+        x[VF_FD1] = x[VF_NFD1]
+        x[VF_FD2] = F2
+        x[VF_FD3] = x[VF_NFD3]
+        x[VF_AD1] = x[VF_NAD1]
+        x[VF_AD3] = x[VF_NAD3]
+        x[VF_PX] = x[VF_NPX]
+        x[VF_PY] = x[VF_NPY]
+        x[VF_HAVE] = 1.0
+
+
 class VirtualFrame(Block):
     """The virtual frame (Eqs. 7-10): one user force F2 -> three desired fingertip forces that balance on the object.
 
@@ -317,6 +413,21 @@ class VirtualFrame(Block):
     sin(A1 + A3) = 0, a non-finite value) are invalid, so negative forces pass through. The acute convention makes
     the minus sign of Eqs. 9-10 wrong: the symmetric 135 deg case gives -F instead of +F.
 
+    ``point: circumcentre`` replaces Eq. 7 by the centre of the circle through the three fingertips (for a
+    cylinder touched by three spherical tips every tip centre lies R_o + r_tip from the object's axis, so this is
+    the object's centre and the contact normals meet there, wherever the object stands)::
+
+        P    = X2 + ((|b|^2 c - |c|^2 b) x e_z) / (2 b x c)    b = X1 - X2, c = X3 - X2 (the circumcentre)
+        w_2  = (P - X2)/|P - X2|                                finger 2's force direction (its contact normal)
+        G2   = F2/(w_2 . d2)                                     its magnitude, so that its d2 component is F2
+        Fd1 v_1 + Fd3 v_3 = -G2 w_2                              solved by Cramer's rule (cross products)
+        Fd2  = F2
+
+    with v_m = u_m (``angles: desired``) or the headings h_m(phi_m) (``angles: measured``), and Ad_m from u_m
+    as above. With w_2 = d2 (P on finger 2's line) this is Eqs. 9-10. ``valid``: the tips not collinear, P
+    strictly inside the triangle X1 X2 X3, w_2 . d2 > 0, Fd1 > 0, Fd3 > 0, every value finite; ``P`` is the
+    circumcentre. State: one more scratch slot, ``next_Px``.
+
     Optional low-pass on the desired angles (``angle_tau`` > 0, with T the sample time): on a valid sample
     Ad_f = Ad_f,prev + a*(Ad - Ad_f,prev), a = T/(angle_tau + T), starting at Ad on the first valid sample; the
     outputs Ad1, Ad3 are the filtered angles (Eqs. 9-10 use the unfiltered ones, so the forces balance on the
@@ -340,6 +451,11 @@ class VirtualFrame(Block):
         trap, for the ablation).
     angle_tau : float
         Time constant of the low-pass on Ad1, Ad3, s (0: no filter).
+    point : str
+        'projection' (Eq. 7, the paper: P on finger 2's line) or 'circumcentre' (P the centre of the circle through
+        X1, X2, X3: for a cylinder touched by three spherical tips, the object's centre, where the contact normals
+        meet; finger 2's force then runs along P - X2 and Fd2 = F2 is its component along d2). Needs
+        ``projection: checked`` and ``convention: obtuse``.
     """
 
     outputs = {**{f"Fd{i}": Port(unit="N", doc=f"desired force magnitude of finger {i}") for i in (1, 2, 3)},
@@ -352,11 +468,21 @@ class VirtualFrame(Block):
     update_kernel = staticmethod(vf_update)
 
     def __init__(self, *, angles: str = "measured", projection: str = "checked", convention: str = "obtuse",
-                 angle_tau: float = 0.0):
+                 angle_tau: float = 0.0, point: str = "projection"):
         self.angles = check_choice(self, "angles", angles, ("measured", "desired"))
         self.projection = check_choice(self, "projection", projection, ("checked", "abs"))
         self.convention = check_choice(self, "convention", convention, ("obtuse", "acute"))
         self.angle_tau = check_nonnegative(self, "angle_tau", angle_tau)
+        self.point = check_choice(self, "point", point, ("projection", "circumcentre"))
+        if self.point == "circumcentre":
+            if self.projection != "checked":
+                raise self.error(f"projection: {self.projection} applies to point: projection only (Eq. 7); "
+                                 f"point: circumcentre is always checked")
+            if self.convention != "obtuse":
+                raise self.error("convention: acute (the sign-trap ablation) applies to point: projection only")
+            self.state_names = VirtualFrame.state_names + ("next_Px",)
+            self.output_kernel = vf_output_circ
+            self.update_kernel = vf_update_circ
         ins = {f"X{i}": Port(shape=(2,), unit="mm", doc=f"fingertip {i} centre (x, y)") for i in (1, 2, 3)}
         # the encoders are read only with measured angles; otherwise they may stay unwired (and are ignored)
         measured = self.angles == "measured"

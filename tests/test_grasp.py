@@ -311,6 +311,150 @@ def test_virtual_frame_parameter_errors():
     assert VirtualFrame(angles="desired").inputs["A1"].default == 0.0 and VirtualFrame().inputs["A1"].default is None
 
 
+
+# ---------------------------------------------------------------------- the circumcentre option
+def circle_geometries(n, seed):
+    """Fingertips on circles round random object centres (radius 20-44 mm, as the tips round a cylinder), finger 2
+    below the centre, 1 and 3 on either side above it, each tip jittered by up to 1 mm (the circle then is not
+    the object's any more, but still the one through the three points)."""
+    rng = np.random.default_rng(seed)
+    C = rng.uniform([-15, -15], [15, 15], (n, 2))
+    R = rng.uniform(20, 44, n)
+    ang = np.column_stack([rng.uniform(100, 170, n), rng.uniform(250, 290, n), rng.uniform(10, 80, n)])
+    X = [C + R[:, None] * np.column_stack([np.cos(np.radians(a)), np.sin(np.radians(a))])
+         + rng.uniform(-1, 1, (n, 2)) for a in ang.T]
+    return X[0], X[1], X[2], C
+
+
+def circumcentre_reference(X1, X2, X3):
+    """The point equidistant from the three tips, by a direct 2x2 solve of |P - X1|^2 = |P - X2|^2 = |P - X3|^2."""
+    A = 2 * np.stack([X1 - X2, X3 - X2], axis=1)                                   # (n, 2, 2)
+    b = np.stack([(X1 ** 2).sum(1) - (X2 ** 2).sum(1), (X3 ** 2).sum(1) - (X2 ** 2).sum(1)], axis=1)
+    return np.linalg.solve(A, b[..., None])[..., 0]
+
+
+def test_circumcentre_point_and_balance_against_a_direct_solve():
+    """``point: circumcentre``: P is the point equidistant from the tips (a direct solve); Fd2 = F2 is finger 2's
+    force along d2 with the force itself along P - X2; the three forces balance (sum ~ 0) with every line through
+    P (so the moments vanish); Ad_m the angle of P - X_m with d2; measured angles balance the headings."""
+    X1, X2, X3, C = circle_geometries(300, 21)
+    P = circumcentre_reference(X1, X2, X3)
+    F2 = np.random.default_rng(4).uniform(2, 15, len(X1))
+    d = run_block(VirtualFrame(angles="desired", point="circumcentre"), [(X1, X2, X3, 0.0, 0.0, F2)], len(X1))[0]
+    Fd1, Fd2, Fd3, Ad1, Ad3, Pout, valid = d
+    # the reference's own inside test (barycentric coordinates) and finger 2 pushing into the object
+    T = np.stack([X1 - X3, X2 - X3], axis=-1)
+    lam12 = np.linalg.solve(T, (P - X3)[..., None])[..., 0]
+    inside = (np.column_stack([lam12, 1 - lam12.sum(1)]) > 0).all(1) & ((P - X2) @ D2 > 0)
+    assert inside.sum() > 250
+    assert np.array_equal(valid, inside)
+    v = valid
+    np.testing.assert_allclose(Pout[v], P[v], atol=1e-9)
+    u1 = (P - X1) / np.linalg.norm(P - X1, axis=1)[:, None]
+    u3 = (P - X3) / np.linalg.norm(P - X3, axis=1)[:, None]
+    w2 = (P - X2) / np.linalg.norm(P - X2, axis=1)[:, None]
+    G2 = F2 / (w2 @ D2)
+    ref = np.linalg.solve(np.stack([u1, u3], axis=-1), (-G2[:, None] * w2)[..., None])[..., 0]
+    np.testing.assert_allclose(Fd1[v], ref[v, 0], rtol=1e-9)
+    np.testing.assert_allclose(Fd3[v], ref[v, 1], rtol=1e-9)
+    np.testing.assert_array_equal(Fd2[v], F2[v])
+    total = Fd1[:, None] * u1 + Fd3[:, None] * u3 + G2[:, None] * w2
+    assert np.abs(total[v]).max() < 1e-9 * F2.max() * 10
+    np.testing.assert_allclose(Ad1[v], np.degrees(np.arccos(np.clip(u1 @ D2, -1, 1)))[v], atol=1e-7)
+    np.testing.assert_allclose(Ad3[v], np.degrees(np.arccos(np.clip(u3 @ D2, -1, 1)))[v], atol=1e-7)
+    # without jitter the circumcentre is the object's centre
+    Cy = np.random.default_rng(22).uniform(-15, 15, (50, 2))
+    Xc = [Cy + 30.0 * np.column_stack([np.cos(np.radians(a)), np.sin(np.radians(a))]) for a in (135.0, 270.0, 45.0)]
+    e = run_block(VirtualFrame(angles="desired", point="circumcentre"), [(*Xc, 0.0, 0.0, 10.0)], 50)[0]
+    assert e[6].all()
+    np.testing.assert_allclose(e[5], Cy, atol=1e-9)
+    np.testing.assert_allclose(e[0], e[2], rtol=1e-12)            # the symmetric case: Fd1 = Fd3 = F2/sqrt(2)
+    np.testing.assert_allclose(e[0], 10.0 / np.sqrt(2), rtol=1e-12)
+    # measured angles: the targets balance the headings (sin phi, -cos phi) and (-sin phi, -cos phi)
+    phi1, phi3 = 180.0 - Ad1 + 3.0, 180.0 - Ad3 - 2.0
+    m = run_block(VirtualFrame(angles="measured", point="circumcentre"), [(X1, X2, X3, phi1, phi3, F2)], len(X1))[0]
+    h1 = np.column_stack([np.sin(np.radians(phi1)), -np.cos(np.radians(phi1))])
+    h3 = np.column_stack([-np.sin(np.radians(phi3)), -np.cos(np.radians(phi3))])
+    refm = np.linalg.solve(np.stack([h1, h3], axis=-1), (-G2[:, None] * w2)[..., None])[..., 0]
+    ok = m[6]
+    assert ok.sum() > 200 and not (ok & ~valid).any()
+    np.testing.assert_allclose(m[0][ok], refm[ok, 0], rtol=1e-9)
+    np.testing.assert_allclose(m[2][ok], refm[ok, 1], rtol=1e-9)
+    assert ((refm[valid & ~ok] <= 0).any(axis=1)).all()             # refused only for a non-positive force
+    np.testing.assert_array_equal(m[3][ok], Ad1[ok])                 # Ad from the geometry in both modes
+
+
+def test_circumcentre_on_finger_2s_line_is_the_paper():
+    """When the circumcentre lies on finger 2's line (w_2 = d2) the targets are Eqs. 9-10 with that P."""
+    C, r = np.array([3.0, 5.0]), 40.0
+    X1, X2, X3 = (C + r * np.array([np.cos(np.radians(a)), np.sin(np.radians(a))]) for a in (140.0, 270.0, 30.0))
+    P = circumcentre_reference(X1[None], X2[None], X3[None])[0]
+    assert abs(P[0] - X2[0]) < 1e-9 and np.allclose(P, C)
+    c = run_block(VirtualFrame(angles="desired", point="circumcentre"), [(X1, X2, X3, 0.0, 0.0, 8.0)], 1)[0]
+    a1, a3 = P - X1, P - X3
+    s1, s3 = abs(a1[0]) / np.linalg.norm(a1), abs(a3[0]) / np.linalg.norm(a3)
+    c1, c3 = a1[1] / np.linalg.norm(a1), a3[1] / np.linalg.norm(a3)
+    s13 = s1 * c3 + c1 * s3
+    assert c[6]
+    np.testing.assert_allclose([c[0], c[2]], [-8.0 * s3 / s13, -8.0 * s1 / s13], rtol=1e-9)
+
+
+def test_circumcentre_invalid_geometry_holds():
+    """Collinear tips, P outside the triangle (an obtuse triangle), P behind finger 2 and a non-finite tip are
+    invalid: every output holds its last valid value."""
+    good = (np.array([-30.0, 30.0]), np.array([0.0, -40.0]), np.array([30.0, 30.0]))
+    bad = [(np.array([-30.0, 0.0]), np.array([0.0, 0.0]), np.array([30.0, 0.0])),          # collinear
+           (np.array([-30.0, -30.0]), np.array([0.0, -40.0]), np.array([30.0, -30.0])),    # obtuse: P outside
+           (np.array([-30.0, 30.0]), np.array([0.0, 40.0]), np.array([30.0, 30.0])),       # P behind finger 2
+           (np.array([-30.0, 30.0]), np.array([0.0, -40.0]), np.array([math.inf, 30.0]))]  # non-finite
+    for angles in ("desired", "measured"):
+        ticks = [(*good, 45.0, 45.0, 10.0)] + [(*b, 45.0, 45.0, 10.0) for b in bad] + [(*good, 45.0, 45.0, 10.0)]
+        out = run_block(VirtualFrame(angles=angles, point="circumcentre"), ticks, 1)
+        assert [o[6] for o in out] == [True, False, False, False, False, True], angles
+        for o in out[1:5]:
+            for k in range(6):
+                assert np.array_equal(np.asarray(o[k]), np.asarray(out[0][k]))
+        assert_backends_agree(VirtualFrame(angles=angles, point="circumcentre"), ticks)
+    first = run_block(VirtualFrame(angles="desired", point="circumcentre"), [(*bad[0], 0.0, 0.0, 10.0)], 1)[0]
+    assert first[:5] == (0.0, 0.0, 0.0, 180.0, 180.0) and np.array_equal(first[5], [0.0, 0.0]) and not first[6]
+
+
+@pytest.mark.parametrize("angles", ["measured", "desired"])
+def test_circumcentre_backends_agree(angles):
+    """The circumcentre kernels give the interpreted bits compiled, with and without the angle filter, on ticks
+    with valid and invalid geometry."""
+    ticks = vf_ticks(7)
+    X1, X2, X3, _ = circle_geometries(20, 23)
+    ticks += [(X1[k], X2[k], X3[k], 30.0 + k, 28.0 - k / 2, 5.0 + k) for k in range(20)]
+    for tau in (0.0, 0.02):
+        out = assert_backends_agree(VirtualFrame(angles=angles, angle_tau=tau, point="circumcentre"), ticks)
+        valid = [o[6] for o in out]
+        assert any(valid) and not all(valid)
+
+
+def test_point_projection_is_the_default_bit_for_bit():
+    """``point: projection`` is the default and leaves the block as it was: the same kernels, the same state
+    layout, the same outputs."""
+    a, b = VirtualFrame(), VirtualFrame(point="projection")
+    assert a.state_names == b.state_names and len(a.state_names) == 14
+    assert a.output_kernel is b.output_kernel and a.update_kernel is b.update_kernel
+    c = VirtualFrame(point="circumcentre")
+    assert len(c.state_names) == 15 and c.output_kernel is not a.output_kernel
+    ticks = vf_ticks(3)
+    for x, y in zip(run_block(a, ticks, 1), run_block(b, ticks, 1)):
+        for k in range(7):
+            assert np.asarray(x[k]).tobytes() == np.asarray(y[k]).tobytes()
+
+
+def test_point_parameter_errors():
+    with pytest.raises(ParameterError, match="point must be one of"):
+        VirtualFrame(point="centre")
+    with pytest.raises(ParameterError, match="projection: abs applies to point: projection only"):
+        VirtualFrame(point="circumcentre", projection="abs")
+    with pytest.raises(ParameterError, match="convention: acute"):
+        VirtualFrame(point="circumcentre", convention="acute")
+
+
 # ====================================================================== forward kinematics
 FK_PLANT = """
 name: fk-truth
