@@ -4,6 +4,7 @@ diagram and extra ``--set`` overrides, with the rates per |x| and radius bin and
     python bench/offaxis.py                                   # diagrams/stable_grasp.yaml, 600 grasps, seed 0
     python bench/offaxis.py --diagram /tmp/offaxis/diagrams/stable_grasp.yaml --set 'blocks.vf.point=circumcentre'
     python bench/offaxis.py --grasps 200 --set 'params.grip=0.2' --set 'params.lift_after=2.0' --csv /tmp/o.csv
+    python bench/offaxis.py --phases 30                       # where the push happens: alignment, ramp, to the lift
 
 The design, the members, the seeds and the judgement are bench/envelope.py's (imported: ``design``, ``judge``,
 ``feasible``, ``failure_class``), so the same ``--seed`` and ``--grasps`` give the same conditions and the numbers
@@ -80,6 +81,44 @@ def summary(rows: list[dict]) -> list[str]:
     return lines
 
 
+def push_phases(diagram: Path, extra: list[str], n_points: int = 30, seed: int = 0, min_x: float = 7.5) -> list[str]:
+    """Where the push happens, on the first ``n_points`` feasible design points with |x| > ``min_x`` (both members,
+    compiled): the object's displacement in the palm plane in the first 0.1 s of Phase 3, from the Phase 3 entry
+    to ``squeeze.aligned`` (the rotations' alignment), over the 0.5 s after it (the ramp) and from there to the
+    lift; medians (mm), of all and of the dropped grasps."""
+    import sim
+    pts = env.design(n_points * 20, seed)
+    sel = [(i, p) for i, p in enumerate(pts) if abs(p["x"]) > min_x and env.feasible(p["mass"], p["mu"], p["F2"])]
+    rows = []
+    for i, p in sel[:n_points]:
+        r = sim.run(sim.load(diagram, overrides=env.overrides(p)), ensemble=env.MEMBERS, seed=seed * 100_000 + i,
+                    backend="compiled")
+        for k in range(env.MEMBERS):
+            def g(name):
+                return np.asarray(r[name])[k]
+            k3 = int(np.flatnonzero(g("phase.phase1") > 2.5)[0])
+            al = np.flatnonzero(g("squeeze.aligned") > 0.5)
+            kl = int(np.flatnonzero(g("lift.y") > 0.5)[0])
+            ka = min(int(al[0]) if al.size else kl, kl)
+            kr = min(ka + 500, kl)
+            xy = g("hand.obj")[:2]
+
+            def shift(a, b):
+                return float(np.hypot(*(xy[:, b] - xy[:, a])))
+            rows.append((shift(k3, min(k3 + 100, kl)), shift(k3, ka), shift(ka, kr), shift(kr, kl),
+                         (ka - k3) * float(r.t[1] - r.t[0]), env.judge(r, k)["held"]))
+    a = np.array(rows, float)
+    out = [f"  push by stage, {len(a)} grasps with |x| > {min_x:g} mm (medians, mm; 90 % in brackets):"]
+    for what, m in (("all", np.ones(len(a), bool)), ("dropped", a[:, 5] == 0)):
+        if m.any():
+            b = a[m]
+            out.append(f"    {what:<8} n {m.sum():3d}: first 0.1 s {np.median(b[:, 0]):.1f}; to aligned "
+                       f"{np.median(b[:, 1]):.1f} ({np.percentile(b[:, 1], 90):.1f}) after "
+                       f"{np.median(b[:, 4]):.2f} s; ramp {np.median(b[:, 2]):.1f} ({np.percentile(b[:, 2], 90):.1f}); "
+                       f"ramp end to lift {np.median(b[:, 3]):.1f}")
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--diagram", default=str(ROOT / "diagrams" / "stable_grasp.yaml"))
@@ -88,8 +127,14 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--csv", default=None)
+    ap.add_argument("--phases", type=int, default=0, metavar="N",
+                    help="instead: where the push happens, on N off-axis points (|x| > 7.5 mm)")
     a = ap.parse_args(argv)
     configure(Path(a.diagram), a.sets)
+    if a.phases:
+        for line in push_phases(env.GRASP, a.sets, a.phases, a.seed):
+            print(line)
+        return 0
     pts = env.design(-(-a.grasps // env.MEMBERS), a.seed)
     t0 = time.perf_counter()
     env.run_point({"point": pts[0], "index": 0, "kind": "reachable", "seed": 0, "members": env.MEMBERS})
