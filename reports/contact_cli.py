@@ -145,7 +145,7 @@ def add_detect(commands):
                         "K - 1 samples of latency)")
     p.add_argument("--e-slack", type=float, default=0.0, metavar="MM",
                    help="a reading the band holds within +-MM of its E is no contact (default 0: the paper's band; "
-                        "the grasp diagrams use 0.2, which covers the self-lock zone's sparse bends)")
+                        "the grasp diagrams use 0.1, which covers the self-lock zone's sparse bends)")
     p.add_argument("--side", choices=("both", "above"), default="both",
                    help="both (default, the paper's form): any reading outside the band is contact; above: a reading "
                         "below the band is not (a contact only raises L; the grasp diagrams' detectors use it)")

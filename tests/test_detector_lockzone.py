@@ -22,7 +22,7 @@ from blocks.contact import ContactDetector  # noqa: E402
 from sim.errors import ParameterError  # noqa: E402
 from sim.testing import assert_backends_agree, drive_block  # noqa: E402
 
-CHOSEN = {"e_slack": 0.2, "confirm": 2}
+CHOSEN = {"e_slack": 0.1, "confirm": 2}
 
 
 def brute_slack(m, qE, qL, w, above):

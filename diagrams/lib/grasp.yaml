@@ -46,7 +46,7 @@ subsystems:
       latch: true                 # latch the contact and L_challenges from detection (false: the paper's form)
       side: above                 # contact only raises L: a reading below the band is no contact (both: the paper)
       confirm: 2                  # contact after 2 consecutive contact samples (1: the paper's single sample)
-      e_slack: 0.2                # mm: a reading the band holds within +-0.2 mm of E is no contact, which covers
+      e_slack: 0.1                # mm: a reading the band holds within +-0.1 mm of E is no contact, which covers
                                   # lock positions just beyond the bends' (docs/guide/contact.md, lock zone)
       P_approach: 52.0            # mm, Phase 1 setpoint: where the approach ramp ends
       rest: 0.2                   # s at rest before the approach (as when the bends of the contact model were taken)
