@@ -1,5 +1,5 @@
 """The detector in the self-lock zone (issue 19, item 3): the ``e_slack`` option against a brute-force reference, and
-the chosen setting (e_slack 0.2 mm, confirm 2) on held-out touch runs of diagrams/approach_touch.yaml.
+the chosen setting (e_slack 0.1 mm, confirm 2) on held-out touch runs of diagrams/approach_touch.yaml.
 
 The reference decisions come from tests/bands.py's brute-force neighbour count, not from the code under test. The
 held-out figures are those of bench/detector_lockzone.py (120 runs there, a subset here: the runs of seed 2 that the
