@@ -135,22 +135,7 @@ def contact_gain(E, K_const, table, geom):
     k = round(s * 100.0)
     if k >= 0 and k < table.shape[0] and k * 0.01 == s:
         return float(table[k])
-    L1, L2, k1, k2, w, wL = geom[0], geom[1], geom[2], geom[3], geom[4], geom[5]
-    s_lock = geom[7]
-    t = (s_lock - s) * (1.0 / w)
-    if t == 0.0:                            # numpy's logaddexp(0, t), branch by branch
-        sp = _LN2
-    elif t < 0.0:
-        sp = 0.0 + math.log1p(math.exp(t))
-    else:
-        sp = t + math.log1p(math.exp(-t))
-    smin = s_lock - w * sp
-    sig = math.exp(t - sp)
-    q1 = k1 * smin
-    q12 = q1 + k2 * (s - smin)
-    drds = L1 * math.cos(q1) * (k1 * sig) + L2 * math.cos(q12) * (k2 + (k1 - k2) * sig)
-    lam = 0.5 + 0.5 * math.tanh((s - s_lock) * (1.0 / wL))
-    return float((geom[8] + geom[9] * lam) * drds)
+    return lock_gain(s, geom[7], geom)      # the curve itself, with the nominal lock
 
 
 @kernel_function
@@ -714,7 +699,7 @@ def lock_gain(E, s_lock, geom):
         s = stroke
     L1, L2, k1, k2, w, wL = geom[0], geom[1], geom[2], geom[3], geom[4], geom[5]
     t = (s_lock - s) * (1.0 / w)
-    if t == 0.0:
+    if t == 0.0:                            # numpy's logaddexp(0, t), branch by branch
         sp = _LN2
     elif t < 0.0:
         sp = 0.0 + math.log1p(math.exp(t))

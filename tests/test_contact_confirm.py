@@ -163,14 +163,20 @@ def test_bad_confirm_is_refused_naming_it(case, bad):
     assert msg.startswith("ContactDetector: confirm must be") and "\n" not in msg
 
 
-def test_detect_cli_confirm(case, tmp_path, run_cli):
-    m, E, L, run_raw, free, touch = case
+def _model_and_run(m, E, L, tmp_path):
+    """The model saved and the run written as a CSV with E, L and one run label: the files graspsim detect reads."""
     model = str(m.save(tmp_path / "m.npz"))
     path = tmp_path / "run.csv"
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["E", "L", "run"])
         w.writerows([[f"{e:.2f}", f"{l:.2f}", 0] for e, l in zip(E, L)])
+    return model, path
+
+
+def test_detect_cli_confirm(case, tmp_path, run_cli):
+    m, E, L, run_raw, free, touch = case
+    model, path = _model_and_run(m, E, L, tmp_path)
     out = tmp_path / "flagged.csv"
     for k in (1, 3):
         code, stdout, err = run_cli("detect", model, path, "--confirm", k, "--out", out)
@@ -185,12 +191,7 @@ def test_detect_cli_confirm(case, tmp_path, run_cli):
 def test_detect_cli_e_slack(case, tmp_path, run_cli):
     """``graspsim detect --e-slack MM`` is the block's decision with that e_slack (and --side); bad values exit 2."""
     m, E, L, run_raw, free, touch = case
-    model = str(m.save(tmp_path / "m.npz"))
-    path = tmp_path / "run.csv"
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["E", "L", "run"])
-        w.writerows([[f"{e:.2f}", f"{l:.2f}", 0] for e, l in zip(E, L)])
+    model, path = _model_and_run(m, E, L, tmp_path)
     out = tmp_path / "flagged.csv"
     Eq, Lq = np.round(np.asarray(E), 2), np.round(np.asarray(L), 2)
     for side, slack in (("above", 0.2), ("both", 0.3)):
