@@ -18,7 +18,11 @@ params:
   F2_ramp: 0.5        # s, the force rises from the grip to F2 over this time (docs/grasp.md)
   R_o: 30.0           # mm, object radius
   lift_after: 1.0     # s after Phase 3 begins, the support is removed
-  detect_ticks: 10    # checks: most samples from the first true contact force to detection (60 after the lock)
+  detect_ticks: 10    # checks: most samples from the first true contact force to detection before the lock zone,
+  detect_ticks_lock: 60   # ... and from its start on (the zone: E >= the finger's mean lock - 1.3 mm)
+  zone1: 43.3         # mm, where finger 1's lock zone starts (mean lock 44.6 mm); finger 2: 45.4, finger 3: 45.0
+  zone2: 44.1
+  zone3: 43.7
   kp_pos: 0.5         # V/mm       position loop (Eq. 11), Phases 1-2
   ki_pos: 0.05        # V/(mm s)
   hold_gain: 0.0      # Phase 2: 0 = the self-locking screw holds where the finger stopped (docs/grasp.md)
@@ -126,20 +130,41 @@ checks:
     signal: phase.failed
     max: 0.0
   - name: detect-1                 # finger 1 detected within detect_ticks samples of its first contact force
+    kind: latency                   # ... when that comes before its lock zone
+    trigger: hand.fn1 > 0
+    response: finger1.contact
+    when: hand.E1 < $zone1
+    latency_ticks: {min: 0, max: $detect_ticks}
+  - name: detect-lock-1            # ... within detect_ticks_lock samples when it comes in or after the zone
     kind: latency
     trigger: hand.fn1 > 0
     response: finger1.contact
-    latency_ticks: {min: 0, max: $detect_ticks}
+    when: hand.E1 >= $zone1
+    latency_ticks: {min: 0, max: $detect_ticks_lock}
   - name: detect-2                 # finger 2 detected within detect_ticks samples of its first contact force
+    kind: latency                   # ... when that comes before its lock zone
+    trigger: hand.fn2 > 0
+    response: finger2.contact
+    when: hand.E2 < $zone2
+    latency_ticks: {min: 0, max: $detect_ticks}
+  - name: detect-lock-2            # ... within detect_ticks_lock samples when it comes in or after the zone
     kind: latency
     trigger: hand.fn2 > 0
     response: finger2.contact
-    latency_ticks: {min: 0, max: $detect_ticks}
+    when: hand.E2 >= $zone2
+    latency_ticks: {min: 0, max: $detect_ticks_lock}
   - name: detect-3                 # finger 3 detected within detect_ticks samples of its first contact force
+    kind: latency                   # ... when that comes before its lock zone
+    trigger: hand.fn3 > 0
+    response: finger3.contact
+    when: hand.E3 < $zone3
+    latency_ticks: {min: 0, max: $detect_ticks}
+  - name: detect-lock-3            # ... within detect_ticks_lock samples when it comes in or after the zone
     kind: latency
     trigger: hand.fn3 > 0
     response: finger3.contact
-    latency_ticks: {min: 0, max: $detect_ticks}
+    when: hand.E3 >= $zone3
+    latency_ticks: {min: 0, max: $detect_ticks_lock}
   - name: tip-force-at-detection-1 # ... with at most 1 N of true tip force on that sample
     kind: bounds
     signal: hand.Ftip1

@@ -243,6 +243,45 @@ def test_latency_ticks_and_seconds():
     assert o.pass_rate == 0.25 and o.worst() in (2, 3)
 
 
+def test_latency_when_judges_only_the_members_it_holds_for_at_the_trigger():
+    """``when``: a member is judged only if the condition holds on the trigger's first tick; the others pass with no
+    metric and a note, rank last for the worst rows, and a pair of complementary checks judges every member once
+    (the stable grasp's pre-lock 10 and lock-zone 60 samples)."""
+    n = 5
+    fn = np.zeros((n, len(T)))
+    lam = np.zeros((n, len(T)))
+    contact = np.zeros((n, len(T)), dtype=bool)
+    for i, (touch, late, locked) in enumerate([(300, 7, 0.0), (300, 30, 0.0), (300, 30, 0.5), (400, 70, 0.9),
+                                               (None, 0, 0.0)]):
+        if touch is not None:
+            fn[i, touch:] = 0.3
+            contact[i, touch + late:] = True
+            lam[i, touch:] = locked              # the lock state from the touch on (0 before it)
+    r = RunResult(T, {"hand.fn1": fn, "f1.contact": contact, "hand.lam1": lam}, {"dt": DT, "n_members": n})
+    base = {"kind": "latency", "trigger": "hand.fn1 > 0", "response": "f1.contact"}
+    pre, lock = evaluate(parse_checks([
+        {**base, "name": "pre", "when": "hand.lam1 < 0.02", "latency_ticks": {"min": 0, "max": 10}},
+        {**base, "name": "lock", "when": "hand.lam1 >= 0.02", "latency_ticks": {"min": 0, "max": 60}}],
+        lambda kp: "x"), r)
+    assert pre.passed.tolist() == [True, False, True, True, False]       # 7 ok, 30 late; 2 and 3 not judged
+    assert lock.passed.tolist() == [True, True, True, False, False]      # 30 ok, 70 late; 0 and 1 not judged
+    assert pre.metrics["latency_ticks"][:2].tolist() == [7.0, 30.0] and np.isnan(pre.metrics["latency_ticks"][2:]).all()
+    assert lock.metrics["latency_ticks"][2:4].tolist() == [30.0, 70.0]
+    assert "not judged" in pre.notes[2] and "hand.lam1 < 0.02" in pre.notes[2] and "never holds" in pre.notes[4]
+    assert pre.failures(2) == [] and pre.failures(1) and pre.worst_rows(5)[-1] in (2, 3)
+    assert math.isinf(pre.margins()[2]) and pre.margins()[2] > 0 and pre.margins()[4] == -np.inf
+    # every member judged by exactly one of the two (the untouched one by both: its trigger never holds)
+    judged = ~np.isnan(pre.metrics["latency_ticks"]) | ~np.isnan(lock.metrics["latency_ticks"])
+    assert judged.tolist() == [True, True, True, True, False]
+
+
+def test_a_bad_latency_when_is_located():
+    spec = {"name": "det", "kind": "latency", "trigger": "hand.fn1 > 0", "response": "f1.contact",
+            "when": "hand.lam1 >> 1", "latency_ticks": {"max": 10}}
+    with pytest.raises(UserError, match=r"checks\.0\.when: expected a condition"):
+        parse_checks([spec], lambda kp: ".".join(map(str, ("checks", *kp))))
+
+
 def test_every_kind_lists_its_metrics():
     assert set(METRICS) == {"step", "disturbance", "bounds", "latency"}
     assert list(METRICS["step"]) == ["rise_time", "settling_time", "overshoot", "undershoot", "peak", "peak_time",

@@ -25,6 +25,8 @@ class Outcome:
     def failures(self, row: int) -> list[str]:
         """Text of each limit member ``row`` misses: 'overshoot = 12.3 % > max 10'."""
         out = []
+        if self.passed[row]:            # a passing row (also one a latency check's `when` leaves unjudged)
+            return out
         for metric, lim in self.check.limits.items():
             v = float(self.metrics[metric][row])
             unit = METRICS[self.check.kind][metric]
@@ -46,15 +48,16 @@ class Outcome:
 
     def margins(self) -> np.ndarray:
         """Per row, the smallest limit margin relative to the limit (negative: failing; -inf: a limited metric is
-        undefined; +inf: no limits)."""
+        undefined; +inf: no limits, or a row a latency check's `when` leaves unjudged: it passes with no metric)."""
         margin = np.full(len(self.passed), np.inf)
+        unjudged = np.asarray(self.passed, bool)
         for metric, lim in self.check.limits.items():
             v = self.metrics[metric]
             for side, sign in (("max", 1.0), ("min", -1.0)):
                 if side in lim:
                     scale = max(abs(lim[side]), 1e-12)
                     mg = sign * (lim[side] - v) / scale
-                    margin = np.minimum(margin, np.where(np.isnan(v), -np.inf, mg))
+                    margin = np.minimum(margin, np.where(np.isnan(v), np.where(unjudged, np.inf, -np.inf), mg))
         return margin
 
     def worst(self) -> int:
@@ -102,7 +105,7 @@ def evaluate_one(check: Check, result) -> Outcome:
     fn = {"step": _eval_step, "disturbance": _eval_disturbance, "bounds": _eval_bounds,
           "latency": _eval_latency}[check.kind]
     metrics = {m: np.full(n, np.nan) for m in METRICS[check.kind]}
-    fn(check.spec, result, base, dt, K, metrics, notes)
+    unjudged = fn(check.spec, result, base, dt, K, metrics, notes)
     passed = np.ones(n, dtype=bool)
     for metric, lim in check.limits.items():
         v = metrics[metric]
@@ -112,6 +115,8 @@ def evaluate_one(check: Check, result) -> Outcome:
         if "min" in lim:
             ok &= v >= lim["min"]
         passed &= ok
+    if unjudged is not None:            # a latency check's `when` does not hold for these: they pass unjudged
+        passed |= unjudged
     return Outcome(check, metrics, passed, list(members), notes)
 
 
@@ -215,13 +220,24 @@ def _eval_latency(s: LatencyCheck, result, base, dt, K, metrics, notes):
     _note_empty(notes, valid, "the window is empty")
     trig = Condition.parse(s.trigger).holds(result)
     resp = Condition.parse(s.response).holds(result)
+    when = Condition.parse(s.when).holds(result) if s.when else None
+    unjudged = np.zeros(len(lo), dtype=bool)
     for rows, a, b in _groups(lo, hi, valid):
         kt, kr = _first_true(trig[rows, a:b]), _first_true(resp[rows, a:b])
         ticks = np.where((kt >= 0) & (kr >= 0), (kr - kt).astype(float), np.nan)
+        idx = np.atleast_1d(np.arange(len(lo))[rows])
+        if when is not None:            # judged only where `when` holds on the trigger's first tick
+            kt1 = np.atleast_1d(kt)
+            at = np.where(kt1 >= 0, a + kt1, 0)
+            off = (kt1 >= 0) & ~when[idx, at]
+            unjudged[idx[off]] = True
+            ticks = np.where(off, np.nan, ticks)
         _put(metrics, rows, {"latency_ticks": ticks, "latency": ticks * dt})
-        idx = np.arange(len(lo))[rows]
-        for r, a_, b_ in zip(np.atleast_1d(idx), np.atleast_1d(kt), np.atleast_1d(kr)):
-            if a_ < 0:
+        for r, a_, b_ in zip(idx, np.atleast_1d(kt), np.atleast_1d(kr)):
+            if unjudged[r]:
+                notes[r] = f"not judged: '{s.when}' does not hold when '{s.trigger}' first does"
+            elif a_ < 0:
                 notes[r] = f"'{s.trigger}' never holds"
             elif b_ < 0:
                 notes[r] = f"'{s.response}' never holds"
+    return unjudged

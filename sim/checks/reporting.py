@@ -125,7 +125,11 @@ def table_rows(outcomes: list[Outcome], units: Optional[dict] = None) -> list[li
                     ok &= v <= lim["max"]
                 if "min" in lim:
                     ok &= v >= lim["min"]
-                verdict = (f"{ok.mean() * 100:.1f} %" if ens else ("pass" if ok[0] else "FAIL"))
+                ok |= np.isnan(v) & np.asarray(o.passed, bool)      # not judged (a latency check's `when`)
+                if not ens and np.isnan(v[0]) and o.passed[0]:
+                    verdict = "not judged"
+                else:
+                    verdict = f"{ok.mean() * 100:.1f} %" if ens else ("pass" if ok[0] else "FAIL")
             else:
                 verdict = ""
             rows.append([c.name if j == 0 else "", metric, value, limit, verdict])

@@ -170,6 +170,9 @@ class LatencyCheck(_CheckBase):
     stop: Optional[float] = Field(None, gt=0, description="end of the window searched, s")
     latency: Optional[Limit] = None
     latency_ticks: Optional[Limit] = None
+    when: Optional[str] = Field(None, description="judge a member only if this holds on the tick the trigger first "
+                                "holds; a member where it does not is not judged by this check and passes it (" +
+                                _CONDITION_DOC + ")")
 
 
 SPECS = {"step": StepCheck, "disturbance": DisturbanceCheck, "bounds": BoundsCheck, "latency": LatencyCheck}
@@ -289,6 +292,8 @@ class Check:
         out = [("after", Condition.parse(s.after).ref)] if s.after else []
         if self.kind == "latency":
             out += [("trigger", Condition.parse(s.trigger).ref), ("response", Condition.parse(s.response).ref)]
+            if s.when:
+                out.append(("when", Condition.parse(s.when).ref))
         else:
             out.append(("signal", _parse_ref(s.signal)))
         if self.kind == "bounds" and s.during:
@@ -354,6 +359,7 @@ def parse_checks(raw, where, keypath: tuple = ("checks",)) -> list[Check]:
         check = Check(spec, where(kp), _limits_of(spec))
         for key, text in (("after", spec.after), ("trigger", getattr(spec, "trigger", None)),
                           ("response", getattr(spec, "response", None)), ("during", getattr(spec, "during", None)),
+                          ("when", getattr(spec, "when", None)),
                           ("signal", getattr(spec, "signal", None))):
             if text is not None:
                 try:
