@@ -2,7 +2,7 @@
 each with the weight tare at the lift off and on.
 
     python bench/force_lock.py [--members 40] [--radii 12:36:2] [--seed 0] [--modes none,detect] [--tares 0,0.2]
-                               [--tare-hold true] [--no-cost]
+                               [--tare-hold true] [--vertical=0,-0.12] [--no-cost]
 
 Random stable grasps (diagrams/stable_grasp.yaml as diagrams/ holds it now, the plant's default pose spread) over
 the object radius R_o, on the compiled backend. For each ``--modes`` value the bench copies diagrams/ to a scratch
@@ -11,6 +11,8 @@ lib/grasp.yaml and the ``est`` block's ``lock: $est_lock``, added to the copy wh
 yet), and the weight tare (``--tares``, s; 0 = off): the copy's fingertip_controller gets the input ``lift`` (->
 est.lift) and the params ``est_tare`` / ``est_tare_hold`` (-> est.tare, est.tare_hold), and stable_grasp.yaml the
 wires lift.y -> finger1..3.lift (TARE_LIB / TARE_WIRES below: the exact lines).
+``--vertical`` (comma list of kappa, 0 = off) sets the copy's ``est_vertical`` param (-> est.vertical, added as
+VERTICAL_LIB when diagrams/ has no such param).
 
 Only reachable objects count: the plant draws each member's object position within +-spread; the bench logs it
 (hand.obj at the first tick) and classifies the member with blocks.hand.reach.reachable(R_o, x, y, P_approach)
@@ -55,16 +57,22 @@ TARE_LIB = {
     "input": "      lift: est.lift\n",
     "est": ", tare: $est_tare, tare_hold: $est_tare_hold",
 }
+#: the lines the statics' vertical term adds to lib/grasp.yaml's fingertip_controller (a param, the est block's arg)
+VERTICAL_LIB = {
+    "param": "      est_vertical: 0.0             # kappa = F_z/F_tip of the statics' vertical term: 0 = off\n",
+    "est": ", vertical: $est_vertical",
+}
 TARE_WIRES = "  - lift.y -> finger1.lift\n  - lift.y -> finger2.lift\n  - lift.y -> finger3.lift\n"
 WINDOW = (2.0, 3.0)                 # s into Phase 3
 TOL = 0.20
 LAM_LO, LAM_HI, LAM_RISE = 0.02, 0.98, 0.02
 
 
-def patched_diagrams(mode: str, folder: Path, tare: float = 0.0, hold: bool = True) -> Path:
-    """A copy of diagrams/ in ``folder`` whose fingertip controllers' estimators run ``lock: mode`` and the tare
-    (``tare`` s, 0: off; wired only when diagrams/ does not wire it yet)."""
-    dst = folder / f"diagrams_{mode}_{tare:g}_{int(hold)}"
+def patched_diagrams(mode: str, folder: Path, tare: float = 0.0, hold: bool = True, vertical: float = 0.0) -> Path:
+    """A copy of diagrams/ in ``folder`` whose fingertip controllers' estimators run ``lock: mode``, the tare
+    (``tare`` s, 0: off; wired only when diagrams/ does not wire it yet) and the statics' vertical term
+    (``vertical`` = kappa, 0: off; VERTICAL_LIB adds the param when diagrams/ does not have it)."""
+    dst = folder / f"diagrams_{mode}_{tare:g}_{int(hold)}_{vertical:g}"
     shutil.copytree(ROOT / "diagrams", dst)
     lib = dst / "lib" / "grasp.yaml"
     text = lib.read_text()
@@ -94,6 +102,14 @@ def patched_diagrams(mode: str, folder: Path, tare: float = 0.0, hold: bool = Tr
         if n4 != 1:
             raise SystemExit("bench/force_lock.py: no `- lift.y -> hand.lift` wire in stable_grasp.yaml")
         top.write_text(grasp)
+    if "est_vertical:" not in text:
+        text, n1 = re.subn(r"^(\s*est_lock:[^\n]*\n)", lambda m: m.group(1) + VERTICAL_LIB["param"], text, count=1,
+                           flags=re.M)
+        text, n2 = re.subn(r"(est: \{type: ForceEstimator,[^}]*?)(\})", lambda m: m.group(1) + VERTICAL_LIB["est"]
+                           + "}", text, count=1, flags=re.S)
+        if (n1, n2) != (1, 1):
+            raise SystemExit("bench/force_lock.py: lib/grasp.yaml's fingertip_controller is not as expected")
+    text = re.sub(r"^(\s*est_vertical:\s*)\S+", rf"\g<1>{vertical:g}", text, count=1, flags=re.M)
     text = re.sub(r"^(\s*est_tare:\s*)\S+", rf"\g<1>{tare:g}", text, count=1, flags=re.M)
     text = re.sub(r"^(\s*est_tare_hold:\s*)\S+", rf"\g<1>{str(hold).lower()}", text, count=1, flags=re.M)
     lib.write_text(text)
@@ -226,8 +242,9 @@ def kernel_cost(result, repeat: int = 5) -> dict:
 
 
 def _label(cfg) -> str:
-    mode, tare, hold = cfg
-    return f"{mode}, tare {tare:g} s" + ("" if tare == 0 or hold else " (no hold)") if tare else f"{mode}, tare off"
+    mode, tare, hold, vertical = cfg
+    s = f"{mode}, tare {tare:g} s" + ("" if tare == 0 or hold else " (no hold)") if tare else f"{mode}, tare off"
+    return s + (f", vertical {vertical:g}" if vertical else "")
 
 
 def main(argv=None) -> int:
@@ -238,6 +255,8 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", default="none,detect")
     ap.add_argument("--tares", default="0,0.2", help="comma list of tare windows, s (0: off)")
     ap.add_argument("--tare-hold", default="true", help="true, false or both: hold F during the tare window")
+    ap.add_argument("--vertical", default="0", help="comma list of kappa = F_z/F_tip for the statics' vertical term "
+                    "(ForceEstimator vertical; 0: off)")
     ap.add_argument("--duration", type=float, default=11.0,
                     help="s, at least (the diagram's when longer): room for 3 s of Phase 3 after a slow approach")
     ap.add_argument("--dump", help="folder: save every run's logged signals there (npz per mode and radius)")
@@ -253,12 +272,13 @@ def main(argv=None) -> int:
     for mode in a.modes.split(","):
         for tare in (float(v) for v in a.tares.split(",")):
             for hold in (holds if tare > 0 else [True]):
-                cfgs.append((mode, tare, hold))
+                for v in (float(x) for x in a.vertical.split(",")):
+                    cfgs.append((mode, tare, hold, v))
     results, tick_cost, last = {}, {}, None
     with tempfile.TemporaryDirectory(prefix="force_lock_") as tmp:
         for cfg in cfgs:
             print(_label(cfg), flush=True)
-            path = patched_diagrams(cfg[0], Path(tmp), cfg[1], cfg[2])
+            path = patched_diagrams(cfg[0], Path(tmp), cfg[1], cfg[2], cfg[3])
             results[cfg], tick_cost[cfg], last = run_mode(path, radii, a.members, a.seed, a.duration, a.dump)
     print(f"\n{a.members} grasps per radius, R_o = {', '.join(f'{r:g}' for r in radii)} mm, seed {a.seed}; "
           f"true tip force mean over {WINDOW[0]:g}-{WINDOW[1]:g} s into Phase 3 within {TOL:.0%} of its target")

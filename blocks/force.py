@@ -87,34 +87,42 @@ def _geometry(finger: int) -> tuple:
     return g
 
 
-def nominal_contact_gain(E, finger: int) -> np.ndarray:
-    """K^(E) = [k_pre (1 - lam) + k_post lam] * dr/ds at s = clip(E, 0, stroke), nominal parameters, N per N.
+def nominal_contact_gain(E, finger: int, vertical: float = 0.0) -> np.ndarray:
+    """K^(E) = [k_pre (1 - lam) + k_post lam] * (dr/ds + vertical * dz/ds) at s = clip(E, 0, stroke), nominal
+    parameters, N per N.
 
-    lam = (1 + tanh((s - 45.0)/w_L))/2, k_pre = 1.0, k_post = 0.7; dr/ds from ``blocks.hand.finger_kinematics``
-    with the lock at 45.0 mm and HandPlant's default geometry of ``finger`` (1, 2, 3). E is clipped to the screw's
-    travel [0, stroke] (K^ stays positive there). Works on arrays; returns an array of E's shape.
+    lam = (1 + tanh((s - 45.0)/w_L))/2, k_pre = 1.0, k_post = 0.7; dr/ds and dz/ds from
+    ``blocks.hand.finger_kinematics`` with the lock at 45.0 mm and HandPlant's default geometry of ``finger`` (1, 2,
+    3). ``vertical`` (kappa) is the assumed ratio of the tip's vertical friction to its normal force, F_z / F_tip
+    (docs/force.md, "The vertical friction in the statics"); 0 (the default) leaves dz/ds out, the very bits of the
+    plain curve. E is clipped to the screw's travel [0, stroke]. Works on arrays; returns an array of E's shape.
     """
     from blocks.hand import finger_kinematics
     L1, L2, k1, k2, w, wL, stroke = _geometry(finger)
     s = np.minimum(np.maximum(np.asarray(E, dtype=float), 0.0), stroke)
-    drds = finger_kinematics(s, NOMINAL_LOCK, L1, L2, k1, k2, w)[2]
+    kin = finger_kinematics(s, NOMINAL_LOCK, L1, L2, k1, k2, w)
+    drds = kin[2]
+    if vertical != 0.0:
+        drds = drds + vertical * kin[3]
     lam = 0.5 + 0.5 * np.tanh((s - NOMINAL_LOCK) * (1.0 / wL))
     return (NOMINAL_K_PRE + (NOMINAL_K_POST - NOMINAL_K_PRE) * lam) * drds
 
 
-def _gain_data(statics, finger: int) -> tuple:
+def _gain_data(statics, finger: int, vertical: float = 0.0) -> tuple:
     """(K_const, table, geom) for the kernels: a constant K^ (table and geom empty), or K_const = 0 with the
-    table nominal_contact_gain(k * 0.01), k = 0 .. stroke/0.01, and geom = [L1, L2, k1, k2, w, w_L, stroke,
-    s_lock, k_pre, k_post - k_pre] for values off the lattice. The table is shared by the blocks of one finger."""
+    table nominal_contact_gain(k * 0.01, finger, vertical), k = 0 .. stroke/0.01, and geom = [L1, L2, k1, k2, w,
+    w_L, stroke, s_lock, k_pre, k_post - k_pre, vertical] for values off the lattice. The table is shared by the
+    blocks of one finger and ``vertical``."""
     if not isinstance(statics, str):
         return float(statics), np.zeros(0), np.zeros(0)
-    t = _TABLES.get(finger)
+    key = (finger, float(vertical))
+    t = _TABLES.get(key)
     if t is None:
         L1, L2, k1, k2, w, wL, stroke = _geometry(finger)
-        table = nominal_contact_gain(np.arange(int(round(stroke / _LATTICE)) + 1) * _LATTICE, finger)
+        table = nominal_contact_gain(np.arange(int(round(stroke / _LATTICE)) + 1) * _LATTICE, finger, vertical)
         geom = np.array([L1, L2, k1, k2, w, wL, stroke, NOMINAL_LOCK, NOMINAL_K_PRE,
-                         NOMINAL_K_POST - NOMINAL_K_PRE])
-        t = _TABLES[finger] = (table, geom)
+                         NOMINAL_K_POST - NOMINAL_K_PRE, float(vertical)])
+        t = _TABLES[key] = (table, geom)
     return 0.0, t[0], t[1]
 
 
@@ -199,6 +207,16 @@ def _check_lock_step(block, lock_step, finger: int) -> float:
         check_choice(block, "lock_step", lock_step, ("nominal",))
         return float(_plant_defaults()["lock_step"][finger - 1])
     return check_positive(block, "lock_step", lock_step)
+
+
+def _check_vertical(block, vertical) -> float:
+    """kappa, the assumed F_z / F_tip of the statics' vertical term (a finite number; 0: off)."""
+    if isinstance(vertical, (bool, np.bool_)) or not isinstance(vertical, (int, float, np.integer, np.floating)):
+        raise block.error(f"vertical must be a number, got {vertical!r}")
+    v = float(vertical)
+    if not math.isfinite(v) or abs(v) > 2.0:
+        raise block.error(f"vertical must lie in [-2, 2] (a friction ratio F_z / F_tip), got {v}")
+    return v
 
 
 def _check_samples(block, pname, value, minimum) -> int:
@@ -344,6 +362,11 @@ class ForceEstimator(Block):
     tare_hold : bool
         True (default): hold F during the tare window (the force loop then keeps the self-locking screw still);
         false: F is estimated as usual during the window and only the offset is added at its end (a re-latch).
+    vertical : float
+        kappa, the assumed ratio F_z / F_tip of the tip's vertical friction to its normal force (the plant's Fzo
+        sign), in [-2, 2]: K^ = split (dr/ds + kappa dz/ds) from the same nominal kinematics, in both lock modes
+        (docs/force.md, "The vertical friction in the statics"). 0 (default): K^ = split dr/ds, bit for bit.
+        Needs statics 'nominal'.
     """
 
     inputs = _ALG3_INPUTS
@@ -354,7 +377,8 @@ class ForceEstimator(Block):
     def __init__(self, *, N: int = 10, weights: str = "uniform", decay: float = 0.8, guard: int = 20,
                  start: str = "zero", latch: bool = True, shift: str = "fifo", statics: str | float = "nominal",
                  finger: int = 1, drag: float | str = 0.0, speed_window: int = 10, lock: str = "none",
-                 lock_step: float | str = "nominal", tare: float | None = None, tare_hold: bool = True):
+                 lock_step: float | str = "nominal", tare: float | None = None, tare_hold: bool = True,
+                 vertical: float = 0.0):
         self.N = _check_samples(self, "N", N, 1)
         self.weights = check_choice(self, "weights", weights, WEIGHTS)
         self.decay = check_positive(self, "decay", decay)
@@ -400,6 +424,10 @@ class ForceEstimator(Block):
             self.state_names += LOCK_SLOTS + tuple(f"ring_E[{i}]" for i in range(self.M))
             self.output_kernel = alg3_lock_output
             self.update_kernel = alg3_lock_update
+        self.vertical = _check_vertical(self, vertical)
+        if self.vertical != 0.0 and self.statics != "nominal":
+            raise self.error(f"vertical needs statics: nominal (it adds kappa dz/ds to the nominal curve), got "
+                             f"statics {self.statics!r}")
         self.tare = 0.0 if tare is None else check_nonnegative(self, "tare", tare)
         self.tare_hold = _check_bool(self, "tare_hold", tare_hold)
         self.tr0 = len(self.state_names)
@@ -417,7 +445,7 @@ class ForceEstimator(Block):
     def params(self) -> "ForceEstimatorParams":
         """The kernels' data (the sample time defaults to 1 ms when ``configure`` was not called)."""
         if self._p is None:
-            K_const, table, geom = _gain_data(self.statics, self.finger)
+            K_const, table, geom = _gain_data(self.statics, self.finger, self.vertical)
             drag = self.drag > 0.0
             self._p = ForceEstimatorParams(
                 N=self.N, M=self.M, guard=self.guard, wmode=WEIGHTS.index(self.weights), decay=float(self.decay),
@@ -689,8 +717,9 @@ ForceEstimatorLockParams = namedtuple(
 
 @kernel_function
 def lock_gain(E, s_lock, geom):
-    """K^(E) = [k_pre (1 - lam) + k_post lam] dr/ds with the lock at ``s_lock`` (mm) instead of 45.0: the nominal
-    curve of :func:`contact_gain` (the same operations) shifted to a detected lock, s = clip(E, 0, stroke)."""
+    """K^(E) = [k_pre (1 - lam) + k_post lam] (dr/ds + kappa dz/ds) with the lock at ``s_lock`` (mm) instead of
+    45.0: the nominal curve of :func:`contact_gain` (the same operations) shifted to a detected lock, s = clip(E, 0,
+    stroke); kappa = geom[10] (``vertical``; 0 leaves dz/ds out)."""
     stroke = geom[6]
     s = E
     if s < 0.0:
@@ -709,7 +738,12 @@ def lock_gain(E, s_lock, geom):
     sig = math.exp(t - sp)
     q1 = k1 * smin
     q12 = q1 + k2 * (s - smin)
-    drds = L1 * math.cos(q1) * (k1 * sig) + L2 * math.cos(q12) * (k2 + (k1 - k2) * sig)
+    dq1 = k1 * sig
+    dq12 = k2 + (k1 - k2) * sig
+    drds = L1 * math.cos(q1) * dq1 + L2 * math.cos(q12) * dq12
+    kappa = geom[10]
+    if kappa != 0.0:                        # the vertical friction's share: + kappa dz/ds
+        drds = drds + kappa * -(L1 * math.sin(q1) * dq1 + L2 * math.sin(q12) * dq12)
     lam = 0.5 + 0.5 * math.tanh((s - s_lock) * (1.0 / wL))
     return float((geom[8] + geom[9] * lam) * drds)
 

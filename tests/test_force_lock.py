@@ -334,3 +334,81 @@ def test_tare_on_small_object_grasps(expensive, tmp_path_factory):
     assert e0.mean() > 0.08                         # the error the tare is meant to reduce is there
     assert e1.mean() < e0.mean()
     assert np.median(offs) < 0.2
+
+
+# ---------------------------------------------------------------------- the vertical friction in the statics
+def _numpy_vertical_gain(E, finger, kappa, s_lock=45.0):
+    """split (dr/ds + kappa dz/ds) with blocks/hand/nominal.py's kinematics, the estimator's nominal split
+    (k_pre 1.0, k_post 0.7, the lock at ``s_lock``), s = clip(E, 0, stroke)."""
+    from blocks.hand.kinematics import finger_kinematics
+    from blocks.hand.nominal import finger_geometry
+    from blocks.hand.params import HandParams
+    g = finger_geometry(finger)
+    s = np.clip(np.asarray(E, dtype=float), 0.0, HandParams().stroke)
+    _, _, drds, dzds, *_ = finger_kinematics(s, s_lock, g["L1"], g["L2"], g["k1"], g["k2"], g["w"])
+    lam = 0.5 + 0.5 * np.tanh((s - s_lock) / g["w_L"])
+    return (1.0 + (0.7 - 1.0) * lam) * (drds + kappa * dzds)
+
+
+@pytest.mark.parametrize("finger", [1, 2, 3])
+@pytest.mark.parametrize("kappa", [-0.17, 0.6])
+def test_vertical_gain_against_numpy(finger, kappa):
+    from blocks.force import lock_gain
+    E = np.concatenate([np.arange(0, 5800, 37) * 0.01, [12.3456, 44.987, 45.0031, 51.111]])
+    for lock in ("none", "detect"):
+        b = ForceEstimator(finger=finger, vertical=kappa, lock=lock)
+        K = np.array([b.gain(e) for e in E])
+        np.testing.assert_allclose(K, _numpy_vertical_gain(E, finger, kappa), rtol=1e-12, atol=1e-13)
+    geom = ForceEstimator(finger=finger, vertical=kappa, lock="detect").params().geom
+    for sl in (43.9, 45.6):                         # the K^ of lock: detect, shifted to a detected lock
+        K = np.array([lock_gain(float(e), sl, geom) for e in E])
+        np.testing.assert_allclose(K, _numpy_vertical_gain(E, finger, kappa, sl), rtol=1e-12, atol=1e-13)
+    K0 = np.array([lock_gain(float(e), sl, ForceEstimator(finger=finger).params().geom) for e in E])
+    assert np.all(np.abs(K - K0)[E > 1.0] > 1e-6)   # the term is really there (dz/ds = 0 only at E = 0)
+
+
+@pytest.mark.parametrize("lock", ["none", "detect"])
+def test_vertical_zero_is_bit_identical(bends, lock):
+    E, L = bends["hand.E1"][0], bends["hand.L1"][0]
+    contact = np.zeros(len(E), bool)
+    contact[3000:] = True
+    rows = _rows(E, L, contact)
+    ref, xr = drive_block(ForceEstimator(guard=GUARD, N=WINDOW, lock=lock), rows)
+    b = ForceEstimator(guard=GUARD, N=WINDOW, lock=lock, vertical=0.0)
+    out, x = drive_block(b, rows)
+    assert np.array(out).tobytes() == np.array(ref).tobytes() and x.tobytes() == xr.tobytes()
+    assert b.state_names == ForceEstimator(guard=GUARD, N=WINDOW, lock=lock).state_names
+    bv = ForceEstimator(guard=GUARD, N=WINDOW, lock=lock, vertical=-0.17)
+    outv, _ = drive_block(bv, rows)
+    F, Fv = np.array([y[0] for y in out]), np.array([y[0] for y in outv])
+    k = np.flatnonzero(contact)
+    if lock == "none":                              # the same L - L_ch, another K^
+        np.testing.assert_allclose(Fv[k] * np.array([bv.gain(E[j]) for j in k]),
+                                   F[k] * np.array([b.gain(E[j]) for j in k]), rtol=1e-12, atol=1e-12)
+    assert not np.array_equal(F[k], Fv[k])
+
+
+@pytest.mark.parametrize("kw", [{"lock": "none"}, {"lock": "detect"}, {"lock": "detect", "tare": 0.2}])
+def test_vertical_backends_agree_bit_for_bit(bends, kw):
+    E, L, lam = bends["hand.E1"][1], bends["hand.L1"][1], bends["hand.lam1"][1]
+    k = int(np.argmax(lam >= 0.2))
+    contact = np.zeros(len(E), bool)
+    contact[k:k + 150] = True
+    contact[k + 400:k + 500] = True
+    reset = np.zeros(len(E), bool)
+    reset[k + 250] = True
+    rows = [(bool(contact[j]), float(L[j]), float(E[j]), bool(reset[j]), bool(j > k + 420)) for j in range(len(E))]
+    assert_backends_agree(ForceEstimator(guard=GUARD, N=WINDOW, vertical=-0.17, **kw), rows)
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({"vertical": "yes"}, "vertical must be a number, got 'yes'"),
+    ({"vertical": float("nan")}, "vertical must lie in [-2, 2]"),
+    ({"vertical": 3.0}, "vertical must lie in [-2, 2]"),
+    ({"vertical": -0.17, "statics": 1.2}, "vertical needs statics: nominal"),
+])
+def test_bad_vertical_one_line(kw, msg):
+    with pytest.raises(ParameterError) as e:
+        ForceEstimator(**kw)
+    text = str(e.value)
+    assert "\n" not in text and text.startswith("ForceEstimator") and msg in text, text
