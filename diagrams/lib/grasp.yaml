@@ -68,6 +68,7 @@ subsystems:
       est_start: zero
       est_statics: nominal        # or a constant K^ (N per N)
       est_lock: detect            # lock-aware force estimation (docs/force.md): detect, or none (Algorithm 3)
+      est_vertical: -0.12         # kappa = F_z/F_tip of the statics' vertical term (docs/force.md): 0 = off
     inputs:
       E: [det.E, est.E, pos.y]
       L: [det.L, est.L]
@@ -89,7 +90,7 @@ subsystems:
             e_slack: $e_slack}
       est: {type: ForceEstimator, finger: $finger, latch: $latch, N: $est_N, guard: $est_guard,
             weights: $est_weights, shift: $est_shift, start: $est_start, statics: $est_statics,
-            lock: $est_lock}
+            lock: $est_lock, vertical: $est_vertical}
       approach: {type: approach_reference, P_approach: $P_approach, rest: $rest, speed: $approach_speed}
       ref: {type: PhaseSelect, n_inputs: 3}             # position setpoint: the ramp, E_stop, E_stop
       pos: {type: PID, kp: $kp_pos, ki: $ki_pos, kd: 0.0, N: null, lower: -$u_max, upper: $u_max,
