@@ -544,21 +544,26 @@ ForceEstimatorParams = namedtuple(
                             "tare tr0 tare_n tare_nm tare_inv tare_a tare_hold")
 
 
+@kernel_function
+def alg3_average(x, p, L, E):
+    """Algorithm 3's L_challenges from the window before this tick: the weighted average (with the drag term)."""
+    if p.plain:                     # start 'zero', no drag: W / sum(w)
+        return x[W_SUM] / p.den_full
+    full = x[FULL] != 0.0
+    if full or x[POS] != 0.0 or not p.first:
+        if p.count_aware:           # the weights of the samples pushed so far: c = N + g once full, else pos
+            lch = x[W_SUM] / float(p.den[p.M if full else int(x[POS])])
+        else:
+            lch = x[W_SUM] / p.den_full
+        if p.drag:
+            lch = lch + p.b * ((E - x[SPEED_OLD]) * p.inv)
+        return lch
+    return L
+
+
 def alg3_output(t, x, p, contact, L, E, reset, lift=False):
     """(F, L_ch, active) from the state before this tick's update (the equations of the class docstring)."""
-    if p.plain:                     # start 'zero', no drag: W / sum(w)
-        lch = x[W_SUM] / p.den_full
-    else:
-        full = x[FULL] != 0.0
-        if full or x[POS] != 0.0 or not p.first:
-            if p.count_aware:       # the weights of the samples pushed so far: c = N + g once full, else pos
-                lch = x[W_SUM] / float(p.den[p.M if full else int(x[POS])])
-            else:
-                lch = x[W_SUM] / p.den_full
-            if p.drag:
-                lch = lch + p.b * ((E - x[SPEED_OLD]) * p.inv)
-        else:
-            lch = L
+    lch = alg3_average(x, p, L, E)
     if contact or (x[LATCHED] != 0.0 and not reset):
         K = memo_contact_gain(x, p, E, GAIN_E, GAIN)   # the memo slots; E moves by lattice steps
         if p.tare:
@@ -861,19 +866,7 @@ def _lock_gain(x, p, E):
 def alg3_lock_output(t, x, p, contact, L, E, reset, lift=False):
     """(F, L_ch, active): Algorithm 3's L_ch with the window's lock share replaced by the share at the current E,
     and K^ from the nominal curve shifted to the lock (the equations of docs/force.md, lock-aware estimation)."""
-    if p.plain:                     # Algorithm 3's average, as alg3_output
-        lch = x[W_SUM] / p.den_full
-    else:
-        full = x[FULL] != 0.0
-        if full or x[POS] != 0.0 or not p.first:
-            if p.count_aware:
-                lch = x[W_SUM] / float(p.den[p.M if full else int(x[POS])])
-            else:
-                lch = x[W_SUM] / p.den_full
-            if p.drag:
-                lch = lch + p.b * ((E - x[SPEED_OLD]) * p.inv)
-        else:
-            lch = L
+    lch = alg3_average(x, p, L, E)   # Algorithm 3's average, as alg3_output
     b = p.lk0
     if E == x[b + LK_SHE]:          # the share memo (E moves by lattice steps)
         share = x[b + LK_SH]
